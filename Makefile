@@ -1,0 +1,45 @@
+# Plain verbs. `make test` and `make run` each do the whole set-up on a fresh machine first.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+OUT    ?= results/default
+
+.PHONY: setup run test test-slow bench system-deps clean
+
+setup: $(STAMP)
+
+# torch==2.13.0 first: it is the CPU build this machine has on disk; an unpinned torch would pull a
+# multi-GB CUDA build. pyfuzzylite declares numpy<2 but works with numpy 2, hence --no-deps.
+$(STAMP): pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet --no-deps pyfuzzylite==8.0.6
+	touch $@
+
+# fuzzylite 6.0 (Debian) reads our .fcl export in the tests; best effort: the test skips, saying
+# why, where it cannot be installed (no root, no apt).
+system-deps:
+	@command -v fuzzylite >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    (apt-get update -qq && apt-get install -y -qq fuzzylite) >/dev/null 2>&1 \
+	      || echo "note: could not apt-get install fuzzylite; the FCL test will skip"; \
+	  else echo "note: fuzzylite (Debian) absent and not installable here; the FCL test will skip"; fi; }
+
+run: $(STAMP)
+	$(BIN)/torchprox render --out $(OUT)
+
+test: $(STAMP) system-deps
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-slow: $(STAMP) system-deps
+	$(BIN)/python -m pytest -q -m slow
+
+bench: $(STAMP)
+	$(BIN)/python experiments/bench_fis.py
+	$(BIN)/python experiments/bench_costmap.py
+
+clean:
+	rm -rf $(VENV) results runs .pytest_cache

@@ -1,0 +1,22 @@
+"""torchprox: learned proxemics for human-aware robot navigation (PyTorch).
+
+The public API; implementation lives in the submodules. ``import torchprox`` needs only torch
+and numpy (never TorchRL or ``trainers``).
+"""
+
+from .errors import InvalidInputError, ModelFormatError, TorchproxError
+from .fis import MamdaniFIS, Rule, discrete_centroid
+from .membership import GaussianMF, MembershipFunction, SigmoidMF
+from .social import (
+    D_MAX, HALL_INTIMATE, HALL_PERSONAL, HALL_SOCIAL, PEOPLE_COLUMNS, PRESETS, PRIVATE_THRESHOLD,
+    TABLE_3_1, People, SocialFIS, SocialModel, private_boundary,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "D_MAX", "GaussianMF", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "InvalidInputError",
+    "MamdaniFIS", "MembershipFunction", "ModelFormatError", "PEOPLE_COLUMNS", "PRESETS",
+    "PRIVATE_THRESHOLD", "People", "Rule", "SigmoidMF", "SocialFIS", "SocialModel", "TABLE_3_1",
+    "TorchproxError", "discrete_centroid", "private_boundary",
+]

@@ -1,0 +1,90 @@
+"""The ``torchprox`` command-line program.
+
+Commands that need the learners import ``trainers`` inside themselves, so ``import torchprox``
+(and ``torchprox --help``) never loads TorchRL.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import torch
+
+    from .costmap import social_cost_map, to_ros_costmap
+    from .export import export_model
+    from .plotting import plot_cost_map, plot_memberships, plot_personal_space_panels, save_figure
+    from .scenes import default_scene
+    from .social import PRIVATE_THRESHOLD, SocialModel
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    model = SocialModel.from_preset(args.preset, resolution=args.resolution)
+    scene = default_scene()
+    with torch.no_grad():
+        cost = social_cost_map(model, scene.people.tensor(), scene.robot, scene.grid)
+    written = [
+        save_figure(plot_cost_map(cost, scene.grid, scene.people.tensor(), scene.robot,
+                                  threshold=PRIVATE_THRESHOLD * float(model.amplitude.detach()),
+                                  title=f"social cost map, default scene ({args.preset}); cyan: private boundary"),
+                    out / "cost_map.png"),
+        save_figure(plot_memberships(model.fis, compare=SocialModel.from_preset("thesis-truth").fis,
+                                     labels=(args.preset, "thesis-truth")), out / "memberships.png"),
+        save_figure(plot_personal_space_panels(model), out / "personal_space.png"),
+    ]
+    ros = to_ros_costmap(cost, max_cost=float(model.amplitude.detach()))
+    from ._io import atomic_write_text
+
+    h, w = scene.grid.shape
+    # PGM rows run top-down: flip so that the image matches map_server's convention
+    pgm = f"P2\n{w} {h}\n255\n" + "\n".join(" ".join(str(int(v)) for v in row) for row in ros.flip(0).tolist()) + "\n"
+    written.append(atomic_write_text(out / "cost_map_ros.pgm", pgm))
+    for suffix in (".json", ".fll", ".fcl", ".onnx"):
+        written.append(export_model(model, out / f"model{suffix}"))
+    print(f"default scene: {len(scene.people)} people, grid {h}x{w} at {scene.grid.resolution} m, "
+          f"max cost {cost.max().item():.3f}, {time.perf_counter() - t0:.1f} s")
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    from .social import PRESETS
+
+    parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
+                                     "for human-aware navigation.")
+    parser.add_argument("--version", action="version", version=f"torchprox {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("render", help="render the default scene's social cost map, the MF figures "
+                       "(Fig. 3.5, 3.6) and export the model", description="Render the built-in default "
+                       "scene's social cost map, the membership functions (Fig. 3.5) and personal-space "
+                       "panels (Fig. 3.6), and export the model as JSON, FLL, FCL and ONNX.")
+    p.add_argument("--out", default="results/default", help="output folder (default: %(default)s)")
+    p.add_argument("--preset", default="thesis-initial", choices=sorted(PRESETS), help="model preset "
+                   "(default: %(default)s)")
+    p.add_argument("--resolution", type=int, default=1000, help="centroid resolution (default: %(default)s)")
+    p.set_defaults(func=_cmd_render)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``torchprox`` console script."""
+    args = build_parser().parse_args(argv)
+    from .errors import TorchproxError
+
+    try:
+        return args.func(args)
+    except (TorchproxError, ValueError) as exc:
+        print(f"torchprox: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,190 @@
+"""Social cost maps on a grid (eq. 3.1 sampled at cell centres), merged with a static map, and
+their conversion to ROS ``costmap_2d`` values.
+
+Grid convention: row ``r`` covers ``y in [y0 + r*res, y0 + (r+1)*res)`` and column ``c`` covers
+``x in [x0 + c*res, ...)``; maps are ``(..., H, W)`` tensors indexed ``[row, col]`` (y, then x),
+and a cell's cost is the cost at its centre.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+from ._validate import as_float_tensor, check_finite, check_range
+from .errors import InvalidInputError
+from .social import SocialModel
+
+__all__ = [
+    "FREE_SPACE", "Grid", "INSCRIBED_OBSTACLE", "LETHAL_OBSTACLE", "MAX_NON_OBSTACLE", "merge_static",
+    "social_cost_map", "to_ros_costmap",
+]
+
+#: ``costmap_2d`` values: 0 free .. 252 highest non-obstacle cost, 253 inscribed, 254 lethal;
+#: 255 (unknown) is never written.
+FREE_SPACE = 0
+MAX_NON_OBSTACLE = 252
+INSCRIBED_OBSTACLE = 253
+LETHAL_OBSTACLE = 254
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A regular 2-D grid.
+
+    Attributes:
+        origin: (x0, y0) of the lower-left corner of cell [0, 0], metres.
+        shape: (H, W) rows (along y) and columns (along x).
+        resolution: cell side in metres (> 0).
+    """
+
+    origin: tuple[float, float]
+    shape: tuple[int, int]
+    resolution: float
+
+    def __post_init__(self) -> None:
+        if len(self.origin) != 2 or not all(math.isfinite(float(v)) for v in self.origin):
+            raise InvalidInputError(f"origin must be two finite numbers (m), got {self.origin!r}")
+        if len(self.shape) != 2 or not all(isinstance(n, int) and n > 0 for n in self.shape):
+            raise InvalidInputError(f"shape must be two positive ints (H, W), got {self.shape!r}")
+        if not (math.isfinite(self.resolution) and self.resolution > 0):
+            raise InvalidInputError(f"resolution must be a positive number of metres, got {self.resolution!r}")
+
+    @classmethod
+    def from_size(cls, origin: tuple[float, float], size: tuple[float, float], resolution: float) -> Grid:
+        """Grid covering ``size = (width_m, height_m)`` from ``origin`` (cells rounded up)."""
+        if not all(math.isfinite(s) and s > 0 for s in size):
+            raise InvalidInputError(f"size must be two positive widths (m), got {size!r}")
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise InvalidInputError(f"resolution must be a positive number of metres, got {resolution!r}")
+        w, h = (max(1, math.ceil(s / resolution - 1e-9)) for s in size)
+        return cls((float(origin[0]), float(origin[1])), (h, w), float(resolution))
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres, for ``matplotlib.imshow(..., origin="lower")``."""
+        x0, y0 = self.origin
+        h, w = self.shape
+        return (x0, x0 + w * self.resolution, y0, y0 + h * self.resolution)
+
+    def points(self, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
+        """(H*W, 2) cell centres (x, y) in metres, row-major."""
+        h, w = self.shape
+        x0, y0 = self.origin
+        xs = x0 + (torch.arange(w, dtype=dtype, device=device) + 0.5) * self.resolution
+        ys = y0 + (torch.arange(h, dtype=dtype, device=device) + 0.5) * self.resolution
+        yy, xx = torch.meshgrid(ys, xs, indexing="ij")
+        return torch.stack([xx.reshape(-1), yy.reshape(-1)], -1)
+
+
+def social_cost_map(
+    model: SocialModel | Sequence[SocialModel],
+    people,
+    robot,
+    grid: Grid,
+    *,
+    valid: torch.Tensor | None = None,
+    cutoff: float | None = None,
+) -> torch.Tensor:
+    """The social cost (eq. 3.1) at every cell centre of ``grid``.
+
+    Args:
+        model: a :class:`SocialModel`, or a sequence of them (parameter sets) stacked on a new
+            leading dimension.
+        people: (..., N, 7) people tensor (see :class:`SocialModel`); leading dims are scenes.
+        robot: (..., 2) robot floor position per scene (m), for the perception range.
+        grid: the :class:`Grid`.
+        valid: optional (..., N) bool mask of real people (scenes padded to the same N).
+        cutoff: optional cost below which a cell is set to 0 (like ROS' proxemic layer cutoff).
+
+    Returns:
+        (..., H, W) costs, or (P, ..., H, W) for P parameter sets.
+    """
+    if not isinstance(model, SocialModel):
+        models = list(model)
+        if not models or not all(isinstance(m, SocialModel) for m in models):
+            raise InvalidInputError("model must be a SocialModel or a non-empty sequence of SocialModel")
+        return torch.stack([social_cost_map(m, people, robot, grid, valid=valid, cutoff=cutoff) for m in models])
+    if cutoff is not None and not (math.isfinite(cutoff) and cutoff >= 0):
+        raise InvalidInputError(f"cutoff must be a non-negative cost, got {cutoff!r}")
+    pts = grid.points(model.dtype, model.device)
+    cost = model(people, pts, robot, valid=valid)
+    if cutoff is not None:
+        cost = torch.where(cost < cutoff, torch.zeros_like(cost), cost)
+    return cost.reshape(*cost.shape[:-1], *grid.shape)
+
+
+def _occupied(occupancy, occupied_thresh: float, like: torch.Tensor) -> torch.Tensor:
+    occ = occupancy if isinstance(occupancy, torch.Tensor) else torch.as_tensor(occupancy)
+    if occ.dtype == torch.bool:
+        mask = occ
+    else:
+        occ = as_float_tensor("occupancy", occ, like.dtype, like.device)
+        check_range("occupancy", occ, 0.0, 1.0)
+        mask = occ > occupied_thresh
+    if mask.shape[-2:] != like.shape[-2:]:
+        raise InvalidInputError(f"occupancy must have the map's shape (..., {like.shape[-2]}, {like.shape[-1]}), "
+                                f"got {tuple(mask.shape)}")
+    return mask.to(like.device)
+
+
+def merge_static(
+    social: torch.Tensor, occupancy, *, occupied_thresh: float = 0.65, lethal: float = math.inf
+) -> torch.Tensor:
+    """Merge a social cost map with a static occupancy map (thesis §3.1, Fig. 3.1).
+
+    Args:
+        social: (..., H, W) social costs.
+        occupancy: (H, W) or (..., H, W) bool, or occupancy probability in [0, 1] (map_server
+            convention: occupied where ``p > occupied_thresh``).
+        lethal: cost written in occupied cells (default ``inf``: impassable).
+
+    Returns:
+        (..., H, W) merged costs: ``lethal`` where occupied, the social cost elsewhere.
+    """
+    check_finite("social", social)
+    mask = _occupied(occupancy, occupied_thresh, social)
+    return torch.where(mask, torch.full_like(social, lethal), social)
+
+
+def to_ros_costmap(
+    cost: torch.Tensor,
+    *,
+    max_cost: float = 1.0,
+    occupancy=None,
+    inscribed: torch.Tensor | None = None,
+    occupied_thresh: float = 0.65,
+) -> torch.Tensor:
+    """Convert costs to ``costmap_2d`` values (uint8).
+
+    Finite costs are scaled linearly, ``round(252 * cost / max_cost)``, clipped to 0..252;
+    infinite costs and occupied cells become 254 (lethal); ``inscribed`` cells (bool mask, e.g.
+    within the robot's inscribed radius of an obstacle) become 253. 255 is never written.
+
+    Args:
+        cost: (..., H, W) non-negative costs (``inf`` allowed for lethal cells).
+        max_cost: the cost that maps to 252 (> 0), e.g. the model's amplitude ``A``.
+        occupancy: optional static map as in :func:`merge_static`.
+        inscribed: optional (..., H, W) bool mask.
+    """
+    if not (math.isfinite(max_cost) and max_cost > 0):
+        raise InvalidInputError(f"max_cost must be a positive finite cost, got {max_cost!r}")
+    if not isinstance(cost, torch.Tensor) or not cost.is_floating_point():
+        raise InvalidInputError("cost must be a floating-point tensor")
+    if bool(torch.isnan(cost).any()):
+        raise InvalidInputError("cost contains NaN")
+    if bool((cost < 0).any()):
+        raise InvalidInputError(f"cost must be >= 0, got a minimum of {cost.min().item():.6g}")
+    lethal = torch.isinf(cost)
+    finite = torch.where(lethal, torch.zeros_like(cost), cost)
+    out = torch.round(finite / max_cost * MAX_NON_OBSTACLE).clamp(0, MAX_NON_OBSTACLE).to(torch.uint8)
+    if inscribed is not None:
+        if inscribed.dtype != torch.bool or inscribed.shape[-2:] != cost.shape[-2:]:
+            raise InvalidInputError("inscribed must be a bool mask with the map's (H, W)")
+        out = torch.where(inscribed, torch.tensor(INSCRIBED_OBSTACLE, dtype=torch.uint8), out)
+    if occupancy is not None:
+        lethal = lethal | _occupied(occupancy, occupied_thresh, cost)
+    return torch.where(lethal, torch.tensor(LETHAL_OBSTACLE, dtype=torch.uint8), out)

@@ -1,0 +1,309 @@
+"""A differentiable Mamdani fuzzy inference system (thesis §2.2, eqs. 2.3-2.4).
+
+Inference (SPEC decision 10): a rule's firing strength is the ``min`` of its antecedent
+memberships (AND); each rule clips its output set at that strength (``min`` implication); the
+clipped sets are aggregated by ``max``; the crisp output is the centroid (eq. 2.4) of the
+aggregate, computed on the midpoint grid ``y_j = lo + (j + 1/2) (hi - lo) / J``, ``j = 0..J-1``,
+exactly as fuzzylite's ``Centroid(J)`` integrates.
+
+Two routes give that same discrete centroid:
+
+* ``"dense"`` builds the aggregate on the grid, an ``(..., K, J)`` tensor for ``K`` output sets:
+  the literal formula, used as the reference and for ONNX export.
+* ``"sorted"`` (default) never builds it. With rule-consequent strengths ``w_k`` and output-set
+  values ``G_kj``, the max-min inclusion-exclusion identity
+  ``max_k a_k = sum_{S != {}} (-1)^{|S|+1} min_{k in S} a_k`` and
+  ``min_{k in S} min(w_k, G_kj) = min(c_S, H_Sj)`` with ``c_S = min_{k in S} w_k`` and
+  ``H_Sj = min_{k in S} G_kj`` turn both centroid sums into sums of ``sum_j min(c, H_Sj)`` and
+  ``sum_j y_j min(c, H_Sj)``. Those are piecewise-linear in ``c``; with ``H_S`` sorted once per
+  forward they are read off prefix sums after a binary search, so one evaluation costs
+  ``(2^K - 1) log2 J`` steps instead of ``K J``, with the same value and the same (sub)gradients.
+"""
+
+from __future__ import annotations
+
+import functools
+import weakref
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import torch
+from torch import nn
+
+from ._validate import as_float_tensor, broadcast, check_range, tracing
+from .errors import InvalidInputError
+from .membership import MembershipFunction
+
+__all__ = ["MamdaniFIS", "Rule", "discrete_centroid"]
+
+_METHODS = ("sorted", "dense", "compiled")
+# "compiled": the dense route through torch.compile, one compiled function per module, kept here
+# (not on the module) so that deepcopy/pickle of the module never carries a stale binding.
+_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_CHUNK = 1 << 15  # evaluations per block in forward
+# 2^K - 1 subsets are enumerated by the "sorted" route; past this many output sets it falls back.
+_MAX_SORTED_SETS = 10
+
+
+class Rule(NamedTuple):
+    """``if in_1 is antecedents[0] and ... then output is consequent`` (term names)."""
+
+    antecedents: tuple[str, ...]
+    consequent: str
+
+
+class InputVariable(NamedTuple):
+    name: str
+    lo: float
+    hi: float | None  # None: unbounded above (validated as >= lo only)
+    unit: str
+
+
+def midpoint_grid(lo: float, hi: float, resolution: int, dtype: torch.dtype, device) -> torch.Tensor:
+    """The ``resolution`` midpoints of ``[lo, hi]`` (fuzzylite's Centroid sampling), shape (J,)."""
+    dx = (hi - lo) / resolution
+    return lo + (torch.arange(resolution, dtype=dtype, device=device) + 0.5) * dx
+
+
+def discrete_centroid(
+    levels: torch.Tensor, sets: torch.Tensor, grid: torch.Tensor, default: float, method: str = "sorted"
+) -> torch.Tensor:
+    """Centroid of ``B(y_j) = max_k min(levels_k, sets_kj)`` on ``grid`` (eqs. 2.3-2.4).
+
+    Args:
+        levels: (..., K) clip level of each output set, in [0, 1].
+        sets: (K, J) output-set memberships on the grid.
+        grid: (J,) output universe sample points (output units).
+        default: value returned where the aggregate is identically zero (no rule fires).
+        method: ``"sorted"`` or ``"dense"`` (see the module docstring); equal results.
+
+    Returns:
+        (...,) crisp output, same dtype as ``levels``.
+    """
+    if method not in ("sorted", "dense"):
+        raise InvalidInputError(f"method must be 'sorted' or 'dense', got {method!r}")
+    return _Centroid(sets, grid, default, method)(levels)
+
+
+@functools.lru_cache(maxsize=None)
+def _subsets(k: int) -> tuple[tuple[int, ...], ...]:
+    """Non-empty subsets of range(k), each listed after the subset without its last member."""
+    order = sorted(range(1, 1 << k), key=lambda b: (b.bit_count(), b))
+    return tuple(tuple(i for i in range(k) if b >> i & 1) for b in order)
+
+
+def _subset_min(x: torch.Tensor, subsets) -> torch.Tensor:
+    """Stack over subsets S of ``min_{k in S} x[k]``, x indexed on dim 0 -> (S, ...)."""
+    done: dict[tuple[int, ...], torch.Tensor] = {}
+    for sub in subsets:
+        done[sub] = x[sub[0]] if len(sub) == 1 else torch.minimum(done[sub[:-1]], x[sub[-1]])
+    return torch.stack([done[sub] for sub in subsets])
+
+
+class _Centroid:
+    """Centroid of clipped, max-aggregated output sets; tables built once, applied per block."""
+
+    def __init__(self, sets: torch.Tensor, grid: torch.Tensor, default: float, method: str) -> None:
+        self.default = default
+        self.grid = grid
+        self.sets = sets
+        self.sorted = method == "sorted" and sets.shape[0] <= _MAX_SORTED_SETS
+        if self.sorted:
+            k, self.j = sets.shape
+            self.subsets = _subsets(k)
+            self.sign = torch.tensor(
+                [1.0 if len(sub) % 2 else -1.0 for sub in self.subsets], dtype=sets.dtype, device=sets.device
+            )
+            h_sorted, order = torch.sort(_subset_min(sets, self.subsets), dim=-1)  # (S, J)
+            y_sorted = grid[order]
+            zero = h_sorted.new_zeros(h_sorted.shape[0], 1)
+            # prefix sums over the idx smallest H_Sj: of H, of y*H, and of y
+            self.p_h = torch.cat([zero, h_sorted.cumsum(-1)], -1)
+            self.p_yh = torch.cat([zero, (y_sorted * h_sorted).cumsum(-1)], -1)
+            self.p_y = torch.cat([zero, y_sorted.cumsum(-1)], -1)
+            self.h_search = h_sorted.detach().contiguous()
+
+    def __call__(self, levels: torch.Tensor) -> torch.Tensor:
+        if self.sorted:
+            lead = levels.shape[:-1]
+            c = _subset_min(levels.reshape(-1, levels.shape[-1]).t(), self.subsets)  # (S, B): min_{k in S} w_k
+            idx = torch.searchsorted(self.h_search, c.detach())  # how many H_Sj lie below c_S
+            den = self.sign @ (self.p_h.gather(1, idx) + c * (self.j - idx))
+            num = self.sign @ (self.p_yh.gather(1, idx) + c * (self.p_y[:, -1:] - self.p_y.gather(1, idx)))
+            num, den = num.reshape(lead), den.reshape(lead)
+        else:
+            agg = torch.minimum(levels[..., :, None], self.sets).amax(dim=-2)  # (..., J)
+            den = agg.sum(-1)
+            num = (agg * self.grid).sum(-1)
+        fired = den > 0
+        safe = torch.where(fired, den, torch.ones_like(den))
+        return torch.where(fired, num / safe, torch.full_like(num, self.default))
+
+
+class MamdaniFIS(nn.Module):
+    """A Mamdani FIS with one output, rules held as data (eqs. 2.3-2.4, SPEC decision 10).
+
+    Args:
+        inputs: ordered mapping ``input name -> (InputVariable, {term name: MF})``.
+        output: ``(name, lo, hi, unit)`` of the output universe.
+        output_terms: ``{term name: MF}`` over the output universe.
+        rules: sequence of :class:`Rule`; antecedents in the order of ``inputs``.
+        resolution: number ``J`` of midpoint samples of the output universe (>= 2).
+        default: output where no rule fires (aggregate identically zero).
+        method: centroid route: ``"sorted"`` (default, eager, never builds the (batch, K, J)
+            aggregate), ``"dense"`` (the literal formula; ONNX export uses it) or ``"compiled"``
+            (the dense route fused by ``torch.compile``: fastest for large batches, a few
+            seconds to compile on first call). All three give the same value.
+
+    Call: ``fis(*xs)`` with one broadcastable float tensor per input (any float dtype; cast to
+    the module's), returns the crisp output with the broadcast shape, in the module's dtype.
+    """
+
+    def __init__(
+        self,
+        inputs: Mapping[str, tuple[InputVariable, Mapping[str, MembershipFunction]]],
+        output: tuple[str, float, float, str],
+        output_terms: Mapping[str, MembershipFunction],
+        rules: Sequence[Rule],
+        *,
+        resolution: int = 1000,
+        default: float,
+        method: str = "sorted",
+    ) -> None:
+        super().__init__()
+        if not isinstance(resolution, int) or isinstance(resolution, bool) or resolution < 2:
+            raise InvalidInputError(f"resolution must be an int >= 2, got {resolution!r}")
+        if method not in _METHODS:
+            raise InvalidInputError(f"method must be one of {_METHODS}, got {method!r}")
+        name, lo, hi, unit = output
+        if not hi > lo:
+            raise InvalidInputError(f"output range must have hi > lo, got [{lo}, {hi}]")
+        self.input_variables: tuple[InputVariable, ...] = tuple(v for v, _ in inputs.values())
+        self.input_names = tuple(inputs)
+        self.inputs = nn.ModuleDict({n: nn.ModuleDict(dict(terms)) for n, (_, terms) in inputs.items()})
+        self.output_variable = InputVariable(name, float(lo), float(hi), unit)
+        self.outputs = nn.ModuleDict(dict(output_terms))
+        self.resolution = resolution
+        self.default = float(default)
+        self.method = method
+        self.rules = tuple(Rule(tuple(r.antecedents), r.consequent) for r in rules)
+        ante = []
+        for r in self.rules:
+            if len(r.antecedents) != len(self.input_names):
+                raise InvalidInputError(f"rule {r} must name one term per input {self.input_names}")
+            row = []
+            for var, term in zip(self.input_names, r.antecedents):
+                terms = list(self.inputs[var])
+                if term not in terms:
+                    raise InvalidInputError(f"rule {r}: {var!r} has no term {term!r} (terms: {terms})")
+                row.append(terms.index(term))
+            if r.consequent not in self.outputs:
+                raise InvalidInputError(f"rule {r}: output has no term {r.consequent!r}")
+            ante.append(row)
+        self.register_buffer("_antecedents", torch.tensor(ante, dtype=torch.long), persistent=False)
+        # rule indices per output set, as Python data so that export traces no data-dependent op
+        self._rule_groups = tuple(
+            [i for i, r in enumerate(self.rules) if r.consequent == t] for t in self.outputs
+        )
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return next(self.parameters()).dtype
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def grid(self) -> torch.Tensor:
+        """(J,) output-universe sample points."""
+        o = self.output_variable
+        return midpoint_grid(o.lo, o.hi, self.resolution, self.dtype, self.device)
+
+    def output_sets(self, grid: torch.Tensor | None = None) -> torch.Tensor:
+        """(K, J) output-set memberships on the grid, in term order."""
+        y = self.grid() if grid is None else grid
+        return torch.stack([mf(y) for mf in self.outputs.values()])
+
+    def memberships(self, *xs: torch.Tensor) -> list[torch.Tensor]:
+        """Per input, the (..., T_v) memberships of its terms (after validation and casting)."""
+        xs = self._prepare(xs)
+        return [torch.stack([mf(x) for mf in self.inputs[n].values()], -1) for n, x in zip(self.input_names, xs)]
+
+    def firing_strengths(self, *xs: torch.Tensor) -> torch.Tensor:
+        """(..., R) rule firing strengths: min of antecedent memberships (eq. 2.3)."""
+        mus = self.memberships(*xs)
+        return self._strengths(mus)
+
+    def _strengths(self, mus: list[torch.Tensor]) -> torch.Tensor:
+        per_input = [mu[..., self._antecedents[:, v]] for v, mu in enumerate(mus)]  # each (..., R)
+        return torch.stack(per_input, -1).amin(-1)
+
+    def levels(self, strengths: torch.Tensor) -> torch.Tensor:
+        """(..., K) clip level of each output set: max over the rules that conclude it."""
+        cols = [
+            strengths[..., group].amax(-1) if group else strengths.new_zeros(strengths.shape[:-1])
+            for group in self._rule_groups
+        ]
+        return torch.stack(cols, -1)
+
+    def forward(self, *xs: torch.Tensor) -> torch.Tensor:
+        xs = self._prepare(xs)
+        grid = self.grid()
+        centroid = _Centroid(self.output_sets(grid), grid, self.default, self.method)
+        shape = xs[0].shape
+        flat = [x.reshape(-1) for x in xs]
+        if self.method == "compiled" and not tracing():
+            fn = _COMPILED.get(self)
+            if fn is None:
+                fn = _COMPILED[self] = torch.compile(self._infer_dense, dynamic=True)
+            # output sets are computed outside: inside, inductor would inline their exp into the
+            # (batch x grid) reduction and recompute it for every evaluation
+            grid = self.grid()
+            return fn(self.output_sets(grid), grid, *flat).reshape(shape)
+        if tracing() or flat[0].numel() <= _CHUNK:
+            return self._infer(flat, centroid).reshape(shape)
+        # Blocks keep every (block, ...) temporary cache-resident (experiments/bench_fis.py).
+        blocks = zip(*(x.split(_CHUNK) for x in flat))
+        return torch.cat([self._infer(list(b), centroid) for b in blocks]).reshape(shape)
+
+    def _infer_dense(self, sets: torch.Tensor, grid: torch.Tensor, *xs: torch.Tensor) -> torch.Tensor:
+        return self._infer(list(xs), _Centroid(sets, grid, self.default, "dense"))
+
+    def _infer(self, xs: list[torch.Tensor], centroid: _Centroid) -> torch.Tensor:
+        mus = [torch.stack([mf(x) for mf in self.inputs[n].values()], -1) for n, x in zip(self.input_names, xs)]
+        return centroid(self.levels(self._strengths(mus)))
+
+    def _prepare(self, xs) -> list[torch.Tensor]:
+        if len(xs) != len(self.input_names):
+            raise InvalidInputError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(xs)}")
+        dtype, device = self.dtype, self.device
+        out = []
+        for var, x in zip(self.input_variables, xs):
+            t = as_float_tensor(var.name, x, dtype, device)
+            check_range(var.name, t, var.lo, var.hi, var.unit)
+            out.append(t)
+        return broadcast(self.input_names, *out)
+
+    def spec(self) -> dict[str, Any]:
+        """Plain-data description (names, ranges, MF parameters, rules, resolution, default)."""
+        o = self.output_variable
+        return {
+            "inputs": [
+                {
+                    "name": v.name,
+                    "range": [v.lo, v.hi],
+                    "unit": v.unit,
+                    "terms": {t: mf.spec() for t, mf in self.inputs[v.name].items()},
+                }
+                for v in self.input_variables
+            ],
+            "output": {
+                "name": o.name,
+                "range": [o.lo, o.hi],
+                "unit": o.unit,
+                "terms": {t: mf.spec() for t, mf in self.outputs.items()},
+            },
+            "rules": [{"if": list(r.antecedents), "then": r.consequent} for r in self.rules],
+            "resolution": self.resolution,
+            "default": self.default,
+        }

@@ -1,0 +1,135 @@
+"""Figures: membership functions (Fig. 3.5), personal-space panels (Fig. 3.6), cost maps.
+
+matplotlib is imported lazily with the non-interactive Agg backend; figures are saved atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from ._io import atomic_write_with
+from .costmap import Grid, social_cost_map
+from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
+
+__all__ = ["plot_cost_map", "plot_memberships", "plot_personal_space_panels", "save_figure"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: str | os.PathLike, dpi: int = 120) -> Path:
+    """Save ``fig`` as PNG atomically and close it."""
+    plt = _plt()
+    try:
+        return atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight"))
+    finally:
+        plt.close(fig)
+
+
+def plot_memberships(fis: SocialFIS, *, compare: SocialFIS | None = None, labels=("model", "compare")):
+    """Fig. 3.5: the input MFs (gender, perception range, relationship) and the output MFs.
+    ``compare`` (e.g. the ``thesis-truth`` FIS) is drawn dashed in the same colours."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    ranges = {"gender": (0, 1), "distance": (0, 6), "relationship": (0, 1)}
+    titles = {"gender": "(a) gender r_g", "distance": "(b) perception range r_d [m]",
+              "relationship": "(c) relationship r_i", "lateral_spread": "(d) lateral spread sigma_s [m]"}
+    for ax, var in zip(axes.flat, ["gender", "distance", "relationship", "lateral_spread"]):
+        for fis_i, style, lab in ((fis, "-", labels[0]), (compare, "--", labels[1])):
+            if fis_i is None:
+                continue
+            if var == "lateral_spread":
+                o = fis_i.output_variable
+                x = torch.linspace(o.lo, o.hi, 600, dtype=fis_i.dtype)
+                terms = fis_i.outputs
+            else:
+                x = torch.linspace(*ranges[var], 600, dtype=fis_i.dtype)
+                terms = fis_i.inputs[var]
+            with torch.no_grad():
+                for i, (name, mf) in enumerate(terms.items()):
+                    ax.plot(x, mf(x), style, color=f"C{i}", label=f"{name} ({lab})" if compare is not None else name)
+        ax.set_title(titles[var])
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_ylabel("membership")
+        ax.legend(fontsize=7)
+    fig.suptitle("Membership functions (thesis Fig. 3.5)")
+    fig.tight_layout()
+    return fig
+
+
+def _boundary(ax, model: SocialModel, person: list[float], robot, color, label, extent=2.5):
+    grid = Grid.from_size((person[0] - extent, person[1] - extent), (2 * extent, 2 * extent), 0.02)
+    people = torch.tensor([person], dtype=model.dtype)
+    with torch.no_grad():
+        cost = social_cost_map(model, people, torch.tensor(robot, dtype=model.dtype), grid)
+    level = PRIVATE_THRESHOLD * float(model.amplitude.detach())
+    ax.contour(cost.numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color])
+    ax.plot([], [], color=color, label=label)  # legend proxy: contour sets carry no label
+    ax.plot(person[0], person[1], "o", color="0.4" if person[5] < 0.5 else "w", mec="k", ms=9)
+    ax.annotate("", xy=(person[0] + 0.4 * torch.cos(torch.tensor(person[4])).item(),
+                        person[1] + 0.4 * torch.sin(torch.tensor(person[4])).item()),
+                xytext=(person[0], person[1]), arrowprops={"arrowstyle": "->"})
+
+
+def plot_personal_space_panels(model: SocialModel):
+    """Fig. 3.6: private boundaries (cost = PRIVATE_THRESHOLD * A) for (a) a male and a female
+    acquaintance, (b) a person near and far from the robot, (c) a familiar person and a stranger.
+    Grey dots are men, white dots women; arrows show the heading."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.6))
+    robot = [0.0, 0.0]
+    # columns: x, y, vx, vy, heading, gender, relationship
+    # Table 3.1 gives strangers of either gender the same set, so gender shows on acquaintances
+    _boundary(axes[0], model, [4.0, 2.0, 0, 0, 1.5708, 0.0, 0.5], robot, "tab:red", "male")
+    _boundary(axes[0], model, [8.0, 2.0, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:purple", "female")
+    _boundary(axes[1], model, [2.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:blue", "near (2.1 m)")
+    _boundary(axes[1], model, [7.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:orange", "far (7.0 m)")
+    _boundary(axes[2], model, [4.0, 2.0, 0, 0, 1.5708, 0.0, 0.0], robot, "tab:green", "familiar")
+    _boundary(axes[2], model, [8.0, 2.0, 0, 0, 1.5708, 0.0, 1.0], robot, "tab:red", "stranger")
+    titles = ["(a) gender (acquaintances, Far)", "(b) perception range (acquaintances)", "(c) relationship (men, Far)"]
+    for ax, t in zip(axes, titles):
+        ax.plot(*robot, "ks", ms=8)
+        ax.annotate("robot", robot, textcoords="offset points", xytext=(5, 5))
+        ax.set_title(t)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle("Private boundaries from the fuzzy social model (thesis Fig. 3.6)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_cost_map(cost: torch.Tensor, grid: Grid, people: torch.Tensor | None = None, robot=None,
+                  *, threshold: float | None = None, title: str = "social cost map"):
+    """A (H, W) cost map with people (dots, heading arrows), the robot, and optionally the
+    contour ``cost = threshold`` (e.g. the private boundary)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 8 * grid.shape[0] / grid.shape[1] + 0.5))
+    c = cost.detach().cpu().numpy()
+    im = ax.imshow(c, origin="lower", extent=grid.extent, cmap="magma_r")
+    fig.colorbar(im, ax=ax, label="cost", shrink=0.8)
+    if threshold is not None:
+        ax.contour(c, levels=[threshold], extent=grid.extent, origin="lower", colors=["tab:cyan"])
+    if people is not None:
+        p = people.detach().cpu()
+        for row in p:
+            ax.plot(row[0], row[1], "o", color="0.4" if row[5] < 0.5 else "w", mec="k", ms=8)
+            ax.arrow(row[0], row[1], 0.4 * torch.cos(row[4]), 0.4 * torch.sin(row[4]), head_width=0.12, color="k")
+    if robot is not None:
+        r = torch.as_tensor(robot).detach().cpu()
+        ax.plot(r[0], r[1], "s", color="tab:green", mec="k", ms=10, label="robot")
+        ax.legend(loc="upper right")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    return fig

@@ -1,0 +1,397 @@
+"""The fuzzy social model of thesis ch. 3: ``SocialFIS`` (§3.3.3) and ``SocialModel`` (§3.2-3.3).
+
+Units are SI (SPEC decision 1): metres, seconds, radians. Costs are dimensionless, with the
+amplitude ``A`` at a lone person's centre.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn.utils import parametrize
+
+from ._validate import as_float_tensor, check_finite, check_last_dim, check_range, tracing
+from .errors import InvalidInputError
+from .fis import InputVariable, MamdaniFIS, Rule
+from .membership import GaussianMF, MembershipFunction, Positive, SigmoidMF, mf_from_spec, value
+
+__all__ = [
+    "D_MAX",
+    "HALL_INTIMATE",
+    "HALL_PERSONAL",
+    "HALL_SOCIAL",
+    "PEOPLE_COLUMNS",
+    "PRESETS",
+    "PRIVATE_THRESHOLD",
+    "People",
+    "SocialFIS",
+    "SocialModel",
+    "TABLE_3_1",
+    "private_boundary",
+]
+
+#: Hall's zone borders (thesis §2.1.1), metres from a person's centre.
+HALL_INTIMATE = 0.46
+HALL_PERSONAL = 1.22
+HALL_SOCIAL = 3.70
+
+#: Private threshold of the simulation protocol, as a fraction of the amplitude ``A``: the private
+#: boundary ``B_p`` is where a person's true cost falls to ``PRIVATE_THRESHOLD * A``. With
+#: ``exp(-2)`` it lies at two standard deviations along each axis (:func:`private_boundary`).
+PRIVATE_THRESHOLD = math.exp(-2.0)
+
+#: Documented upper end of the ``distance`` input's range in FLL/FCL exports (metres). The model
+#: itself takes any non-negative distance; fuzzylite does not lock inputs to their range either.
+D_MAX = 20.0
+
+#: Column order of the ``people`` tensor.
+PEOPLE_COLUMNS = ("x", "y", "vx", "vy", "heading", "gender", "relationship")
+
+
+def private_boundary(sigma, threshold: float = PRIVATE_THRESHOLD):
+    """Distance from a person's centre, along an axis of spread ``sigma`` (m), at which a lone
+    person's cost ``A exp(-d^2 / (2 sigma^2))`` (eqs. 3.2-3.4) falls to ``threshold * A``:
+    ``d = sigma * sqrt(-2 ln threshold)`` (= ``2 sigma`` for the default threshold)."""
+    return sigma * math.sqrt(-2.0 * math.log(threshold))
+
+
+#: Table 3.1: (gender, perception range, relationship) -> lateral interaction area.
+TABLE_3_1: tuple[Rule, ...] = tuple(
+    Rule(a, c)
+    for a, c in [
+        (("M", "Near", "Fam"), "NPA"),
+        (("M", "Near", "Acq"), "FPA"),
+        (("M", "Near", "Str"), "SA"),
+        (("M", "Far", "Fam"), "NPA"),
+        (("M", "Far", "Acq"), "FPA"),
+        (("M", "Far", "Str"), "PA"),
+        (("Fe", "Near", "Fam"), "FPA"),
+        (("Fe", "Near", "Acq"), "SA"),
+        (("Fe", "Near", "Str"), "SA"),
+        (("Fe", "Far", "Fam"), "FPA"),
+        (("Fe", "Far", "Acq"), "PA"),
+        (("Fe", "Far", "Str"), "PA"),
+    ]
+)
+
+# Output sets (SPEC decision 5): each mean is the lateral spread whose private boundary
+# (2 sigma, PRIVATE_THRESHOLD) lands on the Hall-derived distance named beside it.
+_OUTPUT_BOUNDARIES = {"NPA": HALL_INTIMATE, "FPA": 0.85, "SA": HALL_PERSONAL, "PA": 2.0}
+_OUTPUT_SD = 0.06
+_OUTPUT_RANGE = (0.0, 1.5)
+
+#: Preset relationship means (Fam, Acq, Str) and sd (SPEC decision 7, thesis §4.3.1).
+PRESETS: dict[str, dict[str, Any]] = {
+    "thesis-initial": {"relationship_means": (0.0, 0.5, 1.0), "relationship_sd": 0.15},
+    "thesis-truth": {"relationship_means": (0.1, 0.3, 0.8), "relationship_sd": 0.15},
+}
+
+
+def _check_preset(name: str) -> dict[str, Any]:
+    if name not in PRESETS:
+        raise InvalidInputError(f"unknown preset {name!r}; known presets: {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def _default_terms(relationship_means=(0.0, 0.5, 1.0), relationship_sd=0.15):
+    gender = {"M": SigmoidMF(0.5, -10.0), "Fe": SigmoidMF(0.5, 10.0)}
+    # SPEC decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.
+    distance = {"Near": SigmoidMF(3.0, -35.0), "Far": SigmoidMF(3.0, 35.0)}
+    relationship = {
+        n: GaussianMF(m, relationship_sd) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
+    }
+    spread = {
+        n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD) for n, b in _OUTPUT_BOUNDARIES.items()
+    }
+    return gender, distance, relationship, spread
+
+
+def private_boundary_inverse(boundary: float, threshold: float = PRIVATE_THRESHOLD) -> float:
+    """Spread ``sigma`` (m) whose :func:`private_boundary` is ``boundary`` (m)."""
+    return boundary / math.sqrt(-2.0 * math.log(threshold))
+
+
+class SocialFIS(MamdaniFIS):
+    """The Mamdani FIS of thesis §3.3.3: lateral spread ``sigma_s`` (m) from social factors.
+
+    Inputs (SPEC decision 6, eqs. 3.7-3.9):
+        ``gender`` r_g in [0, 1] (0 male, 1 female, or P(female)); sigmoid sets M (falling) and
+        Fe (rising) at 0.5. ``distance`` r_d >= 0 m, the perception range (decision 14); sigmoid
+        sets Near and Far at 3 m, steepness 35 /m (decision 1). ``relationship`` r_i in [0, 1]
+        (0 familiar .. 1 stranger); Gaussian sets Fam, Acq, Str.
+    Output (eq. 3.10, decision 5): ``lateral_spread`` on [0, 1.5] m, Gaussian sets
+        NPA < FPA < SA < PA with means 0.23, 0.425, 0.61, 1.0 m and sd 0.06 m.
+    Rules: :data:`TABLE_3_1`. Inference: min/max, centroid on ``resolution`` midpoints.
+
+    Args:
+        gender, distance, relationship, spread: optional ``{term: MF}`` overrides (same term
+            names as above); by default the ``thesis-initial`` sets.
+        resolution: output-universe samples ``J`` (default 1000).
+        default: output (m) where no rule fires; defaults to the PA mean, the most cautious set.
+        method: centroid route, ``"sorted"`` or ``"dense"`` (:mod:`torchprox.fis`).
+
+    Call: ``fis(gender, distance, relationship)``, broadcastable float tensors (any float dtype,
+    cast to the module's) -> lateral spread (m), broadcast shape.
+    """
+
+    TERM_NAMES = {
+        "gender": ("M", "Fe"),
+        "distance": ("Near", "Far"),
+        "relationship": ("Fam", "Acq", "Str"),
+        "lateral_spread": ("NPA", "FPA", "SA", "PA"),
+    }
+
+    def __init__(
+        self,
+        *,
+        gender: Mapping[str, MembershipFunction] | None = None,
+        distance: Mapping[str, MembershipFunction] | None = None,
+        relationship: Mapping[str, MembershipFunction] | None = None,
+        spread: Mapping[str, MembershipFunction] | None = None,
+        resolution: int = 1000,
+        default: float | None = None,
+        method: str = "sorted",
+    ) -> None:
+        d_g, d_d, d_r, d_s = _default_terms()
+        given = {"gender": gender or d_g, "distance": distance or d_d, "relationship": relationship or d_r,
+                 "lateral_spread": spread or d_s}
+        for var, terms in given.items():
+            if tuple(terms) != self.TERM_NAMES[var]:
+                raise InvalidInputError(f"{var} terms must be {self.TERM_NAMES[var]}, got {tuple(terms)}")
+        if default is None:
+            default = value(given["lateral_spread"]["PA"].mean)
+        super().__init__(
+            {
+                "gender": (InputVariable("gender", 0.0, 1.0, ""), given["gender"]),
+                "distance": (InputVariable("distance", 0.0, None, " m"), given["distance"]),
+                "relationship": (InputVariable("relationship", 0.0, 1.0, ""), given["relationship"]),
+            },
+            ("lateral_spread", *_OUTPUT_RANGE, "m"),
+            given["lateral_spread"],
+            TABLE_3_1,
+            resolution=resolution,
+            default=default,
+            method=method,
+        )
+
+    @classmethod
+    def from_preset(cls, name: str, **kwargs: Any) -> SocialFIS:
+        """``"thesis-initial"`` or ``"thesis-truth"`` (SPEC decision 7); kwargs go to ``__init__``."""
+        p = _check_preset(name)
+        _, _, rel, _ = _default_terms(p["relationship_means"], p["relationship_sd"])
+        return cls(relationship=rel, **kwargs)
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]) -> SocialFIS:
+        """Rebuild from :meth:`spec` output (parameter values; see ``load_model`` for exact state)."""
+        terms = {v["name"]: {t: mf_from_spec(s) for t, s in v["terms"].items()} for v in spec["inputs"]}
+        out = {t: mf_from_spec(s) for t, s in spec["output"]["terms"].items()}
+        return cls(
+            gender=terms["gender"], distance=terms["distance"], relationship=terms["relationship"],
+            spread=out, resolution=int(spec["resolution"]), default=float(spec["default"]),
+        )
+
+    def forward(self, gender, distance, relationship) -> torch.Tensor:  # noqa: D102 (class doc)
+        return super().forward(gender, distance, relationship)
+
+    @property
+    def relationship_means(self) -> torch.Tensor:
+        """(3,) the learnable Fam, Acq, Str means (the RL state of eq. 4.2)."""
+        return torch.stack([mf.mean for mf in self.inputs["relationship"].values()])
+
+
+class NonNegative(nn.Module):
+    """Parametrization ``value = raw^2`` (>= 0, reaches 0; used for f_f)."""
+
+    def forward(self, raw: torch.Tensor) -> torch.Tensor:
+        return raw * raw
+
+    def right_inverse(self, value: torch.Tensor) -> torch.Tensor:
+        if bool((value < 0).any()):
+            raise InvalidInputError(f"value must be >= 0, got {value.min().item():.6g}")
+        return value.sqrt()
+
+
+@dataclass(frozen=True)
+class People:
+    """People seen by the robot; a friendlier view of the ``(..., N, 7)`` tensor.
+
+    Attributes:
+        position: (..., N, 2) x, y in metres (world frame).
+        velocity: (..., N, 2) vx, vy in m/s.
+        heading: (..., N) body orientation theta_i in rad (eq. 3.3).
+        gender: (..., N) r_g in [0, 1], 0 male, 1 female.
+        relationship: (..., N) r_i in [0, 1], 0 familiar, 1 stranger.
+    """
+
+    position: torch.Tensor
+    velocity: torch.Tensor
+    heading: torch.Tensor
+    gender: torch.Tensor
+    relationship: torch.Tensor
+
+    def tensor(self) -> torch.Tensor:
+        """(..., N, 7) in :data:`PEOPLE_COLUMNS` order."""
+        return torch.cat(
+            [self.position, self.velocity, self.heading[..., None], self.gender[..., None],
+             self.relationship[..., None]], -1)
+
+    @classmethod
+    def from_tensor(cls, t: torch.Tensor) -> People:
+        check_last_dim("people", t, 7, ", ".join(PEOPLE_COLUMNS))
+        return cls(t[..., 0:2], t[..., 2:4], t[..., 4], t[..., 5], t[..., 6])
+
+    @classmethod
+    def from_records(cls, records: Iterable[Mapping[str, float]], dtype=torch.float32) -> People:
+        """From dicts with keys ``x, y`` and optional ``vx, vy, heading`` (0), ``gender``,
+        ``relationship`` (required)."""
+        rows = []
+        for i, r in enumerate(records):
+            missing = {"x", "y", "gender", "relationship"} - set(r)
+            if missing:
+                raise InvalidInputError(f"person {i} lacks {sorted(missing)}")
+            rows.append([float(r.get(c, 0.0)) for c in PEOPLE_COLUMNS])
+        t = torch.tensor(rows, dtype=dtype).reshape(-1, 7)
+        validate_people(t)
+        return cls.from_tensor(t)
+
+    def __len__(self) -> int:
+        return self.heading.shape[-1]
+
+
+def validate_people(people: torch.Tensor) -> None:
+    """Check a ``(..., N, 7)`` people tensor: shape, finiteness, social factors in [0, 1]."""
+    if people.dim() < 2:
+        raise InvalidInputError(f"people must have shape (..., N, 7), got {tuple(people.shape)}")
+    check_last_dim("people", people, 7, ", ".join(PEOPLE_COLUMNS))
+    check_finite("people", people)
+    check_range("people[..., 5] (gender)", people[..., 5], 0.0, 1.0)
+    check_range("people[..., 6] (relationship)", people[..., 6], 0.0, 1.0)
+
+
+class SocialModel(nn.Module):
+    """Social cost of a group of people at query points (eqs. 3.1-3.6, 3.11).
+
+    For person i at ``(x_i, y_i)`` with heading ``theta_i`` and speed ``v_i = |(vx, vy)|``
+    (eq. 3.5), a point at offset ``d`` and bearing ``theta`` costs
+    ``f_i = A exp(-(beta_fr + beta_la))`` (eq. 3.2, sum per SPEC decision 2) with
+    ``beta_fr = (d cos(theta - theta_i))^2 / (2 sigma_f^2)`` (eq. 3.3) and
+    ``beta_la = (d sin(theta - theta_i))^2 / (2 sigma_s^2)`` (eqs. 3.4, 3.11);
+    ``sigma_f = sigma_f0 (1 + f_f v_i)`` in front, ``sigma_f0`` behind (eq. 3.6, decision 3);
+    ``sigma_s = fis(gender, |robot - (x_i, y_i)|, relationship)`` (decision 14). The cost is
+    ``F = sum_i f_i`` (eq. 3.1).
+
+    Args:
+        fis: the :class:`SocialFIS` (held as ``self.fis``); ``thesis-initial`` when None.
+        sigma_f0: rear/standing frontal spread in m (> 0; default 0.45, private boundary 0.9 m).
+        f_f: speed normalisation factor in s/m (>= 0; default 0.8).
+        amplitude: ``A``, the cost at a lone person's centre (> 0; default 1).
+
+    Call: ``model(people, points, robot)``; ``people`` (..., N, 7) ``[x m, y m, vx m/s, vy m/s,
+    heading rad, gender 0..1, relationship 0..1]`` (or :class:`People`), ``points`` (..., M, 2) m,
+    ``robot`` (..., 2) m, the floor position of the robot's head frame; leading dims broadcast.
+    Returns the cost (..., M). ``valid`` (..., N) bool optionally masks padded people.
+    """
+
+    def __init__(
+        self, fis: SocialFIS | None = None, *, sigma_f0: float = 0.45, f_f: float = 0.8, amplitude: float = 1.0
+    ) -> None:
+        super().__init__()
+        self.fis = SocialFIS() if fis is None else fis
+        if not isinstance(self.fis, SocialFIS):
+            raise InvalidInputError(f"fis must be a SocialFIS, got {type(self.fis).__name__}")
+        dtype = self.fis.dtype
+        for name, value in (("sigma_f0", sigma_f0), ("f_f", f_f), ("amplitude", amplitude)):
+            if not math.isfinite(float(value)):
+                raise InvalidInputError(f"{name} must be finite, got {value}")
+        self.sigma_f0 = nn.Parameter(torch.tensor(float(sigma_f0), dtype=dtype))
+        parametrize.register_parametrization(self, "sigma_f0", Positive(1e-3))
+        self.f_f = nn.Parameter(torch.tensor(float(f_f), dtype=dtype))
+        parametrize.register_parametrization(self, "f_f", NonNegative())
+        self.amplitude = nn.Parameter(torch.tensor(float(amplitude), dtype=dtype))
+        parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
+
+    @classmethod
+    def from_preset(cls, name: str, *, resolution: int = 1000, method: str = "sorted", **kwargs: Any) -> SocialModel:
+        """``"thesis-initial"`` or ``"thesis-truth"``: the same model but for the relationship
+        means (SPEC decision 7); kwargs (sigma_f0, f_f, amplitude) go to ``__init__``."""
+        return cls(SocialFIS.from_preset(name, resolution=resolution, method=method), **kwargs)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.fis.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.fis.device
+
+    def spec(self) -> dict[str, Any]:
+        """Plain-data description: the FIS spec plus sigma_f0, f_f, amplitude."""
+        return {"fis": self.fis.spec(), "sigma_f0": value(self.sigma_f0), "f_f": value(self.f_f),
+                "amplitude": value(self.amplitude)}
+
+    def person_terms(self, people, robot) -> dict[str, torch.Tensor]:
+        """Per-person quantities (each (..., N)) that the cost needs: position, heading cosine and
+        sine, ``1/(2 sigma^2)`` behind, in front and laterally, and the lateral spread itself."""
+        people = self._people(people)
+        robot = as_float_tensor("robot", robot, self.dtype, self.device)
+        check_last_dim("robot", robot, 2, "x m, y m")
+        check_finite("robot", robot)
+        px, py = people[..., 0], people[..., 1]
+        speed = torch.linalg.vector_norm(people[..., 2:4], dim=-1)  # eq. 3.5
+        dist = torch.linalg.vector_norm(people[..., 0:2] - robot[..., None, :], dim=-1)  # decision 14
+        sigma_s = self.fis(people[..., 5], dist, people[..., 6])
+        sigma_front = self.sigma_f0 * (1.0 + self.f_f * speed)  # eq. 3.6, decision 3
+        return {
+            "x": px, "y": py, "cos": torch.cos(people[..., 4]), "sin": torch.sin(people[..., 4]),
+            "k_back": 0.5 / self.sigma_f0**2 * torch.ones_like(px), "k_front": 0.5 / sigma_front**2,
+            "k_lat": 0.5 / sigma_s**2, "sigma_s": sigma_s, "sigma_front": sigma_front,
+        }
+
+    def forward(self, people, points, robot, valid: torch.Tensor | None = None) -> torch.Tensor:
+        terms = self.person_terms(people, robot)
+        points = as_float_tensor("points", points, self.dtype, self.device)
+        if points.dim() < 2:
+            raise InvalidInputError(f"points must have shape (..., M, 2), got {tuple(points.shape)}")
+        check_last_dim("points", points, 2, "x m, y m")
+        check_finite("points", points)
+        amp = self.amplitude * torch.ones_like(terms["x"])
+        if valid is not None:
+            if valid.dtype != torch.bool or valid.shape[-1:] != amp.shape[-1:]:
+                raise InvalidInputError(f"valid must be a bool tensor (..., N={amp.shape[-1]}), got "
+                                        f"{valid.dtype} {tuple(valid.shape)}")
+            amp = amp * valid.to(amp.dtype)
+        n = amp.shape[-1]
+        m = points.shape[-2]
+        chunk = max(256, _CHUNK_ELEMENTS // max(n, 1))
+        if tracing() or m <= chunk:
+            return _gaussian_sum(points, terms, amp)
+        # Tiles of points keep the (..., m, N) temporaries cache-resident (see experiments/bench_model.py).
+        return torch.cat([_gaussian_sum(p, terms, amp) for p in points.split(chunk, dim=-2)], -1)
+
+    def _people(self, people) -> torch.Tensor:
+        if isinstance(people, People):
+            people = people.tensor()
+        people = as_float_tensor("people", people, self.dtype, self.device)
+        validate_people(people)
+        return people
+
+
+_CHUNK_ELEMENTS = 1 << 16
+
+
+def _gaussian_sum(points: torch.Tensor, t: dict[str, torch.Tensor], amp: torch.Tensor) -> torch.Tensor:
+    """sum_i amp_i exp(-(beta_fr + beta_la)) for points (..., m, 2) -> (..., m)."""
+    dx = points[..., :, None, 0] - t["x"][..., None, :]  # (..., m, N)
+    dy = points[..., :, None, 1] - t["y"][..., None, :]
+    c, s = t["cos"][..., None, :], t["sin"][..., None, :]
+    front = dx * c + dy * s  # d cos(theta - theta_i)
+    side = dy * c - dx * s  # d sin(theta - theta_i)
+    k_f = torch.where(front > 0, t["k_front"][..., None, :], t["k_back"][..., None, :])
+    e = torch.exp(-(k_f * front.square() + t["k_lat"][..., None, :] * side.square()))
+    return torch.matmul(e, amp[..., :, None]).squeeze(-1)
