@@ -101,13 +101,12 @@ def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
         dtype = _DTYPES[doc["dtype"]]
         spec = doc["spec"]
         if doc["class"] == "SocialFIS":
-            model: nn.Module = SocialFIS.from_spec(spec)
+            model: nn.Module = SocialFIS.from_spec(spec, dtype=dtype)
         elif doc["class"] == "SocialModel":
-            model = SocialModel(SocialFIS.from_spec(spec["fis"]), sigma_f0=spec["sigma_f0"], f_f=spec["f_f"],
-                                amplitude=spec["amplitude"])
+            model = SocialModel(SocialFIS.from_spec(spec["fis"], dtype=dtype), sigma_f0=spec["sigma_f0"],
+                                f_f=spec["f_f"], amplitude=spec["amplitude"])
         else:
             raise ModelFormatError(f"{path}: unknown model class {doc['class']!r}")
-        model = model.to(dtype)
         state = {k: torch.tensor(v, dtype=dtype) for k, v in doc["state"].items()}
         model.load_state_dict(state, strict=True)
     except ModelFormatError:

@@ -49,7 +49,9 @@ class Positive(nn.Module):
 
 
 def _scalar(name: str, value: Any) -> torch.Tensor:
-    t = torch.as_tensor(value, dtype=torch.get_default_dtype()).clone()
+    # built in float64 and cast once at the end, so a float32 module holds the float32 rounding of
+    # the exact value rather than a value that went through softplus in float32
+    t = torch.as_tensor(value, dtype=torch.float64).clone()
     if t.dim() != 0:
         raise InvalidInputError(f"{name} must be a scalar, got shape {tuple(t.shape)}")
     if not math.isfinite(float(t)):
@@ -83,6 +85,7 @@ class SigmoidMF(MembershipFunction):
         slope: steepness ``a`` in 1/input-unit; its sign (rising > 0, falling < 0) is fixed, its
             magnitude is learnable and kept above ``min_steepness`` by :class:`Positive`.
         min_steepness: floor of ``|a|``.
+        dtype, device: of the parameters (default: torch's default dtype, CPU).
 
     Attributes:
         center: learnable 0-d parameter ``c``.
@@ -91,7 +94,7 @@ class SigmoidMF(MembershipFunction):
 
     kind = "sigmoid"
 
-    def __init__(self, center: float, slope: float, *, min_steepness: float = 1e-3) -> None:
+    def __init__(self, center: float, slope: float, *, min_steepness: float = 1e-3, dtype=None, device=None) -> None:
         super().__init__()
         c = _scalar("center", center)
         a = _scalar("slope", slope)
@@ -101,6 +104,7 @@ class SigmoidMF(MembershipFunction):
         self.register_buffer("sign", torch.sign(a))
         self.steepness = nn.Parameter(a.abs())
         parametrize.register_parametrization(self, "steepness", Positive(min_steepness))
+        self.to(dtype=dtype or torch.get_default_dtype(), device=device)
 
     @property
     def slope(self) -> torch.Tensor:
@@ -120,11 +124,12 @@ class GaussianMF(MembershipFunction):
         mean: centre ``m`` (input units), learnable and unconstrained.
         sd: standard deviation ``s`` (input units), learnable, kept above ``min_sd``.
         min_sd: floor of ``s``.
+        dtype, device: of the parameters (default: torch's default dtype, CPU).
     """
 
     kind = "gaussian"
 
-    def __init__(self, mean: float, sd: float, *, min_sd: float = 1e-4) -> None:
+    def __init__(self, mean: float, sd: float, *, min_sd: float = 1e-4, dtype=None, device=None) -> None:
         super().__init__()
         m = _scalar("mean", mean)
         s = _scalar("sd", sd)
@@ -133,6 +138,7 @@ class GaussianMF(MembershipFunction):
         self.mean = nn.Parameter(m)
         self.sd = nn.Parameter(s)
         parametrize.register_parametrization(self, "sd", Positive(min_sd))
+        self.to(dtype=dtype or torch.get_default_dtype(), device=device)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         z = (x - self.mean) / self.sd
@@ -148,7 +154,7 @@ _KINDS: dict[str, tuple[type[MembershipFunction], tuple[str, ...]]] = {
 }
 
 
-def mf_from_spec(spec: dict[str, Any]) -> MembershipFunction:
+def mf_from_spec(spec: dict[str, Any], *, dtype=None, device=None) -> MembershipFunction:
     """Build an MF from :meth:`MembershipFunction.spec` output.
 
     Raises:
@@ -160,4 +166,8 @@ def mf_from_spec(spec: dict[str, Any]) -> MembershipFunction:
     keys = set(spec) - {"type"}
     if keys != set(fields):
         raise ModelFormatError(f"{spec['type']} MF needs fields {fields}, got {sorted(keys)}")
-    return cls(*(float(spec[f]) for f in fields))
+    try:
+        values = [float(spec[f]) for f in fields]
+    except (TypeError, ValueError):
+        raise ModelFormatError(f"{spec['type']} MF fields must be numbers, got {spec!r}") from None
+    return cls(*values, dtype=dtype, device=device)

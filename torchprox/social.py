@@ -99,14 +99,15 @@ def _check_preset(name: str) -> dict[str, Any]:
 
 
 def _default_terms(relationship_means=(0.0, 0.5, 1.0), relationship_sd=0.15):
-    gender = {"M": SigmoidMF(0.5, -10.0), "Fe": SigmoidMF(0.5, 10.0)}
+    f64 = {"dtype": torch.float64}  # cast to the FIS dtype once, after construction
+    gender = {"M": SigmoidMF(0.5, -10.0, **f64), "Fe": SigmoidMF(0.5, 10.0, **f64)}
     # SPEC decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.
-    distance = {"Near": SigmoidMF(3.0, -35.0), "Far": SigmoidMF(3.0, 35.0)}
+    distance = {"Near": SigmoidMF(3.0, -35.0, **f64), "Far": SigmoidMF(3.0, 35.0, **f64)}
     relationship = {
-        n: GaussianMF(m, relationship_sd) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
+        n: GaussianMF(m, relationship_sd, **f64) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
     }
     spread = {
-        n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD) for n, b in _OUTPUT_BOUNDARIES.items()
+        n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD, **f64) for n, b in _OUTPUT_BOUNDARIES.items()
     }
     return gender, distance, relationship, spread
 
@@ -133,7 +134,8 @@ class SocialFIS(MamdaniFIS):
             names as above); by default the ``thesis-initial`` sets.
         resolution: output-universe samples ``J`` (default 1000).
         default: output (m) where no rule fires; defaults to the PA mean, the most cautious set.
-        method: centroid route, ``"sorted"`` or ``"dense"`` (:mod:`torchprox.fis`).
+        method: centroid route, ``"sorted"``, ``"dense"`` or ``"compiled"`` (:mod:`torchprox.fis`).
+        dtype, device: of the module (default: torch's default dtype, CPU).
 
     Call: ``fis(gender, distance, relationship)``, broadcastable float tensors (any float dtype,
     cast to the module's) -> lateral spread (m), broadcast shape.
@@ -156,6 +158,8 @@ class SocialFIS(MamdaniFIS):
         resolution: int = 1000,
         default: float | None = None,
         method: str = "sorted",
+        dtype: torch.dtype | None = None,
+        device: torch.device | str | None = None,
     ) -> None:
         d_g, d_d, d_r, d_s = _default_terms()
         given = {"gender": gender or d_g, "distance": distance or d_d, "relationship": relationship or d_r,
@@ -178,6 +182,7 @@ class SocialFIS(MamdaniFIS):
             default=default,
             method=method,
         )
+        self.to(dtype=dtype or torch.get_default_dtype(), device=device)
 
     @classmethod
     def from_preset(cls, name: str, **kwargs: Any) -> SocialFIS:
@@ -187,13 +192,15 @@ class SocialFIS(MamdaniFIS):
         return cls(relationship=rel, **kwargs)
 
     @classmethod
-    def from_spec(cls, spec: Mapping[str, Any]) -> SocialFIS:
-        """Rebuild from :meth:`spec` output (parameter values; see ``load_model`` for exact state)."""
-        terms = {v["name"]: {t: mf_from_spec(s) for t, s in v["terms"].items()} for v in spec["inputs"]}
-        out = {t: mf_from_spec(s) for t, s in spec["output"]["terms"].items()}
+    def from_spec(cls, spec: Mapping[str, Any], **kwargs: Any) -> SocialFIS:
+        """Rebuild from :meth:`spec` output (parameter values; ``load_model`` restores the exact
+        state); kwargs (method, dtype, device) go to ``__init__``."""
+        f64 = {"dtype": torch.float64}
+        terms = {v["name"]: {t: mf_from_spec(s, **f64) for t, s in v["terms"].items()} for v in spec["inputs"]}
+        out = {t: mf_from_spec(s, **f64) for t, s in spec["output"]["terms"].items()}
         return cls(
             gender=terms["gender"], distance=terms["distance"], relationship=terms["relationship"],
-            spread=out, resolution=int(spec["resolution"]), default=float(spec["default"]),
+            spread=out, resolution=int(spec["resolution"]), default=float(spec["default"]), **kwargs,
         )
 
     def forward(self, gender, distance, relationship) -> torch.Tensor:  # noqa: D102 (class doc)
@@ -291,6 +298,7 @@ class SocialModel(nn.Module):
         sigma_f0: rear/standing frontal spread in m (> 0; default 0.45, private boundary 0.9 m).
         f_f: speed normalisation factor in s/m (>= 0; default 0.8).
         amplitude: ``A``, the cost at a lone person's centre (> 0; default 1).
+        dtype, device: of the module (default: those of ``fis``).
 
     Call: ``model(people, points, robot)``; ``people`` (..., N, 7) ``[x m, y m, vx m/s, vy m/s,
     heading rad, gender 0..1, relationship 0..1]`` (or :class:`People`), ``points`` (..., M, 2) m,
@@ -299,13 +307,21 @@ class SocialModel(nn.Module):
     """
 
     def __init__(
-        self, fis: SocialFIS | None = None, *, sigma_f0: float = 0.45, f_f: float = 0.8, amplitude: float = 1.0
+        self,
+        fis: SocialFIS | None = None,
+        *,
+        sigma_f0: float = 0.45,
+        f_f: float = 0.8,
+        amplitude: float = 1.0,
+        dtype: torch.dtype | None = None,
+        device: torch.device | str | None = None,
     ) -> None:
         super().__init__()
         self.fis = SocialFIS() if fis is None else fis
         if not isinstance(self.fis, SocialFIS):
             raise InvalidInputError(f"fis must be a SocialFIS, got {type(self.fis).__name__}")
-        dtype = self.fis.dtype
+        target = {"dtype": dtype or self.fis.dtype, "device": device or self.fis.device}
+        dtype = torch.float64
         for name, value in (("sigma_f0", sigma_f0), ("f_f", f_f), ("amplitude", amplitude)):
             if not math.isfinite(float(value)):
                 raise InvalidInputError(f"{name} must be finite, got {value}")
@@ -315,12 +331,16 @@ class SocialModel(nn.Module):
         parametrize.register_parametrization(self, "f_f", NonNegative())
         self.amplitude = nn.Parameter(torch.tensor(float(amplitude), dtype=dtype))
         parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
+        self.to(**target)
 
     @classmethod
-    def from_preset(cls, name: str, *, resolution: int = 1000, method: str = "sorted", **kwargs: Any) -> SocialModel:
+    def from_preset(
+        cls, name: str, *, resolution: int = 1000, method: str = "sorted", dtype=None, device=None, **kwargs: Any
+    ) -> SocialModel:
         """``"thesis-initial"`` or ``"thesis-truth"``: the same model but for the relationship
-        means (SPEC decision 7); kwargs (sigma_f0, f_f, amplitude) go to ``__init__``."""
-        return cls(SocialFIS.from_preset(name, resolution=resolution, method=method), **kwargs)
+        means (SPEC decision 7); other kwargs (sigma_f0, f_f, amplitude) go to ``__init__``."""
+        fis = SocialFIS.from_preset(name, resolution=resolution, method=method, dtype=dtype, device=device)
+        return cls(fis, **kwargs)
 
     @property
     def dtype(self) -> torch.dtype:

@@ -1,0 +1,135 @@
+"""Social cost-map cell-person evaluations per second (CPU) beside a bare ``torch.exp`` over the
+same number of elements.
+
+What it measures: one call of ``torchprox.costmap.social_cost_map(model, people, robot, grid)``
+for the ``thesis-initial`` :class:`torchprox.SocialModel`, N = 20 seeded people in a 20 m x 20 m
+room and a 0.02 m grid (1000 x 1000 cells), counted as H*W*N cell-person evaluations per call.
+The floor is ``torch.exp(x)`` on a pre-allocated random float32 tensor of H*W*N elements, its
+output allocated by the call as usual: every cell-person pair of the cost (eq. 3.2) needs at
+least one exp, so the library cannot beat this by much. Both run under
+``torch.inference_mode()`` with ``torch.set_num_threads(2)`` (the 2-core machine this was written
+for); each is warmed up once at the timed size, then timed ``--repeats`` times with
+``time.perf_counter``; best (min) and median are reported.
+
+Target: the cost map within 3x of the bare exp floor (library time / exp time <= 3, best times).
+
+Run from the repository root:
+
+    .venv/bin/python experiments/bench_costmap.py            # full run (~15 s on 2 cores)
+    .venv/bin/python experiments/bench_costmap.py --quick    # 0.04 m grid, fewer repeats
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+
+import torchprox as tp
+import torchprox.costmap  # noqa: F401  (makes tp.costmap available)
+
+THREADS = 2
+TARGET_RATIO = 3.0
+ROOM = 20.0  # m
+
+
+def timed(fn: Callable[[], object], repeats: int) -> tuple[list[float], object]:
+    """Warm up once (same size), then ``repeats`` timed calls; returns (times in s, last result)."""
+    out = fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def make_people(n: int, g: torch.Generator) -> torch.Tensor:
+    """(n, 7) float32: x, y in the room, velocity of speed 0..1.5 m/s, heading, gender, relationship."""
+    pos = torch.rand(n, 2, generator=g) * ROOM
+    speed = torch.rand(n, generator=g) * 1.5
+    course = torch.rand(n, generator=g) * 2 * math.pi - math.pi
+    heading = torch.rand(n, generator=g) * 2 * math.pi - math.pi
+    gender = torch.rand(n, generator=g)
+    relationship = torch.rand(n, generator=g)
+    cols = [pos[:, 0], pos[:, 1], speed * torch.cos(course), speed * torch.sin(course), heading, gender, relationship]
+    return torch.stack(cols, -1).to(torch.float32)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="0.04 m grid (500 x 500) and 3 repeats (a few seconds)")
+    ap.add_argument("--resolution", type=float, default=None, help="cell side in m (default 0.02; quick 0.04)")
+    ap.add_argument("--people", type=int, default=20, help="number of people N (default 20)")
+    ap.add_argument("--repeats", type=int, default=None, help="timed repeats (default 7; quick 3)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    res = args.resolution or (0.04 if args.quick else 0.02)
+    repeats = args.repeats or (3 if args.quick else 7)
+    n = args.people
+
+    torch.set_num_threads(THREADS)
+    g = torch.Generator().manual_seed(args.seed)
+    model = tp.SocialModel.from_preset("thesis-initial")
+    people = make_people(n, g)
+    robot = torch.tensor([1.0, 1.0])
+    grid = tp.costmap.Grid.from_size((0.0, 0.0), (ROOM, ROOM), res)
+    h, w = grid.shape
+    elements = h * w * n
+
+    print("social cost map vs bare torch.exp floor (CPU), thesis-initial SocialModel")
+    print(f"torch {torch.__version__}, torch.set_num_threads({THREADS}) -> get_num_threads() = "
+          f"{torch.get_num_threads()}, os.cpu_count() = {os.cpu_count()}, {platform.machine()}, "
+          f"python {platform.python_version()}")
+    print(f"load average (1/5/15 min) at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
+          "(other processes on the machine make the timings noisy; best-of-N is the figure to trust)")
+    print(f"mode: {'quick' if args.quick else 'full'}; seed {args.seed}; {n} people in a {ROOM:g} m x {ROOM:g} m room, "
+          f"robot at (1, 1) m; grid {h} x {w} cells of {res:g} m; H*W*N = {elements:,} cell-person evaluations per call")
+    print(f"warm-up once at the timed size, then {repeats} timed repeats (time.perf_counter), torch.inference_mode()")
+    print()
+
+    with torch.inference_mode():
+        times_map, cost = timed(lambda: tp.costmap.social_cost_map(model, people, robot, grid), repeats)
+        # the floor: exp over as many elements, arguments in the cost's range (exponent <= 0)
+        x = -torch.rand(elements, generator=g, dtype=torch.float32) * 20.0
+        times_exp, _ = timed(lambda: torch.exp(x), repeats)
+        # for information only: where the library's time goes (public pieces of the same call)
+        times_pts, _ = timed(lambda: grid.points(model.dtype), repeats)
+        times_terms, _ = timed(lambda: model.person_terms(people, robot), repeats)
+
+    assert cost.shape == (h, w) and bool(torch.isfinite(cost).all())
+    print(f"cost map: shape {tuple(cost.shape)}, min {cost.min().item():.4g}, max {cost.max().item():.4g}, "
+          f"mean {cost.mean().item():.4g}")
+    print()
+
+    def row(name: str, times: list[float], count: int | None) -> str:
+        best, med = min(times), statistics.median(times)
+        per = f"{count / best:>16,.0f} {count / med:>16,.0f}" if count else f"{'':>16} {'':>16}"
+        return f"{name:<36} {best * 1e3:>10.2f} {med * 1e3:>10.2f} {per}"
+
+    head = f"{'operation':<36} {'best ms':>10} {'median ms':>10} {'evals/s (best)':>16} {'evals/s (median)':>16}"
+    print(head)
+    print("-" * len(head))
+    print(row("social_cost_map (library)", times_map, elements))
+    print(row(f"torch.exp over {elements:,} float32", times_exp, elements))
+    print(row("  info: grid.points()", times_pts, None))
+    print(row("  info: model.person_terms() (FIS)", times_terms, None))
+    print("  times (ms), social_cost_map: " + ", ".join(f"{t * 1e3:.1f}" for t in times_map))
+    print("  times (ms), torch.exp:       " + ", ".join(f"{t * 1e3:.1f}" for t in times_exp))
+    print()
+
+    ratio = min(times_map) / min(times_exp)
+    ratio_med = statistics.median(times_map) / statistics.median(times_exp)
+    verdict = "PASS" if ratio <= TARGET_RATIO else "FAIL"
+    print(f"ratio library time / exp time: {ratio:.2f}x (best), {ratio_med:.2f}x (median)")
+    print(f"target: within {TARGET_RATIO:g}x of the bare exp floor (best times) -> {verdict}")
+
+
+if __name__ == "__main__":
+    main()

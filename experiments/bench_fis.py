@@ -1,0 +1,275 @@
+"""SocialFIS evaluations per second (batched, CPU) beside pyfuzzylite's vectorised engine and
+scikit-fuzzy's ControlSystemSimulation, at the same centroid resolution (1000).
+
+What it measures: crisp lateral-spread evaluations per second of the ``thesis-initial``
+:class:`torchprox.SocialFIS` (Table 3.1, min/max Mamdani, centroid on 1000 midpoints) through its
+three centroid routes, ``"sorted"`` (default, eager), ``"dense"`` (eager, materialises a
+batch x 4 x 1000 aggregate) and ``"compiled"`` (torch.compile of the dense route; its compile
+time is reported on its own line), beside
+
+* pyfuzzylite 8 (``fuzzylite``): the same FIS exported with ``export_model(fis, "....fll")`` and
+  evaluated by ``Engine.process()`` on numpy arrays (its vectorised mode), and
+* scikit-fuzzy 0.5 (``skfuzzy.control``): the same system rebuilt from ``fis.spec()``, one
+  ``ControlSystemSimulation.compute()`` per sample (its only mode).
+
+Inputs are seeded: gender ~ U[0, 1], distance ~ U[0, 8] m, relationship ~ U[0, 1], float32.
+Each engine is warmed up once at its timed size, then timed ``--repeats`` times with
+``time.perf_counter``; the table gives the best (min) time's rate and the median's. Both
+reference engines are also checked against torchprox on the samples they evaluated.
+torch runs with ``torch.set_num_threads(2)`` (the 2-core machine this was written for).
+
+Targets: torchprox >= 1,000,000 FIS evaluations/s and >= 100x pyfuzzylite (judged on the best
+time), PASS/FAIL for each of the sorted and compiled routes.
+
+Run from the repository root:
+
+    .venv/bin/python experiments/bench_fis.py            # full run (~1 min on 2 cores)
+    .venv/bin/python experiments/bench_fis.py --quick    # smaller batches, fewer repeats
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+import torchprox as tp
+import torchprox.export  # noqa: F401  (export_model lives here; not re-exported by torchprox)
+
+THREADS = 2
+RESOLUTION = 1000
+TARGET_RATE = 1_000_000
+TARGET_VS_FUZZYLITE = 100.0
+
+
+def timed(fn: Callable[[], object], repeats: int) -> tuple[list[float], object]:
+    """Warm up once (same size), then ``repeats`` timed calls; returns (times in s, last result)."""
+    out = fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def make_inputs(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    gender = torch.rand(n, generator=g, dtype=torch.float32)
+    distance = torch.rand(n, generator=g, dtype=torch.float32) * 8.0
+    relationship = torch.rand(n, generator=g, dtype=torch.float32)
+    return gender, distance, relationship
+
+
+def fuzzylite_engine(fis: tp.SocialFIS, tmpdir: str):
+    import fuzzylite as fl
+
+    path = os.path.join(tmpdir, "social.fll")
+    torchprox.export.export_model(fis, path)
+    return fl.FllImporter().from_file(path), fl.__version__
+
+
+def skfuzzy_simulation(fis: tp.SocialFIS):
+    import skfuzzy as fuzz
+    from skfuzzy import control as ctrl
+
+    spec = fis.spec()
+    universes = {
+        "gender": np.linspace(0.0, 1.0, 1001),
+        "distance": np.linspace(0.0, 20.0, 20001),
+        "relationship": np.linspace(0.0, 1.0, 1001),
+    }
+
+    def mf(x: np.ndarray, s: dict) -> np.ndarray:
+        if s["type"] == "sigmoid":
+            return fuzz.sigmf(x, s["center"], s["slope"])
+        if s["type"] == "gaussian":
+            return fuzz.gaussmf(x, s["mean"], s["sd"])
+        raise ValueError(f"unsupported membership function {s['type']!r}")
+
+    antecedents = {}
+    for var in spec["inputs"]:
+        a = ctrl.Antecedent(universes[var["name"]], var["name"])
+        for term, s in var["terms"].items():
+            a[term] = mf(a.universe, s)
+        antecedents[var["name"]] = a
+    out = spec["output"]
+    consequent = ctrl.Consequent(fis.grid().numpy().astype(np.float64), out["name"], defuzzify_method="centroid")
+    for term, s in out["terms"].items():
+        consequent[term] = mf(consequent.universe, s)
+    names = [v["name"] for v in spec["inputs"]]
+    rules = []
+    for r in spec["rules"]:
+        cond = antecedents[names[0]][r["if"][0]]
+        for name, term in zip(names[1:], r["if"][1:]):
+            cond = cond & antecedents[name][term]
+        rules.append(ctrl.Rule(cond, consequent[r["then"]]))
+    # cache=False: every sample is new anyway; the cache would only grow
+    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), cache=False)
+    return sim, names, out["name"], fuzz.__version__
+
+
+def rate(n: int, times: list[float]) -> tuple[float, float]:
+    """(evaluations/s at the best time, at the median time)."""
+    return n / min(times), n / statistics.median(times)
+
+
+def fmt_rate(r: float) -> str:
+    return f"{r:>14,.0f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="smaller batches and fewer repeats (~15-25 s)")
+    ap.add_argument("--batch", type=int, default=None, help="batch for sorted/compiled (default 1,000,000; quick 100,000)")
+    ap.add_argument("--dense-batch", type=int, default=None, help="batch for dense (default 100,000; quick 20,000)")
+    ap.add_argument("--fuzzylite-n", type=int, default=None, help="pyfuzzylite samples (default 20,000; quick 2,000)")
+    ap.add_argument("--skfuzzy-n", type=int, default=None, help="scikit-fuzzy samples (default 200; quick 50)")
+    ap.add_argument("--repeats", type=int, default=None, help="timed repeats per engine (default 5; quick 3)")
+    ap.add_argument("--no-compile", action="store_true", help="skip the compiled route")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    q = args.quick
+    batch = args.batch or (100_000 if q else 1_000_000)
+    dense_batch = args.dense_batch or (20_000 if q else 100_000)
+    n_fl = args.fuzzylite_n or (2_000 if q else 20_000)
+    n_sk = args.skfuzzy_n or (50 if q else 200)
+    repeats = args.repeats or (3 if q else 5)
+    rep_slow = min(repeats, 3)  # dense and the reference engines: at most 3 timed repeats
+
+    torch.set_num_threads(THREADS)
+    print("SocialFIS evaluations per second (CPU), thesis-initial preset, centroid resolution", RESOLUTION)
+    print(f"torch {torch.__version__}, torch.set_num_threads({THREADS}) -> get_num_threads() = "
+          f"{torch.get_num_threads()}, os.cpu_count() = {os.cpu_count()}, {platform.machine()}, "
+          f"python {platform.python_version()}")
+    print(f"load average (1/5/15 min) at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
+          "(other processes on the machine make the timings noisy; best-of-N is the figure to trust)")
+    print(f"mode: {'quick' if q else 'full'}; seed {args.seed}; warm-up once at the timed size, then "
+          f"{repeats} timed repeats ({rep_slow} for dense / pyfuzzylite / scikit-fuzzy); "
+          "rate = samples / time, best (min time) and median")
+    print("inputs: gender ~ U[0,1], distance ~ U[0,8] m, relationship ~ U[0,1], float32, torch.inference_mode()")
+    print()
+
+    n_all = max(batch, dense_batch, n_fl, n_sk)
+    x_all = make_inputs(n_all, args.seed)
+    rows: list[tuple[str, int, float, float]] = []  # (engine, n, best rate, median rate)
+    outputs: dict[str, torch.Tensor] = {}
+    modules: dict[str, tp.SocialFIS] = {}
+    compile_line = None
+
+    methods = ["sorted", "dense"] + ([] if args.no_compile else ["compiled"])
+    for method in methods:
+        fis = tp.SocialFIS.from_preset("thesis-initial", method=method, resolution=RESOLUTION)
+        n = dense_batch if method == "dense" else batch
+        xs = [x[:n] for x in x_all]
+        with torch.inference_mode():
+            if method == "compiled":
+                t0 = time.perf_counter()
+                fis(*xs)  # compiles (dynamic shapes) at the timed size
+                first = time.perf_counter() - t0
+                times, y = timed(lambda: fis(*xs), repeats)
+                compile_line = (f"compiled: first call {first:.2f} s (includes torch.compile); "
+                                f"compile cost ~ first - median = {first - statistics.median(times):.2f} s "
+                                "(inductor's on-disk cache can shorten later runs)")
+            else:
+                times, y = timed(lambda: fis(*xs), rep_slow if method == "dense" else repeats)
+        outputs[method] = y
+        modules[method] = fis
+        best, med = rate(n, times)
+        rows.append((f"torchprox {method}", n, best, med))
+        print(f"  timed torchprox {method:<8} n={n:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+
+    # ---------------------------------------------------------------- pyfuzzylite
+    fis_ref = tp.SocialFIS.from_preset("thesis-initial", resolution=RESOLUTION)
+    with tempfile.TemporaryDirectory() as tmp:
+        engine, fl_version = fuzzylite_engine(fis_ref, tmp)
+    xs_fl = [x[:n_fl].double().numpy() for x in x_all]  # the same float32 values, as float64
+
+    def run_fuzzylite() -> np.ndarray:
+        for name, arr in zip(("gender", "distance", "relationship"), xs_fl):
+            engine.input_variable(name).value = arr
+        engine.process()
+        return np.array(engine.output_variable("lateral_spread").value, dtype=np.float64, copy=True)
+
+    times, y_fl = timed(run_fuzzylite, rep_slow)
+    best, med = rate(n_fl, times)
+    rows.append((f"pyfuzzylite {fl_version}", n_fl, best, med))
+    fl_rate = best
+    print(f"  timed pyfuzzylite        n={n_fl:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+
+    # ---------------------------------------------------------------- scikit-fuzzy
+    sim, names, out_name, sk_version = skfuzzy_simulation(fis_ref)
+    xs_sk = [x[:n_sk].double().numpy() for x in x_all]
+
+    def run_skfuzzy() -> np.ndarray:
+        out = np.empty(n_sk)
+        for i in range(n_sk):
+            for name, arr in zip(names, xs_sk):
+                sim.input[name] = float(arr[i])
+            sim.compute()
+            out[i] = sim.output[out_name]
+        return out
+
+    times, y_sk = timed(run_skfuzzy, rep_slow)
+    best, med = rate(n_sk, times)
+    rows.append((f"scikit-fuzzy {sk_version}", n_sk, best, med))
+    print(f"  timed scikit-fuzzy       n={n_sk:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+    print()
+
+    # ---------------------------------------------------------------- table
+    by_name = {r[0]: r for r in rows}
+    sorted_rate = by_name["torchprox sorted"][2]
+    compiled_rate = by_name["torchprox compiled"][2] if "torchprox compiled" in by_name else None
+    head = f"{'engine':<22} {'samples':>10} {'evals/s (best)':>15} {'evals/s (median)':>17} {'sorted/engine':>14}"
+    head += f" {'compiled/engine':>16}" if compiled_rate else ""
+    print(head)
+    print("-" * len(head))
+    for name, n, best, med in rows:
+        line = f"{name:<22} {n:>10,} {fmt_rate(best):>15} {fmt_rate(med):>17} {sorted_rate / best:>13.1f}x"
+        line += f" {compiled_rate / best:>15.1f}x" if compiled_rate else ""
+        print(line)
+    print("(ratios use the best-time rates; torchprox rows are per-second rates at their own batch sizes)")
+    if compile_line:
+        print(compile_line)
+    print()
+
+    # ---------------------------------------------------------------- agreement
+    print("agreement with torchprox on the reference engines' own samples (max |diff|, metres):")
+    n_chk = max(n_fl, n_sk)
+    with torch.inference_mode():
+        ref = {m: fis(*(x[:n_chk] for x in x_all)).double().numpy() for m, fis in modules.items()}
+    for m, y in ref.items():
+        print(f"  torchprox {m:<8} vs pyfuzzylite ({n_fl:,} samples): {np.abs(y[:n_fl] - y_fl).max():.3g}   "
+              f"vs scikit-fuzzy ({n_sk:,} samples): {np.abs(y[:n_sk] - y_sk).max():.3g}")
+    n_cmp = min(len(y) for y in outputs.values())
+    base = outputs["sorted"][:n_cmp].double()
+    for m, y in outputs.items():
+        if m != "sorted":
+            print(f"  torchprox {m} vs sorted (first {n_cmp:,} timed samples): "
+                  f"{(y[:n_cmp].double() - base).abs().max().item():.3g}")
+    fl_ok = np.abs(ref["sorted"][:n_fl] - y_fl).max() <= 1e-5
+    sk_ok = np.abs(ref["sorted"][:n_sk] - y_sk).max() <= 1e-3
+    print(f"  pyfuzzylite within 1e-5: {'yes' if fl_ok else 'NO'}; scikit-fuzzy within 1e-3: {'yes' if sk_ok else 'NO'}"
+          " (skfuzzy integrates its centroid piecewise-linearly, fuzzylite and torchprox by midpoint sums)")
+    print()
+
+    # ---------------------------------------------------------------- targets
+    print(f"targets: >= {TARGET_RATE:,} FIS evals/s and >= {TARGET_VS_FUZZYLITE:.0f}x pyfuzzylite (best-time rates)")
+    for m, r in (("sorted", sorted_rate), ("compiled", compiled_rate)):
+        if r is None:
+            print(f"  torchprox {m:<8}: skipped (--no-compile)")
+            continue
+        a = "PASS" if r >= TARGET_RATE else "FAIL"
+        b = "PASS" if r / fl_rate >= TARGET_VS_FUZZYLITE else "FAIL"
+        print(f"  torchprox {m:<8}: {r:,.0f} evals/s -> {a};  {r / fl_rate:,.0f}x pyfuzzylite -> {b}")
+
+
+if __name__ == "__main__":
+    main()

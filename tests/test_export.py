@@ -1,0 +1,199 @@
+"""Exports read back by their real consumers: torchprox (JSON), pyfuzzylite (FLL), fuzzylite 6.0's
+FCL importer (Debian package), onnxruntime (ONNX)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import torchprox as tp
+from torchprox.fis import _Centroid
+
+
+def _eval(fis, g, d, r):
+    with torch.no_grad():
+        return fis(torch.tensor(g), torch.tensor(d), torch.tensor(r)).double().numpy()
+
+
+@pytest.mark.parametrize("cls", ["SocialFIS", "SocialModel"])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_json_round_trip_is_exact(tmp_path, cls, dtype):
+    model = tp.SocialModel.from_preset("thesis-truth", dtype=dtype, sigma_f0=0.3, f_f=1.3, amplitude=2.0)
+    with torch.no_grad():  # a learned-looking model: every raw parameter off its preset
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.01)
+    model = model.fis if cls == "SocialFIS" else model
+    path = tp.export_model(model, str(tmp_path / "m.json"))
+    again = tp.load_model(path)
+    assert type(again).__name__ == type(model).__name__
+    sd, sd2 = model.state_dict(), again.state_dict()
+    assert sd.keys() == sd2.keys()
+    assert all(torch.equal(sd[k], sd2[k]) and sd[k].dtype == sd2[k].dtype for k in sd)
+    assert again.spec() == model.spec()
+    assert [f.name for f in tmp_path.iterdir()] == ["m.json"]  # no temporary left behind
+
+
+def test_json_refuses_bad_documents(tmp_path):
+    good = tmp_path / "m.json"
+    tp.export_model(tp.SocialModel(), good)
+    text = good.read_text()
+    cases = {
+        "truncated.json": (text[: len(text) // 2], "truncated"),
+        "other.json": (json.dumps({"name": "not a model"}), "not a torchprox model document"),
+        "list.json": ("[1, 2]", "not a torchprox model document"),
+        "future.json": (text.replace('"version": 1', '"version": 99'), "unknown torchprox model version 99"),
+        "class.json": (text.replace('"class": "SocialModel"', '"class": "Robot"'), "unknown model class"),
+        "state.json": (text.replace('"state": {', '"state": {"extra": 1.0, '), "malformed"),
+        "binary.json": (None, "not a text file"),
+    }
+    for name, (content, match) in cases.items():
+        p = tmp_path / name
+        if content is None:
+            p.write_bytes(b"\xff\xfe\x00\x81")
+        else:
+            p.write_text(content)
+        with pytest.raises(tp.ModelFormatError, match=match):
+            tp.load_model(p)
+
+
+def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "m.json"
+    tp.export_model(tp.SocialFIS(), path)
+    before = path.read_bytes()
+    import torchprox.export as export
+
+    def boom(*_a, **_k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(export.json, "dumps", boom)
+    with pytest.raises(RuntimeError):
+        tp.export_model(tp.SocialFIS(), path)
+    assert path.read_bytes() == before
+    assert [f.name for f in tmp_path.iterdir()] == ["m.json"]
+
+
+def test_suffix_errors(tmp_path):
+    with pytest.raises(tp.ModelFormatError, match="unknown suffix '.yaml'"):
+        tp.export_model(tp.SocialFIS(), tmp_path / "m.yaml")
+    with pytest.raises(tp.ModelFormatError, match="needs a SocialModel"):
+        tp.export_model(tp.SocialFIS(), tmp_path / "m.onnx")
+    with pytest.raises(TypeError):
+        tp.export_model(torch.nn.Linear(2, 2), tmp_path / "m.json")
+
+
+def test_fll_evaluates_the_same_in_pyfuzzylite(tmp_path, fis64, inputs64):
+    import fuzzylite as fl
+
+    path = tp.export_model(fis64, tmp_path / "m.fll")
+    text = path.read_text()
+    assert "defuzzifier: Centroid 1000" in text
+    names = [line.split(": ")[1] for line in text.splitlines() if line.startswith("InputVariable")]
+    assert names == ["gender", "distance", "relationship"]
+    assert "range: 0.0 20.0" in text  # distance: [0, D_MAX]
+    engine = fl.FllImporter().from_file(str(path))
+    g, d, r = inputs64
+    for name, v in zip(names, (g, d, r)):
+        engine.input_variable(name).value = v
+    engine.process()
+    np.testing.assert_allclose(engine.output_variable("lateral_spread").value, _eval(fis64, g, d, r),
+                               rtol=0, atol=1e-12)
+
+
+def test_fll_float32_model(tmp_path, inputs64):
+    import fuzzylite as fl
+
+    fis = tp.SocialFIS.from_preset("thesis-initial")  # float32: written values are its float32 ones
+    engine = fl.FllImporter().from_file(str(tp.export_model(fis, tmp_path / "m.fll")))
+    g, d, r = inputs64
+    for name, v in zip(("gender", "distance", "relationship"), (g, d, r)):
+        engine.input_variable(name).value = v
+    engine.process()
+    np.testing.assert_allclose(engine.output_variable("lateral_spread").value, _eval(fis, g, d, r), atol=2e-6)
+
+
+def test_fll_default_matches(tmp_path):
+    import fuzzylite as fl
+
+    fis = tp.SocialFIS(dtype=torch.float64)
+    engine = fl.FllImporter().from_file(str(tp.export_model(fis, tmp_path / "m.fll")))
+    assert engine.output_variable("lateral_spread").default_value == fis.default
+
+
+FUZZYLITE = shutil.which("fuzzylite")
+
+
+@pytest.mark.skipif(FUZZYLITE is None, reason="fuzzylite 6.0 CLI absent (Debian package `fuzzylite`; `make test` "
+                    "installs it where it runs as root with apt)")
+def test_fcl_evaluates_the_same_in_fuzzylite_6(tmp_path, fis64, inputs64):
+    path = tp.export_model(fis64, tmp_path / "m.fcl")
+    text = path.read_text()
+    assert "RULE 1 : if gender is M and distance is Near and relationship is Fam then lateral_spread is NPA;" in text
+    g, d, r = inputs64
+    data = tmp_path / "in.fld"
+    np.savetxt(data, np.stack([g, d, r], 1), fmt="%.17g")
+    out = tmp_path / "out.fld"
+    subprocess.run([FUZZYLITE, "-i", str(path), "-if", "fcl", "-o", str(out), "-of", "fld", "-d", str(data),
+                    "-decimals", "15", "-dheader", "false"], check=True, capture_output=True)
+    # fuzzylite exits 0 on a syntax error after printing it: check it really evaluated every row
+    res = np.loadtxt(out, ndmin=2)
+    assert res.shape == (len(g), 4)
+    # its echo of the inputs is what we sent
+    np.testing.assert_allclose(res[:, :3], np.stack([g, d, r], 1), atol=1e-14)
+    # fuzzylite 6.0 reads METHOD : COG as Centroid 100 and skips rules whose firing strength is at
+    # most its macheps 1e-6; emulating both reproduces it exactly ...
+    fis100 = tp.SocialFIS.from_spec({**fis64.spec(), "resolution": 100}, dtype=torch.float64)
+    xs = [torch.tensor(v) for v in (g, d, r)]
+    with torch.no_grad():
+        s = fis100.firing_strengths(*xs)
+        s = torch.where(s > 1e-6, s, torch.zeros_like(s))
+        grid = fis100.grid()
+        emulated = _Centroid(fis100.output_sets(grid), grid, fis100.default, "dense")(fis100.levels(s)).numpy()
+    np.testing.assert_allclose(res[:, 3], emulated, rtol=0, atol=1e-12)
+    # ... and it is within 2e-6 m of our own 100-point evaluation, 1e-3 m of the 1000-point one
+    np.testing.assert_allclose(res[:, 3], _eval(fis100, g, d, r), atol=2e-6)
+    np.testing.assert_allclose(res[:, 3], _eval(fis64, g, d, r), atol=1e-3)
+
+
+def test_fcl_dialect(tmp_path):
+    text = tp.export_model(tp.SocialFIS(), tmp_path / "m.fcl").read_text()
+    assert "IF " not in text and " THEN " not in text  # upper-case rules are dropped by fuzzylite 6.0
+    assert "(*" not in text  # fuzzylite 6.0 rejects IEC comments outside blocks
+    assert "METHOD : COG;" in text and "centroid resolution 1000" in text
+    assert text.index("FUZZIFY gender") < text.index("FUZZIFY distance") < text.index("FUZZIFY relationship")
+    assert "RANGE := (0.0 .. 20.0);" in text
+
+
+def test_onnx_runs_in_onnxruntime_with_dynamic_sizes(tmp_path):
+    import onnx
+    import onnxruntime as ort
+
+    model = tp.SocialModel.from_preset("thesis-truth")
+    path = tp.export_model(model, os.fspath(tmp_path / "m.onnx"))
+    graph = onnx.load(str(path)).graph
+    assert [i.name for i in graph.input] == ["people", "points", "robot"]
+    assert [o.name for o in graph.output] == ["cost"]
+    assert all(i.type.tensor_type.elem_type == onnx.TensorProto.FLOAT for i in graph.input)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    gen = torch.Generator().manual_seed(0)
+    for n, m in ((1, 1), (4, 300), (9, 17)):
+        people = torch.rand(n, 7, generator=gen)
+        people[:, :4] = (people[:, :4] - 0.5) * 8
+        points = (torch.rand(m, 2, generator=gen) - 0.5) * 8
+        robot = torch.tensor([0.3, -0.2])
+        (cost,) = session.run(None, {"people": people.numpy(), "points": points.numpy(), "robot": robot.numpy()})
+        assert cost.dtype == np.float32 and cost.shape == (m,)
+        np.testing.assert_allclose(cost, model(people, points, robot).detach().numpy(), rtol=1e-5, atol=1e-6)
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["m.onnx"]  # one file, no external data
+
+
+def test_pathlike_and_str(tmp_path):
+    p1 = tp.export_model(tp.SocialFIS(), tmp_path / "a.fll")
+    p2 = tp.export_model(tp.SocialFIS(), str(tmp_path / "b.fll"))
+    assert isinstance(p1, Path) and p1.read_text() == p2.read_text()
