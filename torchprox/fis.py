@@ -34,7 +34,7 @@ from ._validate import as_float_tensor, broadcast, check_range, tracing
 from .errors import InvalidInputError
 from .membership import MembershipFunction
 
-__all__ = ["MamdaniFIS", "Rule", "discrete_centroid"]
+__all__ = ["MamdaniFIS", "Rule", "Variable", "discrete_centroid", "midpoint_grid"]
 
 _METHODS = ("sorted", "dense", "compiled")
 # "compiled": the dense route through torch.compile, one compiled function per module, kept here
@@ -52,7 +52,9 @@ class Rule(NamedTuple):
     consequent: str
 
 
-class InputVariable(NamedTuple):
+class Variable(NamedTuple):
+    """A linguistic variable's name, valid range ``[lo, hi]`` and unit (for messages)."""
+
     name: str
     lo: float
     hi: float | None  # None: unbounded above (validated as >= lo only)
@@ -144,7 +146,7 @@ class MamdaniFIS(nn.Module):
     """A Mamdani FIS with one output, rules held as data (eqs. 2.3-2.4, SPEC decision 10).
 
     Args:
-        inputs: ordered mapping ``input name -> (InputVariable, {term name: MF})``.
+        inputs: ordered mapping ``input name -> (Variable, {term name: MF})``.
         output: ``(name, lo, hi, unit)`` of the output universe.
         output_terms: ``{term name: MF}`` over the output universe.
         rules: sequence of :class:`Rule`; antecedents in the order of ``inputs``.
@@ -161,7 +163,7 @@ class MamdaniFIS(nn.Module):
 
     def __init__(
         self,
-        inputs: Mapping[str, tuple[InputVariable, Mapping[str, MembershipFunction]]],
+        inputs: Mapping[str, tuple[Variable, Mapping[str, MembershipFunction]]],
         output: tuple[str, float, float, str],
         output_terms: Mapping[str, MembershipFunction],
         rules: Sequence[Rule],
@@ -178,10 +180,10 @@ class MamdaniFIS(nn.Module):
         name, lo, hi, unit = output
         if not hi > lo:
             raise InvalidInputError(f"output range must have hi > lo, got [{lo}, {hi}]")
-        self.input_variables: tuple[InputVariable, ...] = tuple(v for v, _ in inputs.values())
+        self.input_variables: tuple[Variable, ...] = tuple(v for v, _ in inputs.values())
         self.input_names = tuple(inputs)
         self.inputs = nn.ModuleDict({n: nn.ModuleDict(dict(terms)) for n, (_, terms) in inputs.items()})
-        self.output_variable = InputVariable(name, float(lo), float(hi), unit)
+        self.output_variable = Variable(name, float(lo), float(hi), unit)
         self.outputs = nn.ModuleDict(dict(output_terms))
         self.resolution = resolution
         self.default = float(default)

@@ -17,7 +17,7 @@ from torch.nn.utils import parametrize
 
 from ._validate import as_float_tensor, check_finite, check_last_dim, check_range, tracing
 from .errors import InvalidInputError
-from .fis import InputVariable, MamdaniFIS, Rule
+from .fis import MamdaniFIS, Rule, Variable
 from .membership import GaussianMF, MembershipFunction, Positive, SigmoidMF, mf_from_spec, value
 
 __all__ = [
@@ -171,9 +171,9 @@ class SocialFIS(MamdaniFIS):
             default = value(given["lateral_spread"]["PA"].mean)
         super().__init__(
             {
-                "gender": (InputVariable("gender", 0.0, 1.0, ""), given["gender"]),
-                "distance": (InputVariable("distance", 0.0, None, " m"), given["distance"]),
-                "relationship": (InputVariable("relationship", 0.0, 1.0, ""), given["relationship"]),
+                "gender": (Variable("gender", 0.0, 1.0, ""), given["gender"]),
+                "distance": (Variable("distance", 0.0, None, " m"), given["distance"]),
+                "relationship": (Variable("relationship", 0.0, 1.0, ""), given["relationship"]),
             },
             ("lateral_spread", *_OUTPUT_RANGE, "m"),
             given["lateral_spread"],
