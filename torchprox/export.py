@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -216,11 +218,20 @@ def _export_onnx(model: SocialModel, path: Path) -> Path:
 
     def write(tmp: Path) -> None:
         tmp.unlink(missing_ok=True)
-        with torch.no_grad():
-            torch.onnx.export(
-                _CostFunction(m).eval(), example, str(tmp), input_names=["people", "points", "robot"],
-                output_names=["cost"], dynamic_shapes=({0: n}, {0: mm}, None), dynamo=True,
-                external_data=False, verbose=False,
-            )
+        # the exporter logs that torchvision's ops are unavailable and warns about pytree
+        # internals: nothing a user of this graph can act on
+        registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+        level = registration.level
+        registration.setLevel(logging.ERROR)
+        try:
+            with torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore", FutureWarning)
+                torch.onnx.export(
+                    _CostFunction(m).eval(), example, str(tmp), input_names=["people", "points", "robot"],
+                    output_names=["cost"], dynamic_shapes=({0: n}, {0: mm}, None), dynamo=True,
+                    external_data=False, verbose=False,
+                )
+        finally:
+            registration.setLevel(level)
 
-    return atomic_write_with(path.with_suffix(".onnx") if path.suffix != ".onnx" else path, write)
+    return atomic_write_with(path, write)
