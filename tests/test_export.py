@@ -156,8 +156,9 @@ def test_fcl_evaluates_the_same_in_fuzzylite_6(tmp_path, fis64, inputs64):
         grid = fis100.grid()
         emulated = _Centroid(fis100.output_sets(grid), grid, fis100.default, "dense")(fis100.levels(s)).numpy()
     np.testing.assert_allclose(res[:, 3], emulated, rtol=0, atol=1e-12)
-    # ... and it is within 2e-6 m of our own 100-point evaluation, 1e-3 m of the 1000-point one
-    np.testing.assert_allclose(res[:, 3], _eval(fis100, g, d, r), atol=2e-6)
+    # ... and it is within 5e-6 m of our own 100-point evaluation (2.2e-6 m seen on 20,000 random
+    # inputs, docs/model.md), within 1e-3 m of the 1000-point one
+    np.testing.assert_allclose(res[:, 3], _eval(fis100, g, d, r), atol=5e-6)
     np.testing.assert_allclose(res[:, 3], _eval(fis64, g, d, r), atol=1e-3)
 
 
