@@ -1,8 +1,9 @@
 """Social cost-map cell-person evaluations per second (CPU) beside a bare ``torch.exp`` over the
 same number of elements.
 
-What it measures: one call of ``torchprox.costmap.social_cost_map(model, people, robot, grid)``
-for the ``thesis-initial`` :class:`torchprox.SocialModel`, N = 20 seeded people in a 20 m x 20 m
+What it measures: one call of ``torchprox.social_cost_map(model, people, robot, grid)``, on
+both routes (the default eager tiles, and ``compiled=True``: the grid-separable kernel fused by
+``torch.compile``), for the ``thesis-initial`` :class:`torchprox.SocialModel`, N = 20 seeded people in a 20 m x 20 m
 room and a 0.02 m grid (1000 x 1000 cells), counted as H*W*N cell-person evaluations per call.
 The floor is ``torch.exp(x)`` on a pre-allocated random float32 tensor of H*W*N elements, its
 output allocated by the call as usual: every cell-person pair of the cost (eq. 3.2) needs at
@@ -11,11 +12,12 @@ least one exp, so the library cannot beat this by much. Both run under
 for); each is warmed up once at the timed size, then timed ``--repeats`` times with
 ``time.perf_counter``; best (min) and median are reported.
 
-Target: the cost map within 3x of the bare exp floor (library time / exp time <= 3, best times).
+Target: the cost map within 3x of the bare exp floor (library time / exp time <= 3, best times);
+judged on the compiled route, the one to use for large maps, with the eager route beside it.
 
 Run from the repository root:
 
-    .venv/bin/python experiments/bench_costmap.py            # full run (~15 s on 2 cores)
+    .venv/bin/python experiments/bench_costmap.py            # full run (~5 s on 2 quiet cores)
     .venv/bin/python experiments/bench_costmap.py --quick    # 0.04 m grid, fewer repeats
 """
 
@@ -96,16 +98,24 @@ def main() -> None:
 
     with torch.inference_mode():
         times_map, cost = timed(lambda: tp.costmap.social_cost_map(model, people, robot, grid), repeats)
+        t0 = time.perf_counter()  # first call at the timed size: compiles a kernel for this grid
+        tp.social_cost_map(model, people, robot, grid, compiled=True)
+        compile_s = time.perf_counter() - t0
+        times_comp, cost_comp = timed(lambda: tp.social_cost_map(model, people, robot, grid, compiled=True), repeats)
         # the floor: exp over as many elements, arguments in the cost's range (exponent <= 0)
         x = -torch.rand(elements, generator=g, dtype=torch.float32) * 20.0
         times_exp, _ = timed(lambda: torch.exp(x), repeats)
+        # for information only: the same exp into a pre-allocated output (no allocation / page faults)
+        buf = torch.empty_like(x)
+        times_exp_out, _ = timed(lambda: torch.exp(x, out=buf), repeats)
         # for information only: where the library's time goes (public pieces of the same call)
         times_pts, _ = timed(lambda: grid.points(model.dtype), repeats)
         times_terms, _ = timed(lambda: model.person_terms(people, robot), repeats)
 
     assert cost.shape == (h, w) and bool(torch.isfinite(cost).all())
     print(f"cost map: shape {tuple(cost.shape)}, min {cost.min().item():.4g}, max {cost.max().item():.4g}, "
-          f"mean {cost.mean().item():.4g}")
+          f"mean {cost.mean().item():.4g}; compiled route differs by at most "
+          f"{(cost_comp - cost).abs().max().item():.2g}; its first call (compiling) took {compile_s:.1f} s")
     print()
 
     def row(name: str, times: list[float], count: int | None) -> str:
@@ -116,19 +126,27 @@ def main() -> None:
     head = f"{'operation':<36} {'best ms':>10} {'median ms':>10} {'evals/s (best)':>16} {'evals/s (median)':>16}"
     print(head)
     print("-" * len(head))
-    print(row("social_cost_map (library)", times_map, elements))
+    print(row("social_cost_map, compiled=True", times_comp, elements))
+    print(row("social_cost_map, eager tiles", times_map, elements))
     print(row(f"torch.exp over {elements:,} float32", times_exp, elements))
+    print(row("  info: torch.exp(x, out=preallocated)", times_exp_out, elements))
     print(row("  info: grid.points()", times_pts, None))
     print(row("  info: model.person_terms() (FIS)", times_terms, None))
-    print("  times (ms), social_cost_map: " + ", ".join(f"{t * 1e3:.1f}" for t in times_map))
+    print("  times (ms), compiled:        " + ", ".join(f"{t * 1e3:.1f}" for t in times_comp))
+    print("  times (ms), eager tiles:     " + ", ".join(f"{t * 1e3:.1f}" for t in times_map))
     print("  times (ms), torch.exp:       " + ", ".join(f"{t * 1e3:.1f}" for t in times_exp))
     print()
 
-    ratio = min(times_map) / min(times_exp)
-    ratio_med = statistics.median(times_map) / statistics.median(times_exp)
+    ratio = min(times_comp) / min(times_exp)
+    ratio_med = statistics.median(times_comp) / statistics.median(times_exp)
     verdict = "PASS" if ratio <= TARGET_RATIO else "FAIL"
-    print(f"ratio library time / exp time: {ratio:.2f}x (best), {ratio_med:.2f}x (median)")
+    print(f"ratio compiled time / exp time: {ratio:.2f}x (best), {ratio_med:.2f}x (median)")
+    print(f"ratio eager-tiles time / exp time: {min(times_map) / min(times_exp):.2f}x (best), "
+          f"{statistics.median(times_map) / statistics.median(times_exp):.2f}x (median)")
+    print(f"(info: compiled is {min(times_comp) / min(times_exp_out):.2f}x the exp into a pre-allocated output; the "
+          "floor above includes allocating, and page-faulting, its H*W*N output as a bare torch.exp does)")
     print(f"target: within {TARGET_RATIO:g}x of the bare exp floor (best times) -> {verdict}")
+    print(f"load average (1/5/15 min) at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ time), PASS/FAIL for each of the sorted and compiled routes.
 
 Run from the repository root:
 
-    .venv/bin/python experiments/bench_fis.py            # full run (~1 min on 2 cores)
+    .venv/bin/python experiments/bench_fis.py            # full run (~40 s on 2 quiet cores)
     .venv/bin/python experiments/bench_fis.py --quick    # smaller batches, fewer repeats
 """
 
@@ -127,7 +127,7 @@ def fmt_rate(r: float) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="smaller batches and fewer repeats (~15-25 s)")
+    ap.add_argument("--quick", action="store_true", help="smaller batches and fewer repeats (~10-15 s)")
     ap.add_argument("--batch", type=int, default=None, help="batch for sorted/compiled (default 1,000,000; quick 100,000)")
     ap.add_argument("--dense-batch", type=int, default=None, help="batch for dense (default 100,000; quick 20,000)")
     ap.add_argument("--fuzzylite-n", type=int, default=None, help="pyfuzzylite samples (default 20,000; quick 2,000)")
@@ -190,19 +190,28 @@ def main() -> None:
     fis_ref = tp.SocialFIS.from_preset("thesis-initial", resolution=RESOLUTION)
     with tempfile.TemporaryDirectory() as tmp:
         engine, fl_version = fuzzylite_engine(fis_ref, tmp)
-    xs_fl = [x[:n_fl].double().numpy() for x in x_all]  # the same float32 values, as float64
 
-    def run_fuzzylite() -> np.ndarray:
-        for name, arr in zip(("gender", "distance", "relationship"), xs_fl):
+    def run_fuzzylite(xs: list[np.ndarray]) -> np.ndarray:
+        for name, arr in zip(("gender", "distance", "relationship"), xs):
             engine.input_variable(name).value = arr
         engine.process()
         return np.array(engine.output_variable("lateral_spread").value, dtype=np.float64, copy=True)
 
-    times, y_fl = timed(run_fuzzylite, rep_slow)
-    best, med = rate(n_fl, times)
-    rows.append((f"pyfuzzylite {fl_version}", n_fl, best, med))
-    fl_rate = best
-    print(f"  timed pyfuzzylite        n={n_fl:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+    # its vectorised engine holds (samples x resolution) float64 arrays, so its per-sample rate
+    # drops once those leave the cache: in a full run it is also timed at 2,000 samples, for
+    # information (the target is judged at --fuzzylite-n, 20,000 by default)
+    fl_sizes = [n_fl] + ([2_000] if n_fl > 2_000 else [])
+    fl_rate = fl_rate_small = None
+    for n in fl_sizes:
+        xs_fl = [x[:n].double().numpy() for x in x_all]  # the same float32 values, as float64
+        times, y = timed(lambda: run_fuzzylite(xs_fl), rep_slow)
+        best, med = rate(n, times)
+        rows.append((f"pyfuzzylite {fl_version}", n, best, med))
+        print(f"  timed pyfuzzylite        n={n:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+        if n == n_fl:
+            fl_rate, y_fl = best, y
+        else:
+            fl_rate_small = best
 
     # ---------------------------------------------------------------- scikit-fuzzy
     sim, names, out_name, sk_version = skfuzzy_simulation(fis_ref)
@@ -268,7 +277,12 @@ def main() -> None:
             continue
         a = "PASS" if r >= TARGET_RATE else "FAIL"
         b = "PASS" if r / fl_rate >= TARGET_VS_FUZZYLITE else "FAIL"
-        print(f"  torchprox {m:<8}: {r:,.0f} evals/s -> {a};  {r / fl_rate:,.0f}x pyfuzzylite -> {b}")
+        print(f"  torchprox {m:<8}: {r:,.0f} evals/s -> {a};  {r / fl_rate:,.0f}x pyfuzzylite "
+              f"({n_fl:,} samples) -> {b}")
+        if fl_rate_small:
+            c = "PASS" if r / fl_rate_small >= TARGET_VS_FUZZYLITE else "FAIL"
+            print(f"  {'':<19} (info: {r / fl_rate_small:,.0f}x pyfuzzylite at its faster 2,000-sample rate -> {c})")
+    print(f"load average (1/5/15 min) at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -99,3 +99,22 @@ def test_ros_costmap_values():
         to_ros_costmap(torch.tensor([[float("nan")]]))
     with pytest.raises(tp.InvalidInputError, match="max_cost"):
         to_ros_costmap(cost, max_cost=0.0)
+
+
+def test_compiled_grid_kernel_matches_tiled_route():
+    from torchprox.social import grid_gaussian_sum
+
+    scene = default_scene(torch.float64)
+    model = tp.SocialModel(dtype=torch.float64)
+    grid = Grid((0.0, 0.0), (16, 20), 0.5)
+    people = torch.stack([scene.people.tensor(), scene.people.tensor().flip(0)])
+    robots = torch.stack([scene.robot, scene.robot + 1.0])
+    valid = torch.tensor([[True] * 5, [True, True, False, True, False]])
+    tiled = social_cost_map(model, people, robots, grid, valid=valid)
+    # the grid-separable formulation, eagerly and compiled
+    terms = model.person_terms(people, robots)
+    xs, ys = grid.axes(torch.float64)
+    eager = grid_gaussian_sum(xs, ys, terms, model.amplitudes(terms, valid))
+    torch.testing.assert_close(eager, tiled, rtol=1e-12, atol=1e-14)
+    compiled = social_cost_map(model, people, robots, grid, valid=valid, compiled=True)
+    torch.testing.assert_close(compiled, tiled, rtol=1e-12, atol=1e-14)

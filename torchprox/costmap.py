@@ -8,6 +8,7 @@ and a cell's cost is the cost at its centre.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ import torch
 
 from ._validate import as_float_tensor, check_finite, check_range
 from .errors import InvalidInputError
-from .social import SocialModel
+from .social import SocialModel, grid_gaussian_sum
 
 __all__ = [
     "FREE_SPACE", "Grid", "INSCRIBED_OBSTACLE", "LETHAL_OBSTACLE", "MAX_NON_OBSTACLE", "merge_static",
@@ -70,12 +71,17 @@ class Grid:
         h, w = self.shape
         return (x0, x0 + w * self.resolution, y0, y0 + h * self.resolution)
 
-    def points(self, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
-        """(H*W, 2) cell centres (x, y) in metres, row-major."""
+    def axes(self, dtype: torch.dtype = torch.float32, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cell-centre coordinates: columns' x (W,) and rows' y (H,), metres."""
         h, w = self.shape
         x0, y0 = self.origin
         xs = x0 + (torch.arange(w, dtype=dtype, device=device) + 0.5) * self.resolution
         ys = y0 + (torch.arange(h, dtype=dtype, device=device) + 0.5) * self.resolution
+        return xs, ys
+
+    def points(self, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
+        """(H*W, 2) cell centres (x, y) in metres, row-major."""
+        xs, ys = self.axes(dtype, device)
         yy, xx = torch.meshgrid(ys, xs, indexing="ij")
         return torch.stack([xx.reshape(-1), yy.reshape(-1)], -1)
 
@@ -88,6 +94,7 @@ def social_cost_map(
     *,
     valid: torch.Tensor | None = None,
     cutoff: float | None = None,
+    compiled: bool = False,
 ) -> torch.Tensor:
     """The social cost (eq. 3.1) at every cell centre of ``grid``.
 
@@ -99,6 +106,9 @@ def social_cost_map(
         grid: the :class:`Grid`.
         valid: optional (..., N) bool mask of real people (scenes padded to the same N).
         cutoff: optional cost below which a cell is set to 0 (like ROS' proxemic layer cutoff).
+        compiled: evaluate with the grid-separable kernel fused by ``torch.compile`` (about 4x
+            faster on large maps, a few seconds to compile on first use; same values). The
+            default evaluates ``model(people, cell_centres, robot)`` in cache-sized tiles.
 
     Returns:
         (..., H, W) costs, or (P, ..., H, W) for P parameter sets.
@@ -107,14 +117,28 @@ def social_cost_map(
         models = list(model)
         if not models or not all(isinstance(m, SocialModel) for m in models):
             raise InvalidInputError("model must be a SocialModel or a non-empty sequence of SocialModel")
-        return torch.stack([social_cost_map(m, people, robot, grid, valid=valid, cutoff=cutoff) for m in models])
+        return torch.stack([social_cost_map(m, people, robot, grid, valid=valid, cutoff=cutoff, compiled=compiled)
+                            for m in models])
     if cutoff is not None and not (math.isfinite(cutoff) and cutoff >= 0):
         raise InvalidInputError(f"cutoff must be a non-negative cost, got {cutoff!r}")
-    pts = grid.points(model.dtype, model.device)
-    cost = model(people, pts, robot, valid=valid)
+    if compiled:
+        xs, ys = grid.axes(model.dtype, model.device)
+        terms = model.person_terms(people, robot)
+        cost = _compiled_grid_sum()(xs, ys, terms, model.amplitudes(terms, valid))
+    else:
+        pts = grid.points(model.dtype, model.device)
+        cost = model(people, pts, robot, valid=valid)
+        cost = cost.reshape(*cost.shape[:-1], *grid.shape)
     if cutoff is not None:
         cost = torch.where(cost < cutoff, torch.zeros_like(cost), cost)
-    return cost.reshape(*cost.shape[:-1], *grid.shape)
+    return cost
+
+
+@functools.cache
+def _compiled_grid_sum():
+    # torch's default automatic dynamism: the first grid shape gets a static kernel tuned to it (a
+    # robot keeps one map size), later shapes one dynamic kernel instead of a recompile each
+    return torch.compile(grid_gaussian_sum)
 
 
 def _occupied(occupancy, occupied_thresh: float, like: torch.Tensor) -> torch.Tensor:

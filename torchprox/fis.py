@@ -203,6 +203,7 @@ class MamdaniFIS(nn.Module):
                 raise InvalidInputError(f"rule {r}: output has no term {r.consequent!r}")
             ante.append(row)
         self.register_buffer("_antecedents", torch.tensor(ante, dtype=torch.long), persistent=False)
+        self._antecedent_rows = tuple(tuple(row) for row in ante)
         # rule indices per output set, as Python data so that export traces no data-dependent op
         self._rule_groups = tuple(
             [i for i, r in enumerate(self.rules) if r.consequent == t] for t in self.outputs
@@ -250,30 +251,53 @@ class MamdaniFIS(nn.Module):
 
     def forward(self, *xs: torch.Tensor) -> torch.Tensor:
         xs = self._prepare(xs)
-        grid = self.grid()
-        centroid = _Centroid(self.output_sets(grid), grid, self.default, self.method)
         shape = xs[0].shape
         flat = [x.reshape(-1) for x in xs]
+        grid = self.grid()
+        sets = self.output_sets(grid)
         if self.method == "compiled" and not tracing():
-            fn = _COMPILED.get(self)
-            if fn is None:
-                fn = _COMPILED[self] = torch.compile(self._infer_dense, dynamic=True)
-            # output sets are computed outside: inside, inductor would inline their exp into the
-            # (batch x grid) reduction and recompute it for every evaluation
-            grid = self.grid()
-            return fn(self.output_sets(grid), grid, *flat).reshape(shape)
+            levels_fn, centroid_fn = self._compiled()
+            return centroid_fn(levels_fn(*flat), sets, grid).reshape(shape)
+        centroid = _Centroid(sets, grid, self.default, self.method)
         if tracing() or flat[0].numel() <= _CHUNK:
-            return self._infer(flat, centroid).reshape(shape)
+            return centroid(self._levels(*flat)).reshape(shape)
         # Blocks keep every (block, ...) temporary cache-resident (experiments/bench_fis.py).
         blocks = zip(*(x.split(_CHUNK) for x in flat))
-        return torch.cat([self._infer(list(b), centroid) for b in blocks]).reshape(shape)
+        return torch.cat([centroid(self._levels(*b)) for b in blocks]).reshape(shape)
 
-    def _infer_dense(self, sets: torch.Tensor, grid: torch.Tensor, *xs: torch.Tensor) -> torch.Tensor:
-        return self._infer(list(xs), _Centroid(sets, grid, self.default, "dense"))
+    def _levels(self, *xs: torch.Tensor) -> torch.Tensor:
+        # Elementwise throughout (no stacking or gathers until the end), so that torch.compile
+        # fuses memberships, rules and aggregation into one pass; (..., K).
+        mus = [[mf(x) for mf in self.inputs[n].values()] for n, x in zip(self.input_names, xs)]
+        strength = []
+        for row in self._antecedent_rows:
+            w = mus[0][row[0]]
+            for v in range(1, len(row)):
+                w = torch.minimum(w, mus[v][row[v]])
+            strength.append(w)
+        cols = []
+        for group in self._rule_groups:
+            if not group:
+                cols.append(torch.zeros_like(mus[0][0]))
+                continue
+            w = strength[group[0]]
+            for r in group[1:]:
+                w = torch.maximum(w, strength[r])
+            cols.append(w)
+        return torch.stack(cols, -1)
 
-    def _infer(self, xs: list[torch.Tensor], centroid: _Centroid) -> torch.Tensor:
-        mus = [torch.stack([mf(x) for mf in self.inputs[n].values()], -1) for n, x in zip(self.input_names, xs)]
-        return centroid(self.levels(self._strengths(mus)))
+    def _dense_centroid(self, levels: torch.Tensor, sets: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+        return _Centroid(sets, grid, self.default, "dense")(levels)
+
+    def _compiled(self):
+        # Two graphs, and the output sets computed outside both: fused into one, inductor inlines
+        # the memberships (and the sets' exp) into the (batch x grid) reduction and recomputes
+        # them for every grid point, which made it 1.6x slower (experiments/bench_fis.py).
+        fns = _COMPILED.get(self)
+        if fns is None:
+            fns = _COMPILED[self] = (torch.compile(self._levels),
+                                     torch.compile(self._dense_centroid))
+        return fns
 
     def _prepare(self, xs) -> list[torch.Tensor]:
         if len(xs) != len(self.input_names):

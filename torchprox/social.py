@@ -380,19 +380,24 @@ class SocialModel(nn.Module):
             raise InvalidInputError(f"points must have shape (..., M, 2), got {tuple(points.shape)}")
         check_last_dim("points", points, 2, "x m, y m")
         check_finite("points", points)
-        amp = self.amplitude * torch.ones_like(terms["x"])
-        if valid is not None:
-            if valid.dtype != torch.bool or valid.shape[-1:] != amp.shape[-1:]:
-                raise InvalidInputError(f"valid must be a bool tensor (..., N={amp.shape[-1]}), got "
-                                        f"{valid.dtype} {tuple(valid.shape)}")
-            amp = amp * valid.to(amp.dtype)
+        amp = self.amplitudes(terms, valid)
         n = amp.shape[-1]
         m = points.shape[-2]
         chunk = max(256, _CHUNK_ELEMENTS // max(n, 1))
         if tracing() or m <= chunk:
             return _gaussian_sum(points, terms, amp)
-        # Tiles of points keep the (..., m, N) temporaries cache-resident (see experiments/bench_model.py).
+        # Tiles of points keep the (..., m, N) temporaries cache-resident (experiments/bench_costmap.py).
         return torch.cat([_gaussian_sum(p, terms, amp) for p in points.split(chunk, dim=-2)], -1)
+
+    def amplitudes(self, terms: dict[str, torch.Tensor], valid: torch.Tensor | None = None) -> torch.Tensor:
+        """(..., N) per-person amplitude: ``A``, or 0 where ``valid`` (bool (..., N)) is False."""
+        amp = self.amplitude * torch.ones_like(terms["x"])
+        if valid is None:
+            return amp
+        if not isinstance(valid, torch.Tensor) or valid.dtype != torch.bool or valid.shape[-1:] != amp.shape[-1:]:
+            raise InvalidInputError(f"valid must be a bool tensor (..., N={amp.shape[-1]}), got "
+                                    f"{getattr(valid, 'dtype', type(valid))} {tuple(getattr(valid, 'shape', ()))}")
+        return amp * valid.to(device=amp.device, dtype=amp.dtype)
 
     def _people(self, people) -> torch.Tensor:
         if isinstance(people, People):
@@ -403,6 +408,32 @@ class SocialModel(nn.Module):
 
 
 _CHUNK_ELEMENTS = 1 << 16
+
+
+def grid_gaussian_sum(
+    xs: torch.Tensor, ys: torch.Tensor, t: dict[str, torch.Tensor], amp: torch.Tensor
+) -> torch.Tensor:
+    """The same sum on a grid of columns ``xs`` (W,) and rows ``ys`` (H,) -> (..., H, W).
+
+    On a grid, ``d cos(theta - theta_i)`` is a column term plus a row term (and so is the
+    lateral offset), so no per-cell offsets are formed. Eagerly this materialises (..., N, H, W)
+    temporaries; under ``torch.compile`` it fuses into one pass, the fastest route
+    (``social_cost_map(..., compiled=True)``).
+    """
+    c, s = t["cos"][..., :, None], t["sin"][..., :, None]
+    dx = xs - t["x"][..., :, None]  # (..., N, W)
+    dy = ys - t["y"][..., :, None]  # (..., N, H)
+    front = (dy * s)[..., :, :, None] + (dx * c)[..., :, None, :]  # (..., N, H, W)
+    side = (dy * c)[..., :, :, None] - (dx * s)[..., :, None, :]
+    # exp(-x) as exp2(-x log2 e), the log2 e folded into the per-person coefficients: one multiply
+    # fewer per cell-person, about 12 % faster compiled (experiments/bench_costmap.py)
+    k_front, k_back, k_lat = (_LOG2E * t[k][..., :, None, None] for k in ("k_front", "k_back", "k_lat"))
+    k_f = torch.where(front > 0, k_front, k_back)
+    e = torch.exp2(-(k_f * front * front + k_lat * side * side))
+    return (amp[..., :, None, None] * e).sum(-3)
+
+
+_LOG2E = 1.4426950408889634
 
 
 def _gaussian_sum(points: torch.Tensor, t: dict[str, torch.Tensor], amp: torch.Tensor) -> torch.Tensor:
