@@ -5,6 +5,7 @@ matplotlib is imported lazily with the non-interactive Agg backend; figures are 
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -75,8 +76,7 @@ def _boundary(ax, model: SocialModel, person: list[float], robot, color, label, 
     ax.contour(cost.numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color])
     ax.plot([], [], color=color, label=label)  # legend proxy: contour sets carry no label
     ax.plot(person[0], person[1], "o", color="0.4" if person[5] < 0.5 else "w", mec="k", ms=9)
-    ax.annotate("", xy=(person[0] + 0.4 * torch.cos(torch.tensor(person[4])).item(),
-                        person[1] + 0.4 * torch.sin(torch.tensor(person[4])).item()),
+    ax.annotate("", xy=(person[0] + 0.4 * math.cos(person[4]), person[1] + 0.4 * math.sin(person[4])),
                 xytext=(person[0], person[1]), arrowprops={"arrowstyle": "->"})
 
 
@@ -121,10 +121,9 @@ def plot_cost_map(cost: torch.Tensor, grid: Grid, people: torch.Tensor | None = 
     if threshold is not None:
         ax.contour(c, levels=[threshold], extent=grid.extent, origin="lower", colors=["tab:cyan"])
     if people is not None:
-        p = people.detach().cpu()
-        for row in p:
-            ax.plot(row[0], row[1], "o", color="0.4" if row[5] < 0.5 else "w", mec="k", ms=8)
-            ax.arrow(row[0], row[1], 0.4 * torch.cos(row[4]), 0.4 * torch.sin(row[4]), head_width=0.12, color="k")
+        for x, y, _, _, heading, gender, _ in people.detach().cpu().tolist():
+            ax.plot(x, y, "o", color="0.4" if gender < 0.5 else "w", mec="k", ms=8)
+            ax.arrow(x, y, 0.4 * math.cos(heading), 0.4 * math.sin(heading), head_width=0.12, color="k")
     if robot is not None:
         r = torch.as_tensor(robot).detach().cpu()
         ax.plot(r[0], r[1], "s", color="tab:green", mec="k", ms=10, label="robot")
