@@ -1,0 +1,7 @@
+"""Path planning on social cost maps (thesis §2.4, §3.4): the objective, planners, metrics."""
+
+from .objective import (DEFAULT_COST_WEIGHT, as_cost_array, cost_at, inflate_obstacles, objective,
+                        path_cost_integral, path_length)
+
+__all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cost_at", "inflate_obstacles", "objective",
+           "path_cost_integral", "path_length"]

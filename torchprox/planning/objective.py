@@ -1,0 +1,118 @@
+"""The objective every planner is measured on, written once (planning issue).
+
+``J(path) = L(path) + w * integral_path c(s) ds``: the path length ``L`` in metres plus
+``w = cost_weight`` (default :data:`DEFAULT_COST_WEIGHT`, metres per unit cost-metre) times the
+line integral of the merged cost map ``c`` along the path. ``c`` is piecewise constant: a point
+costs what the grid cell containing it costs; points outside the grid cost ``inf`` (the room's
+walls). The integral is a midpoint sum over sub-segments no longer than a quarter cell, so it is
+exact up to where a sub-segment straddles a cell border.
+
+Maps here are numpy or torch ``(H, W)`` arrays on a :class:`~torchprox.costmap.Grid`, ``inf`` in
+lethal cells (obstacles inflated by the robot's footprint, see ``inflate_obstacles``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..costmap import Grid
+from ..errors import InvalidInputError
+
+__all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cell_of", "cost_at", "inflate_obstacles", "objective",
+           "path_cost_integral", "path_length"]
+
+#: Weight ``w`` of the cost integral in the objective (m per unit cost-metre): one metre walked
+#: through a person's centre (cost A = 1) is worth four metres of detour.
+DEFAULT_COST_WEIGHT = 4.0
+
+
+def as_cost_array(cost, grid: Grid) -> np.ndarray:
+    """(H, W) float64 numpy copy of a torch or numpy cost map, checked against ``grid``."""
+    arr = cost.detach().cpu().numpy() if hasattr(cost, "detach") else np.asarray(cost)
+    arr = np.asarray(arr, dtype=np.float64)
+    if arr.shape != tuple(grid.shape):
+        raise InvalidInputError(f"cost map must have the grid's shape {grid.shape}, got {arr.shape}")
+    if np.isnan(arr).any():
+        raise InvalidInputError("cost map contains NaN")
+    if (arr < 0).any():
+        raise InvalidInputError("cost map must be >= 0")
+    return arr
+
+
+def _path(path) -> np.ndarray:
+    p = path.detach().cpu().numpy() if hasattr(path, "detach") else np.asarray(path)
+    p = np.asarray(p, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
+        raise InvalidInputError(f"path must have shape (P, 2) with P >= 1, got {p.shape}")
+    if not np.isfinite(p).all():
+        raise InvalidInputError("path contains NaN or infinite values")
+    return p
+
+
+def cell_of(points: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, inside) of the cells containing ``points`` (..., 2) in metres."""
+    x0, y0 = grid.origin
+    col = np.floor((points[..., 0] - x0) / grid.resolution).astype(np.int64)
+    row = np.floor((points[..., 1] - y0) / grid.resolution).astype(np.int64)
+    h, w = grid.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    return np.clip(row, 0, h - 1), np.clip(col, 0, w - 1), inside
+
+
+def cost_at(cost: np.ndarray, grid: Grid, points: np.ndarray) -> np.ndarray:
+    """Cost of the cells containing ``points`` (..., 2); ``inf`` outside the grid."""
+    row, col, inside = cell_of(np.asarray(points, dtype=np.float64), grid)
+    return np.where(inside, cost[row, col], np.inf)
+
+
+def path_length(path) -> float:
+    """Length in metres of the polyline ``path`` (P, 2)."""
+    p = _path(path)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def path_cost_integral(path, cost, grid: Grid) -> float:
+    """``integral_path c(s) ds`` (unit cost times metres) of the polyline ``path`` (P, 2) over the
+    cost map ``cost`` (H, W); ``inf`` if the path touches a lethal cell or leaves the grid."""
+    p = _path(path)
+    c = as_cost_array(cost, grid)
+    if len(p) == 1:
+        return 0.0
+    seg = np.diff(p, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    pieces = np.maximum(1, np.ceil(seg_len / (grid.resolution / 4.0))).astype(np.int64)
+    # midpoints of every sub-segment, all segments at once
+    idx = np.repeat(np.arange(len(seg)), pieces)
+    k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    frac = (k + 0.5) / pieces[idx]
+    mids = p[idx] + frac[:, None] * seg[idx]
+    vals = cost_at(c, grid, mids)
+    if not np.isfinite(vals).all():
+        return math.inf
+    return float((vals * (seg_len[idx] / pieces[idx])).sum())
+
+
+def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
+    """``L(path) + cost_weight * integral_path c ds`` (metres); ``inf`` through lethal cells."""
+    if not (math.isfinite(cost_weight) and cost_weight >= 0):
+        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
+    return path_length(path) + cost_weight * path_cost_integral(path, cost, grid)
+
+
+def inflate_obstacles(occupancy, grid: Grid, radius: float) -> np.ndarray:
+    """(H, W) bool: cells whose centre lies within ``radius`` metres of an occupied cell's
+    centre (the robot's footprint as a disc; scipy's exact Euclidean distance transform)."""
+    from scipy import ndimage
+
+    occ = occupancy.detach().cpu().numpy() if hasattr(occupancy, "detach") else np.asarray(occupancy)
+    occ = occ.astype(bool)
+    if occ.shape != tuple(grid.shape):
+        raise InvalidInputError(f"occupancy must have the grid's shape {grid.shape}, got {occ.shape}")
+    if not (math.isfinite(radius) and radius >= 0):
+        raise InvalidInputError(f"radius must be a non-negative number of metres, got {radius!r}")
+    if not occ.any():
+        return occ
+    dist = ndimage.distance_transform_edt(~occ) * grid.resolution
+    return dist <= radius + 1e-12
