@@ -10,7 +10,7 @@ import torch
 import torchprox as tp
 from torchprox.costmap import (INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, Grid, merge_static, social_cost_map,
                                to_ros_costmap)
-from torchprox.scenes import default_scene
+from torchprox.scenarios import builtin_scenario
 
 
 def test_grid_points_are_cell_centres():
@@ -33,19 +33,19 @@ def test_bad_grid(kw):
 
 
 def test_cost_map_samples_the_model():
-    scene = default_scene(torch.float64)
+    scene = builtin_scenario("demo")
     model = tp.SocialModel(dtype=torch.float64)
     grid = Grid((0.0, 0.0), (8, 10), 1.0)
-    cmap = social_cost_map(model, scene.people.tensor(), scene.robot, grid)
+    cmap = social_cost_map(model, scene.people, scene.robot(), grid)
     assert cmap.shape == (8, 10)
-    direct = model(scene.people.tensor(), torch.tensor([[3.5, 2.5]], dtype=torch.float64), scene.robot)
+    direct = model(scene.people, torch.tensor([[3.5, 2.5]], dtype=torch.float64), scene.robot())
     assert cmap[2, 3].item() == pytest.approx(direct.item(), rel=1e-12)
 
 
 def test_batched_over_scenes_and_parameter_sets():
-    scene = default_scene()
-    people = torch.stack([scene.people.tensor(), scene.people.tensor().flip(0)])  # 2 scenes
-    robots = torch.stack([scene.robot, scene.robot + 1.0])
+    scene = builtin_scenario("demo")
+    people = torch.stack([scene.people, scene.people.flip(0)]).float()  # 2 scenes
+    robots = torch.stack([scene.robot(), scene.robot() + 1.0]).float()
     grid = Grid((0.0, 0.0), (16, 20), 0.5)
     models = [tp.SocialModel.from_preset("thesis-initial"), tp.SocialModel.from_preset("thesis-truth")]
     maps = social_cost_map(models, people, robots, grid)
@@ -56,14 +56,14 @@ def test_batched_over_scenes_and_parameter_sets():
 
 
 def test_cutoff():
-    scene = default_scene()
+    scene = builtin_scenario("demo")
     grid = Grid((0.0, 0.0), (16, 20), 0.5)
     model = tp.SocialModel()
-    full = social_cost_map(model, scene.people.tensor(), scene.robot, grid)
-    cut = social_cost_map(model, scene.people.tensor(), scene.robot, grid, cutoff=0.1)
+    full = social_cost_map(model, scene.people, scene.robot(), grid)
+    cut = social_cost_map(model, scene.people, scene.robot(), grid, cutoff=0.1)
     assert torch.equal(cut, torch.where(full < 0.1, 0.0, full))
     with pytest.raises(tp.InvalidInputError, match="cutoff"):
-        social_cost_map(model, scene.people.tensor(), scene.robot, grid, cutoff=-1.0)
+        social_cost_map(model, scene.people, scene.robot(), grid, cutoff=-1.0)
 
 
 def test_merge_static():
@@ -104,11 +104,11 @@ def test_ros_costmap_values():
 def test_compiled_grid_kernel_matches_tiled_route():
     from torchprox.social import grid_gaussian_sum
 
-    scene = default_scene(torch.float64)
+    scene = builtin_scenario("demo")
     model = tp.SocialModel(dtype=torch.float64)
     grid = Grid((0.0, 0.0), (16, 20), 0.5)
-    people = torch.stack([scene.people.tensor(), scene.people.tensor().flip(0)])
-    robots = torch.stack([scene.robot, scene.robot + 1.0])
+    people = torch.stack([scene.people, scene.people.flip(0)])
+    robots = torch.stack([scene.robot(), scene.robot() + 1.0])
     valid = torch.tensor([[True] * 5, [True, True, False, True, False]])
     tiled = social_cost_map(model, people, robots, grid, valid=valid)
     # the grid-separable formulation, eagerly and compiled

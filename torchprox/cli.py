@@ -20,19 +20,20 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from .costmap import social_cost_map, to_ros_costmap
     from .export import export_model
     from .plotting import plot_cost_map, plot_memberships, plot_personal_space_panels, save_figure
-    from .scenes import default_scene
+    from .scenarios import builtin_scenario
     from .social import PRIVATE_THRESHOLD, SocialModel
 
     out = Path(args.out)
     t0 = time.perf_counter()
     model = SocialModel.from_preset(args.preset, resolution=args.resolution)
-    scene = default_scene()
+    scene = builtin_scenario("demo")
+    people, robot, grid = scene.people.float(), scene.robot().float(), scene.grid()
     with torch.no_grad():
-        cost = social_cost_map(model, scene.people.tensor(), scene.robot, scene.grid)
+        cost = social_cost_map(model, people, robot, grid)
     written = [
-        save_figure(plot_cost_map(cost, scene.grid, scene.people.tensor(), scene.robot,
+        save_figure(plot_cost_map(cost, grid, people, robot,
                                   threshold=PRIVATE_THRESHOLD * float(model.amplitude.detach()),
-                                  title=f"social cost map, default scene ({args.preset}); cyan: private boundary"),
+                                  title=f"social cost map, demo scenario ({args.preset}); cyan: private boundary"),
                     out / "cost_map.png"),
         save_figure(plot_memberships(model.fis, compare=SocialModel.from_preset("thesis-truth").fis,
                                      labels=(args.preset, "thesis-truth")), out / "memberships.png"),
@@ -41,16 +42,28 @@ def _cmd_render(args: argparse.Namespace) -> int:
     ros = to_ros_costmap(cost, max_cost=float(model.amplitude.detach()))
     from ._io import atomic_write_text
 
-    h, w = scene.grid.shape
+    h, w = grid.shape
     # PGM rows run top-down: flip so that the image matches map_server's convention
     pgm = f"P2\n{w} {h}\n255\n" + "\n".join(" ".join(str(int(v)) for v in row) for row in ros.flip(0).tolist()) + "\n"
     written.append(atomic_write_text(out / "cost_map_ros.pgm", pgm))
     for suffix in (".json", ".fll", ".fcl", ".onnx"):
         written.append(export_model(model, out / f"model{suffix}"))
-    print(f"default scene: {len(scene.people)} people, grid {h}x{w} at {scene.grid.resolution} m, "
+    print(f"demo scenario: {len(people)} people, grid {h}x{w} at {grid.resolution} m, "
           f"max cost {cost.max().item():.3f}, {time.perf_counter() - t0:.1f} s")
     for p in written:
         print(f"wrote {p}")
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from .scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
+
+    for name in BUILTIN_SCENARIOS:
+        s = builtin_scenario(name)
+        people = f"{len(s.people)} {'person' if len(s.people) == 1 else 'people'}"
+        print(f"{name:<16} {s.task:<9} {people:<9} {s.room[0]:g} x {s.room[1]:g} m  {s.description}")
+        if args.export:
+            print(f"  wrote {save_scenario(s, Path(args.export) / f'{name}.json')}")
     return 0
 
 
@@ -62,15 +75,20 @@ def build_parser() -> argparse.ArgumentParser:
                                      "for human-aware navigation.")
     parser.add_argument("--version", action="version", version=f"torchprox {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    p = sub.add_parser("render", help="render the default scene's social cost map, the MF figures "
-                       "(Fig. 3.5, 3.6) and export the model", description="Render the built-in default "
-                       "scene's social cost map, the membership functions (Fig. 3.5) and personal-space "
+    p = sub.add_parser("render", help="render the demo scenario's social cost map, the MF figures "
+                       "(Fig. 3.5, 3.6) and export the model", description="Render the built-in demo "
+                       "scenario's social cost map, the membership functions (Fig. 3.5) and personal-space "
                        "panels (Fig. 3.6), and export the model as JSON, FLL, FCL and ONNX.")
     p.add_argument("--out", default="results/default", help="output folder (default: %(default)s)")
     p.add_argument("--preset", default="thesis-initial", choices=sorted(PRESETS), help="model preset "
                    "(default: %(default)s)")
     p.add_argument("--resolution", type=int, default=1000, help="centroid resolution (default: %(default)s)")
     p.set_defaults(func=_cmd_render)
+    p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in "
+                       "scenarios (name, task, people, room, description); --export writes each as a scenario "
+                       "file, the format `plan --scenario FILE` reads.")
+    p.add_argument("--export", metavar="DIR", help="also write each scenario to DIR/NAME.json")
+    p.set_defaults(func=_cmd_scenarios)
     return parser
 
 
