@@ -68,3 +68,18 @@ def test_inflation_is_a_disc():
     assert not inflate_obstacles(np.zeros((10, 10)), GRID, 0.3).any()
     with pytest.raises(tp.InvalidInputError, match="radius"):
         inflate_obstacles(occ, GRID, -1.0)
+
+
+def test_one_cell_steps_are_four_pieces_whatever_the_rounding():
+    from torchprox.planning.objective import sub_segments
+
+    grid = tp.Grid.from_size((0.0, 0.0), (10.0, 8.0), 0.05)
+    xs, _ = grid.axes(torch.float64)
+    steps = np.diff(xs.numpy())
+    assert (sub_segments(np.abs(steps), 0.05) == 4).all()
+
+
+def test_zero_weight_keeps_lethal_infinite():
+    c = np.zeros((10, 10))
+    c[5, 5] = np.inf
+    assert objective([[0.05, 0.55], [0.95, 0.55]], c, GRID, cost_weight=0.0) == math.inf

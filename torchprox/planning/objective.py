@@ -21,7 +21,7 @@ from ..costmap import Grid
 from ..errors import InvalidInputError
 
 __all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cell_of", "cost_at", "inflate_obstacles", "objective",
-           "path_cost_integral", "path_length"]
+           "path_cost_integral", "path_length", "sub_segments"]
 
 #: Weight ``w`` of the cost integral in the objective (m per unit cost-metre): one metre walked
 #: through a person's centre (cost A = 1) is worth four metres of detour.
@@ -67,6 +67,14 @@ def cost_at(cost: np.ndarray, grid: Grid, points: np.ndarray) -> np.ndarray:
     return np.where(inside, cost[row, col], np.inf)
 
 
+def sub_segments(seg_len: np.ndarray, resolution: float) -> np.ndarray:
+    """Number of midpoint-rule pieces per segment: ``max(1, ceil(len / (res / 4)))``, with a
+    1e-9 tolerance so that a one-cell step is 4 pieces whatever the rounding of its endpoints
+    (without it, 83 of the 199 column steps of a 10 m, 0.05 m grid got 5, putting the middle
+    sample on a cell border)."""
+    return np.maximum(1, np.ceil(seg_len / (resolution / 4.0) - 1e-9)).astype(np.int64)
+
+
 def path_length(path) -> float:
     """Length in metres of the polyline ``path`` (P, 2)."""
     p = _path(path)
@@ -82,7 +90,7 @@ def path_cost_integral(path, cost, grid: Grid) -> float:
         return 0.0
     seg = np.diff(p, axis=0)
     seg_len = np.linalg.norm(seg, axis=1)
-    pieces = np.maximum(1, np.ceil(seg_len / (grid.resolution / 4.0))).astype(np.int64)
+    pieces = sub_segments(seg_len, grid.resolution)
     # midpoints of every sub-segment, all segments at once
     idx = np.repeat(np.arange(len(seg)), pieces)
     k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
@@ -98,7 +106,10 @@ def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) 
     """``L(path) + cost_weight * integral_path c ds`` (metres); ``inf`` through lethal cells."""
     if not (math.isfinite(cost_weight) and cost_weight >= 0):
         raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
-    return path_length(path) + cost_weight * path_cost_integral(path, cost, grid)
+    integral = path_cost_integral(path, cost, grid)
+    if math.isinf(integral):  # lethal is lethal even at cost_weight 0 (0 * inf would be NaN)
+        return math.inf
+    return path_length(path) + cost_weight * integral
 
 
 def inflate_obstacles(occupancy, grid: Grid, radius: float) -> np.ndarray:

@@ -1,0 +1,344 @@
+"""Grid-optimal reference planner on the one objective of :mod:`torchprox.planning.objective`.
+
+:func:`plan_grid` returns the polyline of cell centres (with the exact start and goal as its end
+points) that minimises ``J = L + w * integral c ds`` (:func:`~torchprox.planning.objective.objective`)
+among all polylines whose segments are the graph's moves. It is the reference ``L_opt`` of the
+reward's ``dL`` (SPEC decision 9) and the yardstick any sampling planner (T-RRT) is compared with.
+
+Graph
+    Nodes are the grid's cells (node ``row * W + col``); lethal cells (``cost == inf``) have no
+    edges. A directed edge joins a cell's centre to the centre of each neighbour in the move set:
+
+    * ``connectivity=4``: the 4 axial moves (length ``res``). A shortest 4-connected path is a
+      Manhattan path: its length exceeds the straight line by up to ``sqrt(2)`` (+41 %, at 45°).
+    * ``connectivity=8``: plus the 4 diagonals (``sqrt(2) res``). Worst excess +8.24 %, at
+      22.5° (``sqrt(4 - 2 sqrt 2)``).
+    * ``connectivity=16`` (default): plus the 8 knight moves ``(±1, ±2), (±2, ±1)``
+      (``sqrt(5) res``). Worst excess +2.75 %, at 13.3° (``sqrt(10 - 4 sqrt 5)``, at
+      ``atan(sqrt 5 - 2)``, between the axial and the knight direction; +1.3 % at most
+      between the knight and the diagonal directions).
+
+    (A shortest free-space path combines the two moves either side of the goal's direction;
+    between the axial move and a move of slope 1/a the length is ``dx + k dy`` with
+    ``k = len - a``, and ``(dx + k dy) / sqrt(dx^2 + dy^2)`` peaks at ``sqrt(1 + k^2)`` where
+    ``dy / dx = k``: :data:`METRIC_BIAS`.)
+
+    On a free map these bounds are the whole error of the returned length; with costs the
+    optimum over grid polylines can also differ from the continuous optimum by where the
+    polyline crosses cell borders.
+
+Edge weights
+    The weight of an edge is *exactly* ``objective([centre_u, centre_v], cost, grid, w)``: the
+    same sub-segment count (``objective.sub_segments``), the same midpoints and the same
+    cell look-up, evaluated with the same floating-point operations for all cells at once (the
+    sample row depends only on the row and the sample column only on the column, so each
+    sample is one ``cost[rows, cols]`` gather). Hence the graph's shortest path minimises the
+    objective itself, and a path's graph distance equals ``objective`` of the path up to
+    summation order (about 1e-15 relative). A knight move's middle sample lies on a cell border
+    by construction; the cell look-up (``floor``) then decides, as it does for any path.
+
+Lethal cells and corner cutting
+    An edge exists only if no sample of it is lethal (``inf``), and, stricter than the
+    objective's samples, only if the segment never *touches* a lethal cell: a diagonal touches
+    its two side cells at their common corner, so it needs both to be non-lethal (no squeezing
+    between two obstacle corners); a knight move crosses four cells (its own two plus the two
+    it passes between), all of which must be non-lethal. The optimum is therefore over grid
+    polylines that keep off lethal cells, and its objective is always finite.
+
+Start and goal
+    The exact start joins the centre of the cell containing it, and the centre of the goal's
+    cell joins the exact goal, each with its ``objective`` as weight; start and goal in the
+    same cell give the direct segment. Start or goal outside the grid is an input error; in a
+    lethal cell, or with no path between them, the result has ``success=False``, an empty path
+    and ``objective = length_m = inf``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..costmap import Grid
+from ..errors import InvalidInputError
+from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cell_of, objective, path_length, sub_segments
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
+
+__all__ = ["CONNECTIVITIES", "GridPlanResult", "METRIC_BIAS", "grid_graph", "grid_moves", "plan_grid"]
+
+#: Move sets: (d_row, d_col) offsets of each connectivity, in edge order.
+CONNECTIVITIES: dict[int, tuple[tuple[int, int], ...]] = {
+    4: ((0, 1), (1, 0), (0, -1), (-1, 0)),
+    8: ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)),
+    16: ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1),
+         (1, 2), (2, 1), (1, -2), (2, -1), (-1, 2), (-2, 1), (-1, -2), (-2, -1)),
+}
+
+#: Worst-case ratio of a shortest free-space grid path to the straight line, per connectivity
+#: (the grid's metric bias): ``sqrt 2`` at 45°, ``sqrt(4 - 2 sqrt 2)`` at 22.5°, ``sqrt(10 - 4 sqrt 5)``
+#: at 13.3°.
+METRIC_BIAS: dict[int, float] = {4: math.sqrt(2.0), 8: math.sqrt(4.0 - 2.0 * math.sqrt(2.0)),
+                                 16: math.sqrt(10.0 - 4.0 * math.sqrt(5.0))}
+
+
+@dataclass(frozen=True)
+class GridPlanResult:
+    """Result of :func:`plan_grid`.
+
+    Attributes:
+        path: (P, 2) float64 polyline in metres: the exact start, the centres of the cells passed,
+            the exact goal (empty (0, 2) when ``success`` is False).
+        success: whether a path was found.
+        objective: :func:`~torchprox.planning.objective.objective` of ``path`` (``inf`` on failure).
+        length_m: length of ``path`` in metres (``inf`` on failure).
+        seconds: wall-clock time of the call.
+    """
+
+    path: np.ndarray
+    success: bool
+    objective: float
+    length_m: float
+    seconds: float
+
+
+def grid_moves(connectivity: int) -> tuple[tuple[int, int], ...]:
+    """The (d_row, d_col) moves of ``connectivity`` (4, 8 or 16)."""
+    if isinstance(connectivity, bool) or connectivity not in CONNECTIVITIES:
+        raise InvalidInputError(f"connectivity must be one of {sorted(CONNECTIVITIES)}, got {connectivity!r}")
+    return CONNECTIVITIES[connectivity]
+
+
+def _check_weight(cost_weight) -> float:
+    if isinstance(cost_weight, bool):
+        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
+    try:
+        w = float(cost_weight)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}") from None
+    if not (math.isfinite(w) and w >= 0):
+        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
+    return w
+
+
+def _centres(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """Cell-centre x of each column (W,) and y of each row (H,), float64 (the path's points)."""
+    h, w = grid.shape
+    x0, y0 = grid.origin
+    return x0 + (np.arange(w) + 0.5) * grid.resolution, y0 + (np.arange(h) + 0.5) * grid.resolution
+
+
+def _index(idx: np.ndarray):
+    """``idx`` as a slice where it is consecutive (a view instead of a gather), else itself."""
+    if len(idx) and idx[-1] - idx[0] == len(idx) - 1 and (len(idx) < 2 or bool((np.diff(idx) == 1).all())):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: int, w: float):
+    """Objective of the segment from each cell centre to the centre ``(dr, dc)`` away.
+
+    Returns (row slice, col slice, weights) for the source cells whose target is in the grid;
+    ``inf`` where the edge is not allowed. Same arithmetic as ``path_cost_integral``.
+    """
+    h, wd = grid.shape
+    res = grid.resolution
+    x0, y0 = grid.origin
+    xs, ys = _centres(grid)
+    rs = slice(max(0, -dr), max(max(0, -dr), min(h, h - dr)))
+    cs = slice(max(0, -dc), max(max(0, -dc), min(wd, wd - dc)))
+    if rs.start == rs.stop or cs.start == cs.stop:  # the grid is too small for this move
+        return rs, cs, np.empty((rs.stop - rs.start, cs.stop - cs.start))
+    r = np.arange(h)[rs]
+    col = np.arange(wd)[cs]
+    p0y, p0x = ys[r], xs[col]
+    segy, segx = ys[r + dr] - p0y, xs[col + dc] - p0x  # exactly np.diff of the path's points
+    sq = segx[None, :] * segx[None, :] + segy[:, None] * segy[:, None]  # norm's (x*x).sum(), x then y
+    seg_len = np.sqrt(sq)
+    pieces = sub_segments(seg_len, res)
+    # one value per move type normally; the loop keeps exactness should rounding ever split it
+    values = [n for n in range(int(pieces.min()), int(pieces.max()) + 1)
+              if n == pieces.min() or n == pieces.max() or bool((pieces == n).any())]
+    integral = np.zeros_like(seg_len)
+    for n in values:
+        acc = np.zeros_like(seg_len)
+        for k in range(n):
+            frac = (k + 0.5) / n
+            rows = np.floor((p0y + frac * segy - y0) / res).astype(np.int64)
+            cols = np.floor((p0x + frac * segx - x0) / res).astype(np.int64)
+            # a sample between two centres lies in the grid; clip only guards the indexing
+            acc += c[_index(np.clip(rows, 0, h - 1))][:, _index(np.clip(cols, 0, wd - 1))]
+        integral = acc if len(values) == 1 else np.where(pieces == n, acc, integral)
+    integral *= seg_len / pieces
+    ok = np.isfinite(integral)
+    # never touch a lethal cell: the source, the target, and the cells the move passes between
+    touched = [(0, 0), (dr, dc)]
+    if abs(dr) == 1 and abs(dc) == 1:
+        touched += [(dr, 0), (0, dc)]
+    elif abs(dc) == 2:
+        touched += [(0, dc // 2), (dr, dc // 2)]
+    elif abs(dr) == 2:
+        touched += [(dr // 2, 0), (dr // 2, dc)]
+    for tr, tc in touched:
+        ok &= ~lethal[rs.start + tr:rs.stop + tr, cs.start + tc:cs.stop + tc]
+    weight = seg_len + w * integral if w > 0 else seg_len.copy()
+    weight[~ok] = np.inf
+    return rs, cs, weight
+
+
+def grid_graph(cost, grid: Grid, *, cost_weight: float = DEFAULT_COST_WEIGHT, connectivity: int = 16) -> csr_matrix:
+    """The planner's directed graph as a ``scipy.sparse`` CSR matrix (H*W, H*W).
+
+    Node ``row * W + col`` is the centre of cell ``[row, col]``; entry ``(u, v)`` is
+    ``objective([centre_u, centre_v], cost, grid, cost_weight)`` for every allowed move (see the
+    module docstring); absent entries are non-edges.
+    """
+    if not isinstance(grid, Grid):
+        raise InvalidInputError(f"grid must be a torchprox.Grid, got {type(grid).__name__}")
+    c = as_cost_array(cost, grid)
+    w = _check_weight(cost_weight)
+    moves = grid_moves(connectivity)
+    return _graph(c, grid, w, moves)
+
+
+def _graph(c: np.ndarray, grid: Grid, w: float, moves) -> csr_matrix:
+    from scipy.sparse import csr_matrix  # scipy only when planning: `import torchprox` needs torch, numpy
+
+    table = _weight_table(c, grid, w, moves)
+    n, k = table.shape
+    valid = np.isfinite(table)
+    indices = _padded_structure(grid.shape, moves)[0].reshape(n, k)[valid]
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(valid.sum(1), out=indptr[1:])
+    return csr_matrix((table[valid], indices, indptr), shape=(n, n))
+
+
+def _weight_table(c: np.ndarray, grid: Grid, w: float, moves) -> np.ndarray:
+    """(H*W, K) weight of move ``j`` from node ``u`` (``inf``: no edge)."""
+    h, wd = grid.shape
+    lethal = np.isinf(c)
+    table = np.empty((h, wd, len(moves)))
+    full = np.empty((h, wd))
+    for j, (dr, dc) in enumerate(moves):
+        rs, cs, weight = _move_weights(c, grid, lethal, dr, dc, w)
+        full.fill(np.inf)
+        full[rs, cs] = weight
+        table[:, :, j] = full
+    return table.reshape(h * wd, len(moves))
+
+
+@functools.lru_cache(maxsize=4)
+def _padded_structure(shape: tuple[int, int], moves) -> tuple[np.ndarray, np.ndarray]:
+    """CSR ``indices`` and ``indptr`` with every move of every node (targets off the grid point
+    back at the node itself; their weight is ``inf``). Cached: a robot re-plans on one grid."""
+    h, wd = shape
+    n, k = h * wd, len(moves)
+    rows, cols = np.divmod(np.arange(n, dtype=np.int32), np.int32(wd))
+    indices = np.empty((n, k), dtype=np.int32)
+    for j, (dr, dc) in enumerate(moves):
+        inside = (rows + dr >= 0) & (rows + dr < h) & (cols + dc >= 0) & (cols + dc < wd)
+        indices[:, j] = np.where(inside, rows * wd + cols + (dr * wd + dc), rows * wd + cols)
+    indices = indices.reshape(-1)
+    indptr = np.arange(0, n * k + 1, k, dtype=np.int64 if n * k >= 2**31 else np.int32)
+    indices.flags.writeable = False
+    indptr.flags.writeable = False
+    return indices, indptr
+
+
+def _shortest(c: np.ndarray, grid: Grid, w: float, moves, src: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dijkstra from ``src``: (distances, predecessors). The graph keeps every node's K moves,
+    the forbidden ones with weight ``inf``, which ``limit`` (the largest float) tells scipy to
+    ignore; this skips compressing K*H*W entries (about 1 s on a 1000 x 1000 grid)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n = c.size
+    indices, indptr = _padded_structure(tuple(grid.shape), tuple(moves))
+    graph = csr_matrix((_weight_table(c, grid, w, moves).reshape(-1), indices, indptr), shape=(n, n))
+    return dijkstra(graph, directed=True, indices=src, return_predecessors=True, limit=np.finfo(np.float64).max)
+
+
+def _point(name: str, value, grid: Grid) -> np.ndarray:
+    arr = value.detach().cpu().numpy() if hasattr(value, "detach") else value
+    try:
+        p = np.asarray(arr, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got {value!r}") from None
+    if p.shape != (2,):
+        raise InvalidInputError(f"{name} must have shape (2,) [x m, y m], got {p.shape}")
+    if not np.isfinite(p).all():
+        raise InvalidInputError(f"{name} contains NaN or infinite values")
+    _, _, inside = cell_of(p, grid)
+    if not bool(inside):
+        raise InvalidInputError(f"{name} {tuple(p)} lies outside the grid, extent {grid.extent}")
+    return p
+
+
+def _failure(t0: float) -> GridPlanResult:
+    return GridPlanResult(np.empty((0, 2)), False, math.inf, math.inf, time.perf_counter() - t0)
+
+
+def plan_grid(
+    cost,
+    grid: Grid,
+    start,
+    goal,
+    *,
+    cost_weight: float = DEFAULT_COST_WEIGHT,
+    connectivity: int = 16,
+) -> GridPlanResult:
+    """Grid-optimal path from ``start`` to ``goal`` on the objective ``L + w * integral c ds``.
+
+    Args:
+        cost: (H, W) merged cost map (numpy or torch; ``inf`` in lethal cells, no NaN, >= 0).
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+        start, goal: (x, y) in metres, inside the grid.
+        cost_weight: ``w`` of the objective (>= 0; default
+            :data:`~torchprox.planning.objective.DEFAULT_COST_WEIGHT`).
+        connectivity: 4, 8 or 16 moves per cell (default 16: 8-connectivity plus knight moves;
+            see the module docstring for each one's metric bias).
+
+    Returns:
+        :class:`GridPlanResult`; its ``objective`` is ``objective(path, cost, grid, cost_weight)``,
+        comparable with any planner's. Dijkstra (``scipy.sparse.csgraph``) on the graph of
+        :func:`grid_graph`.
+
+    Raises:
+        InvalidInputError: bad cost map, grid, points, weight or connectivity.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(grid, Grid):
+        raise InvalidInputError(f"grid must be a torchprox.Grid, got {type(grid).__name__}")
+    c = as_cost_array(cost, grid)
+    w = _check_weight(cost_weight)
+    moves = grid_moves(connectivity)
+    s = _point("start", start, grid)
+    g = _point("goal", goal, grid)
+    (sr, sc, _), (gr, gc, _) = cell_of(s, grid), cell_of(g, grid)
+    sr, sc, gr, gc = int(sr), int(sc), int(gr), int(gc)
+    if math.isinf(c[sr, sc]) or math.isinf(c[gr, gc]):
+        return _failure(t0)
+    if (sr, sc) == (gr, gc):
+        path = np.stack([s, g])
+    else:
+        h, wd = grid.shape
+        src, dst = sr * wd + sc, gr * wd + gc
+        dist, pred = _shortest(c, grid, w, moves, src)
+        if not math.isfinite(dist[dst]):
+            return _failure(t0)
+        nodes = [dst]
+        while nodes[-1] != src:
+            nodes.append(int(pred[nodes[-1]]))
+        nodes = np.array(nodes[::-1])
+        xs, ys = _centres(grid)
+        centres = np.stack([xs[nodes % wd], ys[nodes // wd]], -1)
+        path = np.concatenate([s[None], centres, g[None]])
+        keep = np.ones(len(path), dtype=bool)
+        keep[1:] = np.any(path[1:] != path[:-1], axis=1)  # start/goal exactly on a centre
+        path = path[keep]
+    return GridPlanResult(path, True, objective(path, c, grid, w), path_length(path), time.perf_counter() - t0)
