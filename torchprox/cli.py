@@ -55,6 +55,45 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plan(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from ._io import atomic_write_text
+    from .export import load_model
+    from .planning.tasks import plan_scenario
+    from .plotting import plot_plan, save_figure
+    from .robot import RobotModel
+    from .scenarios import load_scenario
+    from .social import SocialModel
+
+    scenario = load_scenario(args.scenario)
+    if args.model:
+        model = load_model(args.model)
+        if not isinstance(model, SocialModel):
+            raise ValueError(f"--model must hold a SocialModel, {args.model} holds a {type(model).__name__}")
+        model = model.double()
+    else:
+        model = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    robot = RobotModel(dtype=torch.float64)
+    outcome = plan_scenario(scenario, model, truth=truth, seed=args.seed, robot=robot)
+    out = Path(args.out)
+    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    doc = outcome.to_json(scenario.start, scenario.goal)
+    doc["model"] = args.model or "thesis-initial"
+    written = [atomic_write_text(out / "plan.json", json.dumps(doc, indent=1) + "\n"),
+               save_figure(plot_plan(scenario, outcome, model, truth, head.numpy()), out / "plan.png")]
+    print(f"{scenario.name} ({scenario.task}), seed {args.seed}: success {outcome.success}, length "
+          f"{outcome.length_m:.2f} m, cost {outcome.cost:.3f} (grid-optimal {outcome.optimal_cost:.3f}), "
+          f"ID {outcome.interaction_degree:.3f}, UD {outcome.unacceptable_degree:.3f}, "
+          f"{outcome.plan_seconds:.2f} s")
+    for p in written:
+        print(f"wrote {p}")
+    return 0 if outcome.success else 1
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from .scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
 
@@ -89,6 +128,17 @@ def build_parser() -> argparse.ArgumentParser:
                        "file, the format `plan --scenario FILE` reads.")
     p.add_argument("--export", metavar="DIR", help="also write each scenario to DIR/NAME.json")
     p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("plan", help="plan a scenario's task with T-RRT and score it", description="Plan a "
+                       "scenario's task (cross, visit everyone, approach) with T-RRT on the model's estimated "
+                       "social map, beside the grid-optimal planner on the same map and objective, and score the "
+                       "path against the people's true model (thesis-truth). Writes DIR/plan.json and "
+                       "DIR/plan.png; exits 1 if planning failed.")
+    p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="built-in name (see `torchprox "
+                   "scenarios`) or scenario file")
+    p.add_argument("--model", metavar="FILE", help="model .json (a SocialModel; default: thesis-initial)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default: %(default)s)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_plan)
     return parser
 
 

@@ -132,3 +132,49 @@ def plot_cost_map(cost: torch.Tensor, grid: Grid, people: torch.Tensor | None = 
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     return fig
+
+
+def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_xy):
+    """``plan.png``: the estimated social map the robot planned on, the people (dots, heading
+    arrows), their true private (B_p, solid) and quality-interaction (B_i, dashed) boundaries,
+    the T-RRT path, the grid-optimal path and the waypoints."""
+    from .metrics import normalised_distance
+
+    plt = _plt()
+    grid = scenario.grid()
+    people = scenario.people.to(model.dtype)
+    robot = torch.as_tensor(robot_xy, dtype=model.dtype)
+    with torch.no_grad():
+        est = social_cost_map(model, people, robot, grid)
+    fig, ax = plt.subplots(figsize=(9, 9 * grid.shape[0] / grid.shape[1] + 0.6))
+    im = ax.imshow(est.numpy(), origin="lower", extent=grid.extent, cmap="magma_r")
+    fig.colorbar(im, ax=ax, label="estimated social cost", shrink=0.8)
+    occ = scenario.occupancy()
+    if occ.any():
+        ax.contourf(occ.astype(float), levels=[0.5, 1.5], extent=grid.extent, origin="lower", colors=["0.3"])
+    if len(people):
+        r = normalised_distance(grid.points(torch.float64).numpy(), scenario.people, robot_xy, truth).min(-1)
+        r = r.reshape(grid.shape)
+        ax.contour(r, levels=[2.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="solid")
+        ax.contour(r, levels=[3.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="dashed")
+        ax.plot([], [], color="tab:cyan", label="true B_p")
+        ax.plot([], [], color="tab:cyan", ls="--", label="true B_i")
+    for x, y, _, _, heading, gender, _ in scenario.people.tolist():
+        ax.plot(x, y, "o", color="0.4" if gender < 0.5 else "w", mec="k", ms=8)
+        ax.arrow(x, y, 0.4 * math.cos(heading), 0.4 * math.sin(heading), head_width=0.12, color="k")
+    if len(outcome.optimal_path):
+        ax.plot(outcome.optimal_path[:, 0], outcome.optimal_path[:, 1], "--", color="tab:blue", lw=1.5,
+                label=f"grid-optimal (J = {outcome.optimal_cost:.2f})")
+    if len(outcome.path):
+        ax.plot(outcome.path[:, 0], outcome.path[:, 1], "-", color="tab:green", lw=2,
+                label=f"T-RRT (J = {outcome.cost:.2f}, L = {outcome.length_m:.2f} m)")
+    for wx, wy in outcome.waypoints:
+        ax.plot(wx, wy, "*", color="tab:red", ms=11)
+    ax.plot(*scenario.start, "s", color="tab:green", mec="k", ms=10, label="start")
+    ax.set_xlim(grid.extent[:2])
+    ax.set_ylim(grid.extent[2:])
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{scenario.name}: ID {outcome.interaction_degree:.2f}, UD {outcome.unacceptable_degree:.3f}")
+    ax.legend(loc="upper left", fontsize=8)
+    return fig

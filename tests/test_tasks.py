@@ -1,0 +1,78 @@
+"""Planning a scenario's task end to end, and the `torchprox plan` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import torchprox as tp
+from torchprox.cli import main
+from torchprox.metrics import normalised_distance
+from torchprox.planning import cost_at
+from torchprox.planning.tasks import APPROACH_RADIUS, plan_scenario
+from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario
+
+
+@pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
+def test_every_builtin_scenario_is_solvable(name):
+    """Decision 5: the Hall-derived output sets must leave every built-in scenario solvable."""
+    s = builtin_scenario(name)
+    out = plan_scenario(s, seed=0)
+    assert out.success, out.legs
+    assert np.allclose(out.path[0], s.start)
+    if s.goal is not None:
+        assert np.allclose(out.path[-1], s.goal)
+    assert len(out.waypoints) == (1 if s.task == "cross" else len(s.people))
+    # the reference planner is optimal on the same map and objective, so T-RRT cannot beat it by
+    # more than the grid's metric bias (2.75 % for 16-connectivity, docs/metrics.md)
+    assert out.cost >= out.optimal_cost / 1.0275 - 1e-9
+    assert np.isfinite(out.true_optimal_length_m) and out.true_optimal_length_m > 0
+
+
+def test_approach_poses_lie_between_the_estimated_boundaries():
+    s = builtin_scenario("visit-3")
+    model = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    out = plan_scenario(s, model, seed=1)
+    for leg in out.legs:
+        i = leg["person"]
+        r = normalised_distance(np.array([leg["goal"]]), s.people[i:i + 1], np.array(leg["start"]), model)
+        assert r[0, 0] == pytest.approx(APPROACH_RADIUS, abs=1e-6)
+
+
+def test_plans_avoid_obstacles_and_are_seeded():
+    s = builtin_scenario("cross-room")
+    from dataclasses import replace
+
+    s = replace(s, obstacles=(((4.5, 0.0), (4.9, 3.0)),))
+    a, b = plan_scenario(s, seed=3), plan_scenario(s, seed=3)
+    assert np.array_equal(a.path, b.path)
+    occ = s.occupancy()
+    pts = np.concatenate([np.linspace(p, q, 50) for p, q in zip(a.path[:-1], a.path[1:])])
+    assert np.isfinite(cost_at(np.where(occ, np.inf, 0.0), s.grid(), pts)).all()
+
+
+def test_plan_command_writes_json_and_png(tmp_path, capsys):
+    assert main(["plan", "--scenario", "approach-1", "--seed", "2", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    for key in ("path", "start", "goal", "length_m", "cost", "optimal_length_m", "optimal_cost",
+                "interaction_degree", "unacceptable_degree", "min_distance_m", "plan_seconds"):
+        assert key in doc, key
+    assert doc["path"][0] == doc["start"] and doc["seed"] == 2
+    assert (tmp_path / "plan.png").stat().st_size > 10_000
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_plan_command_with_an_exported_model_and_a_scenario_file(tmp_path):
+    model = tp.SocialModel.from_preset("thesis-truth")
+    tp.export_model(model, tmp_path / "m.json")
+    from torchprox.scenarios import save_scenario
+
+    save_scenario(builtin_scenario("visit-2"), tmp_path / "s.json")
+    assert main(["plan", "--scenario", str(tmp_path / "s.json"), "--model", str(tmp_path / "m.json"),
+                 "--out", str(tmp_path / "o")]) == 0
+    assert json.loads((tmp_path / "o" / "plan.json").read_text())["model"].endswith("m.json")
+    tp.export_model(model.fis, tmp_path / "f.json")
+    assert main(["plan", "--scenario", "visit-2", "--model", str(tmp_path / "f.json"), "--out", str(tmp_path)]) == 2
