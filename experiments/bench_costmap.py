@@ -29,27 +29,15 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Callable
 
 import torch
 
 import torchprox as tp
-import torchprox.costmap  # noqa: F401  (makes tp.costmap available)
+from _timing import timed  # experiments/_timing.py (scripts run from anywhere: sys.path[0] is this folder)
 
 THREADS = 2
 TARGET_RATIO = 3.0
 ROOM = 20.0  # m
-
-
-def timed(fn: Callable[[], object], repeats: int) -> tuple[list[float], object]:
-    """Warm up once (same size), then ``repeats`` timed calls; returns (times in s, last result)."""
-    out = fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return times, out
 
 
 def make_people(n: int, g: torch.Generator) -> torch.Tensor:
@@ -81,7 +69,7 @@ def main() -> None:
     model = tp.SocialModel.from_preset("thesis-initial")
     people = make_people(n, g)
     robot = torch.tensor([1.0, 1.0])
-    grid = tp.costmap.Grid.from_size((0.0, 0.0), (ROOM, ROOM), res)
+    grid = tp.Grid.from_size((0.0, 0.0), (ROOM, ROOM), res)
     h, w = grid.shape
     elements = h * w * n
 
@@ -97,7 +85,7 @@ def main() -> None:
     print()
 
     with torch.inference_mode():
-        times_map, cost = timed(lambda: tp.costmap.social_cost_map(model, people, robot, grid), repeats)
+        times_map, cost = timed(lambda: tp.social_cost_map(model, people, robot, grid), repeats)
         t0 = time.perf_counter()  # first call at the timed size: compiles a kernel for this grid
         tp.social_cost_map(model, people, robot, grid, compiled=True)
         compile_s = time.perf_counter() - t0

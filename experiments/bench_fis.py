@@ -35,29 +35,18 @@ import platform
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
 
 import numpy as np
 import torch
 
 import torchprox as tp
-import torchprox.export  # noqa: F401  (export_model lives here; not re-exported by torchprox)
+from _timing import timed  # experiments/_timing.py (scripts run from anywhere: sys.path[0] is this folder)
+
 
 THREADS = 2
 RESOLUTION = 1000
 TARGET_RATE = 1_000_000
 TARGET_VS_FUZZYLITE = 100.0
-
-
-def timed(fn: Callable[[], object], repeats: int) -> tuple[list[float], object]:
-    """Warm up once (same size), then ``repeats`` timed calls; returns (times in s, last result)."""
-    out = fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return times, out
 
 
 def make_inputs(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -72,7 +61,7 @@ def fuzzylite_engine(fis: tp.SocialFIS, tmpdir: str):
     import fuzzylite as fl
 
     path = os.path.join(tmpdir, "social.fll")
-    torchprox.export.export_model(fis, path)
+    tp.export_model(fis, path)
     return fl.FllImporter().from_file(path), fl.__version__
 
 
