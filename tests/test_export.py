@@ -198,3 +198,23 @@ def test_pathlike_and_str(tmp_path):
     p1 = tp.export_model(tp.SocialFIS(), tmp_path / "a.fll")
     p2 = tp.export_model(tp.SocialFIS(), str(tmp_path / "b.fll"))
     assert isinstance(p1, Path) and p1.read_text() == p2.read_text()
+
+
+def test_load_refuses_non_finite_state_and_unreadable_paths(tmp_path):
+    path = tp.export_model(tp.SocialFIS(), tmp_path / "m.json")
+    doc = json.loads(path.read_text())
+    key = next(iter(doc["state"]))
+    doc["state"][key] = float("nan")
+    (tmp_path / "nan.json").write_text(json.dumps(doc))
+    with pytest.raises(tp.ModelFormatError, match="non-finite"):
+        tp.load_model(tmp_path / "nan.json")
+    doc["state"] = [1, 2]
+    (tmp_path / "list.json").write_text(json.dumps(doc))
+    with pytest.raises(tp.ModelFormatError, match="'state' must be an object"):
+        tp.load_model(tmp_path / "list.json")
+    with pytest.raises(tp.ModelFormatError, match="cannot read"):
+        tp.load_model(tmp_path)
+    with pytest.raises(tp.ModelFormatError, match="cannot read"):
+        tp.load_model(tmp_path / "missing.json")
+    with pytest.raises(tp.InvalidInputError, match="cannot write"):
+        tp.export_model(tp.SocialFIS(), path / "under-a-file.json")

@@ -96,3 +96,10 @@ def test_bad_files(tmp_path):
             load_scenario(tmp_path / name)
     with pytest.raises(tp.InvalidInputError, match="no built-in scenario or file"):
         load_scenario("nowhere")
+
+
+def test_people_must_stand_in_the_room():
+    doc = builtin_scenario("visit-2").to_dict()
+    doc["people"][0]["x"] = 50.0
+    with pytest.raises(tp.ModelFormatError, match="outside the room"):
+        Scenario.from_dict(doc)

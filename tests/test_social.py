@@ -212,3 +212,15 @@ def test_front_is_stretched_by_speed(person, dist, speed):
     assert c_moving[0] > c_still[0]  # more space in front of a walking person (decision 3)
     assert c_moving[1].item() == pytest.approx(c_still[1].item(), rel=1e-12, abs=1e-300)  # behind: sigma_f0
     assert c_moving[0] > c_moving[1]
+
+
+def test_leading_dims_that_do_not_broadcast_are_named():
+    model = tp.SocialModel()
+    with pytest.raises(tp.InvalidInputError, match="leading dims of people"):
+        model(torch.rand(2, 3, 7), torch.rand(4, 2), torch.zeros(3, 2))
+    with pytest.raises(tp.InvalidInputError, match="leading dims of people"):
+        model(torch.rand(2, 3, 7), torch.rand(5, 4, 2), torch.zeros(2))
+    with pytest.raises(tp.InvalidInputError, match="valid"):
+        model(torch.rand(2, 3, 7), torch.rand(4, 2), torch.zeros(2), valid=torch.ones(5, 3, dtype=torch.bool))
+    with pytest.raises(tp.InvalidInputError, match="sigma_f0 must be"):
+        tp.SocialModel(sigma_f0=-1.0)

@@ -76,3 +76,14 @@ def test_plan_command_with_an_exported_model_and_a_scenario_file(tmp_path):
     assert json.loads((tmp_path / "o" / "plan.json").read_text())["model"].endswith("m.json")
     tp.export_model(model.fis, tmp_path / "f.json")
     assert main(["plan", "--scenario", "visit-2", "--model", str(tmp_path / "f.json"), "--out", str(tmp_path)]) == 2
+
+
+def test_one_objective_for_trrt_and_the_reference():
+    from torchprox.planning import TRRTConfig
+
+    out = plan_scenario(builtin_scenario("demo"), seed=0, config=TRRTConfig(cost_weight=0.0))
+    assert out.cost >= out.optimal_cost / 1.0275 - 1e-9  # both measured with weight 0
+    with pytest.raises(tp.InvalidInputError, match="seed"):
+        plan_scenario(builtin_scenario("demo"), seed=1.5)
+    with pytest.raises(tp.InvalidInputError, match="scenario must be"):
+        plan_scenario("demo")

@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return args.func(args)
-    except (TorchproxError, ValueError) as exc:
+    except (TorchproxError, ValueError, OSError) as exc:
         print(f"torchprox: error: {exc}", file=sys.stderr)
         return 2
 

@@ -119,7 +119,10 @@ def social_cost_map(
             raise InvalidInputError("model must be a SocialModel or a non-empty sequence of SocialModel")
         return torch.stack([social_cost_map(m, people, robot, grid, valid=valid, cutoff=cutoff, compiled=compiled)
                             for m in models])
-    if cutoff is not None and not (math.isfinite(cutoff) and cutoff >= 0):
+    if not isinstance(grid, Grid):
+        raise InvalidInputError(f"grid must be a Grid, got {type(grid).__name__}")
+    if cutoff is not None and (isinstance(cutoff, bool) or not isinstance(cutoff, (int, float))
+                               or not (math.isfinite(cutoff) and cutoff >= 0)):
         raise InvalidInputError(f"cutoff must be a non-negative cost, got {cutoff!r}")
     if compiled:
         xs, ys = grid.axes(model.dtype, model.device)
@@ -194,8 +197,9 @@ def to_ros_costmap(
         occupancy: optional static map as in :func:`merge_static`.
         inscribed: optional (..., H, W) bool mask.
     """
-    if not (math.isfinite(max_cost) and max_cost > 0):
-        raise InvalidInputError(f"max_cost must be a positive finite cost, got {max_cost!r}")
+    if isinstance(max_cost, bool) or not isinstance(max_cost, (int, float)) or not (
+            math.isfinite(max_cost) and max_cost > 0):
+        raise InvalidInputError(f"max_cost must be a positive finite number, got {max_cost!r}")
     if not isinstance(cost, torch.Tensor) or not cost.is_floating_point():
         raise InvalidInputError("cost must be a floating-point tensor")
     if bool(torch.isnan(cost).any()):
@@ -206,9 +210,10 @@ def to_ros_costmap(
     finite = torch.where(lethal, torch.zeros_like(cost), cost)
     out = torch.round(finite / max_cost * MAX_NON_OBSTACLE).clamp(0, MAX_NON_OBSTACLE).to(torch.uint8)
     if inscribed is not None:
-        if inscribed.dtype != torch.bool or inscribed.shape[-2:] != cost.shape[-2:]:
-            raise InvalidInputError("inscribed must be a bool mask with the map's (H, W)")
-        out = torch.where(inscribed, torch.tensor(INSCRIBED_OBSTACLE, dtype=torch.uint8), out)
+        if not isinstance(inscribed, torch.Tensor) or inscribed.dtype != torch.bool \
+                or inscribed.shape[-2:] != cost.shape[-2:]:
+            raise InvalidInputError("inscribed must be a bool tensor mask with the map's (H, W)")
+        out = out.masked_fill(inscribed.to(cost.device), INSCRIBED_OBSTACLE)
     if occupancy is not None:
         lethal = lethal | _occupied(occupancy, occupied_thresh, cost)
-    return torch.where(lethal, torch.tensor(LETHAL_OBSTACLE, dtype=torch.uint8), out)
+    return out.masked_fill(lethal, LETHAL_OBSTACLE)

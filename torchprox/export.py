@@ -90,6 +90,8 @@ def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
     path = Path(os.fspath(path))
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ModelFormatError(f"{path}: cannot read the model file: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise ModelFormatError(f"{path}: not a complete JSON document (truncated or not JSON): {exc}") from None
     except UnicodeDecodeError:
@@ -109,7 +111,12 @@ def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
                                 f_f=spec["f_f"], amplitude=spec["amplitude"])
         else:
             raise ModelFormatError(f"{path}: unknown model class {doc['class']!r}")
+        if not isinstance(doc["state"], dict):
+            raise ModelFormatError(f"{path}: 'state' must be an object of parameter values")
         state = {k: torch.tensor(v, dtype=dtype) for k, v in doc["state"].items()}
+        bad = [k for k, v in state.items() if not bool(torch.isfinite(v).all())]
+        if bad:
+            raise ModelFormatError(f"{path}: non-finite parameter values in {bad}")
         model.load_state_dict(state, strict=True)
     except ModelFormatError:
         raise

@@ -73,7 +73,7 @@ def _boundary(ax, model: SocialModel, person: list[float], robot, color, label, 
     with torch.no_grad():
         cost = social_cost_map(model, people, torch.tensor(robot, dtype=model.dtype), grid)
     level = PRIVATE_THRESHOLD * float(model.amplitude.detach())
-    ax.contour(cost.numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color])
+    ax.contour(cost.cpu().numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color])
     ax.plot([], [], color=color, label=label)  # legend proxy: contour sets carry no label
     ax.plot(person[0], person[1], "o", color="0.4" if person[5] < 0.5 else "w", mec="k", ms=9)
     ax.annotate("", xy=(person[0] + 0.4 * math.cos(person[4]), person[1] + 0.4 * math.sin(person[4])),
@@ -147,7 +147,7 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
     with torch.no_grad():
         est = social_cost_map(model, people, robot, grid)
     fig, ax = plt.subplots(figsize=(9, 9 * grid.shape[0] / grid.shape[1] + 0.6))
-    im = ax.imshow(est.numpy(), origin="lower", extent=grid.extent, cmap="magma_r")
+    im = ax.imshow(est.cpu().numpy(), origin="lower", extent=grid.extent, cmap="magma_r")
     fig.colorbar(im, ax=ax, label="estimated social cost", shrink=0.8)
     occ = scenario.occupancy()
     if occ.any():

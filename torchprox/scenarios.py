@@ -32,7 +32,7 @@ import torch
 from ._io import atomic_write_text
 from .costmap import Grid
 from .errors import InvalidInputError, ModelFormatError
-from .social import PEOPLE_COLUMNS, People
+from .social import PEOPLE_COLUMNS, People, validate_people
 
 __all__ = ["BUILTIN_SCENARIOS", "Scenario", "TASKS", "builtin_scenario", "cross_room", "load_scenario",
            "random_scenario", "save_scenario", "visit_group"]
@@ -77,10 +77,10 @@ class Scenario:
             raise InvalidInputError(f"room must be a positive (width, height) in metres, got {self.room!r}")
         if not (self.resolution > 0 and math.isfinite(self.resolution)):
             raise InvalidInputError(f"resolution must be positive metres, got {self.resolution!r}")
-        People.from_tensor(self.people)  # shape check
-        from .social import validate_people
-
         validate_people(self.people)
+        outside = (self.people[:, 0] < 0) | (self.people[:, 0] > w) | (self.people[:, 1] < 0) | (self.people[:, 1] > h)
+        if bool(outside.any()):
+            raise InvalidInputError(f"people {outside.nonzero().flatten().tolist()} stand outside the room")
         for label, p in (("start", self.start), ("goal", self.goal)):
             if p is None:
                 continue
@@ -312,8 +312,6 @@ def random_scenario(seed: int, *, n_people: int = 5, room: tuple[float, float] =
         heading = rng.uniform(-math.pi, math.pi)
         rows.append((x, y, speed * math.cos(heading), speed * math.sin(heading), heading,
                      float(rng.integers(0, 2)), float(rng.uniform(0, 1))))
-    else:
-        raise InvalidInputError(f"could not place {n_people} people {min_separation} m apart in a {w} x {h} m room")
     if len(rows) < n_people:
         raise InvalidInputError(f"could not place {n_people} people {min_separation} m apart in a {w} x {h} m room")
     return Scenario(name=f"random-{seed}", task=task, people=_people(rows), start=start,

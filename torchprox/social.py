@@ -321,15 +321,17 @@ class SocialModel(nn.Module):
         if not isinstance(self.fis, SocialFIS):
             raise InvalidInputError(f"fis must be a SocialFIS, got {type(self.fis).__name__}")
         target = {"dtype": dtype or self.fis.dtype, "device": device or self.fis.device}
-        dtype = torch.float64
-        for name, value in (("sigma_f0", sigma_f0), ("f_f", f_f), ("amplitude", amplitude)):
-            if not math.isfinite(float(value)):
-                raise InvalidInputError(f"{name} must be finite, got {value}")
-        self.sigma_f0 = nn.Parameter(torch.tensor(float(sigma_f0), dtype=dtype))
+        for name, v, lo, strict in (("sigma_f0", sigma_f0, 1e-3, True), ("f_f", f_f, 0.0, False),
+                                    ("amplitude", amplitude, 1e-6, True)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
+                    v <= lo if strict else v < lo):
+                raise InvalidInputError(f"{name} must be a finite number {'>' if strict else '>='} {lo}, got {v!r}")
+        f64 = torch.float64  # built in float64, cast once to the target dtype below
+        self.sigma_f0 = nn.Parameter(torch.tensor(float(sigma_f0), dtype=f64))
         parametrize.register_parametrization(self, "sigma_f0", Positive(1e-3))
-        self.f_f = nn.Parameter(torch.tensor(float(f_f), dtype=dtype))
+        self.f_f = nn.Parameter(torch.tensor(float(f_f), dtype=f64))
         parametrize.register_parametrization(self, "f_f", NonNegative())
-        self.amplitude = nn.Parameter(torch.tensor(float(amplitude), dtype=dtype))
+        self.amplitude = nn.Parameter(torch.tensor(float(amplitude), dtype=f64))
         parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
         self.to(**target)
 
@@ -362,6 +364,7 @@ class SocialModel(nn.Module):
         robot = as_float_tensor("robot", robot, self.dtype, self.device)
         check_last_dim("robot", robot, 2, "x m, y m")
         check_finite("robot", robot)
+        _check_leading("people", people.shape[:-2], "robot", robot.shape[:-1])
         px, py = people[..., 0], people[..., 1]
         speed = torch.linalg.vector_norm(people[..., 2:4], dim=-1)  # eq. 3.5
         dist = torch.linalg.vector_norm(people[..., 0:2] - robot[..., None, :], dim=-1)  # decision 14
@@ -380,6 +383,7 @@ class SocialModel(nn.Module):
             raise InvalidInputError(f"points must have shape (..., M, 2), got {tuple(points.shape)}")
         check_last_dim("points", points, 2, "x m, y m")
         check_finite("points", points)
+        _check_leading("people", terms["x"].shape[:-1], "points", points.shape[:-2])
         amp = self.amplitudes(terms, valid)
         n = amp.shape[-1]
         m = points.shape[-2]
@@ -397,6 +401,7 @@ class SocialModel(nn.Module):
         if not isinstance(valid, torch.Tensor) or valid.dtype != torch.bool or valid.shape[-1:] != amp.shape[-1:]:
             raise InvalidInputError(f"valid must be a bool tensor (..., N={amp.shape[-1]}), got "
                                     f"{getattr(valid, 'dtype', type(valid))} {tuple(getattr(valid, 'shape', ()))}")
+        _check_leading("people", amp.shape[:-1], "valid", valid.shape[:-1])
         return amp * valid.to(device=amp.device, dtype=amp.dtype)
 
     def _people(self, people) -> torch.Tensor:
@@ -408,6 +413,14 @@ class SocialModel(nn.Module):
 
 
 _CHUNK_ELEMENTS = 1 << 16
+
+
+def _check_leading(name_a: str, a: torch.Size, name_b: str, b: torch.Size) -> None:
+    """The leading (batch) dims of two arguments must broadcast."""
+    try:
+        torch.broadcast_shapes(a, b)
+    except RuntimeError:
+        raise InvalidInputError(f"leading dims of {name_a} {tuple(a)} and {name_b} {tuple(b)} do not broadcast") from None
 
 
 def grid_gaussian_sum(

@@ -94,7 +94,7 @@ def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated
     grid = scenario.grid()
     with torch.no_grad():
         social = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), grid)
-    return merge_static(social.double(), torch.from_numpy(inflated)).numpy()
+    return merge_static(social.double().cpu(), torch.from_numpy(inflated)).numpy()
 
 
 def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, merged: np.ndarray,
@@ -142,11 +142,12 @@ def _visit_order(scenario: Scenario, start) -> list[int]:
 
 
 def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, order: list[int]):
-    """Yield (leg start, leg goal, merged estimated map, person index or None) along the task."""
+    """Yield (leg start, leg goal, merged estimated map, person index or None, head floor point)
+    along the task; the robot faces along each leg it has driven."""
     pos, yaw = scenario.start, scenario.yaw
     if scenario.task == "cross":
         head = _head(robot, pos, yaw)
-        yield pos, scenario.goal, _merged(model, scenario, head, inflated), None
+        yield pos, scenario.goal, _merged(model, scenario, head, inflated), None, head
         return
     for i in order:
         head = _head(robot, pos, yaw)
@@ -154,7 +155,7 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
         goal = approach_pose(model, scenario, i, head, merged, pos)
         if goal is None:
             raise InvalidInputError(f"no free approach pose for person {i} in scenario {scenario.name!r}")
-        yield pos, goal, merged, i
+        yield pos, goal, merged, i, head
         yaw = math.atan2(goal[1] - pos[1], goal[0] - pos[0])
         pos = goal
 
@@ -169,7 +170,15 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
+    for label, m in (("model", model), ("truth", truth)):
+        if not isinstance(m, SocialModel):
+            raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidInputError(f"seed must be an int, got {seed!r}")
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
+    cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     grid = scenario.grid()
     inflated = inflate_obstacles(scenario.occupancy(), grid, robot.footprint().circumscribed_radius)
@@ -183,7 +192,7 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     min_dist = math.inf
     intimate = personal = 0.0
     rng = np.random.default_rng(seed)
-    for start, goal, merged, person in _legs(model, scenario, robot, inflated, order):
+    for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
         res = plan_trrt(merged, grid, start, goal, config=config, seed=rng)
         ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight)
         waypoints.append(goal)
@@ -196,7 +205,7 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         paths.append(res.path if res.success else np.asarray([start, goal], dtype=np.float64))
         optimal.append(ref.path)
         if res.success and len(scenario.people):
-            m = evaluate_path(res.path, scenario.people, _head(robot, start, 0.0).numpy(), truth)
+            m = evaluate_path(res.path, scenario.people, head.detach().cpu().numpy(), truth)
             ids = np.maximum(ids, m.interaction_degrees)
             ud += m.unacceptable_degree
             min_dist = min(min_dist, m.min_distance_m)
@@ -207,7 +216,7 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if success else math.inf
     # L_opt: the grid-optimal plan of the same task on the true map (true approach poses)
     true_len = 0.0
-    for start, goal, merged, _ in _legs(truth, scenario, robot, inflated, order):
+    for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
         true_len += plan_grid(merged, grid, start, goal, cost_weight=cost_weight).length_m
     opt = _concat(optimal)
     return PlanOutcome(
