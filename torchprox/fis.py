@@ -202,7 +202,6 @@ class MamdaniFIS(nn.Module):
             if r.consequent not in self.outputs:
                 raise InvalidInputError(f"rule {r}: output has no term {r.consequent!r}")
             ante.append(row)
-        self.register_buffer("_antecedents", torch.tensor(ante, dtype=torch.long), persistent=False)
         self._antecedent_rows = tuple(tuple(row) for row in ante)
         # rule indices per output set, as Python data so that export traces no data-dependent op
         self._rule_groups = tuple(
@@ -234,20 +233,12 @@ class MamdaniFIS(nn.Module):
 
     def firing_strengths(self, *xs: torch.Tensor) -> torch.Tensor:
         """(..., R) rule firing strengths: min of antecedent memberships (eq. 2.3)."""
-        mus = self.memberships(*xs)
-        return self._strengths(mus)
-
-    def _strengths(self, mus: list[torch.Tensor]) -> torch.Tensor:
-        per_input = [mu[..., self._antecedents[:, v]] for v, mu in enumerate(mus)]  # each (..., R)
-        return torch.stack(per_input, -1).amin(-1)
+        xs = self._prepare(xs)
+        return torch.stack(self._rule_strengths(xs), -1)
 
     def levels(self, strengths: torch.Tensor) -> torch.Tensor:
         """(..., K) clip level of each output set: max over the rules that conclude it."""
-        cols = [
-            strengths[..., group].amax(-1) if group else strengths.new_zeros(strengths.shape[:-1])
-            for group in self._rule_groups
-        ]
-        return torch.stack(cols, -1)
+        return self._clip_levels(list(strengths.unbind(-1)))
 
     def forward(self, *xs: torch.Tensor) -> torch.Tensor:
         xs = self._prepare(xs)
@@ -265,24 +256,32 @@ class MamdaniFIS(nn.Module):
         blocks = zip(*(x.split(_CHUNK) for x in flat))
         return torch.cat([centroid(self._levels(*b)) for b in blocks]).reshape(shape)
 
+    # The rule stage is elementwise throughout (no stacking or gathers until the end), so that
+    # torch.compile fuses memberships, rules and aggregation into one pass.
+
     def _levels(self, *xs: torch.Tensor) -> torch.Tensor:
-        # Elementwise throughout (no stacking or gathers until the end), so that torch.compile
-        # fuses memberships, rules and aggregation into one pass; (..., K).
+        """(..., K) clip levels from validated inputs."""
+        return self._clip_levels(self._rule_strengths(xs))
+
+    def _rule_strengths(self, xs) -> list[torch.Tensor]:
         mus = [[mf(x) for mf in self.inputs[n].values()] for n, x in zip(self.input_names, xs)]
-        strength = []
+        strengths = []
         for row in self._antecedent_rows:
             w = mus[0][row[0]]
             for v in range(1, len(row)):
                 w = torch.minimum(w, mus[v][row[v]])
-            strength.append(w)
+            strengths.append(w)
+        return strengths
+
+    def _clip_levels(self, strengths: list[torch.Tensor]) -> torch.Tensor:
         cols = []
         for group in self._rule_groups:
             if not group:
-                cols.append(torch.zeros_like(mus[0][0]))
+                cols.append(torch.zeros_like(strengths[0]))
                 continue
-            w = strength[group[0]]
+            w = strengths[group[0]]
             for r in group[1:]:
-                w = torch.maximum(w, strength[r])
+                w = torch.maximum(w, strengths[r])
             cols.append(w)
         return torch.stack(cols, -1)
 
