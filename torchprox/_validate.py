@@ -8,6 +8,9 @@ that owns its inputs.
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import torch
 
 from .errors import InvalidInputError
@@ -70,3 +73,53 @@ def broadcast(names: tuple[str, ...], *tensors: torch.Tensor) -> list[torch.Tens
     except RuntimeError:
         shapes = ", ".join(f"{n}{tuple(t.shape)}" for n, t in zip(names, tensors))
         raise InvalidInputError(f"shapes do not broadcast: {shapes}") from None
+
+
+def as_number(name: str, value, *, lo: float | None = None, strict: bool = False) -> float:
+    """A finite real number (bool refused), optionally ``> lo`` (``strict``) or ``>= lo``."""
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{name} must be a number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or (lo is not None and (v <= lo if strict else v < lo)):
+        bound = "" if lo is None else f" {'>' if strict else '>='} {lo:g}"
+        raise InvalidInputError(f"{name} must be a finite number{bound}, got {value!r}")
+    return v
+
+
+def as_array(name: str, value) -> np.ndarray:
+    """A float64 numpy copy of a real-valued torch tensor, numpy array or nested sequence."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu()
+        if not (value.is_floating_point() or value.dtype in (torch.int32, torch.int64)):
+            raise InvalidInputError(f"{name} must be a real-valued array, got dtype {value.dtype}")
+        value = value.double().numpy()
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a real-valued array, got {type(value).__name__}") from None
+
+
+def as_point(name: str, value) -> np.ndarray:
+    """(2,) float64 ``[x m, y m]``, finite."""
+    try:
+        p = as_array(name, value)
+    except InvalidInputError:
+        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got {value!r}") from None
+    if p.shape != (2,):
+        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise InvalidInputError(f"{name} must be finite (no NaN or infinite values), got {p.tolist()}")
+    return p
+
+
+def as_path(name: str, value) -> np.ndarray:
+    """(P, 2) float64 polyline ``[x m, y m]`` with P >= 1, finite."""
+    p = as_array(name, value)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
+        raise InvalidInputError(f"{name} must have shape (P, 2) [x m, y m] with P >= 1, got {p.shape}")
+    if not np.isfinite(p).all():
+        raise InvalidInputError(f"{name} contains NaN or infinite values")
+    return p

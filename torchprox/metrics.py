@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ._validate import as_array, as_number, as_path, as_point
 from .errors import InvalidInputError
 from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, SocialModel, validate_people
 
@@ -108,41 +109,10 @@ class PathMetrics:
 # input conversion
 
 
-def _numpy(name: str, value) -> np.ndarray:
-    if isinstance(value, torch.Tensor):
-        value = value.detach().cpu()
-        if not (value.is_floating_point() or value.dtype in (torch.int32, torch.int64)):
-            raise InvalidInputError(f"{name} must be a real-valued array, got dtype {value.dtype}")
-        value = value.double().numpy()
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a real-valued array, got {type(value).__name__}") from None
-    return arr
-
-
-def _path(path) -> np.ndarray:
-    p = _numpy("path", path)
-    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
-        raise InvalidInputError(f"path must have shape (P, 2) [x m, y m] with P >= 1, got {p.shape}")
-    if not np.isfinite(p).all():
-        raise InvalidInputError("path contains NaN or infinite values")
-    return p
-
-
-def _point(name: str, value) -> np.ndarray:
-    p = _numpy(name, value)
-    if p.shape != (2,):
-        raise InvalidInputError(f"{name} must have shape (2,) [x m, y m], got {p.shape}")
-    if not np.isfinite(p).all():
-        raise InvalidInputError(f"{name} contains NaN or infinite values")
-    return p
-
-
 def _people(people) -> torch.Tensor:
     if isinstance(people, People):
         people = people.tensor()
-    t = torch.as_tensor(_numpy("people", people), dtype=torch.float64)
+    t = torch.as_tensor(as_array("people", people), dtype=torch.float64)
     if t.dim() != 2:
         raise InvalidInputError(f"people must have shape (N, 7), got {tuple(t.shape)}")
     validate_people(t)
@@ -150,21 +120,12 @@ def _people(people) -> torch.Tensor:
 
 
 def _positive(name: str, value, *, allow_zero: bool = False) -> float:
-    if isinstance(value, bool):
-        raise InvalidInputError(f"{name} must be a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and (v > 0 or (allow_zero and v == 0))):
-        raise InvalidInputError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} finite number, "
-                                f"got {value!r}")
-    return v
+    return as_number(name, value, lo=0.0, strict=not allow_zero)
 
 
 def _radius(name: str, tau, n: int) -> np.ndarray:
     """(N,) ``sqrt(-2 ln tau)`` from a scalar or (N,) threshold in (0, 1)."""
-    t = _numpy(name, tau)
+    t = as_array(name, tau)
     if t.shape not in ((), (n,)):
         raise InvalidInputError(f"{name} must be a number or an (N={n},) array, got shape {t.shape}")
     if not (np.isfinite(t).all() and (t > 0).all() and (t < 1).all()):
@@ -307,12 +268,12 @@ def _fractions(p: np.ndarray, centres: np.ndarray, radius: float) -> tuple[np.nd
 def normalised_distance(points, people, robot_start, true_model: SocialModel) -> np.ndarray:
     """``r_i(x) = sqrt(-2 ln(f_i(x) / A))`` (M, N) at ``points`` (M, 2) for each person of
     ``people`` (N, 7), with the perception range measured from ``robot_start`` (2,)."""
-    pts = _numpy("points", points)
+    pts = as_array("points", points)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise InvalidInputError(f"points must have shape (M, 2) [x m, y m], got {pts.shape}")
     if not np.isfinite(pts).all():
         raise InvalidInputError("points contains NaN or infinite values")
-    t = _terms(_people(people), _point("robot_start", robot_start), _model(true_model))
+    t = _terms(_people(people), as_point("robot_start", robot_start), _model(true_model))
     return np.sqrt(_r2(*_frame(pts, t), t))
 
 
@@ -321,10 +282,10 @@ def interaction_degree(path, people, robot_start, true_model: SocialModel, *,
     """``ID = sum_i clip((r_q - min_s r_i(s)) / (r_q - r_p), 0, 1)``: each person counts 0 if the
     path never enters their interaction area ``B_i``, 1 if it reaches their private boundary
     ``B_p``, linearly in ``r`` between. The minimum over the polyline is exact."""
-    p = _path(path)
+    p = as_path("path", path)
     ppl = _people(people)
     r_p, r_q = _radii(len(ppl), private_threshold, interaction_threshold)
-    t = _terms(ppl, _point("robot_start", robot_start), _model(true_model))
+    t = _terms(ppl, as_point("robot_start", robot_start), _model(true_model))
     r_min = np.sqrt(_min_r2_on_segments(p, t))
     return float(np.clip((r_q - r_min) / (r_q - r_p), 0.0, 1.0).sum())
 
@@ -334,11 +295,11 @@ def unacceptable_degree(path, people, robot_start, true_model: SocialModel, *, s
     """``UD = sum_i integral_path max(0, r_p - r_i(s)) ds`` (m times spreads): zero while the path
     stays outside every private area, growing with the depth and the length of an intrusion.
     Midpoint rule on sub-segments no longer than ``step`` m."""
-    p = _path(path)
+    p = as_path("path", path)
     ppl = _people(people)
     h = _positive("step", step)
     r_p = _radius("private_threshold", private_threshold, len(ppl))
-    t = _terms(ppl, _point("robot_start", robot_start), _model(true_model))
+    t = _terms(ppl, as_point("robot_start", robot_start), _model(true_model))
     mids, ds = _samples(p, h)
     r = np.sqrt(_r2(*_frame(mids, t), t))
     return float((np.maximum(0.0, r_p - r) * ds[:, None]).sum())
@@ -347,7 +308,7 @@ def unacceptable_degree(path, people, robot_start, true_model: SocialModel, *, s
 def min_centre_distance(path, positions) -> float:
     """``min_s min_i |p(s) - c_i|`` (m), exact over the polyline; ``positions`` (N, 2) are the
     people's centres (or the (N, 7) people array); ``inf`` when N = 0."""
-    p = _path(path)
+    p = as_path("path", path)
     c = _centres_of(positions)
     return float(_segment_distances(p, c).min()) if len(c) else math.inf
 
@@ -355,7 +316,7 @@ def min_centre_distance(path, positions) -> float:
 def zone_fraction(path, positions, radius: float) -> float:
     """Fraction of the path's length closer than ``radius`` m to any person's centre (exact:
     chord of each disc, union over people). For a zero-length path, 1 if its point is inside."""
-    p = _path(path)
+    p = as_path("path", path)
     c = _centres_of(positions)
     return _fractions(p, c, _positive("radius", radius))[1]
 
@@ -364,8 +325,8 @@ def path_length_difference(length_estimated: float, length_optimal: float) -> fl
     """``dL = L_est - L_opt`` (m; eq. 4.4, SPEC decision 9): the length of the path planned on
     the estimated map minus that of the grid-optimal path on the true map. ``L_est`` may be
     ``inf`` (no path found), ``L_opt`` must be finite."""
-    le = _numpy("length_estimated", length_estimated)
-    lo = _numpy("length_optimal", length_optimal)
+    le = as_array("length_estimated", length_estimated)
+    lo = as_array("length_optimal", length_optimal)
     if le.shape != () or math.isnan(float(le)) or float(le) < 0:
         raise InvalidInputError(f"length_estimated must be a non-negative length (m), got {length_estimated!r}")
     if lo.shape != () or not math.isfinite(float(lo)) or float(lo) < 0:
@@ -381,7 +342,7 @@ def reward(interaction_degree: float, unacceptable_degree: float, dl: float, *, 
     vals = {}
     for name, v in (("interaction_degree", interaction_degree), ("unacceptable_degree", unacceptable_degree),
                     ("dl", dl)):
-        a = _numpy(name, v)
+        a = as_array(name, v)
         if a.shape != () or math.isnan(float(a)):
             raise InvalidInputError(f"{name} must be a number, got {v!r}")
         vals[name] = float(a)
@@ -399,7 +360,7 @@ def social_map_error(estimated, true, *, mask=None) -> float:
     """``E = mean over cells of (C_est - C_true)^2`` for two (H, W) cost maps on the same grid
     (Fig. 4.6a). ``mask`` (H, W) bool restricts the mean to its True cells. The cells used must
     be finite: pass social maps (before ``merge_static``) or mask the lethal cells."""
-    e, t = _numpy("estimated", estimated), _numpy("true", true)
+    e, t = as_array("estimated", estimated), as_array("true", true)
     if e.ndim != 2 or e.shape != t.shape:
         raise InvalidInputError(f"estimated and true must be (H, W) maps of one shape, got {e.shape} and {t.shape}")
     if mask is not None:
@@ -419,7 +380,7 @@ def social_map_error(estimated, true, *, mask=None) -> float:
 def _centres_of(positions) -> np.ndarray:
     if isinstance(positions, People):
         positions = positions.position
-    c = _numpy("positions", positions)
+    c = as_array("positions", positions)
     if c.ndim != 2 or c.shape[1] not in (2, 7):
         raise InvalidInputError(f"positions must have shape (N, 2) or (N, 7) (a people array), got {c.shape}")
     if not np.isfinite(c).all():
@@ -453,10 +414,10 @@ def evaluate_path(
         private_threshold, interaction_threshold: ``tau_p``, ``tau_i`` (fractions of ``A``;
             numbers, or (N,) arrays for people with their own boundaries, ``tau_i < tau_p``).
     """
-    p = _path(path)
+    p = as_path("path", path)
     ppl = _people(people)
     n = len(ppl)
-    start = _point("robot_start", robot_start)
+    start = as_point("robot_start", robot_start)
     model = _model(true_model)
     h = _positive("step", step)
     rho = _positive("person_radius", person_radius, allow_zero=True) + _positive("robot_radius", robot_radius,

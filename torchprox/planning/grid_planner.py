@@ -63,6 +63,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._validate import as_number, as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cell_of, objective, path_length, sub_segments
@@ -115,15 +116,7 @@ def grid_moves(connectivity: int) -> tuple[tuple[int, int], ...]:
 
 
 def _check_weight(cost_weight) -> float:
-    if isinstance(cost_weight, bool):
-        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
-    try:
-        w = float(cost_weight)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}") from None
-    if not (math.isfinite(w) and w >= 0):
-        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
-    return w
+    return as_number("cost_weight", cost_weight, lo=0.0)
 
 
 def _centres(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
@@ -264,15 +257,7 @@ def _shortest(c: np.ndarray, grid: Grid, w: float, moves, src: int) -> tuple[np.
 
 
 def _point(name: str, value, grid: Grid) -> np.ndarray:
-    arr = value.detach().cpu().numpy() if hasattr(value, "detach") else value
-    try:
-        p = np.asarray(arr, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got {value!r}") from None
-    if p.shape != (2,):
-        raise InvalidInputError(f"{name} must have shape (2,) [x m, y m], got {p.shape}")
-    if not np.isfinite(p).all():
-        raise InvalidInputError(f"{name} contains NaN or infinite values")
+    p = as_point(name, value)
     _, _, inside = cell_of(p, grid)
     if not bool(inside):
         raise InvalidInputError(f"{name} {tuple(p)} lies outside the grid, extent {grid.extent}")

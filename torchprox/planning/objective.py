@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from .._validate import as_number, as_path
 from ..costmap import Grid
 from ..errors import InvalidInputError
 
@@ -42,13 +43,7 @@ def as_cost_array(cost, grid: Grid) -> np.ndarray:
 
 
 def _path(path) -> np.ndarray:
-    p = path.detach().cpu().numpy() if hasattr(path, "detach") else np.asarray(path)
-    p = np.asarray(p, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
-        raise InvalidInputError(f"path must have shape (P, 2) with P >= 1, got {p.shape}")
-    if not np.isfinite(p).all():
-        raise InvalidInputError("path contains NaN or infinite values")
-    return p
+    return as_path("path", path)
 
 
 def cell_of(points: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,8 +99,7 @@ def path_cost_integral(path, cost, grid: Grid) -> float:
 
 def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
     """``L(path) + cost_weight * integral_path c ds`` (metres); ``inf`` through lethal cells."""
-    if not (math.isfinite(cost_weight) and cost_weight >= 0):
-        raise InvalidInputError(f"cost_weight must be a non-negative number, got {cost_weight!r}")
+    cost_weight = as_number("cost_weight", cost_weight, lo=0.0)
     integral = path_cost_integral(path, cost, grid)
     if math.isinf(integral):  # lethal is lethal even at cost_weight 0 (0 * inf would be NaN)
         return math.inf

@@ -78,6 +78,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .._validate import as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length
@@ -270,15 +271,7 @@ class _Segments:
 
 
 def _point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
-    v = value.detach().cpu().numpy() if hasattr(value, "detach") else value
-    try:
-        p = np.asarray(v, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as e:
-        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got {value!r}") from e
-    if p.shape != (2,):
-        raise InvalidInputError(f"{name} must be two numbers (x, y) in metres, got shape {np.shape(v)}")
-    if not np.isfinite(p).all():
-        raise InvalidInputError(f"{name} must be finite, got {p.tolist()}")
+    p = as_point(name, value)
     x_min, x_max, y_min, y_max = grid.extent
     if not (x_min <= p[0] < x_max and y_min <= p[1] < y_max):
         raise InvalidInputError(f"{name} {p.tolist()} is outside the grid, whose extent is "
