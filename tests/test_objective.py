@@ -76,7 +76,7 @@ def test_one_cell_steps_are_four_pieces_whatever_the_rounding():
     grid = tp.Grid.from_size((0.0, 0.0), (10.0, 8.0), 0.05)
     xs, _ = grid.axes(torch.float64)
     steps = np.diff(xs.numpy())
-    assert (sub_segments(np.abs(steps), 0.05) == 4).all()
+    assert (sub_segments(np.abs(steps), 0.05 / 4) == 4).all()
 
 
 def test_zero_weight_keeps_lethal_infinite():

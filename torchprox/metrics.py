@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from ._validate import as_array, as_number, as_path, as_point
+from .planning.objective import midpoint_samples
 from .errors import InvalidInputError
 from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, SocialModel, validate_people
 
@@ -200,19 +201,6 @@ def _min_r2_on_segments(p: np.ndarray, t: dict[str, np.ndarray]) -> np.ndarray:
     return r2.min(axis=(0, 1))
 
 
-def _samples(p: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Midpoints (Q, 2) and lengths (Q,) of sub-segments no longer than ``step`` (midpoint rule)."""
-    if len(p) == 1:
-        return np.empty((0, 2)), np.empty(0)
-    seg = np.diff(p, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
-    pieces = np.maximum(1, np.ceil(seg_len / step)).astype(np.int64)
-    idx = np.repeat(np.arange(len(seg)), pieces)
-    k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    frac = (k + 0.5) / pieces[idx]
-    return p[idx] + frac[:, None] * seg[idx], seg_len[idx] / pieces[idx]
-
-
 def _segment_distances(p: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """(N,) exact ``min_s |p(s) - c_i|`` over the polyline."""
     if len(p) == 1:
@@ -300,7 +288,7 @@ def unacceptable_degree(path, people, robot_start, true_model: SocialModel, *, s
     h = _positive("step", step)
     r_p = _radius("private_threshold", private_threshold, len(ppl))
     t = _terms(ppl, as_point("robot_start", robot_start), _model(true_model))
-    mids, ds = _samples(p, h)
+    mids, ds = midpoint_samples(p, h)
     r = np.sqrt(_r2(*_frame(mids, t), t))
     return float((np.maximum(0.0, r_p - r) * ds[:, None]).sum())
 
@@ -426,7 +414,7 @@ def evaluate_path(
     t = _terms(ppl, start, model)
     r_min = np.sqrt(_min_r2_on_segments(p, t))
     ids = np.clip((r_q - r_min) / (r_q - r_p), 0.0, 1.0)
-    mids, ds = _samples(p, h)
+    mids, ds = midpoint_samples(p, h)
     r = np.sqrt(_r2(*_frame(mids, t), t))  # (Q, N)
     uds = (np.maximum(0.0, r_p - r) * ds[:, None]).sum(0)
     intrusion = ((r < r_p) * ds[:, None]).sum(0)

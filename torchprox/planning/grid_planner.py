@@ -153,7 +153,7 @@ def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: in
     segy, segx = ys[r + dr] - p0y, xs[col + dc] - p0x  # exactly np.diff of the path's points
     sq = segx[None, :] * segx[None, :] + segy[:, None] * segy[:, None]  # norm's (x*x).sum(), x then y
     seg_len = np.sqrt(sq)
-    pieces = sub_segments(seg_len, res)
+    pieces = sub_segments(seg_len, res / 4.0)
     # one value per move type normally; the loop keeps exactness should rounding ever split it
     values = [n for n in range(int(pieces.min()), int(pieces.max()) + 1)
               if n == pieces.min() or n == pieces.max() or bool((pieces == n).any())]

@@ -22,7 +22,7 @@ from ..costmap import Grid
 from ..errors import InvalidInputError
 
 __all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cell_of", "cost_at", "inflate_obstacles", "objective",
-           "path_cost_integral", "path_length", "sub_segments"]
+           "midpoint_samples", "path_cost_integral", "path_length", "sub_segments"]
 
 #: Weight ``w`` of the cost integral in the objective (m per unit cost-metre): one metre walked
 #: through a person's centre (cost A = 1) is worth four metres of detour.
@@ -62,12 +62,26 @@ def cost_at(cost: np.ndarray, grid: Grid, points: np.ndarray) -> np.ndarray:
     return np.where(inside, cost[row, col], np.inf)
 
 
-def sub_segments(seg_len: np.ndarray, resolution: float) -> np.ndarray:
-    """Number of midpoint-rule pieces per segment: ``max(1, ceil(len / (res / 4)))``, with a
-    1e-9 tolerance so that a one-cell step is 4 pieces whatever the rounding of its endpoints
-    (without it, 83 of the 199 column steps of a 10 m, 0.05 m grid got 5, putting the middle
-    sample on a cell border)."""
-    return np.maximum(1, np.ceil(seg_len / (resolution / 4.0) - 1e-9)).astype(np.int64)
+def sub_segments(seg_len: np.ndarray, step: float) -> np.ndarray:
+    """Number of midpoint-rule pieces per segment: ``max(1, ceil(len / step))``, with a 1e-9
+    tolerance so that a segment ``n`` steps long is ``n`` pieces whatever the rounding of its
+    endpoints (without it, 83 of the 199 one-cell column steps of a 10 m, 0.05 m grid at
+    ``step = res / 4`` got 5 pieces, putting the middle sample on a cell border)."""
+    return np.maximum(1, np.ceil(seg_len / step - 1e-9)).astype(np.int64)
+
+
+def midpoint_samples(p: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoints (Q, 2) and lengths (Q,) of the sub-segments of the (P, 2) polyline ``p``, each
+    segment cut into :func:`sub_segments` equal pieces no longer than ``step`` (midpoint rule)."""
+    if len(p) < 2:
+        return np.empty((0, 2)), np.empty(0)
+    seg = np.diff(p, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    pieces = sub_segments(seg_len, step)
+    idx = np.repeat(np.arange(len(seg)), pieces)
+    k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    frac = (k + 0.5) / pieces[idx]
+    return p[idx] + frac[:, None] * seg[idx], seg_len[idx] / pieces[idx]
 
 
 def path_length(path) -> float:
@@ -81,20 +95,11 @@ def path_cost_integral(path, cost, grid: Grid) -> float:
     cost map ``cost`` (H, W); ``inf`` if the path touches a lethal cell or leaves the grid."""
     p = _path(path)
     c = as_cost_array(cost, grid)
-    if len(p) == 1:
-        return 0.0
-    seg = np.diff(p, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
-    pieces = sub_segments(seg_len, grid.resolution)
-    # midpoints of every sub-segment, all segments at once
-    idx = np.repeat(np.arange(len(seg)), pieces)
-    k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    frac = (k + 0.5) / pieces[idx]
-    mids = p[idx] + frac[:, None] * seg[idx]
+    mids, lengths = midpoint_samples(p, grid.resolution / 4.0)
     vals = cost_at(c, grid, mids)
     if not np.isfinite(vals).all():
         return math.inf
-    return float((vals * (seg_len[idx] / pieces[idx])).sum())
+    return float((vals * lengths).sum())
 
 
 def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
