@@ -26,9 +26,10 @@ def test_every_builtin_scenario_is_solvable(name):
     if s.goal is not None:
         assert np.allclose(out.path[-1], s.goal)
     assert len(out.waypoints) == (1 if s.task == "cross" else len(s.people))
-    # the reference planner is optimal on the same map and objective, so T-RRT cannot beat it by
-    # more than the grid's metric bias (2.75 % for 16-connectivity, docs/metrics.md)
-    assert out.cost >= out.optimal_cost / 1.0275 - 1e-9
+    # the reference is optimal over 16-connected lattice polylines, not over all paths: with costs
+    # its bias exceeds the free-space 2.75 % (docs/metrics.md section 9: smoothed T-RRT plans came
+    # up to 7 % below it). Far below it would mean a mis-evaluated objective: a tripwire at 10 %.
+    assert out.cost >= 0.9 * out.optimal_cost
     assert np.isfinite(out.true_optimal_length_m) and out.true_optimal_length_m > 0
 
 

@@ -271,6 +271,24 @@ def test_no_smoothing_returns_the_tree_path():
     np.testing.assert_array_equal(r.path, r.raw_path)
 
 
+def test_perturbation_bends_the_path_around_a_person_toward_the_grid_optimum():
+    """Shortcuts alone leave a straight chord through the person's tail (a fixed point of them);
+    the perturbation pass (Mainprice et al. 2011) bends it around, to within 5 % of the grid-optimal
+    planner on the same map and objective, and never makes a plan worse."""
+    from torchprox.planning.grid_planner import plan_grid
+
+    cost = gaussian(ROOM, 5.0, 4.7, 0.8, 0.9)
+    best = plan_grid(cost, ROOM, (1, 5), (9, 5)).objective
+    for seed in range(5):
+        chord = plan_trrt(cost, ROOM, (1, 5), (9, 5), config=TRRTConfig(perturb_iterations=0), seed=seed)
+        bent = plan_trrt(cost, ROOM, (1, 5), (9, 5), seed=seed)
+        np.testing.assert_array_equal(chord.raw_path, bent.raw_path)  # same tree: smoothing draws later
+        assert chord.objective > 1.15 * best
+        assert bent.objective <= 1.05 * best
+        assert bent.objective == pytest.approx(objective(bent.path, cost, ROOM))
+        assert (dense_costs(bent.path, cost, ROOM, ROOM.resolution / 10) <= TRRTConfig().c_max).all()
+
+
 # ---------------------------------------------------------------------------------------- properties
 
 
@@ -350,7 +368,7 @@ def test_bad_map_grid_config_seed():
     ("goal_tolerance", 0.0), ("goal_tolerance", math.inf),
     ("max_iterations", 0), ("max_iterations", 10.0),
     ("temperature_floor", 0.0), ("temperature_floor", math.inf),
-    ("smooth", 1), ("smoothing_iterations", -1), ("cost_weight", -1.0), ("cost_per_metre", "yes"),
+    ("smooth", 1), ("smoothing_iterations", -1), ("perturb_iterations", 1.5), ("cost_weight", -1.0), ("cost_per_metre", "yes"),
     ("temperature", "hot"),
 ])
 def test_bad_config(field, value):

@@ -61,13 +61,28 @@ Collision checking
     from the segment's crossings of the grid lines) and both end cells. This is stricter than the
     objective's midpoint sum, so a path accepted here never has an infinite objective.
 
-Shortcut smoothing (after the tree reached the goal)
-    ``smoothing_iterations`` times: draw two path indices ``i < j`` from the same generator; if
-    ``j > i + 1`` and the straight segment ``p_i -> p_j`` is collision-free, crosses no cell costing
-    more than ``c_max`` (or than its ends) and does not increase the objective ``J = L + w * integral c ds``
-    (:func:`~torchprox.planning.objective.objective`; ``J`` is additive over segments, so comparing
-    the segment with the sub-path it replaces is comparing the whole paths), the sub-path is
-    replaced by the segment.
+Smoothing (after the tree reached the goal; ``smooth=True``)
+    Three passes, each keeping every segment collision-free and through no cell costing more than
+    ``c_max`` (or than its ends), and each never increasing the objective
+    ``J = L + w * integral c ds`` (:func:`~torchprox.planning.objective.objective`; ``J`` is additive
+    over segments, so comparing a few segments with the ones they replace is comparing the whole
+    paths):
+
+    1. shortcuts, ``smoothing_iterations`` times: draw two path indices ``i < j``; if ``j > i + 1``
+       and the straight segment ``p_i -> p_j`` is valid and costs no more than the sub-path it
+       replaces, it replaces it;
+    2. perturbation, ``perturb_iterations`` times (Mainprice et al., "Planning human-aware motions
+       using a sampling-based costmap planner", ICRA 2011; OMPL's ``PathSimplifier::perturbPath``):
+       the path is first cut into segments no longer than ``step``; then an interior waypoint drawn
+       at random is moved by a Gaussian step and the move kept when the two segments through it
+       cost less. The step's standard deviation shrinks geometrically from ``step / 2`` to a quarter
+       cell over the pass. Shortcuts alone only straighten: a straight chord through a person's
+       tail is a fixed point of them, while the optimum bends around the person (on the built-in
+       scenarios this pass took the plans within 1.2x of the grid optimum from 88 % to 100 % of
+       50, ``experiments/plan_builtins.py``). A move shifts a run of up to 9 consecutive
+       waypoints by one Gaussian step, weighted by a tent (1 at the centre), so that a chain of
+       waypoints can move together;
+    3. shortcuts again, dropping the waypoints the perturbation left in straight runs.
 """
 
 from __future__ import annotations
@@ -81,7 +96,7 @@ import numpy as np
 from .._validate import as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
-from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length
+from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length, sub_segments
 
 __all__ = ["TRRTConfig", "TRRTResult", "plan_trrt"]
 
@@ -126,7 +141,10 @@ class TRRTConfig:
         temperature_floor: ``T`` never falls below it (> 0). Default 1e-9 (OMPL's former
             ``min_temperature``, 10e-10).
         smooth: shortcut-smooth the path found (default True).
-        smoothing_iterations: shortcut attempts (int >= 0). Default 200.
+        smoothing_iterations: shortcut attempts in each of the two shortcut passes (int >= 0).
+            Default 200.
+        perturb_iterations: waypoint perturbations tried (int >= 0; 0 skips the pass). Default 1500
+            (about 0.15 s for an 8 m path on this project's machine).
         cost_weight: weight ``w`` of the cost integral in the objective (>= 0, m per unit
             cost-metre), used by smoothing and reported. Default
             :data:`~torchprox.planning.objective.DEFAULT_COST_WEIGHT`.
@@ -147,6 +165,7 @@ class TRRTConfig:
     temperature_floor: float = 1e-9
     smooth: bool = True
     smoothing_iterations: int = 200
+    perturb_iterations: int = 1500
     cost_weight: float = DEFAULT_COST_WEIGHT
     cost_per_metre: bool = False
 
@@ -184,6 +203,7 @@ class TRRTConfig:
         integer("n_fail_max", 0)
         integer("max_iterations", 1)
         integer("smoothing_iterations", 0)
+        integer("perturb_iterations", 0)
         for name in ("smooth", "cost_per_metre"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise bad(name, "a bool")
@@ -250,24 +270,59 @@ class _Segments:
         self.x0, self.y0 = (float(v) for v in grid.origin)
         self.res = float(grid.resolution)
         self.h, self.w = grid.shape
+        self.quarter = self.res / 4.0  # the objective's midpoint-rule step
+        self.rows = cost.tolist()  # Python floats: one-cell look-ups without numpy's per-call overhead
 
-    def max_cost(self, p: np.ndarray, q: np.ndarray) -> float:
-        """Max cost of every cell the segment ``p -> q`` passes through (``inf`` if it leaves the grid)."""
+    def at(self, x: float, y: float) -> float:
+        """Cost of the cell containing ``(x, y)``; ``inf`` outside the grid (``cost_at`` for one point)."""
+        col = math.floor((x - self.x0) / self.res)
+        row = math.floor((y - self.y0) / self.res)
+        if 0 <= row < self.h and 0 <= col < self.w:
+            return self.rows[row][col]
+        return math.inf
+
+    def max_cost(self, p, q) -> float:
+        """Max cost of every cell the segment ``p -> q`` passes through (``inf`` if it leaves the grid).
+
+        Plain Python floats (the segments here cross a few cells; numpy's per-call overhead
+        would dominate): the crossings of the grid lines, then the cell of each midpoint between
+        consecutive crossings, and of both ends."""
         px, py, qx, qy = float(p[0]), float(p[1]), float(q[0]), float(q[1])
         res = self.res
         ts = [0.0, 1.0]
         for a, b, o in ((px, qx, self.x0), (py, qy, self.y0)):
             if b != a:
                 lo, hi = (a, b) if a < b else (b, a)
-                k = np.arange(math.ceil((lo - o) / res), math.floor((hi - o) / res) + 1)
-                if len(k):
+                for k in range(math.ceil((lo - o) / res), math.floor((hi - o) / res) + 1):
                     t = (o + k * res - a) / (b - a)
-                    ts.append(t[(t > 0.0) & (t < 1.0)])
-        t = np.sort(np.concatenate([np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in ts]))
-        # midpoints between consecutive crossings (one per cell passed through) and both ends
-        s = np.concatenate([0.5 * (t[:-1] + t[1:]), [0.0, 1.0]])
-        pts = np.stack([px + s * (qx - px), py + s * (qy - py)], -1)
-        return float(cost_at(self.cost, self.grid, pts).max())
+                    if 0.0 < t < 1.0:
+                        ts.append(t)
+        ts.sort()
+        dx, dy = qx - px, qy - py
+        worst = max(self.at(px, py), self.at(qx, qy))
+        for t0, t1 in zip(ts[:-1], ts[1:]):
+            s = 0.5 * (t0 + t1)
+            v = self.at(px + s * dx, py + s * dy)
+            if v > worst:
+                worst = v
+                if worst == math.inf:
+                    break
+        return worst
+
+
+    def objective(self, p, q, w: float) -> float:
+        """``objective([p, q], cost, grid, w)`` of one segment, by the same midpoint rule
+        (:func:`~torchprox.planning.objective.sub_segments` pieces of at most a quarter cell), in
+        plain Python floats; equal to it up to summation order."""
+        px, py = float(p[0]), float(p[1])
+        dx, dy = float(q[0]) - px, float(q[1]) - py
+        length = math.hypot(dx, dy)
+        n = max(1, math.ceil(length / self.quarter - 1e-9))
+        total = 0.0
+        for k in range(n):
+            s = (k + 0.5) / n
+            total += self.at(px + s * dx, py + s * dy)
+        return length + w * total * (length / n)
 
 
 def _point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
@@ -380,7 +435,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         edge_max = seg.max_cost(nodes[k], q_new)
         if not math.isfinite(edge_max):
             continue
-        c_i, c_j = float(costs[k]), float(cost_at(c, grid, q_new))
+        c_i, c_j = float(costs[k]), seg.at(q_new[0], q_new[1])
         # transitionTest (Algorithm 2 with SPEC decision 11: the new node's cost, and the cells of its
         # edge, against c_max)
         if c_j > c_max or edge_max > max(c_max, c_i):
@@ -415,7 +470,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
             chain.append(int(parents[chain[-1]]))
         raw = nodes[chain[::-1]].copy()
         raw[0], raw[-1] = p_start, p_goal
-        path = _shortcut(raw, c, grid, seg, config, rng) if config.smooth else raw.copy()
+        path = _smooth(raw, c, grid, seg, config, rng) if config.smooth else raw.copy()
         obj = objective(path, c, grid, config.cost_weight)
         length = path_length(path)
     return TRRTResult(
@@ -424,6 +479,54 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         seconds=time.perf_counter() - t_start, raw_path=raw, tree_nodes=nodes[:n].copy(),
         tree_parents=parents[:n].copy(), tree_costs=costs[:n].copy(), n_refine=n_refine,
     )
+
+
+def _smooth(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
+            rng: np.random.Generator) -> np.ndarray:
+    """Shortcuts, perturbation, shortcuts (module docstring, Smoothing)."""
+    p = _shortcut(path, c, grid, seg, config, rng)
+    if config.perturb_iterations:
+        p = _shortcut(_perturb(p, c, grid, seg, config, rng), c, grid, seg, config, rng)
+    return p
+
+
+#: Largest half-width (in waypoints) of one perturbation move.
+_MAX_HALF_WIDTH = 4
+
+
+def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
+             rng: np.random.Generator) -> np.ndarray:
+    """Random waypoint moves that lower the objective (module docstring, Smoothing pass 2)."""
+    step, c_max, w, iters = float(config.step), float(config.c_max), config.cost_weight, config.perturb_iterations
+    pieces = sub_segments(np.linalg.norm(np.diff(path, axis=0), axis=1), step)
+    p = np.concatenate([a + (b - a) * (np.arange(n)[:, None] / n) for a, b, n in zip(path[:-1], path[1:], pieces)]
+                       + [path[-1:]])
+    if len(p) < 3:
+        return p
+    end_cost = cost_at(c, grid, p)
+    seg_j = [seg.objective(a, b, w) for a, b in zip(p[:-1], p[1:])]  # segment k joins p[k] and p[k+1]
+    s0, s1 = step / 2.0, min(step / 2.0, grid.resolution / 4.0)
+    last = len(p) - 1
+    for it in range(iters):
+        sigma = s0 * (s1 / s0) ** (it / max(1, iters - 1))
+        i = int(rng.integers(1, last))
+        h = int(rng.integers(0, _MAX_HALF_WIDTH + 1))  # move the waypoints i-h..i+h, a tent of weights
+        lo, hi = max(1, i - h), min(last - 1, i + h)
+        weight = 1.0 - np.abs(np.arange(lo, hi + 1) - i)[:, None] / (h + 1.0)
+        moved = p[lo:hi + 1] + weight * rng.normal(0.0, sigma, 2)
+        c_moved = [seg.at(x, y) for x, y in moved.tolist()]
+        if not all(v <= c_max for v in c_moved):  # also refuses inf (outside the grid, lethal)
+            continue
+        trial = [p[lo - 1].tolist(), *moved.tolist(), p[hi + 1].tolist()]
+        new_j = [seg.objective(a, b, w) for a, b in zip(trial[:-1], trial[1:])]
+        if not sum(new_j) < sum(seg_j[lo - 1:hi + 1]):
+            continue
+        ends = [float(end_cost[lo - 1]), *c_moved, float(end_cost[hi + 1])]
+        if any(seg.max_cost(trial[k], trial[k + 1]) > max(c_max, ends[k], ends[k + 1]) for k in range(len(trial) - 1)):
+            continue
+        p[lo:hi + 1], end_cost[lo:hi + 1] = moved, c_moved
+        seg_j[lo - 1:hi + 1] = new_j
+    return p
 
 
 def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
@@ -440,6 +543,6 @@ def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, confi
         # no new cell above c_max (the ends may be: a start above c_max is allowed)
         if seg.max_cost(p[i], p[j]) > max(config.c_max, float(cost_at(c, grid, p[[i, j]]).max())):
             continue
-        if objective(p[[i, j]], c, grid, w) <= objective(p[i:j + 1], c, grid, w):
+        if seg.objective(p[i], p[j], w) <= sum(seg.objective(a, b, w) for a, b in zip(p[i:j], p[i + 1:j + 1])):
             p = np.concatenate([p[:i + 1], p[j:]])
     return p
