@@ -4,6 +4,8 @@ from .objective import (DEFAULT_COST_WEIGHT, as_cost_array, cost_at, inflate_obs
                         path_cost_integral, path_length)
 from .grid_planner import GridPlanResult, plan_grid
 from .trrt import TRRTConfig, TRRTResult, plan_trrt
+from .batch import plan_trrt_batch
 
 __all__ = ["DEFAULT_COST_WEIGHT", "GridPlanResult", "TRRTConfig", "TRRTResult", "as_cost_array", "cost_at",
-           "inflate_obstacles", "objective", "path_cost_integral", "path_length", "plan_grid", "plan_trrt"]
+           "inflate_obstacles", "objective", "path_cost_integral", "path_length", "plan_grid", "plan_trrt",
+           "plan_trrt_batch"]

@@ -344,6 +344,14 @@ def _rng(seed) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
+def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, np.random.Generator]:
+    """Two generators seeded from two draws of ``rng``: the search's uniforms and the smoother's.
+    Separate streams let :func:`~torchprox.planning.batch.plan_trrt_batch` pre-draw the search's
+    uniforms in blocks and still reproduce :func:`plan_trrt` exactly."""
+    a, b = (int(v) for v in rng.integers(0, 2**63, size=2))
+    return np.random.default_rng(a), np.random.default_rng(b)
+
+
 def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None,
               seed: int | np.random.Generator | None = 0) -> TRRTResult:
     """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, SPEC decision 11).
@@ -379,7 +387,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
     if c_goal > config.c_max:
         raise InvalidInputError(f"goal {p_goal.tolist()} costs {c_goal:.6g} > TRRTConfig.c_max "
                                 f"({config.c_max!r}): no node there passes the transition test")
-    rng = _rng(seed)
+    search_rng, smooth_rng = _streams(_rng(seed))
     seg = _Segments(c, grid)
 
     step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance
@@ -400,8 +408,12 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
     def try_goal(k: int) -> int:
         """Connect node k straight to the goal if close and clear; the goal's index, or -1."""
         nonlocal n
-        d = math.hypot(nodes[k, 0] - p_goal[0], nodes[k, 1] - p_goal[1])
-        if d > tol or seg.max_cost(nodes[k], p_goal) > max(c_max, float(costs[k])):
+        gx, gy = nodes[k, 0] - p_goal[0], nodes[k, 1] - p_goal[1]
+        d = math.sqrt(gx * gx + gy * gy)
+        if d > tol:
+            return -1
+        worst = seg.max_cost(nodes[k], p_goal)  # never through a lethal cell, even when c_max is inf
+        if not math.isfinite(worst) or worst > max(c_max, float(costs[k])):
             return -1
         if d == 0.0:
             return k
@@ -414,7 +426,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
     while goal_index < 0 and iterations < config.max_iterations:
         iterations += 1
         # sampleRandomConfiguration
-        u = rng.random(3)
+        u = search_rng.random(3)
         if u[0] < config.goal_bias:
             rx, ry = float(p_goal[0]), float(p_goal[1])
         else:
@@ -423,7 +435,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         dx = nodes[:n, 0] - rx
         dy = nodes[:n, 1] - ry
         k = int(np.argmin(dx * dx + dy * dy))
-        d = math.hypot(rx - nodes[k, 0], ry - nodes[k, 1])
+        d = math.sqrt(float(dx[k] * dx[k] + dy[k] * dy[k]))
         # refinementControl (Algorithm 3)
         if d < step and n_refine > rho * n:
             continue
@@ -442,7 +454,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
             continue
         if c_j > c_i:
             dc = (c_j - c_i) / (min(step, d) if config.cost_per_metre else 1.0)
-            if rng.random() < math.exp(-dc / temp):
+            if search_rng.random() < math.exp(-dc / temp):
                 temp = max(temp / alpha, floor)
                 t_min = min(t_min, temp)
                 n_fail = 0
@@ -470,7 +482,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
             chain.append(int(parents[chain[-1]]))
         raw = nodes[chain[::-1]].copy()
         raw[0], raw[-1] = p_start, p_goal
-        path = _smooth(raw, c, grid, seg, config, rng) if config.smooth else raw.copy()
+        path = _smooth(raw, c, grid, seg, config, smooth_rng) if config.smooth else raw.copy()
         obj = objective(path, c, grid, config.cost_weight)
         length = path_length(path)
     return TRRTResult(

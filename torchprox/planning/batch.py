@@ -1,0 +1,301 @@
+"""Many T-RRT problems in one call: :func:`plan_trrt_batch` grows ``B`` trees in lockstep.
+
+The learners of the thesis' chapter 4 evaluate thousands of parameter settings, each a plan on
+its own map; one Python-level T-RRT loop per plan pays the interpreter's overhead on every
+sample. Here each Algorithm 1 iteration is one set of numpy operations over all ``B`` trees
+that have not finished: sampling, the nearest node (brute force over each tree's nodes),
+refinement control, extension, the exact segment check, the transition test with each tree's
+own temperature and ``nFail``, insertion and the goal connection. Trees that reach the goal or
+their ``max_iterations`` drop out of the batch.
+
+Exactly :func:`~torchprox.planning.trrt.plan_trrt`
+    For the same map, start, goal, config and seed, tree ``b`` is the tree ``plan_trrt`` grows,
+    node for node and bit for bit, and so are its path and smoothing (tested). Each problem's
+    seed gives two generators (``trrt._streams``): the search's uniforms, which are the same
+    sequence whether drawn three at a time or pre-drawn here in blocks, and the smoother's.
+    Every floating-point step uses the same operations in the same order as the scalar loop;
+    the segment check pads each segment's grid-line crossings to a fixed count with ``t = 1``,
+    whose extra zero-length pieces land in the end cell, which is checked anyway.
+
+What is not batched
+    Smoothing (:func:`~torchprox.planning.trrt._smooth`) runs per plan after the search, with
+    each plan's own generator: its moves depend on each other sequentially. It costs about as
+    much as a scalar search, so ``config.smooth=False`` gives the raw tree paths at the full
+    batched rate (``experiments/bench_planning.py`` reports both).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..costmap import Grid
+from ..errors import InvalidInputError
+from .objective import as_cost_array, cost_at, objective, path_length
+from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _smooth, _streams
+
+__all__ = ["plan_trrt_batch"]
+
+_BLOCK = 4096  # uniforms pre-drawn per tree at a time
+
+
+class _BatchSegments:
+    """The exact segment check of ``trrt._Segments.max_cost`` for one segment per row, vectorised.
+
+    Segments are at most ``max_len`` metres long, so each crosses at most
+    ``floor(max_len / res) + 1`` grid lines per axis; the crossings are padded to that count."""
+
+    def __init__(self, costs: np.ndarray, grid: Grid, max_len: float):
+        n_b, self.h, self.w = costs.shape
+        # one lethal cell of border: every point looked up here lies within a cell of the grid
+        # (samples inside, segment points between two points within one step of inside ones
+        # after the checks that come first), so the border stands for "outside" without a clip
+        padded = np.full((n_b, self.h + 2, self.w + 2), np.inf)
+        padded[:, 1:-1, 1:-1] = costs
+        self.flat = padded.ravel()
+        self.stride = (self.h + 2) * (self.w + 2)
+        self.x0, self.y0 = (float(v) for v in grid.origin)
+        self.res = float(grid.resolution)
+        self.k = int(math.floor(max_len / self.res)) + 2
+        self.offsets = np.arange(self.k, dtype=np.float64)
+
+    def at(self, b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Cost of the cell containing ``(x[i], y[i])`` on map ``b[i]`` (``inf`` outside)."""
+        col = np.floor((x - self.x0) / self.res)
+        row = np.floor((y - self.y0) / self.res)
+        inside = (row >= 0) & (row < self.h) & (col >= 0) & (col < self.w)
+        row = np.clip(row, -1, self.h) + 1
+        col = np.clip(col, -1, self.w) + 1
+        base = (b * self.stride).reshape(b.shape + (1,) * (x.ndim - b.ndim))
+        idx = (base + (row * (self.w + 2) + col).astype(np.int64))
+        return np.where(inside, self.flat[idx], np.inf)
+
+    def max_cost(self, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(S,) max cost over the cells segment ``p[i] -> q[i]`` (each (S, 2)) passes through on map ``b[i]``."""
+        ts = [np.zeros((len(b), 1)), np.ones((len(b), 1))]
+        for axis, o in ((0, self.x0), (1, self.y0)):
+            a, e = p[:, axis], q[:, axis]
+            lo, hi = np.minimum(a, e), np.maximum(a, e)
+            first = np.ceil((lo - o) / self.res)
+            last = np.floor((hi - o) / self.res)
+            k = first[:, None] + self.offsets  # candidate grid lines
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (o + k * self.res - a[:, None]) / (e - a)[:, None]
+            ok = (e != a)[:, None] & (k <= last[:, None]) & (t > 0.0) & (t < 1.0)
+            ts.append(np.where(ok, t, 1.0))
+        t = np.sort(np.concatenate(ts, axis=1), axis=1)
+        s = 0.5 * (t[:, :-1] + t[:, 1:])
+        dx, dy = (q[:, 0] - p[:, 0])[:, None], (q[:, 1] - p[:, 1])[:, None]
+        mids = self.at(b, p[:, 0:1] + s * dx, p[:, 1:2] + s * dy).max(axis=1)
+        ends = np.maximum(self.at(b, p[:, 0], p[:, 1]), self.at(b, q[:, 0], q[:, 1]))
+        return np.maximum(mids, ends)
+
+
+def _as_points(name: str, value, b: int) -> np.ndarray:
+    arr = value.detach().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
+    try:
+        arr = np.asarray(arr, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be numbers of shape ({b}, 2), got {value!r}") from exc
+    if arr.shape == (2,):
+        arr = np.broadcast_to(arr, (b, 2))
+    if arr.shape != (b, 2):
+        raise InvalidInputError(f"{name} must have shape ({b}, 2) or (2,) (x, y in m), got {arr.shape}")
+    return arr
+
+
+def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | None = None,
+                    seeds: Sequence[int] | None = None) -> list[TRRTResult]:
+    """Plan ``B`` problems with T-RRT at once; result ``b`` equals
+    ``plan_trrt(costs[b], grid, starts[b], goals[b], config=config, seed=seeds[b])`` (module docstring).
+
+    Args:
+        costs: (B, H, W) merged cost maps on one ``grid`` (numpy or torch, or a sequence of (H, W)
+            maps; ``inf`` in lethal cells, >= 0, no NaN).
+        grid: the maps' :class:`~torchprox.costmap.Grid`.
+        starts, goals: (B, 2) or one (2,) point for all, metres; each as ``plan_trrt`` requires
+            (inside the grid, not lethal; each goal costing at most ``config.c_max``).
+        config: one :class:`~torchprox.planning.trrt.TRRTConfig` for all (default ``TRRTConfig()``).
+        seeds: ``B`` non-negative ints (default ``0, 1, ..., B - 1``).
+
+    Returns:
+        ``B`` :class:`~torchprox.planning.trrt.TRRTResult`; each one's ``seconds`` is the
+        batch's wall-clock time divided by ``B`` (the amortised time per plan).
+
+    Raises:
+        InvalidInputError: bad maps, points, config or seeds, naming the problem index.
+    """
+    t_start = time.perf_counter()
+    config = TRRTConfig() if config is None else config
+    if not isinstance(config, TRRTConfig):
+        raise InvalidInputError(f"config must be a TRRTConfig, got {type(config).__name__}")
+    if not isinstance(grid, Grid):
+        raise InvalidInputError(f"grid must be a torchprox Grid, got {type(grid).__name__}")
+    if hasattr(costs, "detach"):
+        costs = costs.detach().cpu().numpy()
+    if isinstance(costs, np.ndarray):
+        if costs.ndim != 3:
+            raise InvalidInputError(f"costs must have shape (B, H, W), got {costs.shape}")
+        maps = list(costs)
+    elif isinstance(costs, Sequence) and not isinstance(costs, (str, bytes)):
+        maps = list(costs)
+    else:
+        raise InvalidInputError(f"costs must be a (B, H, W) array or a sequence of (H, W) maps, got {type(costs).__name__}")
+    n_b = len(maps)
+    if n_b == 0:
+        raise InvalidInputError("costs must hold at least one map")
+    c = np.stack([as_cost_array(m, grid) for m in maps])
+    seeds = list(range(n_b)) if seeds is None else list(seeds)
+    if len(seeds) != n_b:
+        raise InvalidInputError(f"seeds must hold one seed per map ({n_b}), got {len(seeds)}")
+    for i, s in enumerate(seeds):
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise InvalidInputError(f"seeds[{i}] must be a non-negative int, got {s!r}")
+    starts, goals = _as_points("starts", starts, n_b), _as_points("goals", goals, n_b)
+    for i in range(n_b):
+        _point(f"starts[{i}]", starts[i], c[i], grid)
+        _point(f"goals[{i}]", goals[i], c[i], grid)
+    c_goal = np.array([float(cost_at(c[i], grid, goals[i])) for i in range(n_b)])
+    if (bad := np.flatnonzero(c_goal > config.c_max)).size:
+        i = int(bad[0])
+        raise InvalidInputError(f"goals[{i}] {goals[i].tolist()} costs {c_goal[i]:.6g} > TRRTConfig.c_max "
+                                f"({config.c_max!r}): no node there passes the transition test")
+
+    streams = [_streams(_rng(int(s))) for s in seeds]
+    search = [a for a, _ in streams]
+    step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance
+    alpha, floor, n_fail_max = float(config.alpha), float(config.temperature_floor), int(config.n_fail_max)
+    goal_bias = float(config.goal_bias)
+    x_min, x_max, y_min, y_max = grid.extent
+    width, height = x_max - x_min, y_max - y_min
+    seg = _BatchSegments(c, grid, max(step, tol))
+
+    cap = config.max_iterations + 2
+    nodes = np.zeros((n_b, cap, 2))
+    parents = np.full((n_b, cap), -1, dtype=np.int64)
+    node_cost = np.zeros((n_b, cap))
+    nodes[:, 0] = starts
+    node_cost[:, 0] = [float(cost_at(c[i], grid, starts[i])) for i in range(n_b)]
+    n = np.ones(n_b, dtype=np.int64)
+    n_refine = np.zeros(n_b, dtype=np.int64)
+    temp = np.full(n_b, float(config.temperature))
+    t_min = temp.copy()
+    n_fail = np.zeros(n_b, dtype=np.int64)
+    goal_index = np.full(n_b, -1, dtype=np.int64)
+    iterations = np.zeros(n_b, dtype=np.int64)
+    uniforms = np.stack([g.random(_BLOCK) for g in search])
+    ptr = np.zeros(n_b, dtype=np.int64)
+
+    def try_goal(rows: np.ndarray, k: np.ndarray) -> None:
+        """Algorithm 1's goal connection from node ``k[i]`` of tree ``rows[i]``."""
+        g = goals[rows]
+        gx, gy = nodes[rows, k, 0] - g[:, 0], nodes[rows, k, 1] - g[:, 1]
+        d = np.sqrt(gx * gx + gy * gy)
+        near = d <= tol
+        if not near.any():
+            return
+        rows, k, d, g = rows[near], k[near], d[near], g[near]
+        worst = seg.max_cost(rows, nodes[rows, k], g)
+        ok = np.isfinite(worst) & (worst <= np.maximum(c_max, node_cost[rows, k]))
+        rows, k, d, g = rows[ok], k[ok], d[ok], g[ok]
+        at_goal = d == 0.0
+        goal_index[rows[at_goal]] = k[at_goal]
+        r, kk = rows[~at_goal], k[~at_goal]
+        slot = n[r]
+        nodes[r, slot], parents[r, slot], node_cost[r, slot] = g[~at_goal], kk, c_goal[r]
+        n[r] += 1
+        goal_index[r] = slot
+
+    try_goal(np.arange(n_b), np.zeros(n_b, dtype=np.int64))
+    while True:
+        rows = np.flatnonzero((goal_index < 0) & (iterations < config.max_iterations))
+        if not rows.size:
+            break
+        low = rows[ptr[rows] + 4 > _BLOCK]
+        for i in low:  # refill: keep the unread uniforms, then the stream's next ones
+            rest = uniforms[i, ptr[i]:]
+            uniforms[i] = np.concatenate([rest, search[i].random(_BLOCK - len(rest))])
+            ptr[i] = 0
+        iterations[rows] += 1
+        # sampleRandomConfiguration
+        u = uniforms[rows[:, None], ptr[rows][:, None] + np.arange(3)]
+        ptr[rows] += 3
+        to_goal = u[:, 0] < goal_bias
+        rx = np.where(to_goal, goals[rows, 0], x_min + u[:, 1] * width)
+        ry = np.where(to_goal, goals[rows, 1], y_min + u[:, 2] * height)
+        # findNearestNeighbor (brute force; ties go to the oldest node)
+        m = int(n[rows].max())
+        dx = nodes[rows, :m, 0] - rx[:, None]
+        dy = nodes[rows, :m, 1] - ry[:, None]
+        d2 = np.where(np.arange(m) < n[rows][:, None], dx * dx + dy * dy, np.inf)
+        k = np.argmin(d2, axis=1)
+        d = np.sqrt(d2[np.arange(len(rows)), k])
+        # refinementControl (Algorithm 3); extend is null when the sample is the node itself
+        go = ~((d < step) & (n_refine[rows] > rho * n[rows])) & (d != 0.0)
+        rows, k, d, rx, ry = rows[go], k[go], d[go], rx[go], ry[go]
+        if not rows.size:
+            continue
+        f = np.minimum(step, d) / d
+        near = nodes[rows, k]
+        q_new = np.stack([near[:, 0] + f * (rx - near[:, 0]), near[:, 1] + f * (ry - near[:, 1])], -1)
+        edge_max = seg.max_cost(rows, near, q_new)
+        c_i = node_cost[rows, k]
+        c_j = seg.at(rows, q_new[:, 0], q_new[:, 1])
+        # transitionTest (Algorithm 2 with SPEC decision 11)
+        go = np.isfinite(edge_max) & ~(c_j > c_max) & ~(edge_max > np.maximum(c_max, c_i))
+        rows, k, d, q_new, c_i, c_j = rows[go], k[go], d[go], q_new[go], c_i[go], c_j[go]
+        uphill = c_j > c_i
+        if uphill.any():
+            r = rows[uphill]
+            dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
+            draw = uniforms[r, ptr[r]]
+            ptr[r] += 1
+            accept = draw < np.exp(-dc / temp[r])
+            ra, rr = r[accept], r[~accept]
+            temp[ra] = np.maximum(temp[ra] / alpha, floor)
+            t_min[ra] = np.minimum(t_min[ra], temp[ra])
+            n_fail[ra] = 0
+            raise_t = n_fail[rr] > n_fail_max
+            temp[rr[raise_t]] *= alpha
+            n_fail[rr[raise_t]] = 0
+            n_fail[rr[~raise_t]] += 1
+            keep = ~uphill
+            keep[np.flatnonzero(uphill)[accept]] = True
+            rows, k, d, q_new, c_j = rows[keep], k[keep], d[keep], q_new[keep], c_j[keep]
+        if not rows.size:
+            continue
+        # addNewNode, addNewEdge
+        slot = n[rows]
+        nodes[rows, slot], parents[rows, slot], node_cost[rows, slot] = q_new, k, c_j
+        n[rows] += 1
+        n_refine[rows] += d < step
+        try_goal(rows, slot)
+
+    results = []
+    for i in range(n_b):
+        size = int(n[i])
+        success = goal_index[i] >= 0
+        raw = path = np.zeros((0, 2))
+        obj = length = math.inf
+        if success:
+            chain = [int(goal_index[i])]
+            while parents[i, chain[-1]] >= 0:
+                chain.append(int(parents[i, chain[-1]]))
+            raw = nodes[i, chain[::-1]].copy()
+            raw[0], raw[-1] = starts[i], goals[i]
+            path = _smooth(raw, c[i], grid, _Segments(c[i], grid), config, streams[i][1]) if config.smooth else raw.copy()
+            obj = objective(path, c[i], grid, config.cost_weight)
+            length = path_length(path)
+        results.append(TRRTResult(
+            path=path, success=bool(success), iterations=int(iterations[i]), tree_size=size, objective=float(obj),
+            length_m=float(length), temperature_final=float(temp[i]), temperature_min=float(t_min[i]), seconds=0.0,
+            raw_path=raw, tree_nodes=nodes[i, :size].copy(), tree_parents=parents[i, :size].copy(),
+            tree_costs=node_cost[i, :size].copy(), n_refine=int(n_refine[i]),
+        ))
+    per_plan = (time.perf_counter() - t_start) / n_b
+    for r in results:
+        r.seconds = per_plan
+    return results
