@@ -225,6 +225,17 @@ def test_start_above_c_max_can_be_left():
     assert r.success and (r.tree_costs[1:] <= cfg.c_max).all()
 
 
+def test_goal_edge_never_crosses_a_lethal_cell_even_without_c_max():
+    """The goal is 0.2 m away, within the tolerance, behind a one-cell lethal wall: the straight
+    connection must be refused also when c_max is inf (inf > inf is False)."""
+    cost = np.zeros(ROOM.shape)
+    cost[51, 20:80] = np.inf  # y in [5.1, 5.2)
+    for cfg in (TRRTConfig(c_max=math.inf), TRRTConfig()):
+        r = plan_trrt(cost, ROOM, (5.0, 5.05), (5.0, 5.25), config=cfg)
+        assert r.success and r.iterations > 0 and r.length_m > 2.0
+        assert np.isfinite(dense_costs(r.path, cost, ROOM, ROOM.resolution / 10)).all()
+
+
 def test_goal_above_c_max_is_refused():
     cost = np.zeros(ROOM.shape)
     cost[80, 80] = 0.99

@@ -310,6 +310,12 @@ class _Segments:
         return worst
 
 
+    def clear(self, p, q, limit: float) -> bool:
+        """Whether the segment ``p -> q`` touches no lethal cell and no cell costing more than
+        ``limit`` (lethal is refused also when ``limit`` is inf, as with ``c_max = inf``)."""
+        worst = self.max_cost(p, q)
+        return worst <= limit and worst != math.inf
+
     def objective(self, p, q, w: float) -> float:
         """``objective([p, q], cost, grid, w)`` of one segment, by the same midpoint rule
         (:func:`~torchprox.planning.objective.sub_segments` pieces of at most a quarter cell), in
@@ -412,8 +418,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         d = math.sqrt(gx * gx + gy * gy)
         if d > tol:
             return -1
-        worst = seg.max_cost(nodes[k], p_goal)  # never through a lethal cell, even when c_max is inf
-        if not math.isfinite(worst) or worst > max(c_max, float(costs[k])):
+        if not seg.clear(nodes[k], p_goal, max(c_max, float(costs[k]))):
             return -1
         if d == 0.0:
             return k
@@ -534,7 +539,7 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config
         if not sum(new_j) < sum(seg_j[lo - 1:hi + 1]):
             continue
         ends = [float(end_cost[lo - 1]), *c_moved, float(end_cost[hi + 1])]
-        if any(seg.max_cost(trial[k], trial[k + 1]) > max(c_max, ends[k], ends[k + 1]) for k in range(len(trial) - 1)):
+        if not all(seg.clear(trial[k], trial[k + 1], max(c_max, ends[k], ends[k + 1])) for k in range(len(trial) - 1)):
             continue
         p[lo:hi + 1], end_cost[lo:hi + 1] = moved, c_moved
         seg_j[lo - 1:hi + 1] = new_j
@@ -553,7 +558,7 @@ def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, confi
         if j - i < 2:
             continue
         # no new cell above c_max (the ends may be: a start above c_max is allowed)
-        if seg.max_cost(p[i], p[j]) > max(config.c_max, float(cost_at(c, grid, p[[i, j]]).max())):
+        if not seg.clear(p[i], p[j], max(config.c_max, float(cost_at(c, grid, p[[i, j]]).max()))):
             continue
         if seg.objective(p[i], p[j], w) <= sum(seg.objective(a, b, w) for a, b in zip(p[i:j], p[i + 1:j + 1])):
             p = np.concatenate([p[:i + 1], p[j:]])
