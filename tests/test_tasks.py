@@ -88,3 +88,23 @@ def test_one_objective_for_trrt_and_the_reference():
         plan_scenario(builtin_scenario("demo"), seed=1.5)
     with pytest.raises(tp.InvalidInputError, match="scenario must be"):
         plan_scenario("demo")
+
+
+def test_planning_map_is_the_first_legs_map():
+    from torchprox.planning.objective import inflate_obstacles
+    from torchprox.planning.tasks import _legs, _visit_order, planning_map
+    from torchprox.robot import RobotModel
+    from torchprox.social import SocialModel
+
+    s = builtin_scenario("demo")
+    model = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    robot = RobotModel(dtype=torch.float64)
+    inflated = inflate_obstacles(s.occupancy(), s.grid(), robot.footprint().circumscribed_radius)
+    _, _, first, _, _ = next(_legs(model, s, robot, inflated, _visit_order(s, s.start)))
+    m = planning_map(s)
+    np.testing.assert_array_equal(m, first)
+    assert m.shape == s.grid().shape
+    # seen from elsewhere, the perception range (decision 14) changes the lateral spreads
+    assert not np.array_equal(planning_map(s, position=(9.0, 1.0)), m)
+    with pytest.raises(tp.InvalidInputError, match="model must be"):
+        planning_map(s, model.fis)

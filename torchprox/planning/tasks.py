@@ -36,7 +36,7 @@ from .grid_planner import plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cost_at, inflate_obstacles
 from .trrt import TRRTConfig, plan_trrt
 
-__all__ = ["APPROACH_RADIUS", "PlanOutcome", "approach_pose", "plan_scenario"]
+__all__ = ["APPROACH_RADIUS", "PlanOutcome", "approach_pose", "plan_scenario", "planning_map"]
 
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
 APPROACH_RADIUS = 2.5
@@ -95,6 +95,27 @@ def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated
     with torch.no_grad():
         social = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), grid)
     return merge_static(social.double().cpu(), torch.from_numpy(inflated)).numpy()
+
+
+def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=None, position=None,
+                 yaw: float | None = None) -> np.ndarray:
+    """(H, W) float64 merged map on ``scenario.grid()`` that the robot plans on from ``position``
+    (x, y m; default the scenario's start) facing ``yaw`` (rad; default the scenario's): ``model``'s
+    social cost (default ``thesis-initial``) with the perception range measured from the floor
+    point under the head frame (decision 14), ``inf`` in the obstacles inflated by the robot
+    footprint's circumscribed radius. The first leg of :func:`plan_scenario` plans on this map."""
+    from ..robot import RobotModel
+
+    model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
+    if not isinstance(model, SocialModel):
+        raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), robot.footprint().circumscribed_radius)
+    pos = scenario.start if position is None else position
+    head = _head(robot, pos, scenario.yaw if yaw is None else yaw)
+    return _merged(model, scenario, head, inflated)
 
 
 def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, merged: np.ndarray,
