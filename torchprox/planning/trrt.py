@@ -319,15 +319,27 @@ class _Segments:
     def objective(self, p, q, w: float) -> float:
         """``objective([p, q], cost, grid, w)`` of one segment, by the same midpoint rule
         (:func:`~torchprox.planning.objective.sub_segments` pieces of at most a quarter cell), in
-        plain Python floats; equal to it up to summation order."""
+        plain Python floats for short segments and numpy for long ones; equal to it up to
+        summation order, and ``inf`` through a lethal cell whatever ``w``."""
         px, py = float(p[0]), float(p[1])
         dx, dy = float(q[0]) - px, float(q[1]) - py
         length = math.hypot(dx, dy)
         n = max(1, math.ceil(length / self.quarter - 1e-9))
-        total = 0.0
-        for k in range(n):
-            s = (k + 0.5) / n
-            total += self.at(px + s * dx, py + s * dy)
+        if n > 24:  # long segments (shortcuts): numpy's per-call overhead pays off
+            t = (np.arange(n) + 0.5) / n
+            col = np.floor((px + t * dx - self.x0) / self.res)
+            row = np.floor((py + t * dy - self.y0) / self.res)
+            inside = (row >= 0) & (row < self.h) & (col >= 0) & (col < self.w)
+            if not inside.all():
+                return math.inf
+            total = float(self.cost[row.astype(np.int64), col.astype(np.int64)].sum())
+        else:
+            total = 0.0
+            for k in range(n):
+                s = (k + 0.5) / n
+                total += self.at(px + s * dx, py + s * dy)
+        if total == math.inf:
+            return math.inf
         return length + w * total * (length / n)
 
 
@@ -551,15 +563,19 @@ def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, confi
     """Random vertex-to-vertex shortcuts that keep the objective from increasing (module docstring)."""
     p = path.copy()
     w = config.cost_weight
+    seg_j = [seg.objective(a, b, w) for a, b in zip(p[:-1], p[1:])]  # segment k joins p[k] and p[k+1]
     for _ in range(config.smoothing_iterations):
         if len(p) <= 2:
             break
         i, j = sorted(int(v) for v in rng.choice(len(p), size=2, replace=False))
         if j - i < 2:
             continue
+        direct = seg.objective(p[i], p[j], w)
+        if not direct <= sum(seg_j[i:j]):
+            continue
         # no new cell above c_max (the ends may be: a start above c_max is allowed)
         if not seg.clear(p[i], p[j], max(config.c_max, float(cost_at(c, grid, p[[i, j]]).max()))):
             continue
-        if seg.objective(p[i], p[j], w) <= sum(seg.objective(a, b, w) for a, b in zip(p[i:j], p[i + 1:j + 1])):
-            p = np.concatenate([p[:i + 1], p[j:]])
+        p = np.concatenate([p[:i + 1], p[j:]])
+        seg_j[i:j] = [direct]
     return p
