@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results/default
 
-.PHONY: setup run test test-slow bench system-deps clean
+.PHONY: setup run test test-slow bench bench-deps system-deps clean
 
 setup: $(STAMP)
 
@@ -37,9 +37,19 @@ test: $(STAMP) system-deps
 test-slow: $(STAMP) system-deps
 	$(BIN)/python -m pytest -q -m slow
 
-bench: $(STAMP)
+# OMPL (Debian's libompl-dev) for the planning benchmark's C++ T-RRT peer; best effort: the
+# benchmark prints why it skips OMPL where it cannot be installed.
+bench-deps:
+	@[ -f /usr/include/ompl-1.5/ompl/geometric/planners/rrt/TRRT.h ] || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    (apt-get update -qq && apt-get install -y -qq --no-install-recommends libompl-dev) >/dev/null 2>&1 \
+	      || echo "note: could not apt-get install libompl-dev; the planning benchmark skips OMPL"; \
+	  else echo "note: libompl-dev absent and not installable here; the planning benchmark skips OMPL"; fi; }
+
+bench: $(STAMP) bench-deps
 	$(BIN)/python experiments/bench_fis.py
 	$(BIN)/python experiments/bench_costmap.py
+	$(BIN)/python experiments/bench_planning.py
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache
