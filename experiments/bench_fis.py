@@ -69,40 +69,11 @@ def skfuzzy_simulation(fis: tp.SocialFIS):
     import skfuzzy as fuzz
     from skfuzzy import control as ctrl
 
-    spec = fis.spec()
-    universes = {
-        "gender": np.linspace(0.0, 1.0, 1001),
-        "distance": np.linspace(0.0, 20.0, 20001),
-        "relationship": np.linspace(0.0, 1.0, 1001),
-    }
+    from torchprox.export import to_skfuzzy
 
-    def mf(x: np.ndarray, s: dict) -> np.ndarray:
-        if s["type"] == "sigmoid":
-            return fuzz.sigmf(x, s["center"], s["slope"])
-        if s["type"] == "gaussian":
-            return fuzz.gaussmf(x, s["mean"], s["sd"])
-        raise ValueError(f"unsupported membership function {s['type']!r}")
-
-    antecedents = {}
-    for var in spec["inputs"]:
-        a = ctrl.Antecedent(universes[var["name"]], var["name"])
-        for term, s in var["terms"].items():
-            a[term] = mf(a.universe, s)
-        antecedents[var["name"]] = a
-    out = spec["output"]
-    consequent = ctrl.Consequent(fis.grid().numpy().astype(np.float64), out["name"], defuzzify_method="centroid")
-    for term, s in out["terms"].items():
-        consequent[term] = mf(consequent.universe, s)
-    names = [v["name"] for v in spec["inputs"]]
-    rules = []
-    for r in spec["rules"]:
-        cond = antecedents[names[0]][r["if"][0]]
-        for name, term in zip(names[1:], r["if"][1:]):
-            cond = cond & antecedents[name][term]
-        rules.append(ctrl.Rule(cond, consequent[r["then"]]))
     # cache=False: every sample is new anyway; the cache would only grow
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), cache=False)
-    return sim, names, out["name"], fuzz.__version__
+    sim = ctrl.ControlSystemSimulation(to_skfuzzy(fis, input_step=1e-3), cache=False)
+    return sim, fis.input_names, fis.output_variable.name, fuzz.__version__
 
 
 def rate(n: int, times: list[float]) -> tuple[float, float]:

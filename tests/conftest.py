@@ -37,31 +37,9 @@ def skfuzzy_system():
 
 
 def build_skfuzzy_system(fis: tp.SocialFIS):
-    """The same Mamdani system built with scikit-fuzzy from ``fis.spec()``; output universe is
-    the FIS's own midpoint grid."""
-    import skfuzzy as fuzz
+    """The same Mamdani system as a scikit-fuzzy simulation (``torchprox.export.to_skfuzzy``)."""
     from skfuzzy import control as ctrl
 
-    spec = fis.spec()
-    universes = {"gender": np.linspace(0, 1, 2001), "distance": np.linspace(0, 20, 40001),
-                 "relationship": np.linspace(0, 1, 2001)}
+    from torchprox.export import to_skfuzzy
 
-    def mf(x, s):
-        if s["type"] == "sigmoid":
-            return fuzz.sigmf(x, s["center"], s["slope"])
-        return fuzz.gaussmf(x, s["mean"], s["sd"])
-
-    ants = {}
-    for v in spec["inputs"]:
-        a = ctrl.Antecedent(universes[v["name"]], v["name"])
-        for t, s in v["terms"].items():
-            a[t] = mf(a.universe, s)
-        ants[v["name"]] = a
-    out = ctrl.Consequent(fis.grid().detach().double().numpy(), spec["output"]["name"], defuzzify_method="centroid")
-    for t, s in spec["output"]["terms"].items():
-        out[t] = mf(out.universe, s)
-    rules = []
-    for r in spec["rules"]:
-        g, d, rel = r["if"]
-        rules.append(ctrl.Rule(ants["gender"][g] & ants["distance"][d] & ants["relationship"][rel], out[r["then"]]))
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    return ctrl.ControlSystemSimulation(to_skfuzzy(fis))

@@ -218,3 +218,15 @@ def test_load_refuses_non_finite_state_and_unreadable_paths(tmp_path):
         tp.load_model(tmp_path / "missing.json")
     with pytest.raises(tp.InvalidInputError, match="cannot write"):
         tp.export_model(tp.SocialFIS(), path / "under-a-file.json")
+
+
+def test_to_skfuzzy_checks_its_step_and_names_the_variables():
+    from torchprox.export import to_skfuzzy
+
+    system = to_skfuzzy(tp.SocialFIS(), input_step=0.01)
+    names = {v.label for v in system.antecedents} | {v.label for v in system.consequents}
+    assert names == {"gender", "distance", "relationship", "lateral_spread"}
+    assert len(list(system.rules)) == 12  # Table 3.1
+    for bad in (0.0, 2.0, "0.1", True):
+        with pytest.raises(tp.InvalidInputError, match="input_step"):
+            to_skfuzzy(tp.SocialFIS(), input_step=bad)

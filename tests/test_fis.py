@@ -119,6 +119,18 @@ def test_discrete_centroid_routes_agree_on_random_levels(levels, resolution):
     assert float(a) == pytest.approx(float(b), abs=1e-9)
 
 
+def test_subnormal_levels_count_as_not_fired():
+    """Found by the property test above: a level of 5e-324 (one bit of precision) gave 0.5 on the
+    sorted route and 1.0 on the dense one; such a rule has not fired on either."""
+    grid = midpoint_grid(0.0, 1.5, 2, torch.float64, None)
+    sets = torch.stack([mf(grid) for mf in tp.SocialFIS(dtype=torch.float64).outputs.values()]).detach()
+    for method in ("sorted", "dense"):
+        w = torch.tensor([0.0, 0.0, 0.0, 5e-324], dtype=torch.float64)
+        assert float(discrete_centroid(w, sets, grid, default=-1.0, method=method)) == -1.0
+        w = torch.tensor([0.0, 0.0, 0.0, 1e-300], dtype=torch.float64)
+        assert float(discrete_centroid(w, sets, grid, default=-1.0, method=method)) == pytest.approx(0.75, abs=1e-9)
+
+
 def test_default_when_no_rule_fires():
     grid = midpoint_grid(0.0, 1.5, 100, torch.float32, None)
     sets = torch.rand(4, 100)

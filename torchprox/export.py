@@ -14,15 +14,17 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
 from ._io import atomic_write_text, atomic_write_with
-from .errors import ModelFormatError
+from .errors import InvalidInputError, ModelFormatError
 from .fis import MamdaniFIS
 from .social import D_MAX, SocialFIS, SocialModel
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "to_fcl", "to_fll"]
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "to_fcl", "to_fll",
+           "to_skfuzzy"]
 
 FORMAT_NAME = "torchprox.model"
 FORMAT_VERSION = 1
@@ -170,6 +172,54 @@ def to_fll(fis: MamdaniFIS) -> str:
               "  implication: Minimum", "  activation: General"]
     lines += [f"  rule: {_rule_text(fis, r)}" for r in fis.rules]
     return "\n".join(lines) + "\n"
+
+
+def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
+    """The FIS as a scikit-fuzzy ``skfuzzy.control.ControlSystem`` (scikit-fuzzy is imported here:
+    ``pip install scikit-fuzzy``; the test extra has it).
+
+    Inputs are sampled every ``input_step`` units over their ranges (the unbounded ``distance``
+    over ``[0, D_MAX]`` m), the output over the FIS's own midpoint grid, so skfuzzy's centroid
+    (trapezoids) differs from ours (midpoint sums) by O(step^2) only. Sigmoid and Gaussian terms
+    map to ``skfuzzy.sigmf`` and ``skfuzzy.gaussmf``; rules are min-AND, defuzzification
+    ``centroid``. Use it through ``skfuzzy.control.ControlSystemSimulation(system)``; input and
+    output names are the FIS's variable names.
+
+    Raises:
+        InvalidInputError: ``input_step`` not a positive number.
+        ModelFormatError: a membership-function type scikit-fuzzy has no counterpart for.
+    """
+    import skfuzzy as fuzz
+    from skfuzzy import control as ctrl
+
+    if isinstance(input_step, bool) or not isinstance(input_step, (int, float)) or not 0 < input_step < 1:
+        raise InvalidInputError(f"input_step must be a number in (0, 1), got {input_step!r}")
+    spec = fis.spec()
+
+    def mf(x: np.ndarray, term: dict[str, Any]) -> np.ndarray:
+        if term["type"] == "sigmoid":
+            return fuzz.sigmf(x, term["center"], term["slope"])
+        if term["type"] == "gaussian":
+            return fuzz.gaussmf(x, term["mean"], term["sd"])
+        raise ModelFormatError(f"scikit-fuzzy export: unsupported membership function {term['type']!r}")
+
+    antecedents = []
+    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
+        a = ctrl.Antecedent(np.linspace(lo, hi, int(round((hi - lo) / input_step)) + 1), name)
+        for term, s in var["terms"].items():
+            a[term] = mf(a.universe, s)
+        antecedents.append(a)
+    out = spec["output"]
+    consequent = ctrl.Consequent(fis.grid().detach().cpu().double().numpy(), out["name"], defuzzify_method="centroid")
+    for term, s in out["terms"].items():
+        consequent[term] = mf(consequent.universe, s)
+    rules = []
+    for r in spec["rules"]:
+        cond = antecedents[0][r["if"][0]]
+        for a, term in zip(antecedents[1:], r["if"][1:]):
+            cond = cond & a[term]
+        rules.append(ctrl.Rule(cond, consequent[r["then"]]))
+    return ctrl.ControlSystem(rules)
 
 
 def to_fcl(fis: MamdaniFIS) -> str:

@@ -126,6 +126,9 @@ class _Centroid:
             self.h_search = h_sorted.detach().contiguous()
 
     def __call__(self, levels: torch.Tensor) -> torch.Tensor:
+        # A level below the smallest normal float has lost its precision (5e-324 is one bit), and
+        # the two routes' cancellations then disagree arbitrarily: such a rule has not fired.
+        levels = torch.where(levels >= torch.finfo(levels.dtype).tiny, levels, torch.zeros_like(levels))
         if self.sorted:
             lead = levels.shape[:-1]
             c = _subset_min(levels.reshape(-1, levels.shape[-1]).t(), self.subsets)  # (S, B): min_{k in S} w_k
