@@ -103,3 +103,14 @@ def test_people_must_stand_in_the_room():
     doc["people"][0]["x"] = 50.0
     with pytest.raises(tp.ModelFormatError, match="outside the room"):
         Scenario.from_dict(doc)
+
+
+def test_tasks_need_their_people():
+    doc = builtin_scenario("visit-2").to_dict()
+    doc["people"] = []
+    with pytest.raises(tp.ModelFormatError, match="at least one person"):
+        Scenario.from_dict(doc)
+    doc = builtin_scenario("approach-1").to_dict()
+    doc["people"] = doc["people"] * 2
+    with pytest.raises(tp.ModelFormatError, match="exactly one person"):
+        Scenario.from_dict(doc)

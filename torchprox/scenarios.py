@@ -88,6 +88,8 @@ class Scenario:
                 raise InvalidInputError(f"{label} must be a point inside the {w} m x {h} m room, got {p!r}")
         if self.task == "cross" and self.goal is None:
             raise InvalidInputError("a 'cross' scenario needs a goal")
+        if self.task == "visit" and len(self.people) == 0:
+            raise InvalidInputError("a 'visit' scenario needs at least one person to visit")
         if self.task == "approach" and len(self.people) != 1:
             raise InvalidInputError(f"an 'approach' scenario has exactly one person, got {len(self.people)}")
         for box in self.obstacles:
