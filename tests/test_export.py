@@ -230,3 +230,19 @@ def test_to_skfuzzy_checks_its_step_and_names_the_variables():
     for bad in (0.0, 2.0, "0.1", True):
         with pytest.raises(tp.InvalidInputError, match="input_step"):
             to_skfuzzy(tp.SocialFIS(), input_step=bad)
+
+
+def test_model_documents_cross_processes_bit_exactly():
+    import pickle
+
+    from torchprox.export import model_from_document, model_to_document
+
+    m = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    doc = pickle.loads(pickle.dumps(model_to_document(m)))
+    back = model_from_document(doc)
+    for (k, a), (_, b) in zip(m.state_dict().items(), back.state_dict().items()):
+        assert torch.equal(a, b), k
+    with pytest.raises(tp.ModelFormatError, match="not a torchprox model"):
+        model_from_document({"format": "other"}, source="x")
+    with pytest.raises(tp.ModelFormatError, match="SocialFIS or SocialModel"):
+        model_to_document(torch.nn.Linear(1, 1))

@@ -108,3 +108,16 @@ def test_planning_map_is_the_first_legs_map():
     assert not np.array_equal(planning_map(s, position=(9.0, 1.0)), m)
     with pytest.raises(tp.InvalidInputError, match="model must be"):
         planning_map(s, model.fis)
+
+
+def test_grid_planner_as_the_robots_planner_gives_dl_zero_at_the_truth():
+    from torchprox.social import SocialModel
+
+    truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    s = builtin_scenario("visit-2")
+    out = plan_scenario(s, truth, truth=truth, planner="grid")
+    assert out.success and out.dl == 0.0 and out.cost == out.optimal_cost
+    assert all(leg["iterations"] is None for leg in out.legs)
+    assert plan_scenario(s, planner="grid").dl != 0.0  # the initial model's approach poses differ
+    with pytest.raises(tp.InvalidInputError, match="planner"):
+        plan_scenario(s, planner="rrt*")

@@ -23,8 +23,8 @@ from .errors import InvalidInputError, ModelFormatError
 from .fis import MamdaniFIS
 from .social import D_MAX, SocialFIS, SocialModel
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "to_fcl", "to_fll",
-           "to_skfuzzy"]
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "model_from_document",
+           "model_to_document", "to_fcl", "to_fll", "to_skfuzzy"]
 
 FORMAT_NAME = "torchprox.model"
 FORMAT_VERSION = 1
@@ -98,6 +98,21 @@ def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
         raise ModelFormatError(f"{path}: not a complete JSON document (truncated or not JSON): {exc}") from None
     except UnicodeDecodeError:
         raise ModelFormatError(f"{path}: not a text file") from None
+    return model_from_document(doc, source=str(path))
+
+
+def model_to_document(model: SocialFIS | SocialModel) -> dict[str, Any]:
+    """The JSON-ready document ``export_model(model, "....json")`` writes (plain data: also how
+    a model crosses to another process, since parametrized modules do not pickle)."""
+    if not isinstance(model, (SocialFIS, SocialModel)):
+        raise ModelFormatError(f"expected a SocialFIS or SocialModel, got {type(model).__name__}")
+    return _to_document(model)
+
+
+def model_from_document(doc: Any, source: str = "document") -> SocialFIS | SocialModel:
+    """Rebuild a model, bit-exactly, from :func:`model_to_document`'s output; ``source`` names it
+    in error messages. Raises :class:`ModelFormatError` as :func:`load_model` does."""
+    path = source
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
         raise ModelFormatError(f"{path}: not a torchprox model document (expected format {FORMAT_NAME!r})")
     if doc.get("version") != FORMAT_VERSION:

@@ -183,9 +183,15 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
 
 def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
                   seed: int = 0, config: TRRTConfig | None = None, robot=None,
-                  cost_weight: float = DEFAULT_COST_WEIGHT) -> PlanOutcome:
-    """Plan ``scenario``'s task with T-RRT on ``model``'s estimated map (default
-    ``thesis-initial``), score it against ``truth`` (default ``thesis-truth``)."""
+                  cost_weight: float = DEFAULT_COST_WEIGHT, planner: str = "trrt") -> PlanOutcome:
+    """Plan ``scenario``'s task on ``model``'s estimated map (default ``thesis-initial``), score it
+    against ``truth`` (default ``thesis-truth``).
+
+    ``planner`` is the robot's planner: ``"trrt"`` (default; thesis Algorithms 1-3, seeded by
+    ``seed``) or ``"grid"`` (the grid-optimal planner on the estimated map: deterministic, and
+    on the true model exactly the plan behind ``L_opt``, so ``dL = 0`` there; the learners'
+    reward uses it, docs/learning.md). Either way the reference ``optimal_*`` fields are the
+    grid-optimal planner's on the estimated map."""
     from ..metrics import evaluate_path
     from ..robot import RobotModel
 
@@ -198,6 +204,8 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         raise InvalidInputError(f"seed must be an int, got {seed!r}")
     if not isinstance(scenario, Scenario):
         raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if planner not in ("trrt", "grid"):
+        raise InvalidInputError(f"planner must be 'trrt' or 'grid', got {planner!r}")
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
@@ -214,12 +222,12 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     intimate = personal = 0.0
     rng = np.random.default_rng(seed)
     for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
-        res = plan_trrt(merged, grid, start, goal, config=config, seed=rng)
         ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight)
+        res = plan_trrt(merged, grid, start, goal, config=config, seed=rng) if planner == "trrt" else ref
         waypoints.append(goal)
         legs.append({"start": list(start), "goal": list(goal), "person": person, "success": res.success,
                      "cost": res.objective if res.success else None, "optimal_cost": ref.objective,
-                     "iterations": res.iterations, "seconds": res.seconds})
+                     "iterations": res.iterations if planner == "trrt" else None, "seconds": res.seconds})
         success &= res.success
         cost += res.objective
         optimal_cost += ref.objective
