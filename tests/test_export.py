@@ -246,3 +246,15 @@ def test_model_documents_cross_processes_bit_exactly():
         model_from_document({"format": "other"}, source="x")
     with pytest.raises(tp.ModelFormatError, match="SocialFIS or SocialModel"):
         model_to_document(torch.nn.Linear(1, 1))
+
+
+def test_written_files_get_the_usual_mode_not_mkstemps_0600(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        path = tp.export_model(tp.SocialFIS(), tmp_path / "m.json")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
