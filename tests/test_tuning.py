@@ -1,0 +1,152 @@
+"""The tuning problem (thesis §4.1; SPEC decisions 8, 9, 13): torchprox.tuning."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import torchprox as tp
+from torchprox.scenarios import visit_group
+from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, greedy_rollout,
+                              means_of, set_relationship_means, state_of, step)
+
+
+def test_state_grid_round_trips_and_counts():
+    assert N_STATES == 1331 and N_ACTIONS == 27 and N_STATES * N_ACTIONS == 35937
+    assert GRID_VALUES.tolist() == [round(0.1 * i, 1) for i in range(11)]
+    for s in (0, 1, 120, 162, 665, 1330):
+        assert state_of(means_of(s)) == s
+    assert state_of((0.0, 0.5, 1.0)) == 5 * 11 + 10 and state_of(torch.tensor([0.1, 0.3, 0.8])) == 162
+    assert ACTIONS[STAY].tolist() == [0, 0, 0]
+    assert len({tuple(a) for a in ACTIONS.tolist()}) == 27
+
+
+def test_steps_move_each_mean_and_stop_at_the_bounds():
+    s = state_of((0.5, 0.5, 0.5))
+    for a in range(N_ACTIONS):
+        np.testing.assert_allclose(means_of(step(s, a)), 0.5 + 0.1 * ACTIONS[a], atol=1e-12)
+    corner = state_of((0.0, 1.0, 0.0))
+    up_down = int(np.flatnonzero((ACTIONS == [-1, 1, 1]).all(1))[0])
+    np.testing.assert_allclose(means_of(step(corner, up_down)), [0.0, 1.0, 0.1])  # decision 13
+    assert step(corner, STAY) == corner
+    crossed = state_of((0.9, 0.2, 0.1))  # the means may cross (decision 13)
+    assert means_of(crossed)[0] > means_of(crossed)[2]
+
+
+@pytest.mark.parametrize("bad", [(0.05, 0.3, 0.8), (0.1, 0.3), (-0.1, 0.3, 0.8), (0.1, 0.3, float("nan"))])
+def test_off_grid_means_are_refused(bad):
+    with pytest.raises(tp.InvalidInputError, match="means"):
+        state_of(bad)
+
+
+def test_bad_states_and_actions_are_refused():
+    for bad in (-1, 1331, 1.0, True):
+        with pytest.raises(tp.InvalidInputError, match="state"):
+            means_of(bad)
+    with pytest.raises(tp.InvalidInputError, match="action"):
+        step(0, 27)
+
+
+def test_set_relationship_means_copies():
+    m = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    out = set_relationship_means(m, (0.1, 0.3, 0.8))
+    truth = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    torch.testing.assert_close(out.fis.relationship_means, truth.fis.relationship_means)
+    torch.testing.assert_close(m.fis.relationship_means, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
+    for (k, a), (_, b) in zip(out.state_dict().items(), truth.state_dict().items()):
+        torch.testing.assert_close(a, b, msg=k)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """A 2-person visit task: cheap enough to evaluate a handful of states."""
+    return FeedbackReward(visit_group(2, "inward"))
+
+
+def test_reward_is_largest_at_the_truth_among_its_neighbours(small):
+    truth = state_of((0.1, 0.3, 0.8))
+    at = small(truth)
+    assert at.success and at.dl == 0.0 and at.unacceptable_degree == 0.0 and at.social_map_error == 0.0
+    assert at.reward == pytest.approx(at.interaction_degree / 1e-3)
+    for a in (0, 4, 22, 26):  # a few neighbours: every mean off by one step, or two of them
+        other = small(step(truth, a))
+        assert other.reward < at.reward and other.dl != 0.0 and other.social_map_error > 0.0
+
+
+def test_memo_and_cache_file(tmp_path):
+    scenario = visit_group(2, "inward")
+    fr = FeedbackReward(scenario, cache_dir=tmp_path)
+    assert fr.cache_path.parent == tmp_path and not fr.cache_path.exists()
+    rec = fr(162)
+    assert fr.known(162) and len(fr) == 1 and fr(162) is rec
+    fr.save()
+    again = FeedbackReward(scenario, cache_dir=tmp_path)
+    assert len(again) == 1 and again(162) == rec
+    # another problem (other weights) has another file
+    other = FeedbackReward(scenario, k3=2.0, cache_dir=tmp_path)
+    assert other.cache_path != fr.cache_path and len(other) == 0
+    doc = json.loads(fr.cache_path.read_text())
+    assert doc["fingerprint"] == fr.fingerprint and set(doc["records"]) == {"162"}
+    fr.cache_path.write_text(fr.cache_path.read_text()[:50])  # truncated
+    with pytest.raises(tp.ModelFormatError, match="unreadable reward cache"):
+        FeedbackReward(scenario, cache_dir=tmp_path)
+
+
+def test_precompute_in_worker_processes_matches_in_process(tmp_path):
+    scenario = visit_group(2, "inward")
+    here = FeedbackReward(scenario)
+    there = FeedbackReward(scenario, cache_dir=tmp_path)
+    seen = []
+    there.precompute([160, 161, 162, 163], workers=2, progress=lambda d, n: seen.append((d, n)))
+    assert seen[-1] == (4, 4) and there.cache_path.exists()
+    for s in (160, 161, 162, 163):
+        assert there(s) == here(s)
+
+
+def test_reward_arguments_are_checked():
+    with pytest.raises(tp.InvalidInputError, match="planner"):
+        FeedbackReward(visit_group(2), planner="astar")
+    with pytest.raises(tp.InvalidInputError, match="'visit' or 'approach'"):
+        FeedbackReward(tp.scenarios.builtin_scenario("cross-room"))
+    with pytest.raises(tp.InvalidInputError, match="k2"):
+        FeedbackReward(visit_group(2), k2=-1.0)
+    with pytest.raises(tp.InvalidInputError, match="workers"):
+        FeedbackReward(visit_group(2)).precompute([0], workers=0)
+
+
+def test_greedy_rollout_stops_at_stay_or_a_repeat():
+    q = np.zeros((N_STATES, N_ACTIONS))
+    up = int(np.flatnonzero((ACTIONS == [1, 0, 0]).all(1))[0])
+    q[:, up] = 1.0
+    q[state_of((0.3, 0.5, 1.0)), STAY] = 2.0
+    states = greedy_rollout(q, state_of((0.0, 0.5, 1.0)))
+    assert [means_of(s)[0] for s in states] == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    q[:, STAY] = -1.0  # pushing Fam up at the bound repeats the state
+    assert len(greedy_rollout(q, state_of((0.8, 0.5, 1.0)))) == 3
+    assert len(greedy_rollout(q, 0, max_steps=4)) == 5
+    with pytest.raises(tp.InvalidInputError, match="q_values"):
+        greedy_rollout(np.zeros((3, 3)), 0)
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_reward_landscape_peaks_at_the_true_means():
+    """SPEC: the reward at all 1,331 states of the default learning scenario has its maximum at
+    the true means (0.1, 0.3, 0.8) or one grid step from them. The table is the reward cache
+    written by ``experiments/reward_landscape.py --cache-dir tests/data`` (5 min on 2 cores);
+    three states recomputed here check that it still matches the code."""
+    fr = FeedbackReward(cache_dir=DATA)
+    assert len(fr) == N_STATES, (f"{fr.cache_path} is missing or stale (the problem's fingerprint changed): "
+                                 "regenerate it with experiments/reward_landscape.py --cache-dir tests/data")
+    table = np.array([fr(s).reward for s in range(N_STATES)])
+    best = int(np.argmax(table))
+    truth = state_of((0.1, 0.3, 0.8))
+    assert np.abs(means_of(best) - means_of(truth)).max() <= 0.1 + 1e-9
+    assert best == truth and table[truth] > 2 * np.sort(table)[-2]
+    fresh = FeedbackReward()
+    for s in (truth, state_of((0.0, 0.5, 1.0)), 1000):
+        assert fresh(s) == fr(s), s

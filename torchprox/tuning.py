@@ -1,0 +1,369 @@
+"""The tuning problem of thesis §4.1: the relationship means as a state, people's feedback as reward.
+
+State grid (SPEC decisions 8 and 13)
+    The state is the three relationship means ``(mu_Fam, mu_Acq, mu_Str)`` of the
+    :class:`~torchprox.social.SocialFIS` (eq. 4.2), each on the grid ``0.0, 0.1, ..., 1.0``:
+    ``11**3 = 1331`` states, numbered ``i_Fam * 121 + i_Acq * 11 + i_Str``. An action moves every
+    mean by -0.1, 0 or +0.1: ``27`` actions, numbered ``(d_Fam + 1) * 9 + (d_Acq + 1) * 3 +
+    (d_Str + 1)``; action :data:`STAY` (13) changes nothing. A move that would leave ``[0, 1]``
+    leaves that mean at the bound. The means may cross (``mu_Fam > mu_Str`` is a state like any
+    other). ``1331 * 27 = 35,937`` state-action pairs (the thesis counts 27,000).
+
+Reward (eq. 4.4, SPEC decision 9)
+    :class:`FeedbackReward` sets the means into a copy of the robot's model, runs the scenario's
+    task with :func:`~torchprox.planning.tasks.plan_scenario` and scores it against the people's
+    true model: ``R = k1 ID / (k2 UD + k3 |dL| + eps)`` (:func:`~torchprox.metrics.reward`). The
+    robot's planner here is the grid-optimal planner on the estimated map by default
+    (``planner="grid"``): it is deterministic, and on the true means it *is* the plan behind
+    ``L_opt``, so ``dL = 0`` there. With T-RRT (``planner="trrt"``, seeded per state by
+    ``seed * 1331 + state``) the length of a T-RRT path differs from the grid optimum's by 0.1-0.3 m
+    even on the true map, and the reward peaks wherever ``|dL|`` happens to cross zero instead
+    (docs/learning.md). Each evaluation also records the social-map error (mean squared
+    difference of the estimated and true social maps seen from the start, Fig. 4.6a).
+
+Cache
+    Rewards depend only on the state, so :class:`FeedbackReward` memoises them, and with
+    ``cache_dir`` keeps them in one JSON file per problem, named by a fingerprint of everything
+    the reward depends on (scenario, both models, planner, seed, weights, cost weight, this
+    module's format version): ``<cache_dir>/reward-<fingerprint>.json``, written atomically.
+    Learners, seeds and runs of the same problem share it. :func:`default_cache_dir` is
+    ``$TORCHPROX_CACHE`` or ``$XDG_CACHE_HOME/torchprox`` (``~/.cache/torchprox``).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ._io import atomic_write_text
+from .costmap import social_cost_map
+from .errors import InvalidInputError, ModelFormatError
+from .export import model_from_document, model_to_document
+from .metrics import REWARD_EPS, reward, social_map_error
+from .planning.objective import DEFAULT_COST_WEIGHT
+from .scenarios import Scenario, builtin_scenario
+from .social import SocialModel
+
+__all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
+           "RewardRecord", "default_cache_dir", "greedy_rollout", "means_of", "set_relationship_means", "state_of",
+           "step"]
+
+#: The relationship terms whose means form the state, in state order (eq. 4.2).
+RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
+#: The values each mean takes (decision 8).
+GRID_VALUES = np.round(np.arange(11) * 0.1, 10)
+N_STATES = 11**3
+#: (27, 3) int: the grid steps (-1, 0, +1) each action applies to (mu_Fam, mu_Acq, mu_Str).
+ACTIONS = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=np.int64)
+N_ACTIONS = len(ACTIONS)
+#: The action that leaves every mean where it is.
+STAY = 13
+_CACHE_FORMAT = "torchprox.reward-cache"
+_CACHE_VERSION = 1
+
+
+def _index(state) -> int:
+    if isinstance(state, (bool, np.bool_)) or not isinstance(state, (int, np.integer)) or not 0 <= state < N_STATES:
+        raise InvalidInputError(f"state must be an int in [0, {N_STATES}), got {state!r}")
+    return int(state)
+
+
+def state_of(means) -> int:
+    """State index of the means ``(mu_Fam, mu_Acq, mu_Str)``; each must lie on the 0.1 grid
+    (within 1e-6) in [0, 1]."""
+    m = np.asarray(means.detach().cpu() if hasattr(means, "detach") else means, dtype=np.float64)
+    if m.shape != (3,) or not np.isfinite(m).all():
+        raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
+    idx = np.round(m * 10.0)
+    if not (np.abs(m * 10.0 - idx) < 1e-5).all() or not ((idx >= 0) & (idx <= 10)).all():
+        raise InvalidInputError(f"means must lie on the grid 0.0, 0.1, ..., 1.0 (decision 8), got {m.tolist()}")
+    i = idx.astype(np.int64)
+    return int(i[0] * 121 + i[1] * 11 + i[2])
+
+
+def means_of(state) -> np.ndarray:
+    """(3,) float64 means ``(mu_Fam, mu_Acq, mu_Str)`` of a state index."""
+    s = _index(state)
+    return GRID_VALUES[[s // 121, s // 11 % 11, s % 11]].copy()
+
+
+def step(state, action) -> int:
+    """The state after ``action`` (decision 13: a mean pushed past 0 or 1 stays at the bound)."""
+    s = _index(state)
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < N_ACTIONS:
+        raise InvalidInputError(f"action must be an int in [0, {N_ACTIONS}), got {action!r}")
+    i = np.array([s // 121, s // 11 % 11, s % 11]) + ACTIONS[int(action)]
+    i = np.clip(i, 0, 10)
+    return int(i[0] * 121 + i[1] * 11 + i[2])
+
+
+def set_relationship_means(model: SocialModel, means) -> SocialModel:
+    """A copy of ``model`` whose relationship means (Fam, Acq, Str) are ``means`` (any reals;
+    the grid is the RL learners' business); everything else is kept."""
+    if not isinstance(model, SocialModel):
+        raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
+    m = np.asarray(means, dtype=np.float64)
+    if m.shape != (3,) or not np.isfinite(m).all():
+        raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
+    out = copy.deepcopy(model)
+    with torch.no_grad():
+        for term, mu in zip(RELATIONSHIP_TERMS, m.tolist()):
+            out.fis.inputs["relationship"][term].mean.fill_(mu)
+    return out
+
+
+def default_cache_dir() -> Path:
+    """``$TORCHPROX_CACHE``, else ``$XDG_CACHE_HOME/torchprox``, else ``~/.cache/torchprox``."""
+    if os.environ.get("TORCHPROX_CACHE"):
+        return Path(os.environ["TORCHPROX_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "torchprox"
+
+
+@dataclass(frozen=True)
+class RewardRecord:
+    """One reward evaluation.
+
+    Attributes:
+        means: (Fam, Acq, Str) relationship means evaluated.
+        reward: ``R`` of eq. 4.4 (decision 9); 0 when a leg failed.
+        interaction_degree, unacceptable_degree: ID and UD of the planned task against the truth.
+        dl: ``L_est - L_opt`` in metres.
+        social_map_error: mean squared difference of the estimated and true social maps (Fig. 4.6a).
+        success: whether every leg was planned.
+    """
+
+    means: tuple[float, float, float]
+    reward: float
+    interaction_degree: float
+    unacceptable_degree: float
+    dl: float
+    social_map_error: float
+    success: bool
+
+
+class FeedbackReward:
+    """The reward of §4.1.3 at any relationship means, memoised per grid state (module docstring).
+
+    Args:
+        scenario: the task to simulate (default: the built-in ``learning`` scenario, SPEC's
+            default learning scenario).
+        truth: the people's hidden model (default ``thesis-truth``).
+        base: the robot's model whose relationship means are replaced (default ``thesis-initial``;
+            every other parameter is kept).
+        planner: ``"grid"`` (default) or ``"trrt"``, the robot's planner (module docstring).
+        seed: T-RRT seeds are ``seed * 1331 + state`` (unused with the grid planner).
+        k1, k2, k3, eps: eq. 4.4's weights and decision 9's ``eps``.
+        cost_weight: ``w`` of the planning objective.
+        cache_dir: folder of the persistent cache (None: in memory only).
+
+    Call ``reward(state)`` for a grid state's :class:`RewardRecord` (memoised; persisted with
+    :meth:`save`), :meth:`evaluate` for any means (not memoised).
+    """
+
+    def __init__(self, scenario: Scenario | None = None, *, truth: SocialModel | None = None,
+                 base: SocialModel | None = None, planner: str = "grid", seed: int = 0, k1: float = 1.0,
+                 k2: float = 1.0, k3: float = 1.0, eps: float = REWARD_EPS,
+                 cost_weight: float = DEFAULT_COST_WEIGHT, cache_dir: str | os.PathLike | None = None) -> None:
+        self.scenario = builtin_scenario("learning") if scenario is None else scenario
+        if not isinstance(self.scenario, Scenario):
+            raise InvalidInputError(f"scenario must be a Scenario, got {type(self.scenario).__name__}")
+        if self.scenario.task == "cross":
+            raise InvalidInputError("the tuning reward needs a 'visit' or 'approach' scenario (people to approach)")
+        self.truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
+        self.base = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if base is None else base
+        for label, m in (("truth", self.truth), ("base", self.base)):
+            if not isinstance(m, SocialModel):
+                raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
+        if planner not in ("grid", "trrt"):
+            raise InvalidInputError(f"planner must be 'grid' or 'trrt', got {planner!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvalidInputError(f"seed must be a non-negative int, got {seed!r}")
+        reward(1.0, 0.0, 0.0, k1=k1, k2=k2, k3=k3, eps=eps)  # checks the weights, naming a bad one
+        self.planner, self.seed = planner, int(seed)
+        self.weights = {"k1": float(k1), "k2": float(k2), "k3": float(k3), "eps": float(eps)}
+        self.cost_weight = float(cost_weight)
+        self.cache_dir = None if cache_dir is None else Path(os.fspath(cache_dir))
+        self._records: dict[int, RewardRecord] = {}
+        self._true_map: torch.Tensor | None = None
+        self.fingerprint = self._fingerprint()
+        if self.cache_dir is not None:
+            self._load()
+
+    # ------------------------------------------------------------------ identity and cache
+    def config(self) -> dict[str, Any]:
+        """Everything the reward depends on, as plain data (what the fingerprint hashes)."""
+        base = model_to_document(self.base)
+        base["state"] = {k: v for k, v in base["state"].items() if not k.startswith("fis.inputs.relationship.")
+                         or "mean" not in k}
+        return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "scenario": self.scenario.to_dict(),
+                "truth": model_to_document(self.truth)["state"], "base": base["state"], "planner": self.planner,
+                "seed": self.seed, "weights": self.weights, "cost_weight": self.cost_weight}
+
+    def _fingerprint(self) -> str:
+        text = json.dumps(self.config(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @property
+    def cache_path(self) -> Path | None:
+        """The cache file, or None without ``cache_dir``."""
+        return None if self.cache_dir is None else self.cache_dir / f"reward-{self.fingerprint}.json"
+
+    def _load(self) -> None:
+        path = self.cache_path
+        if path is None or not path.exists():
+            return
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            if doc.get("format") != _CACHE_FORMAT or doc.get("version") != _CACHE_VERSION \
+                    or doc.get("fingerprint") != self.fingerprint:
+                raise ModelFormatError(f"{path}: not a reward cache of this problem")
+            for key, rec in doc["records"].items():
+                self._records[_index(int(key))] = RewardRecord(means=tuple(rec["means"]), **{
+                    k: rec[k] for k in ("reward", "interaction_degree", "unacceptable_degree", "dl",
+                                        "social_map_error", "success")})
+        except (OSError, ValueError, KeyError, TypeError) as exc:  # JSONDecodeError is a ValueError
+            raise ModelFormatError(f"{path}: unreadable reward cache ({exc}); delete it to recompute") from None
+
+    def save(self) -> Path | None:
+        """Write the cache file atomically (no-op without ``cache_dir``); returns its path."""
+        path = self.cache_path
+        if path is None:
+            return None
+        records = {str(k): asdict(r) for k, r in sorted(self._records.items())}
+        doc = {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "fingerprint": self.fingerprint,
+               "config": self.config(), "records": records}
+        return atomic_write_text(path, json.dumps(doc, allow_nan=True))
+
+    # ------------------------------------------------------------------ evaluation
+    def __len__(self) -> int:
+        """Number of grid states evaluated so far (memoised)."""
+        return len(self._records)
+
+    def known(self, state) -> bool:
+        """Whether ``state``'s reward is already memoised."""
+        return _index(state) in self._records
+
+    def __call__(self, state) -> RewardRecord:
+        s = _index(state)
+        rec = self._records.get(s)
+        if rec is None:
+            rec = self._records[s] = self.evaluate(means_of(s), seed=self.seed * N_STATES + s)
+        return rec
+
+    def evaluate(self, means, *, seed: int = 0) -> RewardRecord:
+        """Plan the task with ``means`` set into the robot's model and score it (not memoised)."""
+        from .planning.tasks import plan_scenario
+
+        model = set_relationship_means(self.base, means)
+        out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
+                            cost_weight=self.cost_weight)
+        r = reward(out.interaction_degree, out.unacceptable_degree, out.dl, **self.weights) if out.success else 0.0
+        return RewardRecord(means=tuple(float(v) for v in np.asarray(means, dtype=np.float64)), reward=float(r),
+                            interaction_degree=float(out.interaction_degree),
+                            unacceptable_degree=float(out.unacceptable_degree), dl=float(out.dl),
+                            social_map_error=self.social_map_error(model), success=bool(out.success))
+
+    def social_map_error(self, model: SocialModel) -> float:
+        """Mean squared difference of ``model``'s and the truth's social maps over the scenario's
+        grid, both seen from the robot's start (Fig. 4.6a)."""
+        grid = self.scenario.grid()
+        robot = torch.tensor(self.scenario.start, dtype=torch.float64)
+        people = self.scenario.people.to(torch.float64)
+        with torch.no_grad():
+            if self._true_map is None:
+                self._true_map = social_cost_map(self.truth, people, robot, grid)
+            est = social_cost_map(model, people, robot, grid)
+        return social_map_error(est, self._true_map)
+
+    def precompute(self, states: Iterable[int] | None = None, *, workers: int = 1, save_every: int = 50,
+                   progress: Callable[[int, int], None] | None = None) -> None:
+        """Evaluate every state of ``states`` (default all 1331) not yet memoised, in ``workers``
+        processes (one torch thread each), saving the cache every ``save_every`` new records
+        (so an interrupted sweep resumes where it stopped). ``progress(done, total)`` is called
+        as records arrive."""
+        todo = [s for s in (range(N_STATES) if states is None else (_index(s) for s in states))
+                if s not in self._records]
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+        done = 0
+        if workers == 1 or len(todo) < 2:
+            for s in todo:
+                self(s)
+                done += 1
+                if progress:
+                    progress(done, len(todo))
+                if done % save_every == 0:
+                    self.save()
+        else:
+            import multiprocessing as mp
+
+            spec = self._spec()
+            with mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(spec,)) as pool:
+                for s, rec in pool.imap_unordered(_worker_eval, todo, chunksize=4):
+                    self._records[s] = rec
+                    done += 1
+                    if progress:
+                        progress(done, len(todo))
+                    if done % save_every == 0:
+                        self.save()
+        self.save()
+
+    def table(self) -> np.ndarray:
+        """(1331,) rewards of every grid state (computing the missing ones in this process)."""
+        return np.array([self(s).reward for s in range(N_STATES)])
+
+    def _spec(self) -> dict[str, Any]:
+        return {"scenario": self.scenario.to_dict(), "truth": model_to_document(self.truth),
+                "base": model_to_document(self.base), "planner": self.planner, "seed": self.seed,
+                "weights": self.weights, "cost_weight": self.cost_weight}
+
+    @classmethod
+    def _from_spec(cls, spec: dict[str, Any]) -> FeedbackReward:
+        return cls(Scenario.from_dict(spec["scenario"]), truth=model_from_document(spec["truth"]),
+                   base=model_from_document(spec["base"]), planner=spec["planner"], seed=spec["seed"],
+                   cost_weight=spec["cost_weight"], **spec["weights"])
+
+
+_WORKER: FeedbackReward | None = None
+
+
+def _worker_init(spec: dict[str, Any]) -> None:
+    global _WORKER
+    torch.set_num_threads(1)
+    _WORKER = FeedbackReward._from_spec(spec)
+
+
+def _worker_eval(state: int) -> tuple[int, RewardRecord]:
+    assert _WORKER is not None
+    return state, _WORKER(state)
+
+
+def greedy_rollout(q_values: np.ndarray, start: int, *, max_steps: int = 50) -> list[int]:
+    """States visited by the greedy policy of ``q_values`` (1331, 27) from ``start``: at most
+    ``max_steps`` steps, stopping when the greedy action is :data:`STAY` or a state repeats
+    (SPEC's "final value"). Returns the states, ``start`` first; the last is the final value."""
+    q = np.asarray(q_values, dtype=np.float64)
+    if q.shape != (N_STATES, N_ACTIONS):
+        raise InvalidInputError(f"q_values must have shape ({N_STATES}, {N_ACTIONS}), got {q.shape}")
+    states = [_index(start)]
+    for _ in range(max_steps):
+        a = int(np.argmax(q[states[-1]]))
+        if a == STAY:
+            break
+        nxt = step(states[-1], a)
+        if nxt in states:
+            break
+        states.append(nxt)
+    return states
+
