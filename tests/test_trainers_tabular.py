@@ -1,0 +1,140 @@
+"""The TorchRL tuning env (trainers.env) and tabular Q- and R-learning (trainers.tabular)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs import StepCounter, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+import torchprox as tp
+from torchprox.scenarios import visit_group
+from torchprox.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, RewardRecord, means_of, state_of, step
+from trainers.env import TuningEnv, transition_table
+from trainers.tabular import TabularConfig, TabularLearner
+
+TARGET = np.array([0.1, 0.3, 0.8])
+
+
+class Peaked(FeedbackReward):
+    """A known-answer reward, no planning: R = 10 at TARGET, 1 elsewhere."""
+
+    def __init__(self):
+        super().__init__(visit_group(2))
+        self.calls = 0
+
+    def evaluate(self, means, *, seed=0):
+        self.calls += 1
+        m = np.asarray(means, dtype=np.float64)
+        r = 10.0 if np.allclose(m, TARGET) else 1.0
+        return RewardRecord(tuple(m.tolist()), r, 1.0, 0.0, 0.0, 0.0, True)
+
+
+@pytest.fixture(scope="module")
+def peaked():
+    return Peaked()
+
+
+def test_env_specs_and_transitions(peaked):
+    for bs in ((), (3,)):
+        check_env_specs(TuningEnv(peaked, batch_size=bs))
+    table = transition_table()
+    assert table.shape == (N_STATES, N_ACTIONS)
+    assert all(table[s, a] == step(s, a) for s in (0, 162, 1330) for a in range(N_ACTIONS))
+    env = TuningEnv(peaked, batch_size=(2,))
+    td = env.reset()
+    assert td["state"].tolist() == [state_of((0.0, 0.5, 1.0))] * 2
+    td["action"] = torch.tensor([STAY, 26])
+    nxt = env.step(td)["next"]
+    assert nxt["state"].tolist() == [state_of((0.0, 0.5, 1.0)), state_of((0.1, 0.6, 1.0))]
+    raw = nxt["raw_reward"].squeeze(-1)
+    torch.testing.assert_close(nxt["reward"].squeeze(-1), torch.log1p(raw).float())
+    torch.testing.assert_close(nxt["observation"][1], torch.tensor([0.1, 0.6, 1.0]))
+    assert not nxt["done"].any() and not nxt["terminated"].any()
+
+
+def test_env_raw_rewards_episodes_and_bad_input(peaked):
+    env = TuningEnv(peaked, reward_transform="raw", start=(0.1, 0.3, 0.8))
+    td = env.reset()
+    td["action"] = torch.tensor(STAY)
+    assert float(env.step(td)["next", "reward"]) == 10.0
+    roll = TransformedEnv(TuningEnv(peaked), StepCounter(4)).rollout(10, break_when_any_done=False)
+    assert roll["next", "truncated"].squeeze(-1).nonzero().flatten().tolist() == [3, 7]
+    with pytest.raises(tp.InvalidInputError, match="reward_transform"):
+        TuningEnv(peaked, reward_transform="clip")
+    with pytest.raises(tp.InvalidInputError, match="FeedbackReward"):
+        TuningEnv(lambda s: 0.0)
+    with pytest.raises(tp.InvalidInputError, match="batch_size"):
+        TuningEnv(peaked, batch_size=(2, 2))
+    td["action"] = torch.tensor(27)
+    with pytest.raises(tp.InvalidInputError, match="action"):
+        env.step(td)
+
+
+@pytest.mark.parametrize("cfg", [TabularConfig(algorithm="q", epsilon=1.0, alpha=0.5, seed=1),
+                                 TabularConfig(algorithm="r", epsilon=1.0, alpha=0.5, seed=1),
+                                 TabularConfig(algorithm="r", exploration="boltzmann", temperature=1.0, alpha=0.5, seed=1)])
+def test_tabular_learners_find_a_known_optimum(peaked, cfg):
+    """One rewarding state two steps from the start: the greedy rollout must end there (random
+    exploration for Q, which learns off-policy; R-learning also with Boltzmann selection)."""
+    learner = TabularLearner(TuningEnv(peaked), cfg)
+    for _ in range(10000):
+        learner.step()
+    np.testing.assert_allclose(means_of(learner.final_state()), TARGET, atol=1e-9)
+    assert 0 < learner.exploration_rate < 1 and learner.iteration == 10000
+    assert learner.visits.sum() == 10000
+
+
+def test_q_update_by_hand(peaked):
+    learner = TabularLearner(TuningEnv(peaked), TabularConfig(alpha=0.5, gamma=0.9, epsilon=0.0, seed=0))
+    s = learner.state
+    learner.q[s, 26] = 1.0  # make action 26 the greedy one
+    s2 = step(s, 26)
+    learner.q[s2, 3] = 2.0
+    out = learner.step()
+    r = float(np.log1p(peaked(s2).reward))
+    assert out["state"] == s2 and out["reward"] == pytest.approx(r)
+    assert learner.q[s, 26] == pytest.approx(1.0 + 0.5 * (r + 0.9 * 2.0 - 1.0))
+
+
+def test_r_learning_moves_rho_only_on_greedy_actions(peaked):
+    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", epsilon=1.0, beta=0.5, seed=3))
+    learner.q[:, STAY] = 1.0  # every non-stay action is exploratory
+    rhos = []
+    for _ in range(200):
+        before_s = learner.state
+        before_rho = learner.rho
+        out = learner.step()
+        took_stay = out["state"] == before_s and before_s == step(before_s, STAY)
+        rhos.append((took_stay, learner.rho != before_rho))
+    assert all(not changed for greedy, changed in rhos if not greedy)
+    assert any(changed for greedy, changed in rhos if greedy)  # epsilon = 1 still draws stay sometimes
+
+
+def test_resume_is_exact(peaked):
+    cfg = TabularConfig(algorithm="r", exploration="boltzmann", seed=5)
+    whole = TabularLearner(TuningEnv(peaked), cfg)
+    for _ in range(300):
+        whole.step()
+    first = TabularLearner(TuningEnv(peaked), cfg)
+    for _ in range(120):
+        first.step()
+    sd = first.state_dict()
+    resumed = TabularLearner(TuningEnv(peaked), cfg)
+    resumed.load_state_dict(sd)
+    for _ in range(180):
+        resumed.step()
+    np.testing.assert_array_equal(resumed.q, whole.q)
+    np.testing.assert_array_equal(resumed.visits, whole.visits)
+    assert resumed.rho == whole.rho and resumed.state == whole.state and resumed.iteration == 300
+    with pytest.raises(tp.InvalidInputError, match="another TabularConfig"):
+        TabularLearner(TuningEnv(peaked), TabularConfig(seed=6)).load_state_dict(sd)
+
+
+@pytest.mark.parametrize("field,value", [("algorithm", "sarsa"), ("alpha", 0.0), ("gamma", 1.0), ("epsilon", 1.5),
+                                         ("exploration", "ucb"), ("temperature", 0.0), ("seed", -1), ("beta", True),
+                                         ("episode_length", 0)])
+def test_bad_config(field, value):
+    with pytest.raises(tp.InvalidInputError, match=f"TabularConfig.{field}"):
+        TabularConfig(**{field: value})

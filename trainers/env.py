@@ -1,0 +1,130 @@
+"""The tuning problem of thesis §4.1 as a TorchRL environment: :class:`TuningEnv`.
+
+State, actions and reward are :mod:`torchprox.tuning`'s: the three relationship means on the
+grid of SPEC decision 8 (1,331 states), 27 actions moving each mean by -0.1, 0 or +0.1 (a mean
+pushed past a bound stays there, decision 13), and the reward of eq. 4.4 / decision 9 from the
+simulated people's feedback on the new means, ``R(s_{t+1})`` (:class:`~torchprox.tuning.FeedbackReward`,
+memoised per state and shared by every environment, learner and seed that uses the same
+:class:`FeedbackReward`).
+
+The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done`` and
+``terminated`` are always False; wrap the env in :class:`torchrl.envs.StepCounter` to cut it
+into episodes. ``reset`` puts the means back to the start state (default ``thesis-initial``'s
+(0, 0.5, 1)).
+
+Reward scale (decision 9 lets RL learners transform the reward; this is the one transform)
+    R ranges over 0 .. ID / eps: on the default learning scenario about 2-50 off the truth and
+    2,942 at it (``experiments/reward_landscape.py``). Such a spike dominates any value estimate,
+    so the env's ``reward`` is ``log1p(R)`` by default (``reward_transform="log1p"``; ``"raw"``
+    gives R itself). ``log1p`` is increasing, so the best state stays the best, and ``R = 0``
+    (a failed plan) maps to 0. The untransformed value is in the ``"raw_reward"`` entry.
+
+Keys of a step: ``"state"`` (int64, the state index, for tabular learners and one-hot
+networks), ``"observation"`` (float32 (3,), the means, for the networks), ``"action"`` (int64
+in [0, 27)), ``"reward"`` (float32 (1,)), ``"raw_reward"`` (float64 (1,)), ``"done"``,
+``"terminated"``. Batched: ``batch_size=(B,)`` gives B independent copies stepping together.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchprox.errors import InvalidInputError
+from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
+
+__all__ = ["REWARD_TRANSFORMS", "TuningEnv", "transition_table"]
+
+REWARD_TRANSFORMS = ("log1p", "raw")
+INITIAL_MEANS = (0.0, 0.5, 1.0)
+
+
+def transition_table() -> torch.Tensor:
+    """(1331, 27) int64: ``step(s, a)`` for every state and action."""
+    return torch.tensor([[step(s, a) for a in range(N_ACTIONS)] for s in range(N_STATES)], dtype=torch.int64)
+
+
+_MEANS = torch.tensor(np.stack([means_of(s) for s in range(N_STATES)]), dtype=torch.float32)
+
+
+class TuningEnv(EnvBase):
+    """Thesis §4.1's MF-tuning problem (module docstring).
+
+    Args:
+        reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared).
+        start: start state index, or means on the grid (default (0, 0.5, 1)).
+        reward_transform: ``"log1p"`` (default) or ``"raw"``.
+        batch_size: ``()`` or ``(B,)``.
+        device: where the tensordicts live (the reward itself is computed on the CPU).
+
+    The env is deterministic: :meth:`set_seed` has nothing to seed.
+    """
+
+    def __init__(self, reward: FeedbackReward, *, start=INITIAL_MEANS, reward_transform: str = "log1p",
+                 batch_size=(), device=None) -> None:
+        if not isinstance(reward, FeedbackReward):
+            raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward, got {type(reward).__name__}")
+        if reward_transform not in REWARD_TRANSFORMS:
+            raise InvalidInputError(f"reward_transform must be one of {REWARD_TRANSFORMS}, got {reward_transform!r}")
+        batch_size = torch.Size(batch_size)
+        if len(batch_size) > 1:
+            raise InvalidInputError(f"batch_size must be () or (B,), got {tuple(batch_size)}")
+        super().__init__(device=device, batch_size=batch_size)
+        self.reward_fn = reward
+        self.start = int(start) if isinstance(start, (int, np.integer)) and not isinstance(start, bool) else state_of(start)
+        if not 0 <= self.start < N_STATES:
+            raise InvalidInputError(f"start must be a state in [0, {N_STATES}), got {start!r}")
+        self.reward_transform = reward_transform
+        self._next = transition_table()
+        shape = batch_size
+        self.observation_spec = Composite(
+            state=Categorical(N_STATES, shape=shape, dtype=torch.int64),
+            observation=Unbounded(shape=(*shape, 3), dtype=torch.float32),
+            raw_reward=Unbounded(shape=(*shape, 1), dtype=torch.float64),
+            shape=shape,
+        )
+        self.action_spec = Categorical(N_ACTIONS, shape=shape, dtype=torch.int64)
+        self.reward_spec = Unbounded(shape=(*shape, 1), dtype=torch.float32)
+
+    def rewards(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(transformed, raw) rewards of a tensor of states (any shape), from the shared memo."""
+        flat = states.reshape(-1).tolist()
+        raw = torch.tensor([self.reward_fn(int(s)).reward for s in flat], dtype=torch.float64).reshape(states.shape)
+        shaped = torch.log1p(raw) if self.reward_transform == "log1p" else raw
+        return shaped.to(torch.float32), raw
+
+    def _observe(self, states: torch.Tensor, raw: torch.Tensor) -> TensorDict:
+        return TensorDict({"state": states.to(self.device), "observation": _MEANS[states].to(self.device),
+                           "raw_reward": raw[..., None].to(self.device)}, batch_size=self.batch_size,
+                          device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        states = torch.full(self.batch_size, self.start, dtype=torch.int64)
+        if tensordict is not None and "_reset" in tensordict.keys() and "state" in tensordict.keys():
+            keep = ~tensordict["_reset"].reshape(self.batch_size).cpu()
+            states = torch.where(keep, tensordict["state"].reshape(self.batch_size).cpu(), states)
+        _, raw = self.rewards(states)
+        out = self._observe(states, raw)
+        out.set("done", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
+        out.set("terminated", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        states = tensordict["state"].reshape(self.batch_size).cpu()
+        action = tensordict["action"].reshape(self.batch_size).cpu().long()
+        if bool(((action < 0) | (action >= N_ACTIONS)).any()):
+            raise InvalidInputError(f"action must lie in [0, {N_ACTIONS}), got {action.tolist()}")
+        nxt = self._next[states, action]
+        shaped, raw = self.rewards(nxt)
+        out = self._observe(nxt, raw)
+        out.set("reward", shaped[..., None].to(self.device))
+        out.set("done", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
+        out.set("terminated", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
+        return out
+
+    def _set_seed(self, seed: int | None) -> None:  # deterministic: nothing to seed
+        return None
+
