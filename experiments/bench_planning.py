@@ -20,6 +20,9 @@ One map: the `cross-room` scenario's merged map as the robot sees it from the st
   T-RRTs, not one algorithm in two languages. Its times are of ``solve()`` (and the
   simplifier) alone, inside the C++ process; ours are whole Python calls.
 
+Then, on cross-room with nobody familiar, the effect of ``TRRTConfig.restarts`` (best of k
+independent searches) on T-RRT's cut-through mode.
+
 Single-threaded throughout (torch and the OMPL process run on one core each). Medians over the
 seeds; the machine is shared, so times wobble by 10-30 %.
 """
@@ -37,7 +40,7 @@ import torch
 
 from torchprox.planning import TRRTConfig, objective, path_length, plan_grid, plan_trrt, plan_trrt_batch
 from torchprox.planning.tasks import planning_map
-from torchprox.scenarios import builtin_scenario
+from torchprox.scenarios import builtin_scenario, cross_room
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _ompl import ompl_unavailable, run_ompl_trrt  # noqa: E402
@@ -51,6 +54,19 @@ def _row(name: str, ok: int, total: int, seconds: list[float], costs: list[float
     rate = f"{per_s:9.1f}" if per_s is not None else f"{1.0 / statistics.mean(seconds):9.1f}"
     return (f"{name:<40} {ok:>3}/{total:<3} {med_t:>9.1f} {rate} {statistics.median(costs):>8.3f} "
             f"{statistics.median(ratio):>7.3f} {max(ratio):>7.3f} {within:>5}/{len(ratio):<3}")
+
+
+def restarts_on_strangers(n: int) -> None:
+    """T-RRT's cut-through mode and TRRTConfig.restarts: cross-room with nobody familiar, where
+    one search returns a path through the crowd in about half the seeds (docs/cross_room.md)."""
+    s = cross_room(3, 0)
+    grid, cost = s.grid(), planning_map(s)
+    best = plan_grid(cost, grid, s.start, s.goal).objective
+    print(f"\ncross-room with 3 men and nobody familiar, {n} seeds, grid optimum J = {best:.3f}:")
+    for k in (1, 3):
+        res = [plan_trrt(cost, grid, s.start, s.goal, config=TRRTConfig(restarts=k), seed=i) for i in range(n)]
+        ok = [r for r in res if r.success]
+        print(_row(f"torchprox T-RRT, restarts={k}", len(ok), n, [r.seconds for r in res], [r.objective for r in ok], best))
 
 
 def main() -> None:
@@ -94,6 +110,8 @@ def main() -> None:
         ok = [r for r in res if r.success]
         print(_row(f"{label}, B={size}", len(ok), size, [r.seconds for r in res], [r.objective for r in ok],
                    ref.objective, per_s=size / wall) + ("" if same else "  (paths differ from the scalar plans!)"))
+
+    restarts_on_strangers(max(10, n // 2 if not args.quick else 6))
 
     reason = ompl_unavailable()
     if reason is not None:

@@ -399,3 +399,19 @@ def test_config_defaults_and_tolerance():
     assert TRRTConfig(c_max=math.inf).c_max == math.inf
     with pytest.raises(AttributeError):
         cfg.step = 1.0  # frozen
+
+
+def test_restarts_keep_the_best_of_independent_searches():
+    cost = gaussian(ROOM, 5.0, 5.0, 1.0, 0.9)
+    cfg = TRRTConfig(restarts=3, perturb_iterations=300)
+    best = plan_trrt(cost, ROOM, (1, 1), (9, 9), config=cfg, seed=4)
+    from torchprox.planning.trrt import restart_seeds
+
+    one = TRRTConfig(perturb_iterations=300)
+    runs = [plan_trrt(cost, ROOM, (1, 1), (9, 9), config=one, seed=s) for s in restart_seeds(4, 3)]
+    assert best.objective == min(r.objective for r in runs)
+    assert best.iterations == sum(r.iterations for r in runs)
+    winner = min(runs, key=lambda r: r.objective)
+    np.testing.assert_array_equal(best.path, winner.path)
+    with pytest.raises(InvalidInputError, match="restarts"):
+        TRRTConfig(restarts=0)

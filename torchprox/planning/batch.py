@@ -29,13 +29,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import as_cost_array, cost_at, objective, path_length
-from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _smooth, _streams
+from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _smooth, _streams, pick_best, restart_seeds
 
 __all__ = ["plan_trrt_batch"]
 
@@ -164,6 +165,13 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         raise InvalidInputError(f"goals[{i}] {goals[i].tolist()} costs {c_goal[i]:.6g} > TRRTConfig.c_max "
                                 f"({config.c_max!r}): no node there passes the transition test")
 
+    if config.restarts > 1:  # each problem's restarts become problems of their own
+        k = config.restarts
+        expanded = [seed for s in seeds for seed in restart_seeds(int(s), k)]
+        runs = plan_trrt_batch(np.repeat(c, k, axis=0), grid, np.repeat(starts, k, axis=0), np.repeat(goals, k, axis=0),
+                               config=replace(config, restarts=1), seeds=expanded)
+        per_plan = (time.perf_counter() - t_start) / n_b
+        return [pick_best(runs[i * k:(i + 1) * k], per_plan) for i in range(n_b)]
     streams = [_streams(_rng(int(s))) for s in seeds]
     search = [a for a, _ in streams]
     step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance

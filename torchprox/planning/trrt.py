@@ -89,7 +89,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -151,6 +151,13 @@ class TRRTConfig:
         cost_per_metre: if True, the transition test uses the cost slope ``(c_j - c_i) / d_ij`` (cost
             per metre, Jaillet et al. 2008 / OMPL's former TRRT) instead of the thesis' raw
             difference ``c_j - c_i``. Default False (the thesis form).
+        restarts: independent searches (int >= 1), each smoothed; the plan with the lowest
+            objective is returned. Default 1 (the thesis' single search). A search ends at its
+            first path, and smoothing only improves a path locally, so one search can keep a
+            path on the wrong side of a person (``docs/cross_room.md``, "Surprises"); restarts
+            are the remedy, at their cost in time. Restart ``k`` is ``plan_trrt`` with the
+            ``k``-th of ``restarts`` seeds drawn from ``seed``; the result's tree is the winner's,
+            its ``iterations`` and ``seconds`` the sums over all searches.
     """
 
     temperature: float = 1e-3
@@ -168,6 +175,7 @@ class TRRTConfig:
     perturb_iterations: int = 1500
     cost_weight: float = DEFAULT_COST_WEIGHT
     cost_per_metre: bool = False
+    restarts: int = 1
 
     def __post_init__(self) -> None:
         def bad(name: str, what: str) -> InvalidInputError:
@@ -204,6 +212,7 @@ class TRRTConfig:
         integer("max_iterations", 1)
         integer("smoothing_iterations", 0)
         integer("perturb_iterations", 0)
+        integer("restarts", 1)
         for name in ("smooth", "cost_per_metre"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise bad(name, "a bool")
@@ -370,6 +379,25 @@ def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, np.random.G
     return np.random.default_rng(a), np.random.default_rng(b)
 
 
+def restart_seeds(seed, restarts: int) -> list[int]:
+    """The seeds of ``restarts`` independent searches drawn from ``seed`` (``TRRTConfig.restarts``)."""
+    return [int(v) for v in _rng(seed).integers(0, 2**63, size=restarts)]
+
+
+def _best_of(c: np.ndarray, grid: Grid, start: np.ndarray, goal: np.ndarray, config: TRRTConfig,
+             seeds: list[int], t_start: float) -> TRRTResult:
+    one = replace(config, restarts=1)
+    runs = [plan_trrt(c, grid, start, goal, config=one, seed=s) for s in seeds]
+    return pick_best(runs, time.perf_counter() - t_start)
+
+
+def pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
+    """The run with the lowest objective (the first among equals; failures last), with
+    ``iterations`` summed over ``runs`` and ``seconds`` set (``TRRTConfig.restarts``)."""
+    best = min(runs, key=lambda r: r.objective)
+    return replace(best, iterations=sum(r.iterations for r in runs), seconds=seconds)
+
+
 def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None,
               seed: int | np.random.Generator | None = 0) -> TRRTResult:
     """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, SPEC decision 11).
@@ -405,6 +433,8 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
     if c_goal > config.c_max:
         raise InvalidInputError(f"goal {p_goal.tolist()} costs {c_goal:.6g} > TRRTConfig.c_max "
                                 f"({config.c_max!r}): no node there passes the transition test")
+    if config.restarts > 1:
+        return _best_of(c, grid, p_start, p_goal, config, restart_seeds(seed, config.restarts), t_start)
     search_rng, smooth_rng = _streams(_rng(seed))
     seg = _Segments(c, grid)
 
