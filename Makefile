@@ -28,8 +28,10 @@ system-deps:
 	      || echo "note: could not apt-get install fuzzylite; the FCL test will skip"; \
 	  else echo "note: fuzzylite (Debian) absent and not installable here; the FCL test will skip"; fi; }
 
+# The main job: the gradient trainer on the default learning scenario (about 20 s); prints the
+# before/after table and where everything was written.
 run: $(STAMP)
-	$(BIN)/torchprox render --out $(OUT)
+	$(BIN)/torchprox learn --trainer gradient --out $(OUT) --overwrite
 
 test: $(STAMP) system-deps
 	$(BIN)/python -m pytest -q -m "not slow"

@@ -4,6 +4,7 @@ The public API; implementation lives in the submodules. ``import torchprox`` nee
 and numpy (never TorchRL or ``trainers``).
 """
 
+from ._io import atomic_path, atomic_write_text
 from .costmap import Grid, merge_static, social_cost_map, to_ros_costmap
 from .errors import InvalidInputError, ModelFormatError, TorchproxError
 from .export import export_model, load_model
@@ -20,6 +21,6 @@ __all__ = [
     "D_MAX", "GaussianMF", "Grid", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "InvalidInputError",
     "MamdaniFIS", "MembershipFunction", "ModelFormatError", "PEOPLE_COLUMNS", "PRESETS",
     "PRIVATE_THRESHOLD", "People", "Rule", "SigmoidMF", "SocialFIS", "SocialModel", "TABLE_3_1",
-    "TorchproxError", "discrete_centroid", "export_model", "load_model", "merge_static", "private_boundary",
+    "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid", "export_model", "load_model", "merge_static", "private_boundary",
     "social_cost_map", "to_ros_costmap",
 ]

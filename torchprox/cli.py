@@ -106,6 +106,53 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_learn(args: argparse.Namespace) -> int:
+    import json
+    import signal
+
+    from trainers.run import Interrupted, LearnConfig, learn
+
+    options = {}
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set takes KEY=VALUE, got {item!r}")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value  # a bare word: a string option such as exploration=boltzmann
+    config = LearnConfig(trainer=args.trainer, scenario=args.scenario, iterations=args.iterations, seed=args.seed,
+                         out=args.out, resume=args.resume, overwrite=args.overwrite,
+                         checkpoint_every=args.checkpoint_every,
+                         cache_dir=args.cache_dir, options=options)
+    try:
+        summary = learn(config, progress=not args.no_progress)
+    except Interrupted as exc:
+        print(f"torchprox: {exc}", file=sys.stderr)
+        return 128 + (signal.SIGTERM if "SIGTERM" in str(exc) else signal.SIGINT)
+    rows = [("relationship means (Fam, Acq, Str)", summary["means_initial"], summary["means_final"]),
+            ("social-map error", summary["social_map_error_initial"], summary["social_map_error_final"]),
+            ("reward R (eq. 4.4)", summary["reward_initial"], summary["reward_final"]),
+            ("interaction degree ID", summary["interaction_degree_initial"], summary["interaction_degree_final"]),
+            ("unacceptable degree UD", summary["unacceptable_degree_initial"], summary["unacceptable_degree_final"]),
+            ("dL (m)", summary["dl_initial"], summary["dl_final"])]
+
+    def fmt(v) -> str:
+        return "(" + ", ".join(f"{x:.3f}" for x in v) + ")" if isinstance(v, list) else f"{v:.6g}"
+
+    print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {summary['iterations']} iterations, "
+          f"learning time {summary['learning_time']}, {summary['wall_seconds']:.1f} s"
+          + (f", exploration rate {summary['exploration_rate']:.4f}" if summary["exploration_rate"] is not None else ""))
+    print(f"{'':<36} {'before':>22} {'after':>22}   (truth: means (0.100, 0.300, 0.800))")
+    for name, before, after in rows:
+        print(f"{name:<36} {fmt(before):>22} {fmt(after):>22}")
+    print(f"reward cache: {summary['reward_cache']}")
+    for p in summary["written"]:
+        print(f"wrote {p}")
+    print(f"TensorBoard: .venv/bin/tensorboard --logdir {Path(args.out) / 'tb'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .social import PRESETS
@@ -139,6 +186,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="planner seed (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_plan)
+    p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
+                       description="Tune the robot's model (thesis-initial) toward the people's hidden one "
+                       "(thesis-truth) with one trainer: tabular Q-learning (q), R-learning (r), or gradient descent "
+                       "on the differentiable feedback surrogate (gradient; stops by itself at convergence). Writes "
+                       "TensorBoard events, summary.json, the learned model (.json, .fll, .fcl, .onnx), figures and "
+                       "a checkpoint to DIR; Ctrl-C or SIGTERM writes the checkpoint and exits (--resume continues). "
+                       "docs/learning.md describes every output.")
+    p.add_argument("--trainer", required=True, choices=["q", "r", "gradient"], help="the learner")
+    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="a visit or approach scenario "
+                   "(default: %(default)s, SPEC's learning scenario)")
+    p.add_argument("--iterations", type=int, metavar="N", help="iterations in total, across resumes (default: "
+                   "5000 for q and r; the gradient trainer's at most 100)")
+    p.add_argument("--seed", type=int, default=0, help="the trainer's seed (default: %(default)s)")
+    p.add_argument("--out", default="runs/learn", metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="start afresh in a DIR that holds a run (deletes its "
+                   "checkpoint and TensorBoard events)")
+    p.add_argument("--checkpoint-every", type=int, default=500, metavar="N", help="iterations between "
+                   "checkpoints (default: %(default)s)")
+    p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: $TORCHPROX_CACHE, else "
+                   "~/.cache/torchprox)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a trainer setting (TabularConfig or "
+                   "GradientConfig field), e.g. --set epsilon=0.1 --set exploration=boltzmann; repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_learn)
     return parser
 
 

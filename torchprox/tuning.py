@@ -36,6 +36,7 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
@@ -55,7 +56,7 @@ from .scenarios import Scenario, builtin_scenario
 from .social import SocialModel
 
 __all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
-           "RewardRecord", "default_cache_dir", "greedy_rollout", "means_of", "set_relationship_means", "state_of",
+           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "greedy_rollout", "means_of", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
@@ -120,6 +121,46 @@ def set_relationship_means(model: SocialModel, means) -> SocialModel:
         for term, mu in zip(RELATIONSHIP_TERMS, m.tolist()):
             out.fis.inputs["relationship"][term].mean.fill_(mu)
     return out
+
+
+def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> torch.Tensor:
+    """(N,) ``r_i - 2.5``: how far, in person ``i``'s own true spreads, the robot stops from where
+    it should, when it approaches to the estimated normalised distance
+    :data:`~torchprox.planning.tasks.APPROACH_RADIUS` (2.5, between ``B_p`` at 2 and ``B_i`` at 3)
+    along a fixed bearing. Differentiable in ``model``'s parameters (docs/learning.md §6).
+
+    The bearing ``phi_i`` is the robot's (``robot``, (2,) m: the floor point of the head frame,
+    which also gives the perception range, decision 14) as seen from person ``i`` relative to
+    their heading, clipped to the front cone of +-75 degrees in which approach poses are chosen.
+    With ``s(phi; sigma_f, sigma_s) = (cos^2 phi / sigma_f^2 + sin^2 phi / sigma_s^2)^(-1/2)``,
+    the spread along that bearing (eqs. 3.3-3.4), the estimated pose lies at
+    ``d_i = 2.5 s(phi_i; est)`` and the truth measures it at ``r_i = d_i / s(phi_i; true)``."""
+    from .planning.tasks import APPROACH_RADIUS, _FRONT_CONE
+
+    people = model._people(people)
+    robot = torch.as_tensor(robot, dtype=model.dtype, device=model.device)
+    est = model.person_terms(people, robot)
+    with torch.no_grad():
+        tru = truth.person_terms(people.to(truth.dtype), robot.to(truth.dtype))
+        bearing = torch.atan2(robot[1] - people[:, 1], robot[0] - people[:, 0]) - people[:, 4]
+        phi = torch.remainder(bearing + math.pi, 2 * math.pi) - math.pi
+        phi = phi.clamp(-_FRONT_CONE, _FRONT_CONE)  # within the cone: the front spread applies
+    c2, s2 = torch.cos(phi) ** 2, torch.sin(phi) ** 2
+
+    def along(t: dict[str, torch.Tensor]) -> torch.Tensor:
+        return (c2 / t["sigma_front"] ** 2 + s2 / t["sigma_s"] ** 2).rsqrt()
+
+    d = APPROACH_RADIUS * along(est)
+    return d / along({k: v.to(d.dtype) for k, v in tru.items()}) - APPROACH_RADIUS
+
+
+def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
+    """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, seen from the scenario's start:
+    the gradient trainer's differentiable stand-in for eq. 4.4's reward (docs/learning.md §6).
+    Zero exactly when every approach pose lies at the true 2.5 spreads, where ``UD = 0`` and each
+    leg's length matches the true plan's."""
+    robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)
+    return approach_errors(model, truth, scenario.people.to(model.dtype), robot).pow(2).mean()
 
 
 def default_cache_dir() -> Path:
@@ -263,9 +304,16 @@ class FeedbackReward:
 
     def evaluate(self, means, *, seed: int = 0) -> RewardRecord:
         """Plan the task with ``means`` set into the robot's model and score it (not memoised)."""
+        return self.evaluate_model(set_relationship_means(self.base, means), seed=seed)
+
+    def evaluate_model(self, model: SocialModel, *, seed: int = 0) -> RewardRecord:
+        """Plan the task with ``model`` as the robot's model and score it (not memoised; for a
+        model whose other parameters were learned too, such as the gradient trainer's)."""
         from .planning.tasks import plan_scenario
 
-        model = set_relationship_means(self.base, means)
+        if not isinstance(model, SocialModel):
+            raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
+        means = model.fis.relationship_means.detach().cpu().double().numpy()
         out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
                             cost_weight=self.cost_weight)
         r = reward(out.interaction_degree, out.unacceptable_degree, out.dl, **self.weights) if out.success else 0.0
