@@ -150,3 +150,32 @@ def test_reward_landscape_peaks_at_the_true_means():
     fresh = FeedbackReward()
     for s in (truth, state_of((0.0, 0.5, 1.0)), 1000):
         assert fresh(s) == fr(s), s
+
+
+def test_feedback_surrogate_gradient_matches_finite_differences():
+    """gradcheck by hand (the surrogate reads the model's parameters, not a function argument):
+    float64 central differences of feedback_surrogate against autograd, w.r.t. the three means."""
+    from torchprox.scenarios import builtin_scenario
+    from torchprox.tuning import approach_errors, feedback_surrogate
+
+    s = builtin_scenario("learning")
+    truth = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    model = set_relationship_means(tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64), (0.05, 0.45, 0.9))
+    means = [model.fis.inputs["relationship"][t].mean for t in ("Fam", "Acq", "Str")]
+    loss = feedback_surrogate(model, truth, s)
+    grads = torch.autograd.grad(loss, means)
+    h = 1e-6
+    for p, g in zip(means, grads):
+        with torch.no_grad():
+            p += h
+            up = float(feedback_surrogate(model, truth, s))
+            p -= 2 * h
+            down = float(feedback_surrogate(model, truth, s))
+            p += h
+        assert float(g) == pytest.approx((up - down) / (2 * h), rel=1e-5, abs=1e-9)
+    assert any(abs(float(g)) > 1e-3 for g in grads)
+    # zero exactly at the truth: every approach pose at the true 2.5 spreads
+    at_truth = set_relationship_means(model, (0.1, 0.3, 0.8))
+    assert float(feedback_surrogate(at_truth, truth, s).detach()) == pytest.approx(0.0, abs=1e-24)
+    errs = approach_errors(model, truth, s.people, torch.tensor(s.start))
+    assert errs.shape == (len(s.people),) and torch.isfinite(errs).all()
