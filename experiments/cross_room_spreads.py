@@ -41,7 +41,7 @@ from pathlib import Path
 
 import torch
 
-from torchprox._io import atomic_write_text
+from torchprox import atomic_write_text
 from torchprox.metrics import evaluate_path
 from torchprox.planning.tasks import plan_scenario
 from torchprox.plotting import save_figure

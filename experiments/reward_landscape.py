@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchprox._io import atomic_write_text
+from torchprox import atomic_write_text
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, means_of, state_of
 
 TRUE_MEANS = (0.1, 0.3, 0.8)

@@ -227,9 +227,11 @@ def test_to_skfuzzy_checks_its_step_and_names_the_variables():
     names = {v.label for v in system.antecedents} | {v.label for v in system.consequents}
     assert names == {"gender", "distance", "relationship", "lateral_spread"}
     assert len(list(system.rules)) == 12  # Table 3.1
-    for bad in (0.0, 2.0, "0.1", True):
+    for bad in (0.0, float("inf"), "0.1", True):
         with pytest.raises(tp.InvalidInputError, match="input_step"):
             to_skfuzzy(tp.SocialFIS(), input_step=bad)
+    with pytest.raises(tp.InvalidInputError, match="MamdaniFIS"):
+        to_skfuzzy(tp.SocialModel())
 
 
 def test_model_documents_cross_processes_bit_exactly():

@@ -119,6 +119,14 @@ def test_discrete_centroid_routes_agree_on_random_levels(levels, resolution):
     assert float(a) == pytest.approx(float(b), abs=1e-9)
 
 
+def test_nan_levels_are_not_masked_as_not_fired():
+    grid = midpoint_grid(0.0, 1.5, 10, torch.float64, None)
+    sets = torch.stack([mf(grid) for mf in tp.SocialFIS(dtype=torch.float64).outputs.values()]).detach()
+    for method in ("sorted", "dense"):
+        w = torch.tensor([0.0, float("nan"), 0.3, 0.0], dtype=torch.float64)
+        assert torch.isnan(discrete_centroid(w, sets, grid, default=-1.0, method=method))
+
+
 def test_subnormal_levels_count_as_not_fired():
     """Found by the property test above: a level of 5e-324 (one bit of precision) gave 0.5 on the
     sorted route and 1.0 on the dense one; such a rule has not fired on either."""

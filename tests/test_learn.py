@@ -135,3 +135,18 @@ def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
         assert a[key] == b[key], key
+
+
+def test_gradient_resume_with_more_iterations_and_contiguous_events(tmp_path, cache):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    part = tmp_path / "part"
+    learn(LearnConfig(trainer="gradient", iterations=5, out=str(part), cache_dir=str(cache)), progress=False)
+    resumed = learn(LearnConfig(trainer="gradient", iterations=10, out=str(part), cache_dir=str(cache), resume=True),
+                    progress=False)
+    whole = learn(LearnConfig(trainer="gradient", iterations=10, out=str(tmp_path / "whole"), cache_dir=str(cache)),
+                  progress=False)
+    assert resumed["iterations"] == whole["iterations"] == 10
+    assert resumed["means_final"] == whole["means_final"]
+    steps = [e.step for e in EventAccumulator(str(part / "tb")).Reload().Scalars("social_map_error/E")]
+    assert steps == list(range(1, 11))  # step 5, in the checkpoint, survives the resume's purge

@@ -98,18 +98,36 @@ def test_q_update_by_hand(peaked):
     assert learner.q[s, 26] == pytest.approx(1.0 + 0.5 * (r + 0.9 * 2.0 - 1.0))
 
 
-def test_r_learning_moves_rho_only_on_greedy_actions(peaked):
-    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", epsilon=1.0, beta=0.5, seed=3))
-    learner.q[:, STAY] = 1.0  # every non-stay action is exploratory
-    rhos = []
-    for _ in range(200):
-        before_s = learner.state
-        before_rho = learner.rho
-        out = learner.step()
-        took_stay = out["state"] == before_s and before_s == step(before_s, STAY)
-        rhos.append((took_stay, learner.rho != before_rho))
-    assert all(not changed for greedy, changed in rhos if not greedy)
-    assert any(changed for greedy, changed in rhos if greedy)  # epsilon = 1 still draws stay sometimes
+def test_r_update_by_hand(peaked):
+    """Algorithm 5 with decision 12: Q moves by alpha * delta, rho by beta * delta only when the
+    action was greedy in s."""
+    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", alpha=0.5, beta=0.25, epsilon=0.0,
+                                                              seed=0))
+    s0 = learner.state
+    learner.q[s0, 26] = 1.0  # the greedy action
+    s1 = step(s0, 26)
+    learner.q[s1, 3] = 2.0
+    learner.rho = 0.5
+    learner.step()
+    r = float(np.log1p(peaked(s1).reward))
+    delta = r - 0.5 + 2.0 - 1.0
+    assert learner.q[s0, 26] == pytest.approx(1.0 + 0.5 * delta)
+    assert learner.rho == pytest.approx(0.5 + 0.25 * delta)
+    # an exploratory action leaves rho alone
+    explorer = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", epsilon=1.0, beta=0.25, seed=0))
+    s0 = explorer.state
+    explorer.q[s0, :] = -1.0
+    explorer.q[s0, STAY] = 5.0  # STAY is the only greedy action
+    explorer.rho = 0.5
+    while True:  # find a seed whose first draw explores to a non-STAY action (deterministic)
+        saved = explorer.rng.bit_generator.state
+        a = explorer.select(s0)
+        explorer.rng.bit_generator.state = saved
+        if a != STAY:
+            break
+        explorer.rng.random()
+    explorer.step()
+    assert explorer.rho == 0.5 and explorer.q[s0, a] != -1.0
 
 
 def test_resume_is_exact(peaked):

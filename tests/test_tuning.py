@@ -90,6 +90,20 @@ def test_memo_and_cache_file(tmp_path):
     assert other.cache_path != fr.cache_path and len(other) == 0
     doc = json.loads(fr.cache_path.read_text())
     assert doc["fingerprint"] == fr.fingerprint and set(doc["records"]) == {"162"}
+    # two runs of the same problem add to each other's records instead of overwriting them
+    a, b = FeedbackReward(scenario, cache_dir=tmp_path), FeedbackReward(scenario, cache_dir=tmp_path)
+    a(100)
+    b(200)
+    a.save()
+    b.save()
+    merged = FeedbackReward(scenario, cache_dir=tmp_path)
+    assert {162, 100, 200} <= set(merged._records) and merged(100) == a(100)
+    # a different model spec (not only different parameters) is a different problem
+    coarse = FeedbackReward(scenario, truth=tp.SocialModel.from_preset("thesis-truth", resolution=50,
+                                                                      dtype=torch.float64), cache_dir=tmp_path)
+    assert coarse.fingerprint != fr.fingerprint
+    with pytest.raises(tp.InvalidInputError, match="save_every"):
+        fr.precompute([1], save_every=0)
     fr.cache_path.write_text(fr.cache_path.read_text()[:50])  # truncated
     with pytest.raises(tp.ModelFormatError, match="unreadable reward cache"):
         FeedbackReward(scenario, cache_dir=tmp_path)

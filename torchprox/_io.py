@@ -1,4 +1,5 @@
-"""Atomic file writes (private): a reader never sees a half-written file."""
+"""Atomic file writes: a reader never sees a half-written file (``torchprox.atomic_path``,
+``torchprox.atomic_write_text``)."""
 
 from __future__ import annotations
 

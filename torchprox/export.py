@@ -201,14 +201,18 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
     output names are the FIS's variable names.
 
     Raises:
-        InvalidInputError: ``input_step`` not a positive number.
+        InvalidInputError: ``fis`` not a MamdaniFIS, or ``input_step`` not a finite number > 0.
         ModelFormatError: a membership-function type scikit-fuzzy has no counterpart for.
     """
     import skfuzzy as fuzz
     from skfuzzy import control as ctrl
 
-    if isinstance(input_step, bool) or not isinstance(input_step, (int, float)) or not 0 < input_step < 1:
-        raise InvalidInputError(f"input_step must be a number in (0, 1), got {input_step!r}")
+    if not isinstance(fis, MamdaniFIS):
+        raise InvalidInputError(f"fis must be a MamdaniFIS (e.g. a SocialFIS), got {type(fis).__name__}")
+    if isinstance(input_step, (bool, np.bool_)) or not isinstance(input_step, (int, float, np.floating, np.integer)) \
+            or not 0 < float(input_step) < float("inf"):
+        raise InvalidInputError(f"input_step must be a finite number > 0, got {input_step!r}")
+    input_step = float(input_step)
     spec = fis.spec()
 
     def mf(x: np.ndarray, term: dict[str, Any]) -> np.ndarray:
@@ -220,7 +224,7 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
 
     antecedents = []
     for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
-        a = ctrl.Antecedent(np.linspace(lo, hi, int(round((hi - lo) / input_step)) + 1), name)
+        a = ctrl.Antecedent(np.linspace(lo, hi, max(2, int(round((hi - lo) / input_step)) + 1)), name)
         for term, s in var["terms"].items():
             a[term] = mf(a.universe, s)
         antecedents.append(a)

@@ -128,7 +128,9 @@ class _Centroid:
     def __call__(self, levels: torch.Tensor) -> torch.Tensor:
         # A level below the smallest normal float has lost its precision (5e-324 is one bit), and
         # the two routes' cancellations then disagree arbitrarily: such a rule has not fired.
-        levels = torch.where(levels >= torch.finfo(levels.dtype).tiny, levels, torch.zeros_like(levels))
+        # NaN stays NaN (a broken parameter must show, not read as "no rule fired")
+        keep = (levels >= torch.finfo(levels.dtype).tiny) | torch.isnan(levels)
+        levels = torch.where(keep, levels, torch.zeros_like(levels))
         if self.sorted:
             lead = levels.shape[:-1]
             c = _subset_min(levels.reshape(-1, levels.shape[-1]).t(), self.subsets)  # (S, B): min_{k in S} w_k
@@ -140,7 +142,7 @@ class _Centroid:
             agg = torch.minimum(levels[..., :, None], self.sets).amax(dim=-2)  # (..., J)
             den = agg.sum(-1)
             num = (agg * self.grid).sum(-1)
-        fired = den > 0
+        fired = (den > 0) | torch.isnan(den)  # NaN propagates (it is not "no rule fired")
         safe = torch.where(fired, den, torch.ones_like(den))
         return torch.where(fired, num / safe, torch.full_like(num, self.default))
 

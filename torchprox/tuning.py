@@ -32,6 +32,7 @@ Cache
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import itertools
@@ -129,9 +130,9 @@ def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> to
     :data:`~torchprox.planning.tasks.APPROACH_RADIUS` (2.5, between ``B_p`` at 2 and ``B_i`` at 3)
     along a fixed bearing. Differentiable in ``model``'s parameters (docs/learning.md §6).
 
-    The bearing ``phi_i`` is the robot's (``robot``, (2,) m: the floor point of the head frame,
-    which also gives the perception range, decision 14) as seen from person ``i`` relative to
-    their heading, clipped to the front cone of +-75 degrees in which approach poses are chosen.
+    The bearing ``phi_i`` is the robot's (``robot``, (2,) m, the viewpoint that also gives the
+    perception range) as seen from person ``i`` relative to their heading, clipped to the front
+    cone of +-75 degrees in which approach poses are chosen.
     With ``s(phi; sigma_f, sigma_s) = (cos^2 phi / sigma_f^2 + sin^2 phi / sigma_s^2)^(-1/2)``,
     the spread along that bearing (eqs. 3.3-3.4), the estimated pose lies at
     ``d_i = 2.5 s(phi_i; est)`` and the truth measures it at ``r_i = d_i / s(phi_i; true)``."""
@@ -155,10 +156,11 @@ def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> to
 
 
 def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
-    """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, seen from the scenario's start:
-    the gradient trainer's differentiable stand-in for eq. 4.4's reward (docs/learning.md §6).
-    Zero exactly when every approach pose lies at the true 2.5 spreads, where ``UD = 0`` and each
-    leg's length matches the true plan's."""
+    """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, every person seen from the
+    scenario's start (not from each leg's start, nor from the head frame's floor point, 3.8 cm
+    ahead on the shipped robot): the gradient trainer's differentiable stand-in for eq. 4.4's
+    reward (docs/learning.md §6). Zero when the estimated spread along each bearing is the
+    true one; it is a model of the feedback, not the planned task itself."""
     robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)
     return approach_errors(model, truth, scenario.people.to(model.dtype), robot).pow(2).mean()
 
@@ -243,13 +245,26 @@ class FeedbackReward:
 
     # ------------------------------------------------------------------ identity and cache
     def config(self) -> dict[str, Any]:
-        """Everything the reward depends on, as plain data (what the fingerprint hashes)."""
+        """Everything the reward depends on, as plain data (what the fingerprint hashes): both
+        models' whole documents (class, dtype, spec with rules and resolution, raw parameters;
+        the base's relationship means, which the state replaces, left out), the scenario, the
+        planner and its T-RRT settings, the seed, the weights, the planning cost weight, the
+        library's version and this cache format's."""
+        from . import __version__
+        from .planning.trrt import TRRTConfig
+
         base = model_to_document(self.base)
-        base["state"] = {k: v for k, v in base["state"].items() if not k.startswith("fis.inputs.relationship.")
-                         or "mean" not in k}
-        return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "scenario": self.scenario.to_dict(),
-                "truth": model_to_document(self.truth)["state"], "base": base["state"], "planner": self.planner,
-                "seed": self.seed, "weights": self.weights, "cost_weight": self.cost_weight}
+        base["state"] = {k: v for k, v in base["state"].items()
+                         if not (k.startswith("fis.inputs.relationship.") and k.endswith(".mean"))}
+        for term in base["spec"]["fis"]["inputs"]:
+            if term["name"] == "relationship":
+                for t in term["terms"].values():
+                    t.pop("mean", None)
+        trrt = asdict(TRRTConfig(cost_weight=self.cost_weight)) if self.planner == "trrt" else None
+        return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "torchprox": __version__,
+                "scenario": self.scenario.to_dict(), "truth": model_to_document(self.truth), "base": base,
+                "planner": self.planner, "trrt": trrt, "seed": self.seed, "weights": self.weights,
+                "cost_weight": self.cost_weight}
 
     def _fingerprint(self) -> str:
         text = json.dumps(self.config(), sort_keys=True, separators=(",", ":"))
@@ -270,21 +285,31 @@ class FeedbackReward:
                     or doc.get("fingerprint") != self.fingerprint:
                 raise ModelFormatError(f"{path}: not a reward cache of this problem")
             for key, rec in doc["records"].items():
-                self._records[_index(int(key))] = RewardRecord(means=tuple(rec["means"]), **{
-                    k: rec[k] for k in ("reward", "interaction_degree", "unacceptable_degree", "dl",
-                                        "social_map_error", "success")})
+                self._records.setdefault(_index(int(key)), RewardRecord(means=tuple(rec["means"]), **{
+                    k: (math.inf if rec[k] is None else rec[k]) for k in (
+                        "reward", "interaction_degree", "unacceptable_degree", "dl", "social_map_error", "success")}))
         except (OSError, ValueError, KeyError, TypeError) as exc:  # JSONDecodeError is a ValueError
             raise ModelFormatError(f"{path}: unreadable reward cache ({exc}); delete it to recompute") from None
 
     def save(self) -> Path | None:
-        """Write the cache file atomically (no-op without ``cache_dir``); returns its path."""
+        """Write the cache file atomically (no-op without ``cache_dir``); returns its path.
+
+        Runs of the same problem share the file: under an exclusive lock on ``<file>.lock`` the
+        records already on disk are read and merged with this memo's first, so concurrent
+        runs add to each other's records instead of overwriting them. Non-finite numbers (a
+        failed leg's ``dL``) are stored as ``null``: the file stays standard JSON."""
         path = self.cache_path
         if path is None:
             return None
-        records = {str(k): asdict(r) for k, r in sorted(self._records.items())}
-        doc = {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "fingerprint": self.fingerprint,
-               "config": self.config(), "records": records}
-        return atomic_write_text(path, json.dumps(doc, allow_nan=True))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with _locked(path.with_name(path.name + ".lock")):
+            if path.exists():
+                self._load()  # adds the records other runs saved; ours are the same values
+            records = {str(k): {f: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                                for f, v in asdict(r).items()} for k, r in sorted(self._records.items())}
+            doc = {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "fingerprint": self.fingerprint,
+                   "config": self.config(), "records": records}
+            return atomic_write_text(path, json.dumps(doc, allow_nan=False))
 
     # ------------------------------------------------------------------ evaluation
     def __len__(self) -> int:
@@ -344,6 +369,15 @@ class FeedbackReward:
                 if s not in self._records]
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+        if isinstance(save_every, bool) or not isinstance(save_every, int) or save_every < 1:
+            raise InvalidInputError(f"save_every must be an int >= 1, got {save_every!r}")
+        try:
+            self._precompute(todo, workers, save_every, progress)
+        finally:  # an interrupted sweep keeps what it computed
+            self.save()
+
+    def _precompute(self, todo: list[int], workers: int, save_every: int,
+                    progress: Callable[[int, int], None] | None) -> None:
         done = 0
         if workers == 1 or len(todo) < 2:
             for s in todo:
@@ -365,7 +399,6 @@ class FeedbackReward:
                         progress(done, len(todo))
                     if done % save_every == 0:
                         self.save()
-        self.save()
 
     def table(self) -> np.ndarray:
         """(1331,) rewards of every grid state (computing the missing ones in this process)."""
@@ -386,6 +419,22 @@ class FeedbackReward:
 _WORKER: FeedbackReward | None = None
 
 
+@contextlib.contextmanager
+def _locked(lock: Path):
+    """An exclusive advisory lock (``fcntl.flock``) on ``lock``; no lock where fcntl is missing."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: atomic replacement still keeps the file whole
+        yield
+        return
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _worker_init(spec: dict[str, Any]) -> None:
     global _WORKER
     torch.set_num_threads(1)
@@ -400,14 +449,18 @@ def _worker_eval(state: int) -> tuple[int, RewardRecord]:
 def greedy_rollout(q_values: np.ndarray, start: int, *, max_steps: int = 50) -> list[int]:
     """States visited by the greedy policy of ``q_values`` (1331, 27) from ``start``: at most
     ``max_steps`` steps, stopping when the greedy action is :data:`STAY` or a state repeats
-    (SPEC's "final value"). Returns the states, ``start`` first; the last is the final value."""
+    (SPEC's "final value"). Returns the states, ``start`` first; the last is the final value.
+    Where :data:`STAY` ties with the best action (an unvisited row of a table that starts flat)
+    the rollout stops: staying is the choice that claims nothing (``argmax`` alone would pick
+    action 0, all three means down, on every flat row); other ties go to the lowest index."""
     q = np.asarray(q_values, dtype=np.float64)
     if q.shape != (N_STATES, N_ACTIONS):
         raise InvalidInputError(f"q_values must have shape ({N_STATES}, {N_ACTIONS}), got {q.shape}")
     states = [_index(start)]
     for _ in range(max_steps):
-        a = int(np.argmax(q[states[-1]]))
-        if a == STAY:
+        row = q[states[-1]]
+        a = int(np.argmax(row))
+        if a == STAY or row[STAY] == row[a]:
             break
         nxt = step(states[-1], a)
         if nxt in states:

@@ -1,7 +1,14 @@
 """Learners on top of :mod:`torchprox` (thesis ch. 4).
 
-This package depends on torchprox's public names only, never the reverse. The tabular
-Q-/R-learning, TorchRL DQN/actor-critic and gradient trainers land with the learning issue.
+This package depends on torchprox's public names only, never the reverse:
+
+* :mod:`trainers.env`: the tuning problem as a TorchRL environment (``TuningEnv``);
+* :mod:`trainers.tabular`: tabular Q-learning and R-learning (Algorithms 4, 5);
+* :mod:`trainers.gradient`: gradient descent on the differentiable feedback surrogate;
+* :mod:`trainers.run`: one learning run as ``torchprox learn`` runs it (TensorBoard,
+  checkpoints, resume).
+
+TorchRL's DQN and actor-critic (Algorithms 6, 7) are still to come (the learning issue).
 """
 
 __all__: list[str] = []

@@ -116,9 +116,19 @@ def learning_time(curve, final: float | None = None) -> int:
 
 @contextmanager
 def _signals_to_flag(flag: dict[str, int]):
-    """SIGINT/SIGTERM set ``flag["signal"]`` instead of killing the run (restored afterwards)."""
+    """The first SIGINT/SIGTERM sets ``flag["signal"]`` instead of killing the run; the loop then
+    checkpoints and stops after the current iteration. The previous handlers come back on that
+    first signal and on exit. (Signals can only be handled on the main thread: elsewhere the run
+    has no handler, and an interrupted run loses what came after its last checkpoint.)"""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     def handler(signum, _frame):
         flag["signal"] = signum
+        for s, h in old.items():  # a second signal acts as usual: Ctrl-C twice aborts at once
+            signal.signal(s, h)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -194,18 +204,14 @@ class _Tabular:
 class _Gradient:
     """Adapter: the gradient trainer behind the run loop's interface."""
 
-    default_iterations = 100
-
-    def __init__(self, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int,
-                 iterations: int | None):
+    def __init__(self, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
         from .gradient import GradientConfig, GradientTrainer
 
         self.reward = reward
-        opts = dict(options)
-        if iterations is not None:
-            opts["max_iterations"] = iterations
-        self.trainer = GradientTrainer(base, reward.truth, reward.scenario, GradientConfig(seed=seed, **opts))
+        self.trainer = GradientTrainer(base, reward.truth, reward.scenario, GradientConfig(seed=seed, **options))
         self.config = asdict(self.trainer.config)
+        # --iterations caps the run; the trainer's own limit (max_iterations, 100) caps it too
+        self.default_iterations = self.trainer.config.max_iterations
 
     def done(self, iterations: int) -> bool:
         return self.trainer.done or self.trainer.iteration >= iterations
@@ -261,7 +267,8 @@ def _load_checkpoint(out: Path, config: LearnConfig) -> dict[str, Any]:
         raise InvalidInputError(f"{path}: not a torchprox learn checkpoint")
     mine = asdict(config) | {"resume": False, "overwrite": False}
     theirs = dict(doc["config"])
-    if {k: v for k, v in theirs.items() if k != "iterations"} != {k: v for k, v in mine.items() if k != "iterations"}:
+    free = ("iterations", "out", "checkpoint_every")  # how far, where and how often: not what the run is
+    if {k: v for k, v in theirs.items() if k not in free} != {k: v for k, v in mine.items() if k not in free}:
         raise InvalidInputError(f"{path} was written by another run configuration: {theirs} (this run: {mine})")
     return doc
 
@@ -296,7 +303,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
                             cache_dir=default_cache_dir() if config.cache_dir is None else config.cache_dir)
     try:
         if config.trainer == "gradient":
-            learner = _Gradient(reward, base, config.options, config.seed, config.iterations)
+            learner = _Gradient(reward, base, config.options, config.seed)
         else:
             learner = _Tabular(config.trainer, reward, base, config.options, config.seed)
     except TypeError as exc:  # an option the trainer's config has no field for
@@ -313,7 +320,8 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     initial_model = base
     initial = reward.evaluate_model(base)
-    writer = SummaryWriter(str(out / "tb"), purge_step=start_iteration if config.resume else None)
+    # the checkpoint at iteration T holds step T's events: purge only what came after it
+    writer = SummaryWriter(str(out / "tb"), purge_step=start_iteration + 1 if config.resume else None)
     resolved = {"learn": asdict(config), "trainer": learner.config, "iterations": iterations,
                 "reward_cache": str(reward.cache_path), "scenario": scenario.to_dict()}
     atomic_write_text(out / "config.json", json.dumps(resolved, indent=1, default=str) + "\n")

@@ -36,7 +36,7 @@ import numpy as np
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import as_cost_array, cost_at, objective, path_length
-from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _smooth, _streams, pick_best, restart_seeds
+from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _pick_best, _smooth, _streams, restart_seeds
 
 __all__ = ["plan_trrt_batch"]
 
@@ -171,7 +171,7 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         runs = plan_trrt_batch(np.repeat(c, k, axis=0), grid, np.repeat(starts, k, axis=0), np.repeat(goals, k, axis=0),
                                config=replace(config, restarts=1), seeds=expanded)
         per_plan = (time.perf_counter() - t_start) / n_b
-        return [pick_best(runs[i * k:(i + 1) * k], per_plan) for i in range(n_b)]
+        return [_pick_best(runs[i * k:(i + 1) * k], per_plan) for i in range(n_b)]
     streams = [_streams(_rng(int(s))) for s in seeds]
     search = [a for a, _ in streams]
     step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance
@@ -261,7 +261,8 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
             dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
             draw = uniforms[r, ptr[r]]
             ptr[r] += 1
-            accept = draw < np.exp(-dc / temp[r])
+            # math.exp, as the scalar loop: numpy's SIMD exp may differ in the last bit
+            accept = draw < np.array([math.exp(v) for v in (-dc / temp[r]).tolist()])
             ra, rr = r[accept], r[~accept]
             temp[ra] = np.maximum(temp[ra] / alpha, floor)
             t_min[ra] = np.minimum(t_min[ra], temp[ra])

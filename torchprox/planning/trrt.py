@@ -98,7 +98,7 @@ from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length, sub_segments
 
-__all__ = ["TRRTConfig", "TRRTResult", "plan_trrt"]
+__all__ = ["TRRTConfig", "TRRTResult", "plan_trrt", "restart_seeds"]
 
 
 def _is_int(v) -> bool:
@@ -234,7 +234,8 @@ class TRRTResult:
         path: (P, 2) float64 waypoints (x, y) in metres from the start to the goal, smoothed when
             ``config.smooth``; a (0, 2) array when ``success`` is False.
         success: whether the tree reached the goal.
-        iterations: Algorithm 1 loops run (samples drawn), <= ``config.max_iterations``.
+        iterations: Algorithm 1 loops run (samples drawn), <= ``config.max_iterations`` (summed
+            over the searches when ``config.restarts > 1``).
         tree_size: number of tree nodes (the start, accepted nodes, and the goal when reached).
         objective: ``J(path) = L + w * integral c ds`` (metres) of ``path``; ``inf`` on failure.
         length_m: length of ``path`` in metres; ``inf`` on failure.
@@ -388,10 +389,10 @@ def _best_of(c: np.ndarray, grid: Grid, start: np.ndarray, goal: np.ndarray, con
              seeds: list[int], t_start: float) -> TRRTResult:
     one = replace(config, restarts=1)
     runs = [plan_trrt(c, grid, start, goal, config=one, seed=s) for s in seeds]
-    return pick_best(runs, time.perf_counter() - t_start)
+    return _pick_best(runs, time.perf_counter() - t_start)
 
 
-def pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
+def _pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
     """The run with the lowest objective (the first among equals; failures last), with
     ``iterations`` summed over ``runs`` and ``seconds`` set (``TRRTConfig.restarts``)."""
     best = min(runs, key=lambda r: r.objective)
@@ -574,7 +575,7 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config
         weight = 1.0 - np.abs(np.arange(lo, hi + 1) - i)[:, None] / (h + 1.0)
         moved = p[lo:hi + 1] + weight * rng.normal(0.0, sigma, 2)
         c_moved = [seg.at(x, y) for x, y in moved.tolist()]
-        if not all(v <= c_max for v in c_moved):  # also refuses inf (outside the grid, lethal)
+        if not all(v <= c_max for v in c_moved):  # lethal cells: refused by clear() below
             continue
         trial = [p[lo - 1].tolist(), *moved.tolist(), p[hi + 1].tolist()]
         new_j = [seg.objective(a, b, w) for a, b in zip(trial[:-1], trial[1:])]
