@@ -150,3 +150,16 @@ def test_gradient_resume_with_more_iterations_and_contiguous_events(tmp_path, ca
     assert resumed["means_final"] == whole["means_final"]
     steps = [e.step for e in EventAccumulator(str(part / "tb")).Reload().Scalars("social_map_error/E")]
     assert steps == list(range(1, 11))  # step 5, in the checkpoint, survives the resume's purge
+
+
+def test_actor_critic_run_resumes_exactly(tmp_path, cache):
+    opts = {"episode_length": 10, "hidden": [16]}
+    learn(LearnConfig(trainer="ac", iterations=20, out=str(tmp_path / "part"), cache_dir=str(cache), options=opts),
+          progress=False)
+    resumed = learn(LearnConfig(trainer="ac", iterations=40, out=str(tmp_path / "part"), cache_dir=str(cache),
+                                options=opts, resume=True), progress=False)
+    whole = learn(LearnConfig(trainer="ac", iterations=40, out=str(tmp_path / "whole"), cache_dir=str(cache),
+                              options=opts), progress=False)
+    for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
+        assert resumed[key] == whole[key], key
+    assert resumed["iterations"] == 40 and resumed["exploration_rate"] > 0

@@ -188,16 +188,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
                        description="Tune the robot's model (thesis-initial) toward the people's hidden one "
-                       "(thesis-truth) with one trainer: tabular Q-learning (q), R-learning (r), or gradient descent "
+                       "(thesis-truth) with one trainer: tabular Q-learning (q), R-learning (r), DQN (dqn) or actor-critic (ac) "
+                       "on TorchRL, or gradient descent "
                        "on the differentiable feedback surrogate (gradient; stops by itself at convergence). Writes "
                        "TensorBoard events, summary.json, the learned model (.json, .fll, .fcl, .onnx), figures and "
                        "a checkpoint to DIR; Ctrl-C or SIGTERM writes the checkpoint and exits (--resume continues). "
                        "docs/learning.md describes every output.")
-    p.add_argument("--trainer", required=True, choices=["q", "r", "gradient"], help="the learner")
+    p.add_argument("--trainer", required=True, choices=["q", "r", "dqn", "ac", "gradient"], help="the learner")
     p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="a visit or approach scenario "
                    "(default: %(default)s, SPEC's learning scenario)")
     p.add_argument("--iterations", type=int, metavar="N", help="iterations in total, across resumes (default: "
-                   "5000 for q and r; the gradient trainer's at most 100)")
+                   "5000 for q, r, dqn and ac; the gradient trainer's at most 100)")
     p.add_argument("--seed", type=int, default=0, help="the trainer's seed (default: %(default)s)")
     p.add_argument("--out", default="runs/learn", metavar="DIR", help="output folder (default: %(default)s)")
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")

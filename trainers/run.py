@@ -18,8 +18,10 @@ their hidden model) with one trainer, and writes to ``out``:
   (the checkpoint holds the trainer's whole state, the curves and the iteration; events after
   the checkpoint are purged from TensorBoard on resume).
 
-Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.tabular`, default 5,000 iterations) and
-``"gradient"`` (:mod:`trainers.gradient`, stops by itself at convergence, at most 100).
+Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.tabular`), ``"dqn"`` and ``"ac"``
+(:mod:`trainers.deep`, TorchRL; they step in whole episodes, so their iteration count is rounded
+up to one), all 5,000 iterations by default; ``"gradient"`` (:mod:`trainers.gradient`, stops by
+itself at convergence, at most 100).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from torchprox.tuning import FeedbackReward, default_cache_dir, means_of, set_re
 
 __all__ = ["SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time"]
 
-TRAINERS = ("q", "r", "gradient")
+TRAINERS = ("q", "r", "dqn", "ac", "gradient")
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
                 "reward_initial", "reward_final", "exploration_rate", "interaction_degree_initial",
                 "interaction_degree_final", "unacceptable_degree_initial", "unacceptable_degree_final", "wall_seconds")
@@ -201,6 +203,27 @@ class _Tabular:
         self.learner.load_state_dict(sd)
 
 
+class _Deep(_Tabular):
+    """Adapter: DQN or actor-critic (:mod:`trainers.deep`) behind the run loop's interface."""
+
+    def __init__(self, kind: str, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
+        from .deep import ACConfig, DeepLearner, DQNConfig
+
+        self.reward, self.base = reward, base
+        cfg = (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options)
+        self.learner = DeepLearner(reward, cfg)
+        self.config = asdict(cfg)
+
+    def step(self) -> dict[str, float]:
+        out = self.learner.step()
+        greedy = self.reward(self.learner.final_state())
+        return {"reward/R": greedy.reward, "social_map_error/E": greedy.social_map_error,
+                "ID/value": greedy.interaction_degree, "UD/value": greedy.unacceptable_degree, "dL/m": greedy.dl, **out}
+
+    def current_model(self) -> SocialModel:
+        return self.final_model()
+
+
 class _Gradient:
     """Adapter: the gradient trainer behind the run loop's interface."""
 
@@ -304,6 +327,8 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     try:
         if config.trainer == "gradient":
             learner = _Gradient(reward, base, config.options, config.seed)
+        elif config.trainer in ("dqn", "ac"):
+            learner = _Deep(config.trainer, reward, base, config.options, config.seed)
         else:
             learner = _Tabular(config.trainer, reward, base, config.options, config.seed)
     except TypeError as exc:  # an option the trainer's config has no field for
@@ -332,6 +357,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
         for k, v in _mf_scalars(initial_model).items():
             writer.add_scalar(k, v, 0)
     flag: dict[str, int] = {}
+    last_checkpoint = start_iteration
     bar = None
     if progress:
         from tqdm import tqdm
@@ -340,6 +366,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     try:
         with _signals_to_flag(flag):
             while not learner.done(iterations):
+                before = learner.iteration
                 scalars = learner.step()
                 it = learner.iteration
                 history.append({"iteration": it, **scalars})
@@ -350,14 +377,15 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
                     for k, v in _mf_scalars(learner.current_model()).items():
                         writer.add_scalar(k, v, it)
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(it - before)
                 if "signal" in flag:
                     _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0, reward)
                     writer.flush()
                     name = signal.Signals(flag["signal"]).name
                     raise Interrupted(f"{name} at iteration {it}: checkpoint written to {out / _CHECKPOINT}; "
                                       "rerun with --resume to continue")
-                if it % config.checkpoint_every == 0:
+                if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
+                    last_checkpoint = it
                     _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0, reward)
     finally:
         if bar is not None:

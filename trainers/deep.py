@@ -1,0 +1,368 @@
+"""DQN (thesis Algorithm 7) and actor-critic (Algorithm 6) on the tuning problem, built from TorchRL.
+
+Both act in a :class:`~trainers.env.TuningEnv` cut into episodes of ``episode_length`` steps from
+the start state (:class:`torchrl.envs.StepCounter`), collected by a :class:`torchrl.collectors.Collector`
+one whole episode per batch (``frames_per_batch = episode_length``). One *iteration* is one
+environment step (SPEC), so a learner advances by ``episode_length`` iterations per
+:meth:`DeepLearner.step`; a run's iteration count is rounded up to whole episodes. The networks
+see the means (``observation``, 3 floats) by default, or a one-hot state (``inputs="onehot"``).
+
+DQN (Algorithm 7, eq. 4.15)
+    TorchRL's :class:`~torchrl.modules.QValueActor` over an :class:`~torchrl.modules.MLP`,
+    ε-greedy exploration by :class:`~torchrl.modules.EGreedyModule` (annealed linearly from
+    ``eps_init`` to ``eps_end`` over ``eps_steps`` frames) or Boltzmann selection
+    (:class:`BoltzmannModule`, §6.2), experience replay in a
+    :class:`~torchrl.data.ReplayBuffer` over a :class:`~torchrl.data.LazyTensorStorage`,
+    :class:`~torchrl.objectives.DQNLoss` with a delayed target network, updated by
+    :class:`~torchrl.objectives.SoftUpdate`. ``updates_per_batch`` gradient steps per collected
+    episode once the buffer holds ``init_frames``.
+
+Actor-critic (Algorithm 6, TD(0) critic of eq. 4.10)
+    :class:`~torchrl.modules.ProbabilisticActor` (a categorical policy over the 27 actions from
+    an MLP's logits) and :class:`~torchrl.modules.ValueOperator` (the critic ``V(s)``),
+    :class:`~torchrl.objectives.A2CLoss` with the TD(0) value estimator, so the advantage is the
+    TD error ``delta = r + gamma V(s') - V(s)`` of eq. 4.10; one update per collected episode with
+    separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic`` (``alpha_w``).
+
+Measures: the exploration rate counts distinct (state, action) pairs in the collected data; the
+final value is :func:`torchprox.tuning.greedy_rollout` of the learned action values (DQN's
+Q-values, or the actor's logits) at all 1,331 states. :meth:`DeepLearner.state_dict` holds the
+networks, target network, optimisers, exploration schedule, replay buffer, visit counts,
+iteration and torch's generator state. Batches are whole episodes that start with a reset, so a
+collector made afresh on resume continues exactly where the old one was: a resumed run ends as
+an uninterrupted one (tested).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+
+from torchprox.errors import InvalidInputError
+from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
+
+from .env import _MEANS, TuningEnv
+
+__all__ = ["ACConfig", "BoltzmannModule", "DQNConfig", "DeepLearner"]
+
+
+def _check(obj, specs) -> None:
+    name = type(obj).__name__
+    for field_name, kind, ok, what in specs:
+        v = getattr(obj, field_name)
+        if isinstance(v, bool) or not isinstance(v, kind) or (isinstance(v, float) and math.isnan(v)) or not ok(v):
+            raise InvalidInputError(f"{name}.{field_name} must be {what}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Settings of the DQN learner (Algorithm 7).
+
+    Attributes:
+        lr: Adam's learning rate (> 0). Default 1e-3.
+        gamma: discount in [0, 1). Default 0.9.
+        hidden: hidden layer widths of the Q-network. Default (64, 64).
+        inputs: ``"means"`` (default) or ``"onehot"``.
+        exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
+        eps_init, eps_end, eps_steps: ε annealed linearly over ``eps_steps`` frames. Defaults 1.0,
+            0.05, 3000.
+        temperature: Boltzmann temperature (> 0). Default 0.5.
+        buffer_size: replay capacity in frames. Default 10,000.
+        batch_size: replay sample size. Default 64.
+        init_frames: frames collected before the first update. Default 300.
+        updates_per_batch: gradient steps per collected episode. Default 30 (one per frame).
+        target_tau: the soft target update's weight of the online network (in (0, 1]). Default 0.01.
+        episode_length: steps per episode, from the start state. Default 30.
+        seed: torch's seed. Default 0.
+    """
+
+    lr: float = 1e-3
+    gamma: float = 0.9
+    hidden: tuple[int, ...] = (64, 64)
+    inputs: str = "means"
+    exploration: str = "epsilon"
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 3000
+    temperature: float = 0.5
+    buffer_size: int = 10_000
+    batch_size: int = 64
+    init_frames: int = 300
+    updates_per_batch: int = 30
+    target_tau: float = 0.01
+    episode_length: int = 30
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(self.hidden))
+        _check(self, [
+            ("lr", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("gamma", (int, float), lambda v: 0 <= v < 1, "in [0, 1)"),
+            ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
+            ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
+            ("exploration", str, lambda v: v in ("epsilon", "boltzmann"), "'epsilon' or 'boltzmann'"),
+            ("eps_init", (int, float), lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_end", (int, float), lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
+            ("temperature", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("buffer_size", int, lambda v: v >= 1, "an int >= 1"),
+            ("batch_size", int, lambda v: v >= 1, "an int >= 1"),
+            ("init_frames", int, lambda v: v >= 0, "an int >= 0"),
+            ("updates_per_batch", int, lambda v: v >= 0, "an int >= 0"),
+            ("target_tau", (int, float), lambda v: 0 < v <= 1, "in (0, 1]"),
+            ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+            ("seed", int, lambda v: v >= 0, "an int >= 0"),
+        ])
+
+
+@dataclass(frozen=True)
+class ACConfig:
+    """Settings of the actor-critic learner (Algorithm 6).
+
+    Attributes:
+        lr_actor: ``alpha_theta``, the actor's learning rate (> 0). Default 3e-3.
+        lr_critic: ``alpha_w``, the critic's learning rate (> 0). Default 1e-2.
+        gamma: discount in [0, 1). Default 0.9.
+        hidden: hidden layer widths of both networks. Default (64, 64).
+        inputs: ``"means"`` (default) or ``"onehot"``.
+        entropy_coeff: weight of the entropy bonus (>= 0; keeps the policy exploring). Default 0.01.
+        episode_length: steps per episode, from the start state. Default 30.
+        seed: torch's seed. Default 0.
+    """
+
+    lr_actor: float = 3e-3
+    lr_critic: float = 1e-2
+    gamma: float = 0.9
+    hidden: tuple[int, ...] = (64, 64)
+    inputs: str = "means"
+    entropy_coeff: float = 0.01
+    episode_length: int = 30
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(self.hidden))
+        _check(self, [
+            ("lr_actor", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("lr_critic", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("gamma", (int, float), lambda v: 0 <= v < 1, "in [0, 1)"),
+            ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
+            ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
+            ("entropy_coeff", (int, float), lambda v: 0 <= v < math.inf, "a finite number >= 0"),
+            ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+            ("seed", int, lambda v: v >= 0, "an int >= 0"),
+        ])
+
+
+class BoltzmannModule(TensorDictModule):
+    """Boltzmann (softmax) action selection over ``action_value``: samples ``action`` with
+    ``P(a) ∝ exp(Q(s, a) / temperature)`` (§6.2, fourth point), replacing the greedy one."""
+
+    def __init__(self, temperature: float):
+        super().__init__(module=_Softmax(temperature), in_keys=["action_value"], out_keys=["action"])
+
+
+class _Softmax(nn.Module):
+    def __init__(self, temperature: float):
+        super().__init__()
+        self.temperature = float(temperature)
+
+    def forward(self, q: torch.Tensor) -> torch.Tensor:
+        return torch.distributions.Categorical(logits=q / self.temperature).sample()
+
+
+class _Encode(nn.Module):
+    """State index -> network input: the means (3,) or a one-hot (1331,)."""
+
+    def __init__(self, inputs: str):
+        super().__init__()
+        self.inputs = inputs
+        self.register_buffer("means", _MEANS.clone(), persistent=False)
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        if self.inputs == "onehot":
+            return nn.functional.one_hot(state.long(), N_STATES).to(torch.float32)
+        return self.means[state.long()]
+
+    @property
+    def width(self) -> int:
+        return N_STATES if self.inputs == "onehot" else 3
+
+
+class DeepLearner:
+    """DQN or actor-critic on a :class:`~torchrl.envs.TransformedEnv` of the tuning env (module docstring).
+
+    Args:
+        reward: the :class:`~torchprox.tuning.FeedbackReward` (shared memo).
+        config: a :class:`DQNConfig` or an :class:`ACConfig`.
+    """
+
+    def __init__(self, reward: FeedbackReward, config: DQNConfig | ACConfig):
+        from torchrl.envs import StepCounter, TransformedEnv
+
+        if not isinstance(config, (DQNConfig, ACConfig)):
+            raise InvalidInputError(f"config must be a DQNConfig or ACConfig, got {type(config).__name__}")
+        self.config = config
+        self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
+        torch.manual_seed(config.seed)
+        self.env = TransformedEnv(TuningEnv(reward), StepCounter(config.episode_length))
+        self.start = self.env.base_env.start
+        self.encode = TensorDictModule(_Encode(config.inputs), in_keys=["state"], out_keys=["net_in"])
+        width = self.encode.module.width
+        self.visits = np.zeros((N_STATES, N_ACTIONS), dtype=np.int64)
+        self.iteration = 0
+        if self.kind == "dqn":
+            self._build_dqn(width)
+        else:
+            self._build_ac(width)
+        self._collector = None
+
+    # ------------------------------------------------------------------ construction
+    def _build_dqn(self, width: int) -> None:
+        from torchrl.data import LazyTensorStorage, ReplayBuffer
+        from torchrl.modules import MLP, EGreedyModule, QValueActor
+        from torchrl.objectives import DQNLoss, SoftUpdate
+
+        c = self.config
+        net = MLP(in_features=width, out_features=N_ACTIONS, num_cells=list(c.hidden))
+        self.qnet = TensorDictSequential(self.encode, QValueActor(net, in_keys=["net_in"], spec=self.env.action_spec))
+        if c.exploration == "epsilon":
+            self.explore = EGreedyModule(self.env.action_spec, eps_init=c.eps_init, eps_end=c.eps_end,
+                                         annealing_num_steps=c.eps_steps)
+        else:
+            self.explore = BoltzmannModule(c.temperature)
+        self.policy = TensorDictSequential(self.qnet, self.explore)
+        self.loss = DQNLoss(self.qnet, action_space=self.env.action_spec, delay_value=True)
+        self.loss.make_value_estimator(gamma=c.gamma)
+        self.target = SoftUpdate(self.loss, tau=c.target_tau)
+        self.optimizers = [torch.optim.Adam(self.loss.parameters(), lr=c.lr)]
+        self.buffer = ReplayBuffer(storage=LazyTensorStorage(c.buffer_size), batch_size=c.batch_size)
+
+    def _build_ac(self, width: int) -> None:
+        from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+        from torchrl.objectives import A2CLoss
+        from torchrl.objectives.value import TD0Estimator
+
+        c = self.config
+        logits = TensorDictModule(MLP(in_features=width, out_features=N_ACTIONS, num_cells=list(c.hidden)),
+                                  in_keys=["net_in"], out_keys=["logits"])
+        self.actor = ProbabilisticActor(TensorDictSequential(self.encode, logits), in_keys=["logits"],
+                                        distribution_class=torch.distributions.Categorical, return_log_prob=True,
+                                        spec=self.env.action_spec)
+        self.critic = TensorDictSequential(self.encode, ValueOperator(
+            MLP(in_features=width, out_features=1, num_cells=list(c.hidden)), in_keys=["net_in"]))
+        self.policy = self.actor
+        self.loss = A2CLoss(self.actor, self.critic, entropy_coeff=c.entropy_coeff, loss_critic_type="l2")
+        self.loss.set_keys(value="state_value")
+        self.estimator = TD0Estimator(gamma=c.gamma, value_network=self.critic)
+        self.optimizers = [torch.optim.Adam(self.actor.parameters(), lr=c.lr_actor),
+                           torch.optim.Adam(self.critic.parameters(), lr=c.lr_critic)]
+        self.buffer = None
+
+    def _collect_iter(self):
+        if self._collector is None:
+            from torchrl.collectors import Collector
+
+            # whole episodes from a reset: a collector made afresh continues exactly (module docstring)
+            self._collector = iter(Collector(self.env, self.policy, frames_per_batch=self.config.episode_length,
+                                             total_frames=-1, auto_register_policy_transforms=False))
+        return self._collector
+
+    def _collect(self):
+        return next(self._collect_iter())
+
+    # ------------------------------------------------------------------ one episode
+    def step(self) -> dict[str, float]:
+        """Collect one episode, update, and return what the logs record."""
+        data = self._collect()
+        states = data["state"].reshape(-1).numpy()
+        actions = data["action"].reshape(-1).numpy()
+        np.add.at(self.visits, (states, actions), 1)
+        self.iteration += data.numel()
+        out: dict[str, float] = {"reward/env": float(data["next", "reward"].mean())}
+        if self.kind == "dqn":
+            self.buffer.extend(data.reshape(-1))
+            if isinstance(self.explore, TensorDictModule) and hasattr(self.explore, "step"):
+                self.explore.step(data.numel())
+            losses = []
+            if len(self.buffer) >= self.config.init_frames:
+                for _ in range(self.config.updates_per_batch):
+                    loss = self.loss(self.buffer.sample())["loss"]
+                    self.optimizers[0].zero_grad()
+                    loss.backward()
+                    self.optimizers[0].step()
+                    self.target.step()
+                    losses.append(float(loss.detach()))
+            if losses:
+                out["loss/dqn"] = float(np.mean(losses))
+            if hasattr(self.explore, "eps"):
+                out["exploration/epsilon"] = float(self.explore.eps)
+        else:
+            with torch.no_grad():
+                self.estimator(data)  # advantage = TD(0) error, value_target = r + gamma V(s')
+            terms = self.loss(data)
+            total = terms["loss_objective"] + terms["loss_critic"] + terms.get("loss_entropy", torch.zeros(()))
+            for opt in self.optimizers:
+                opt.zero_grad()
+            total.backward()
+            for opt in self.optimizers:
+                opt.step()
+            out.update({"loss/actor": float(terms["loss_objective"]), "loss/critic": float(terms["loss_critic"]),
+                        "loss/entropy": float(terms.get("loss_entropy", torch.zeros(())))})
+        out["exploration/rate"] = self.exploration_rate
+        return out
+
+    # ------------------------------------------------------------------ measures
+    def action_values(self) -> np.ndarray:
+        """(1331, 27): DQN's Q-values, or the actor's logits, at every state."""
+        from tensordict import TensorDict
+
+        td = TensorDict({"state": torch.arange(N_STATES)}, batch_size=[N_STATES])
+        with torch.no_grad():
+            if self.kind == "dqn":
+                return self.qnet(td)["action_value"].double().numpy()
+            return self.actor.module[0](td)["logits"].double().numpy()
+
+    def final_state(self) -> int:
+        """The greedy rollout's last state from the start (SPEC's final value)."""
+        return greedy_rollout(self.action_values(), self.start)[-1]
+
+    @property
+    def exploration_rate(self) -> float:
+        """Fraction of the 35,937 state-action pairs in the collected data."""
+        return float((self.visits > 0).sum()) / (N_STATES * N_ACTIONS)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly (taken between episodes)."""
+        sd = {"config": asdict(self.config), "kind": self.kind, "loss": self.loss.state_dict(),
+              "optimizers": [o.state_dict() for o in self.optimizers], "visits": self.visits.copy(),
+              "iteration": self.iteration, "rng": torch.get_rng_state()}
+        if self.kind == "dqn":
+            sd["explore"] = self.explore.state_dict()
+            sd["buffer"] = self.buffer.state_dict()
+        return sd
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output (the config must match)."""
+        if sd.get("config") != asdict(self.config) or sd.get("kind") != self.kind:
+            raise InvalidInputError(f"checkpoint was written with another {type(self.config).__name__}: "
+                                    f"{sd.get('config')} != {asdict(self.config)}")
+        self.loss.load_state_dict(sd["loss"])
+        for o, s in zip(self.optimizers, sd["optimizers"]):
+            o.load_state_dict(s)
+        self.visits = np.array(sd["visits"], dtype=np.int64)
+        self.iteration = int(sd["iteration"])
+        if self.kind == "dqn":
+            self.explore.load_state_dict(sd["explore"])
+            self.buffer.load_state_dict(sd["buffer"])
+        # make the fresh collector now, then put torch's generator back where the checkpoint had
+        # it: whatever building a collector draws, the uninterrupted run drew before its first episode
+        self._collector = None
+        self._collect_iter()
+        torch.set_rng_state(sd["rng"])
