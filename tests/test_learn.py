@@ -163,3 +163,15 @@ def test_actor_critic_run_resumes_exactly(tmp_path, cache):
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
         assert resumed[key] == whole[key], key
     assert resumed["iterations"] == 40 and resumed["exploration_rate"] > 0
+
+
+def test_compare_writes_table_4_1(tmp_path, cache):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--trainers", "q,gradient", "--seeds", "2", "--iterations", "20", "--out", str(out),
+                 "--cache-dir", str(cache), "--workers", "2"]) == 0
+    md = (out / "table_4_1.md").read_text()
+    assert "| q | 2 |" in md and "| gradient | 2 |" in md and "2390" in md  # the thesis' Q-learning time
+    runs = json.loads((out / "runs.json").read_text())
+    assert sorted((r["trainer"], r["seed"]) for r in runs) == [("gradient", 0), ("gradient", 1), ("q", 0), ("q", 1)]
+    assert all((out / f"{r['trainer']}-seed{r['seed']}" / "summary.json").exists() for r in runs)
+    assert main(["compare", "--trainers", "q,sarsa", "--out", str(out), "--cache-dir", str(cache)]) == 2

@@ -153,6 +153,19 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from trainers.compare import compare
+
+    result = compare(trainers=args.trainers.split(","), seeds=args.seeds, iterations=args.iterations,
+                     scenario=args.scenario, out=args.out, workers=args.workers, cache_dir=args.cache_dir,
+                     overwrite=args.overwrite)
+    print(f"R at the true means: {result['reward_truth']:.3f}")
+    print(result["markdown"])
+    for p in result["written"]:
+        print(f"wrote {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .social import PRESETS
@@ -212,6 +225,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "GradientConfig field), e.g. --set epsilon=0.1 --set exploration=boltzmann; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_learn)
+    p = sub.add_parser("compare", help="run every learner over several seeds and write Table 4.1",
+                       description="Fill the shared reward cache, run `learn` for each trainer and seed in parallel "
+                       "processes (one torch thread each; each run in OUT/TRAINER-seedK/), and write "
+                       "OUT/table_4_1.{csv,md} beside the thesis' Table 4.1.")
+    p.add_argument("--trainers", default="q,r,dqn,ac,gradient", help="comma-separated (default: %(default)s)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default: %(default)s)")
+    p.add_argument("--iterations", type=int, metavar="N", help="iterations per run (default: each trainer's)")
+    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="(default: %(default)s)")
+    p.add_argument("--out", default="results/compare", metavar="DIR", help="(default: %(default)s)")
+    p.add_argument("--workers", type=int, default=2, help="processes (default: %(default)s)")
+    p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: as `learn`)")
+    p.add_argument("--overwrite", action="store_true", help="start afresh in run folders that hold a run")
+    p.set_defaults(func=_cmd_compare)
     return parser
 
 

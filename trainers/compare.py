@@ -1,0 +1,115 @@
+"""Every learner over several seeds, in parallel processes: ``torchprox compare`` and thesis Table 4.1.
+
+:func:`compare` first fills the shared reward cache of the problem (all 1,331 states, in worker
+processes; nothing to do when it is full), then runs :func:`trainers.run.learn` for each
+(trainer, seed) in a process pool, one torch thread per process, each run in
+``out/<trainer>-seed<k>/``, and writes ``out/table_4_1.csv`` and ``out/table_4_1.md``. Each row
+of the table gives the learner's mean ± standard deviation over the seeds of:
+- the learning time (iterations);
+- the converged social-map error (x 1e-3, the thesis' unit);
+- the reward error ``|R(final) - R(truth)| / |R(truth)|`` (SPEC);
+- the exploration rate (%);
+- the final means' largest distance from the true means.
+
+The thesis' Table 4.1 numbers are printed beside ours; the gradient trainer has none.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+from typing import Any
+
+from torchprox import atomic_write_text
+from torchprox.errors import InvalidInputError
+from torchprox.scenarios import load_scenario
+from torchprox.tuning import FeedbackReward, default_cache_dir, state_of
+
+from .run import TRAINERS, LearnConfig, learn
+
+__all__ = ["THESIS_TABLE_4_1", "compare"]
+
+#: Thesis Table 4.1: learning time (iterations), converged social-map error (x 1e-3), reward
+#: error, exploration rate (%) (SPEC "Results to set beside the thesis").
+THESIS_TABLE_4_1 = {
+    "q": (2390, 2.2723, 4.486, 26.96),
+    "r": (2112, 7.6772, 8.160, 28.09),
+    "ac": (2581, 1.3968, 4.497, 43.05),
+    "dqn": (1840, 1.7872, 4.755, 29.56),
+}
+_TRUE_MEANS = (0.1, 0.3, 0.8)
+
+
+def _one(args: tuple[LearnConfig]) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    (config,) = args
+    summary = learn(config, progress=False)
+    summary.pop("written", None)
+    return summary
+
+
+def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
+    vals = [v * scale for v in values if v is not None]
+    if not vals:
+        return "n/a"
+    sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{statistics.mean(vals):.{digits}f} ± {sd:.{digits}f}"
+
+
+def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
+            out: str = "results/compare", workers: int = 2, cache_dir: str | None = None,
+            overwrite: bool = False) -> dict[str, Any]:
+    """Run ``trainers`` x ``seeds`` (module docstring); returns the table rows and per-run summaries."""
+    trainers = tuple(trainers)
+    bad = [t for t in trainers if t not in TRAINERS]
+    if bad or not trainers:
+        raise InvalidInputError(f"trainers must be among {TRAINERS}, got {list(trainers)}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise InvalidInputError(f"seeds must be an int >= 1, got {seeds!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+    out_dir = Path(out)
+    cache = str(default_cache_dir() if cache_dir is None else cache_dir)
+    reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
+    reward.precompute(workers=workers)  # every run then reads the rewards, none recomputes them
+    truth_reward = reward(state_of(_TRUE_MEANS)).reward
+    configs = [LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k,
+                           out=str(out_dir / f"{t}-seed{k}"), cache_dir=cache, overwrite=overwrite)
+               for t in trainers for k in range(seeds)]
+    if workers == 1:
+        summaries = [_one((c,)) for c in configs]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            summaries = pool.map(_one, [(c,) for c in configs], chunksize=1)
+    rows = []
+    for t in trainers:
+        runs = [s for s in summaries if s["trainer"] == t]
+        reward_error = [abs(s["reward_final"] - truth_reward) / abs(truth_reward) for s in runs]
+        dist = [max(abs(a - b) for a, b in zip(s["means_final"], _TRUE_MEANS)) for s in runs]
+        rate = [None if s["exploration_rate"] is None else 100 * s["exploration_rate"] for s in runs]
+        rows.append({
+            "trainer": t, "seeds": len(runs),
+            "learning_time": _fmt([s["learning_time"] for s in runs], digits=0),
+            "social_map_error_1e-3": _fmt([s["social_map_error_final"] for s in runs], 1e3, 4),
+            "reward_error": _fmt(reward_error),
+            "exploration_rate_pct": _fmt(rate, digits=2),
+            "max_mean_distance": _fmt(dist),
+            "iterations": _fmt([s["iterations"] for s in runs], digits=0),
+            "thesis": THESIS_TABLE_4_1.get(t),
+        })
+    header = ["trainer", "seeds", "iterations", "learning_time", "social_map_error_1e-3", "reward_error",
+              "exploration_rate_pct", "max_mean_distance", "thesis (time, error 1e-3, reward error, rate %)"]
+    csv_lines = [",".join(header)] + [",".join(f'"{r[k]}"' for k in header[:-1]) + f',"{r["thesis"]}"' for r in rows]
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(str(r[k]) for k in header[:-1]) + f" | {r['thesis'] or 'n/a'} |" for r in rows]
+    written = [atomic_write_text(out_dir / "table_4_1.csv", "\n".join(csv_lines) + "\n"),
+               atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
+               atomic_write_text(out_dir / "runs.json", json.dumps(summaries, indent=1) + "\n")]
+    return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],
+            "markdown": "\n".join(md)}
+
