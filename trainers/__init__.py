@@ -4,11 +4,11 @@ This package depends on torchprox's public names only, never the reverse:
 
 * :mod:`trainers.env`: the tuning problem as a TorchRL environment (``TuningEnv``);
 * :mod:`trainers.tabular`: tabular Q-learning and R-learning (Algorithms 4, 5);
+* :mod:`trainers.deep`: DQN and actor-critic built from TorchRL (Algorithms 7, 6);
 * :mod:`trainers.gradient`: gradient descent on the differentiable feedback surrogate;
 * :mod:`trainers.run`: one learning run as ``torchprox learn`` runs it (TensorBoard,
-  checkpoints, resume).
-
-TorchRL's DQN and actor-critic (Algorithms 6, 7) are still to come (the learning issue).
+  checkpoints, resume);
+* :mod:`trainers.compare`: every learner over seeds, ``torchprox compare`` (Table 4.1).
 """
 
 __all__: list[str] = []
