@@ -312,8 +312,9 @@ class DeepLearner:
             total.backward()
             for opt in self.optimizers:
                 opt.step()
-            out.update({"loss/actor": float(terms["loss_objective"]), "loss/critic": float(terms["loss_critic"]),
-                        "loss/entropy": float(terms.get("loss_entropy", torch.zeros(())))})
+            out.update({"loss/actor": float(terms["loss_objective"].detach()),
+                        "loss/critic": float(terms["loss_critic"].detach()),
+                        "loss/entropy": float(terms.get("loss_entropy", torch.zeros(())).detach())})
         out["exploration/rate"] = self.exploration_rate
         return out
 
