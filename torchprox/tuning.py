@@ -292,15 +292,15 @@ class FeedbackReward:
             raise ModelFormatError(f"{path}: unreadable reward cache ({exc}); delete it to recompute") from None
 
     def save(self) -> Path | None:
-        """Write the cache file atomically (no-op without ``cache_dir``); returns its path.
+        """Write the cache file atomically (no-op without ``cache_dir`` or records); returns its path.
 
         Runs of the same problem share the file: under an exclusive lock on ``<file>.lock`` the
         records already on disk are read and merged with this memo's first, so concurrent
         runs add to each other's records instead of overwriting them. Non-finite numbers (a
         failed leg's ``dL``) are stored as ``null``: the file stays standard JSON."""
         path = self.cache_path
-        if path is None:
-            return None
+        if path is None or (not self._records and not path.exists()):
+            return None  # nothing to keep: no empty cache files (a gradient run memoises nothing)
         path.parent.mkdir(parents=True, exist_ok=True)
         with _locked(path.with_name(path.name + ".lock")):
             if path.exists():
