@@ -2,7 +2,7 @@
 
     .venv/bin/python experiments/tables_4_2_4_3.py [--seeds 5] [--out results/tables_4_2_4_3]
 
-For each group (``visit-2``, ``visit-3``, ``visit-4`` facing into the group, and ``visit-4-outward``)
+For each group (``visit-2`` to ``visit-5`` facing into the group, and ``visit-4-outward``)
 the robot's model is learned on that group's people by the gradient trainer (the RL learners do
 not yet reach the truth, docs/learning.md §9). Then the visit-everyone task is planned with
 T-RRT (the thesis' planner) on the initial and on the learned model, ``--seeds`` seeds each, and
@@ -33,6 +33,7 @@ THESIS = {
     "visit-2": (5.6804, 5.7923, 0.9742, 0.2528),
     "visit-3": (5.5694, 7.6095, 1.8829, 0.2321),
     "visit-4": (5.261, 6.6644, 3.4072, 0.9995),
+    "visit-5": None,  # for Figs. 4.7/4.8 (3, 4 and 5 people); no table row in the thesis
     "visit-4-outward": None,
 }
 
@@ -68,7 +69,7 @@ def main() -> None:
         th = THESIS[r["scenario"]]
         md.append(f"| {r['scenario']} | {r['people']} | {tuple(r['learned_means'])} | {r['id_before']:.3f} | "
                   f"{r['id_after']:.3f} | {r['ud_before']:.4f} | {r['ud_after']:.4f} | "
-                  + (f"{th[0]} / {th[1]} | {th[2]} / {th[3]} |" if th else "n/a (SPEC 15) | n/a |"))
+                  + (f"{th[0]} / {th[1]} | {th[2]} / {th[3]} |" if th else "n/a | n/a |"))
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]))
     w.writeheader()
