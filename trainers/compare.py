@@ -41,11 +41,10 @@ THESIS_TABLE_4_1 = {
 _TRUE_MEANS = (0.1, 0.3, 0.8)
 
 
-def _one(args: tuple[LearnConfig]) -> dict[str, Any]:
+def _one(config: LearnConfig) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    (config,) = args
     summary = learn(config, progress=False)
     summary.pop("written", None)
     return summary
@@ -80,12 +79,12 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
                            out=str(out_dir / f"{t}-seed{k}"), cache_dir=cache, overwrite=overwrite)
                for t in trainers for k in range(seeds)]
     if workers == 1:
-        summaries = [_one((c,)) for c in configs]
+        summaries = [_one(c) for c in configs]
     else:
         import multiprocessing as mp
 
         with mp.get_context("spawn").Pool(workers) as pool:
-            summaries = pool.map(_one, [(c,) for c in configs], chunksize=1)
+            summaries = pool.map(_one, configs, chunksize=1)
     rows = []
     for t in trainers:
         runs = [s for s in summaries if s["trainer"] == t]

@@ -287,7 +287,7 @@ class DeepLearner:
         out: dict[str, float] = {"reward/env": float(data["next", "reward"].mean())}
         if self.kind == "dqn":
             self.buffer.extend(data.reshape(-1))
-            if isinstance(self.explore, TensorDictModule) and hasattr(self.explore, "step"):
+            if self.config.exploration == "epsilon":  # anneal the EGreedyModule's epsilon
                 self.explore.step(data.numel())
             losses = []
             if len(self.buffer) >= self.config.init_frames:
@@ -300,7 +300,7 @@ class DeepLearner:
                     losses.append(float(loss.detach()))
             if losses:
                 out["loss/dqn"] = float(np.mean(losses))
-            if hasattr(self.explore, "eps"):
+            if self.config.exploration == "epsilon":
                 out["exploration/epsilon"] = float(self.explore.eps)
         else:
             with torch.no_grad():

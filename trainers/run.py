@@ -343,7 +343,6 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
         wall_before = float(doc["wall_seconds"])
     start_iteration = learner.iteration
     t0 = time.perf_counter()
-    initial_model = base
     initial = reward.evaluate_model(base)
     # the checkpoint at iteration T holds step T's events: purge only what came after it
     writer = SummaryWriter(str(out / "tb"), purge_step=start_iteration + 1 if config.resume else None)
@@ -352,9 +351,9 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     atomic_write_text(out / "config.json", json.dumps(resolved, indent=1, default=str) + "\n")
     if start_iteration == 0:
         writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)
-        writer.add_figure("mf/plot", plot_memberships(initial_model.fis, compare=truth.fis,
+        writer.add_figure("mf/plot", plot_memberships(base.fis, compare=truth.fis,
                                                       labels=("initial", "thesis-truth")), 0)
-        for k, v in _mf_scalars(initial_model).items():
+        for k, v in _mf_scalars(base).items():
             writer.add_scalar(k, v, 0)
     flag: dict[str, int] = {}
     last_checkpoint = start_iteration
@@ -422,7 +421,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     written = [atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")]
     for suffix in (".json", ".fll", ".fcl", ".onnx"):
         written.append(export_model(final_model, out / f"model{suffix}"))
-    written += _figures(out, reward, initial_model, final_model, truth, history, save_figure)
+    written += _figures(out, reward, base, final_model, truth, history, save_figure)
     summary["written"] = [str(p) for p in written]
     return summary
 
