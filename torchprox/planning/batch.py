@@ -51,9 +51,8 @@ class _BatchSegments:
 
     def __init__(self, costs: np.ndarray, grid: Grid, max_len: float):
         n_b, self.h, self.w = costs.shape
-        # one lethal cell of border: every point looked up here lies within a cell of the grid
-        # (samples inside, segment points between two points within one step of inside ones
-        # after the checks that come first), so the border stands for "outside" without a clip
+        # one lethal cell of border: a point outside the grid clips onto it (``at``), so one
+        # gather gives ``inf`` there without a separate inside mask
         padded = np.full((n_b, self.h + 2, self.w + 2), np.inf)
         padded[:, 1:-1, 1:-1] = costs
         self.flat = padded.ravel()
@@ -65,14 +64,11 @@ class _BatchSegments:
 
     def at(self, b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Cost of the cell containing ``(x[i], y[i])`` on map ``b[i]`` (``inf`` outside)."""
-        col = np.floor((x - self.x0) / self.res)
-        row = np.floor((y - self.y0) / self.res)
-        inside = (row >= 0) & (row < self.h) & (col >= 0) & (col < self.w)
-        row = np.clip(row, -1, self.h) + 1
-        col = np.clip(col, -1, self.w) + 1
+        # any cell outside the grid clips onto the lethal border (index 0 or h + 1 / w + 1)
+        row = np.clip(np.floor((y - self.y0) / self.res), -1, self.h) + 1
+        col = np.clip(np.floor((x - self.x0) / self.res), -1, self.w) + 1
         base = (b * self.stride).reshape(b.shape + (1,) * (x.ndim - b.ndim))
-        idx = (base + (row * (self.w + 2) + col).astype(np.int64))
-        return np.where(inside, self.flat[idx], np.inf)
+        return self.flat[base + (row * (self.w + 2) + col).astype(np.int64)]
 
     def max_cost(self, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(S,) max cost over the cells segment ``p[i] -> q[i]`` (each (S, 2)) passes through on map ``b[i]``."""
