@@ -26,15 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from torchprox import atomic_write_text
-from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, means_of, state_of
+from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, grid_steps, means_of, state_of
 
 TRUE_MEANS = (0.1, 0.3, 0.8)
 INITIAL_MEANS = (0.0, 0.5, 1.0)
-
-
-def grid_steps(a, b) -> int:
-    """Chebyshev distance in grid steps: the fewest actions from one state to the other."""
-    return int(round(np.abs(means_of(a) - means_of(b)).max() * 10))
 
 
 def main() -> None:

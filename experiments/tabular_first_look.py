@@ -15,9 +15,8 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 
-from torchprox.tuning import FeedbackReward, means_of, state_of
+from torchprox.tuning import FeedbackReward, grid_steps, means_of, state_of
 from trainers.env import TuningEnv
 from trainers.tabular import TabularConfig, TabularLearner
 
@@ -45,7 +44,7 @@ def main() -> None:
                     if learner.step()["state"] == TRUTH and first is None:
                         first = i + 1
                 final = learner.final_state()
-                off = int(round(np.abs(means_of(final) - means_of(TRUTH)).max() * 10))
+                off = grid_steps(final, TRUTH)
                 print(f"{algorithm:<5} {exploration:<10} {seed:>4}  {str(means_of(final).tolist()):<16} {off:>9} "
                       f"{learner.exploration_rate:>8.3f} {str(first):>14} {time.perf_counter() - t0:>5.1f}")
 

@@ -17,9 +17,8 @@ import itertools
 import statistics
 from pathlib import Path
 
-import numpy as np
 
-from torchprox.tuning import FeedbackReward, means_of, state_of
+from torchprox.tuning import FeedbackReward, grid_steps, state_of
 from trainers.env import TuningEnv
 from trainers.tabular import TabularConfig, TabularLearner
 
@@ -43,7 +42,7 @@ def main() -> None:
                                                                       seed=seed))
             for _ in range(args.iterations):
                 learner.step()
-            off = int(round(np.abs(means_of(learner.final_state()) - means_of(TRUTH)).max() * 10))
+            off = grid_steps(learner.final_state(), TRUTH)
             hits += off == 0
             near += off <= 1
             rates.append(100 * learner.exploration_rate)

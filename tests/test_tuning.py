@@ -10,7 +10,7 @@ import torch
 
 import torchprox as tp
 from torchprox.scenarios import visit_group
-from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, greedy_rollout,
+from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, greedy_rollout, grid_steps,
                               means_of, set_relationship_means, state_of, step)
 
 
@@ -32,6 +32,8 @@ def test_steps_move_each_mean_and_stop_at_the_bounds():
     up_down = int(np.flatnonzero((ACTIONS == [-1, 1, 1]).all(1))[0])
     np.testing.assert_allclose(means_of(step(corner, up_down)), [0.0, 1.0, 0.1])  # decision 13
     assert step(corner, STAY) == corner
+    assert grid_steps(s, s) == 0 and grid_steps(s, state_of((0.3, 0.6, 0.5))) == 2
+    assert all(grid_steps(s, step(s, a)) == int(np.abs(ACTIONS[a]).max()) for a in range(N_ACTIONS))
     crossed = state_of((0.9, 0.2, 0.1))  # the means may cross (decision 13)
     assert means_of(crossed)[0] > means_of(crossed)[2]
 

@@ -57,7 +57,7 @@ from .scenarios import Scenario, builtin_scenario
 from .social import SocialModel
 
 __all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
-           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "greedy_rollout", "means_of", "set_relationship_means", "state_of",
+           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "greedy_rollout", "grid_steps", "means_of", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
@@ -97,6 +97,12 @@ def means_of(state) -> np.ndarray:
     """(3,) float64 means ``(mu_Fam, mu_Acq, mu_Str)`` of a state index."""
     s = _index(state)
     return GRID_VALUES[[s // 121, s // 11 % 11, s % 11]].copy()
+
+
+def grid_steps(a, b) -> int:
+    """Chebyshev distance between two states in grid steps: the fewest actions from one to the
+    other (each action moves every mean by at most one step)."""
+    return int(round(float(np.abs(means_of(a) - means_of(b)).max()) * 10))
 
 
 def step(state, action) -> int:
