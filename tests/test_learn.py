@@ -175,3 +175,12 @@ def test_compare_writes_table_4_1(tmp_path, cache):
     assert sorted((r["trainer"], r["seed"]) for r in runs) == [("gradient", 0), ("gradient", 1), ("q", 0), ("q", 1)]
     assert all((out / f"{r['trainer']}-seed{r['seed']}" / "summary.json").exists() for r in runs)
     assert main(["compare", "--trainers", "q,sarsa", "--out", str(out), "--cache-dir", str(cache)]) == 2
+
+
+@pytest.mark.parametrize("field,value", [("lr", 0.0), ("tolerance", float("nan")), ("max_iterations", 0),
+                                         ("seed", True), ("parameters", "some")])
+def test_bad_gradient_settings(field, value):
+    from trainers.gradient import GradientConfig
+
+    with pytest.raises(tp.InvalidInputError, match=f"GradientConfig.{field} must be"):
+        GradientConfig(**{field: value})

@@ -47,17 +47,10 @@ from torch import nn
 from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
 
+from ._config import NUMBER, check_fields
 from .env import _MEANS, TuningEnv
 
 __all__ = ["ACConfig", "BoltzmannModule", "DQNConfig", "DeepLearner"]
-
-
-def _check(obj, specs) -> None:
-    name = type(obj).__name__
-    for field_name, kind, ok, what in specs:
-        v = getattr(obj, field_name)
-        if isinstance(v, bool) or not isinstance(v, kind) or (isinstance(v, float) and math.isnan(v)) or not ok(v):
-            raise InvalidInputError(f"{name}.{field_name} must be {what}, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -101,21 +94,21 @@ class DQNConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(self.hidden))
-        _check(self, [
-            ("lr", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("gamma", (int, float), lambda v: 0 <= v < 1, "in [0, 1)"),
+        check_fields(self, [
+            ("lr", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
             ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
             ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
             ("exploration", str, lambda v: v in ("epsilon", "boltzmann"), "'epsilon' or 'boltzmann'"),
-            ("eps_init", (int, float), lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("eps_end", (int, float), lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
             ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
-            ("temperature", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
             ("buffer_size", int, lambda v: v >= 1, "an int >= 1"),
             ("batch_size", int, lambda v: v >= 1, "an int >= 1"),
             ("init_frames", int, lambda v: v >= 0, "an int >= 0"),
             ("updates_per_batch", int, lambda v: v >= 0, "an int >= 0"),
-            ("target_tau", (int, float), lambda v: 0 < v <= 1, "in (0, 1]"),
+            ("target_tau", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
             ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
             ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])
@@ -147,13 +140,13 @@ class ACConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(self.hidden))
-        _check(self, [
-            ("lr_actor", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("lr_critic", (int, float), lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("gamma", (int, float), lambda v: 0 <= v < 1, "in [0, 1)"),
+        check_fields(self, [
+            ("lr_actor", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("lr_critic", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
             ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
             ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
-            ("entropy_coeff", (int, float), lambda v: 0 <= v < math.inf, "a finite number >= 0"),
+            ("entropy_coeff", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
             ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
             ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])

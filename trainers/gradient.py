@@ -26,6 +26,8 @@ from torchprox.scenarios import Scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import RELATIONSHIP_TERMS, feedback_surrogate
 
+from ._config import NUMBER, check_fields
+
 __all__ = ["PARAMETER_SETS", "GradientConfig", "GradientTrainer"]
 
 PARAMETER_SETS = ("means", "all")
@@ -53,20 +55,13 @@ class GradientConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        def bad(name: str, what: str) -> InvalidInputError:
-            return InvalidInputError(f"GradientConfig.{name} must be {what}, got {getattr(self, name)!r}")
-
-        for name, ok, what in (("lr", lambda v: 0 < v < math.inf, "a finite number > 0"),
-                               ("tolerance", lambda v: 0 <= v < math.inf, "a finite number >= 0")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or not ok(float(v)):
-                raise bad(name, what)
-        for name, low in (("max_iterations", 1), ("seed", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise bad(name, f"an int >= {low}")
-        if self.parameters not in PARAMETER_SETS:
-            raise bad("parameters", f"one of {PARAMETER_SETS}")
+        check_fields(self, [
+            ("lr", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("tolerance", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
+            ("max_iterations", int, lambda v: v >= 1, "an int >= 1"),
+            ("seed", int, lambda v: v >= 0, "an int >= 0"),
+            ("parameters", str, lambda v: v in PARAMETER_SETS, f"one of {PARAMETER_SETS}"),
+        ])
 
 
 class GradientTrainer:

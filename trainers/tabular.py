@@ -42,6 +42,7 @@ from tensordict import TensorDict
 from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout
 
+from ._config import NUMBER, check_fields
 from .env import TuningEnv
 
 __all__ = ["EXPLORATIONS", "TabularConfig", "TabularLearner"]
@@ -82,25 +83,18 @@ class TabularConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        def bad(name: str, what: str) -> InvalidInputError:
-            return InvalidInputError(f"TabularConfig.{name} must be {what}, got {getattr(self, name)!r}")
-
-        if self.algorithm not in ("q", "r"):
-            raise bad("algorithm", "'q' or 'r'")
-        if self.exploration not in EXPLORATIONS:
-            raise bad("exploration", f"one of {EXPLORATIONS}")
-        for name, ok, what in (("alpha", lambda v: 0 < v <= 1, "in (0, 1]"), ("gamma", lambda v: 0 <= v < 1, "in [0, 1)"),
-                               ("beta", lambda v: 0 < v <= 1, "in (0, 1]"), ("epsilon", lambda v: 0 <= v <= 1, "in [0, 1]"),
-                               ("temperature", lambda v: 0 < v < math.inf, "a finite number > 0"),
-                               ("q_init", math.isfinite, "a finite number")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or not ok(float(v)):
-                raise bad(name, what)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise bad("seed", "an int >= 0")
-        e = self.episode_length
-        if e is not None and (isinstance(e, bool) or not isinstance(e, int) or e < 1):
-            raise bad("episode_length", "None or an int >= 1")
+        check_fields(self, [
+            ("algorithm", str, lambda v: v in ("q", "r"), "'q' or 'r'"),
+            ("exploration", str, lambda v: v in EXPLORATIONS, f"one of {EXPLORATIONS}"),
+            ("alpha", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
+            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
+            ("beta", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
+            ("epsilon", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("q_init", NUMBER, math.isfinite, "a finite number"),
+            ("seed", int, lambda v: v >= 0, "an int >= 0"),
+            ("episode_length", (int, type(None)), lambda v: v is None or v >= 1, "None or an int >= 1"),
+        ])
 
 
 class TabularLearner:
