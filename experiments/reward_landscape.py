@@ -1,11 +1,12 @@
 """The reward at all 1,331 grid states of the default learning scenario, and where its maximum lies.
 
-    .venv/bin/python experiments/reward_landscape.py [--workers 2] [--cache-dir DIR] [--out results/reward_landscape]
+    .venv/bin/python experiments/reward_landscape.py [--scenario NAME|FILE] [--workers 2] [--cache-dir DIR]
+        [--out results/reward_landscape]
 
 SPEC asks, before any learner is judged, that the reward of eq. 4.4 (decision 9) over the state
 grid of decision 8 peak at the true relationship means (0.1, 0.3, 0.8) or one grid step from
 them. This script evaluates :class:`torchprox.tuning.FeedbackReward` (the visit-everyone task of
-the `learning` scenario, grid-optimal robot planner, scored against thesis-truth) at every state,
+the `learning` scenario, or of ``--scenario``, grid-optimal robot planner, scored against thesis-truth) at every state,
 in ``--workers`` processes, memoised in the reward cache (``--cache-dir``, default
 ``torchprox.tuning.default_cache_dir()``; an interrupted run resumes), and prints: the maximum and
 its grid distance from the truth, the top ten states, the reward at the truth, at the initial
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from torchprox import atomic_write_text
+from torchprox.scenarios import load_scenario
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, grid_steps, means_of, state_of
 
 TRUE_MEANS = (0.1, 0.3, 0.8)
@@ -34,12 +36,13 @@ INITIAL_MEANS = (0.0, 0.5, 1.0)
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="learning", help="built-in scenario name or scenario file")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--cache-dir", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path("results/reward_landscape"))
     args = ap.parse_args()
     cache = args.cache_dir or default_cache_dir()
-    fr = FeedbackReward(cache_dir=cache)
+    fr = FeedbackReward(load_scenario(args.scenario), cache_dir=cache)
     print(f"reward cache: {fr.cache_path} ({len(fr)} of {N_STATES} states there)")
     t0 = time.perf_counter()
 

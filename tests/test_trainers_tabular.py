@@ -49,7 +49,12 @@ def test_env_specs_and_transitions(peaked):
     nxt = env.step(td)["next"]
     assert nxt["state"].tolist() == [state_of((0.0, 0.5, 1.0)), state_of((0.1, 0.6, 1.0))]
     raw = nxt["raw_reward"].squeeze(-1)
-    torch.testing.assert_close(nxt["reward"].squeeze(-1), torch.log1p(raw).float())
+    torch.testing.assert_close(nxt["reward"].squeeze(-1), (raw / peaked.bound).float())  # the default scale
+    assert peaked.bound == 2 / 1e-3  # k1 * N people / eps
+    td = TuningEnv(peaked, reward_transform="log1p", batch_size=(2,)).reset()
+    td["action"] = torch.tensor([STAY, 26])
+    nxt = TuningEnv(peaked, reward_transform="log1p", batch_size=(2,)).step(td)["next"]
+    torch.testing.assert_close(nxt["reward"].squeeze(-1), torch.log1p(nxt["raw_reward"].squeeze(-1)).float())
     torch.testing.assert_close(nxt["observation"][1], torch.tensor([0.1, 0.6, 1.0]))
     assert not nxt["done"].any() and not nxt["terminated"].any()
 
@@ -63,6 +68,8 @@ def test_env_raw_rewards_episodes_and_bad_input(peaked):
     assert roll["next", "truncated"].squeeze(-1).nonzero().flatten().tolist() == [3, 7]
     with pytest.raises(tp.InvalidInputError, match="reward_transform"):
         TuningEnv(peaked, reward_transform="clip")
+    with pytest.raises(tp.InvalidInputError, match="reward_transform 'log1p' differs"):
+        TabularLearner(TuningEnv(peaked, reward_transform="log1p"), TabularConfig())
     with pytest.raises(tp.InvalidInputError, match="FeedbackReward"):
         TuningEnv(lambda s: 0.0)
     with pytest.raises(tp.InvalidInputError, match="batch_size"):
@@ -72,13 +79,17 @@ def test_env_raw_rewards_episodes_and_bad_input(peaked):
         env.step(td)
 
 
-@pytest.mark.parametrize("cfg", [TabularConfig(algorithm="q", epsilon=1.0, alpha=0.5, seed=1),
-                                 TabularConfig(algorithm="r", epsilon=1.0, alpha=0.5, seed=1),
-                                 TabularConfig(algorithm="r", exploration="boltzmann", temperature=1.0, alpha=0.5, seed=1)])
+@pytest.mark.parametrize("cfg", [TabularConfig(algorithm="q", epsilon=1.0, alpha=0.5, q_init=0.0, seed=1),
+                                 TabularConfig(algorithm="r", epsilon=1.0, alpha=0.5, q_init=0.0, seed=1),
+                                 TabularConfig(seed=1),  # the defaults
+                                 TabularConfig(algorithm="r", exploration="boltzmann", temperature=1.0, alpha=0.5,
+                                               reward_transform="log1p", seed=1)])
 def test_tabular_learners_find_a_known_optimum(peaked, cfg):
     """One rewarding state two steps from the start: the greedy rollout must end there (random
-    exploration for Q, which learns off-policy; R-learning also with Boltzmann selection)."""
-    learner = TabularLearner(TuningEnv(peaked), cfg)
+    exploration for Q, which learns off-policy; R-learning also with Boltzmann selection; and
+    the defaults). With ε = 1 the table starts at 0: an optimistic start would leave untried
+    pairs above every learned value, and the greedy rollout would follow them."""
+    learner = TabularLearner(TuningEnv(peaked, reward_transform=cfg.reward_transform), cfg)
     for _ in range(10000):
         learner.step()
     np.testing.assert_allclose(means_of(learner.final_state()), TARGET, atol=1e-9)
@@ -87,13 +98,13 @@ def test_tabular_learners_find_a_known_optimum(peaked, cfg):
 
 
 def test_q_update_by_hand(peaked):
-    learner = TabularLearner(TuningEnv(peaked), TabularConfig(alpha=0.5, gamma=0.9, epsilon=0.0, seed=0))
+    learner = TabularLearner(TuningEnv(peaked), TabularConfig(alpha=0.5, gamma=0.9, epsilon=0.0, q_init=0.0, seed=0))
     s = learner.state
     learner.q[s, 26] = 1.0  # make action 26 the greedy one
     s2 = step(s, 26)
     learner.q[s2, 3] = 2.0
     out = learner.step()
-    r = float(np.log1p(peaked(s2).reward))
+    r = peaked(s2).reward / peaked.bound
     assert out["state"] == s2 and out["reward"] == pytest.approx(r)
     assert learner.q[s, 26] == pytest.approx(1.0 + 0.5 * (r + 0.9 * 2.0 - 1.0))
 
@@ -102,14 +113,14 @@ def test_r_update_by_hand(peaked):
     """Algorithm 5 with decision 12: Q moves by alpha * delta, rho by beta * delta only when the
     action was greedy in s."""
     learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", alpha=0.5, beta=0.25, epsilon=0.0,
-                                                              seed=0))
+                                                              q_init=0.0, seed=0))
     s0 = learner.state
     learner.q[s0, 26] = 1.0  # the greedy action
     s1 = step(s0, 26)
     learner.q[s1, 3] = 2.0
     learner.rho = 0.5
     learner.step()
-    r = float(np.log1p(peaked(s1).reward))
+    r = peaked(s1).reward / peaked.bound
     delta = r - 0.5 + 2.0 - 1.0
     assert learner.q[s0, 26] == pytest.approx(1.0 + 0.5 * delta)
     assert learner.rho == pytest.approx(0.5 + 0.25 * delta)
@@ -152,7 +163,7 @@ def test_resume_is_exact(peaked):
 
 @pytest.mark.parametrize("field,value", [("algorithm", "sarsa"), ("alpha", 0.0), ("gamma", 1.0), ("epsilon", 1.5),
                                          ("exploration", "ucb"), ("temperature", 0.0), ("seed", -1), ("beta", True),
-                                         ("episode_length", 0)])
+                                         ("episode_length", 0), ("reward_transform", "sqrt")])
 def test_bad_config(field, value):
     with pytest.raises(tp.InvalidInputError, match=f"TabularConfig.{field}"):
         TabularConfig(**{field: value})

@@ -57,7 +57,7 @@ from .scenarios import Scenario, builtin_scenario
 from .social import SocialModel
 
 __all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
-           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "greedy_rollout", "grid_steps", "means_of", "set_relationship_means", "state_of",
+           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "fis_gap", "greedy_rollout", "grid_steps", "means_of", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
@@ -159,6 +159,28 @@ def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> to
 
     d = APPROACH_RADIUS * along(est)
     return d / along({k: v.to(d.dtype) for k, v in tru.items()}) - APPROACH_RADIUS
+
+
+def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, max_distance: float = 8.0,
+            seed: int = 1234) -> float:
+    """How far ``model``'s FIS is from ``truth``'s over the whole input space, not one scenario:
+    the mean ``|sigma_s - sigma_s,true|`` (m) of the lateral spread (eqs. 2.3-2.4) over
+    ``samples`` inputs drawn uniformly, gender in [0, 1], distance in [0, ``max_distance``] m and
+    relationship in [0, 1], from a generator seeded with ``seed`` (the same inputs on every
+    call). Computed in float64 without gradients; 0 when the two FIS agree everywhere."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise InvalidInputError(f"samples must be an int >= 1, got {samples!r}")
+    if not (isinstance(max_distance, (int, float)) and 0 < max_distance < math.inf):
+        raise InvalidInputError(f"max_distance must be a finite number > 0, got {max_distance!r}")
+    for label, m in (("model", model), ("truth", truth)):
+        if not isinstance(m, SocialModel):
+            raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
+    g = torch.Generator().manual_seed(int(seed))
+    gender, distance, relation = (torch.rand(samples, generator=g, dtype=torch.float64) for _ in range(3))
+    with torch.no_grad():
+        a = model.fis(gender, max_distance * distance, relation).to(torch.float64)
+        b = truth.fis(gender, max_distance * distance, relation).to(torch.float64)
+    return float((a - b).abs().mean())
 
 
 def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
@@ -316,6 +338,13 @@ class FeedbackReward:
             doc = {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "fingerprint": self.fingerprint,
                    "config": self.config(), "records": records}
             return atomic_write_text(path, json.dumps(doc, allow_nan=False))
+
+    @property
+    def bound(self) -> float:
+        """The largest reward eq. 4.4 can give on this scenario, ``k1 * N / eps`` (dimensionless):
+        each of the N people adds at most 1 to ID, and UD and ``|dL|`` are never negative. RL
+        learners divide by it to see rewards in [0, 1] (``trainers.env``'s ``"bound"`` scale)."""
+        return self.weights["k1"] * int(self.scenario.people.shape[0]) / self.weights["eps"]
 
     # ------------------------------------------------------------------ evaluation
     def __len__(self) -> int:

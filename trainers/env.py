@@ -12,12 +12,21 @@ The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done
 into episodes. ``reset`` puts the means back to the start state (default ``thesis-initial``'s
 (0, 0.5, 1)).
 
-Reward scale (decision 9 lets RL learners transform the reward; this is the one transform)
-    R ranges over 0 .. ID / eps: on the default learning scenario about 2-50 off the truth and
-    2,942 at it (``experiments/reward_landscape.py``). Such a spike dominates any value estimate,
-    so the env's ``reward`` is ``log1p(R)`` by default (``reward_transform="log1p"``; ``"raw"``
-    gives R itself). ``log1p`` is increasing, so the best state stays the best, and ``R = 0``
-    (a failed plan) maps to 0. The untransformed value is in the ``"raw_reward"`` entry.
+Reward scale (decision 9 lets RL learners normalise the reward; say how)
+    R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
+    learning scenario about 2-50 off the truth and 2,942 at it (``experiments/reward_landscape.py``),
+    with a bound of 5,000. The env's ``reward`` is, by ``reward_transform``:
+
+    - ``"bound"`` (default): ``R / bound``, in [0, 1]. A linear scale: the value of reaching the
+      truth keeps its true weight against the floor around it, which is what lets a learner's
+      values lead from the start to the spike (docs/learning.md §5 measures the alternatives).
+    - ``"log1p"``: ``log1p(R)``, in [0, 8] here. Increasing, so the best state stays the best, but
+      it flattens the spike to 3x its neighbours, and discounted values then favour nearer, lower
+      states.
+    - ``"raw"``: R itself.
+
+    ``R = 0`` (a failed plan) maps to 0 under each. The untransformed value is in the
+    ``"raw_reward"`` entry.
 
 Keys of a step: ``"state"`` (int64, the state index, for tabular learners and one-hot
 networks), ``"observation"`` (float32 (3,), the means, for the networks), ``"action"`` (int64
@@ -38,7 +47,7 @@ from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, stat
 
 __all__ = ["REWARD_TRANSFORMS", "TuningEnv", "transition_table"]
 
-REWARD_TRANSFORMS = ("log1p", "raw")
+REWARD_TRANSFORMS = ("bound", "log1p", "raw")
 INITIAL_MEANS = (0.0, 0.5, 1.0)
 
 
@@ -56,14 +65,14 @@ class TuningEnv(EnvBase):
     Args:
         reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared).
         start: start state index, or means on the grid (default (0, 0.5, 1)).
-        reward_transform: ``"log1p"`` (default) or ``"raw"``.
+        reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).
 
     The env is deterministic: :meth:`set_seed` has nothing to seed.
     """
 
-    def __init__(self, reward: FeedbackReward, *, start=INITIAL_MEANS, reward_transform: str = "log1p",
+    def __init__(self, reward: FeedbackReward, *, start=INITIAL_MEANS, reward_transform: str = "bound",
                  batch_size=(), device=None) -> None:
         if not isinstance(reward, FeedbackReward):
             raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward, got {type(reward).__name__}")
@@ -93,7 +102,12 @@ class TuningEnv(EnvBase):
         """(transformed, raw) rewards of a tensor of states (any shape), from the shared memo."""
         flat = states.reshape(-1).tolist()
         raw = torch.tensor([self.reward_fn(int(s)).reward for s in flat], dtype=torch.float64).reshape(states.shape)
-        shaped = torch.log1p(raw) if self.reward_transform == "log1p" else raw
+        if self.reward_transform == "bound":
+            shaped = raw / self.reward_fn.bound
+        elif self.reward_transform == "log1p":
+            shaped = torch.log1p(raw)
+        else:
+            shaped = raw
         return shaped.to(torch.float32), raw
 
     def _observe(self, states: torch.Tensor, raw: torch.Tensor) -> TensorDict:

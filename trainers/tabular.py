@@ -43,7 +43,7 @@ from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout
 
 from ._config import NUMBER, check_fields
-from .env import TuningEnv
+from .env import REWARD_TRANSFORMS, TuningEnv
 
 __all__ = ["EXPLORATIONS", "TabularConfig", "TabularLearner"]
 
@@ -56,34 +56,43 @@ class TabularConfig:
 
     Attributes:
         algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
-        alpha: learning rate ``alpha`` in (0, 1]. Default 0.1.
+        alpha: learning rate ``alpha`` in (0, 1]. Default 1.0: rewards and transitions are
+            deterministic (the reward is memoised per state), where a full step loses nothing to
+            noise (docs/learning.md §5 gives the sweep behind the defaults).
         gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
         beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
         exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
-        epsilon: probability of a random action in [0, 1]. Default 0.2.
+        epsilon: probability of a random action in [0, 1]. Default 0.7.
         temperature: Boltzmann temperature (> 0, reward units). Default 0.5.
-        q_init: initial value of every table entry. Default 0.
+        q_init: initial value of every table entry. Default 0. An optimistic 1 (no step earns
+            more on the ``"bound"`` scale) helps where a reward comes near the bound, but where
+            they all lie far below it, untried pairs stay above every learned value and the
+            greedy rollout follows them (docs/learning.md §5).
         episode_length: steps after which the means go back to the start state (int >= 1), or
             None for one continuing trajectory. Default 30. The final value is a greedy rollout
             *from the start* (SPEC), and one continuing trajectory leaves the start region for
             good after a few steps, so its table entries there are barely learned (on a smooth
             single-peak reward, 60,000 continuing steps still rolled out the wrong way).
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`); the env given to the learner must use it.
         seed: the generator's seed (int >= 0). Default 0.
     """
 
     algorithm: str = "q"
-    alpha: float = 0.1
+    alpha: float = 1.0
     gamma: float = 0.9
     beta: float = 0.01
     exploration: str = "epsilon"
-    epsilon: float = 0.2
+    epsilon: float = 0.7
     temperature: float = 0.5
     q_init: float = 0.0
     episode_length: int | None = 30
+    reward_transform: str = "bound"
     seed: int = 0
 
     def __post_init__(self) -> None:
         check_fields(self, [
+            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
             ("algorithm", str, lambda v: v in ("q", "r"), "'q' or 'r'"),
             ("exploration", str, lambda v: v in EXPLORATIONS, f"one of {EXPLORATIONS}"),
             ("alpha", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
@@ -112,6 +121,9 @@ class TabularLearner:
         self.config = TabularConfig() if config is None else config
         if not isinstance(self.config, TabularConfig):
             raise InvalidInputError(f"config must be a TabularConfig, got {type(self.config).__name__}")
+        if env.reward_transform != self.config.reward_transform:
+            raise InvalidInputError(f"the env's reward_transform {env.reward_transform!r} differs from the "
+                                    f"config's {self.config.reward_transform!r}")
         self.q = np.full((N_STATES, N_ACTIONS), float(self.config.q_init))
         self.visits = np.zeros((N_STATES, N_ACTIONS), dtype=np.int64)
         self.rho = 0.0
