@@ -19,7 +19,9 @@ def peaked():
 
 
 SMALL = {"dqn": DQNConfig(init_frames=30, updates_per_batch=4, batch_size=16, episode_length=10, hidden=(16,)),
-         "ac": ACConfig(episode_length=10, hidden=(16,))}
+         "ac": ACConfig(episode_length=10, hidden=(16,)),
+         "ac-epsilon": ACConfig(episode_length=10, hidden=(16,), exploration="epsilon", eps_steps=40,
+                                updates_per_batch=5)}
 
 
 @pytest.mark.parametrize("kind", ["dqn", "ac"])
@@ -35,7 +37,7 @@ def test_one_episode_per_step_and_the_measures(peaked, kind):
     assert 0 <= learner.final_state() < N_STATES
 
 
-@pytest.mark.parametrize("kind", ["dqn", "ac"])
+@pytest.mark.parametrize("kind", ["dqn", "ac", "ac-epsilon"])
 def test_resume_is_exact(peaked, kind):
     whole = DeepLearner(peaked, SMALL[kind])
     for _ in range(6):
@@ -52,6 +54,8 @@ def test_resume_is_exact(peaked, kind):
     np.testing.assert_array_equal(resumed.visits, whole.visits)
     assert resumed.iteration == whole.iteration == 60
     other = DeepLearner(peaked, DQNConfig(seed=1) if kind == "dqn" else ACConfig(seed=1))
+    if kind == "ac-epsilon":  # the epsilon schedule went on with the run
+        assert resumed.explore.eps == whole.explore.eps < 1
     with pytest.raises(tp.InvalidInputError, match="another"):
         other.load_state_dict(sd)
 
@@ -66,12 +70,29 @@ def test_dqn_with_boltzmann_and_one_hot_inputs(peaked):
 @pytest.mark.parametrize("cls,field,value", [(DQNConfig, "gamma", 1.0), (DQNConfig, "exploration", "ucb"),
                                              (DQNConfig, "hidden", (0,)), (DQNConfig, "target_tau", 0.0),
                                              (ACConfig, "lr_actor", 0.0), (ACConfig, "inputs", "pixels"),
-                                             (ACConfig, "episode_length", 0)])
+                                             (ACConfig, "episode_length", 0), (ACConfig, "exploration", "ucb"),
+                                             (ACConfig, "updates_per_batch", 7), (DQNConfig, "reward_transform", "sqrt")])
 def test_bad_settings(cls, field, value):
     with pytest.raises(tp.InvalidInputError, match=f"{cls.__name__}.{field}"):
         cls(**{field: value})
     with pytest.raises(tp.InvalidInputError, match="config must be"):
         DeepLearner(None, {"lr": 1})
+
+
+def test_actor_critic_updates_per_piece_and_explores_epsilon_greedily(peaked):
+    """updates_per_batch pieces of an episode are that many optimiser steps; with ε = 1 every
+    action is the EGreedyModule's uniform draw, whatever the actor prefers."""
+    cfg = ACConfig(episode_length=10, hidden=(16,), exploration="epsilon", eps_init=1.0, eps_end=1.0,
+                   updates_per_batch=10)
+    learner = DeepLearner(peaked, cfg)
+    learner.step()
+    assert learner.optimizers[0].state_dict()["state"][0]["step"] == 10
+    with torch.no_grad():  # make the actor all but certain of action 0
+        learner.actor.module[0].module[-1].module[-1].bias.fill_(0.0)
+        learner.actor.module[0].module[-1].module[-1].bias[0] = 1e3
+    for _ in range(5):
+        learner.step()
+    assert (learner.visits[:, 1:].sum()) > 0.8 * 50
 
 
 def test_torch_generator_is_seeded_per_learner(peaked):

@@ -5,7 +5,8 @@ the start state (:class:`torchrl.envs.StepCounter`), collected by a :class:`torc
 one whole episode per batch (``frames_per_batch = episode_length``). One *iteration* is one
 environment step (SPEC), so a learner advances by ``episode_length`` iterations per
 :meth:`DeepLearner.step`; a run's iteration count is rounded up to whole episodes. The networks
-see the means (``observation``, 3 floats) by default, or a one-hot state (``inputs="onehot"``).
+see a one-hot state (``inputs="onehot"``, DQN's default) or the means (``"means"``, 3 floats,
+actor-critic's default).
 
 DQN (Algorithm 7, eq. 4.15)
     TorchRL's :class:`~torchrl.modules.QValueActor` over an :class:`~torchrl.modules.MLP`,
@@ -21,8 +22,11 @@ Actor-critic (Algorithm 6, TD(0) critic of eq. 4.10)
     :class:`~torchrl.modules.ProbabilisticActor` (a categorical policy over the 27 actions from
     an MLP's logits) and :class:`~torchrl.modules.ValueOperator` (the critic ``V(s)``),
     :class:`~torchrl.objectives.A2CLoss` with the TD(0) value estimator, so the advantage is the
-    TD error ``delta = r + gamma V(s') - V(s)`` of eq. 4.10; one update per collected episode with
-    separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic`` (``alpha_w``).
+    TD error ``delta = r + gamma V(s') - V(s)`` of eq. 4.10; ``updates_per_batch`` updates per
+    collected episode (default one; as many as its steps is Algorithm 6's per-step update) with
+    separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic`` (``alpha_w``). Actions
+    come from the actor, or through an ε-greedy behaviour policy (``exploration="epsilon"``,
+    Algorithm 6's line 1).
 
 Measures: the exploration rate counts distinct (state, action) pairs in the collected data; the
 final value is :func:`torchprox.tuning.greedy_rollout` of the learned action values (DQN's
@@ -48,7 +52,7 @@ from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
 
 from ._config import NUMBER, check_fields
-from .env import _MEANS, TuningEnv
+from .env import _MEANS, REWARD_TRANSFORMS, TuningEnv
 
 __all__ = ["ACConfig", "BoltzmannModule", "DQNConfig", "DeepLearner"]
 
@@ -61,7 +65,9 @@ class DQNConfig:
         lr: Adam's learning rate (> 0). Default 1e-3.
         gamma: discount in [0, 1). Default 0.9.
         hidden: hidden layer widths of the Q-network. Default (64, 64).
-        inputs: ``"means"`` (default) or ``"onehot"``.
+        inputs: ``"onehot"`` (default; the state as a one-hot vector of 1,331, so the network
+            can hold a spike at one state) or ``"means"`` (the three means; a smooth function of
+            them misses the learning scenario's one-state spike: docs/learning.md §8).
         exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
         eps_init, eps_end, eps_steps: ε annealed linearly over ``eps_steps`` frames. Defaults 1.0,
             0.05, 3000.
@@ -72,13 +78,15 @@ class DQNConfig:
         updates_per_batch: gradient steps per collected episode. Default 30 (one per frame).
         target_tau: the soft target update's weight of the online network (in (0, 1]). Default 0.01.
         episode_length: steps per episode, from the start state. Default 30.
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`).
         seed: torch's seed. Default 0.
     """
 
     lr: float = 1e-3
     gamma: float = 0.9
     hidden: tuple[int, ...] = (64, 64)
-    inputs: str = "means"
+    inputs: str = "onehot"
     exploration: str = "epsilon"
     eps_init: float = 1.0
     eps_end: float = 0.05
@@ -90,6 +98,7 @@ class DQNConfig:
     updates_per_batch: int = 30
     target_tau: float = 0.01
     episode_length: int = 30
+    reward_transform: str = "bound"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -110,6 +119,7 @@ class DQNConfig:
             ("updates_per_batch", int, lambda v: v >= 0, "an int >= 0"),
             ("target_tau", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
             ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
             ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])
 
@@ -125,7 +135,21 @@ class ACConfig:
         hidden: hidden layer widths of both networks. Default (64, 64).
         inputs: ``"means"`` (default) or ``"onehot"``.
         entropy_coeff: weight of the entropy bonus (>= 0; keeps the policy exploring). Default 0.01.
+        exploration: ``"policy"`` (default): actions are sampled from the actor, which explores by
+            its own spread and the entropy bonus; ``"epsilon"``: Algorithm 6's line 1, "choose
+            a_t from pi using behaviour policy (e.g. ε-greedy)": an
+            :class:`~torchrl.modules.EGreedyModule` replaces the sampled action by a uniform one
+            with probability ε, annealed as DQN's. As in the thesis the update takes the taken
+            action's ``log pi`` without an importance weight, so it is biased while ε is large.
+        eps_init, eps_end, eps_steps: the ε schedule with ``exploration="epsilon"``. Defaults
+            1.0, 0.05, 3000.
+        updates_per_batch: the collected episode is cut into this many consecutive pieces, each
+            one update in time order, its TD(0) errors taken with the critic as it then is. With
+            ``episode_length`` pieces (one transition each) this is Algorithm 6's update at every
+            step; with 1, one update per episode. Must divide ``episode_length``. Default 1.
         episode_length: steps per episode, from the start state. Default 30.
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`).
         seed: torch's seed. Default 0.
     """
 
@@ -135,7 +159,13 @@ class ACConfig:
     hidden: tuple[int, ...] = (64, 64)
     inputs: str = "means"
     entropy_coeff: float = 0.01
+    exploration: str = "policy"
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 3000
+    updates_per_batch: int = 1
     episode_length: int = 30
+    reward_transform: str = "bound"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -147,7 +177,14 @@ class ACConfig:
             ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
             ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
             ("entropy_coeff", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
+            ("exploration", str, lambda v: v in ("policy", "epsilon"), "'policy' or 'epsilon'"),
+            ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
             ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+            ("updates_per_batch", int, lambda v: v >= 1 and self.episode_length % v == 0,
+             "an int >= 1 that divides episode_length"),
+            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
             ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])
 
@@ -203,7 +240,7 @@ class DeepLearner:
         self.config = config
         self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
         torch.manual_seed(config.seed)
-        self.env = TransformedEnv(TuningEnv(reward), StepCounter(config.episode_length))
+        self.env = TransformedEnv(TuningEnv(reward, reward_transform=config.reward_transform), StepCounter(config.episode_length))
         self.start = self.env.base_env.start
         self.encode = TensorDictModule(_Encode(config.inputs), in_keys=["state"], out_keys=["net_in"])
         width = self.encode.module.width
@@ -249,7 +286,14 @@ class DeepLearner:
                                         spec=self.env.action_spec)
         self.critic = TensorDictSequential(self.encode, ValueOperator(
             MLP(in_features=width, out_features=1, num_cells=list(c.hidden)), in_keys=["net_in"]))
-        self.policy = self.actor
+        if c.exploration == "epsilon":
+            from torchrl.modules import EGreedyModule
+
+            self.explore = EGreedyModule(self.env.action_spec, eps_init=c.eps_init, eps_end=c.eps_end,
+                                         annealing_num_steps=c.eps_steps)
+            self.policy = TensorDictSequential(self.actor, self.explore)
+        else:
+            self.policy = self.actor
         self.loss = A2CLoss(self.actor, self.critic, entropy_coeff=c.entropy_coeff, loss_critic_type="l2")
         self.loss.set_keys(value="state_value")
         self.estimator = TD0Estimator(gamma=c.gamma, value_network=self.critic)
@@ -278,10 +322,11 @@ class DeepLearner:
         np.add.at(self.visits, (states, actions), 1)
         self.iteration += data.numel()
         out: dict[str, float] = {"reward/env": float(data["next", "reward"].mean())}
+        if self.config.exploration == "epsilon":  # anneal the EGreedyModule's epsilon
+            self.explore.step(data.numel())
+            out["exploration/epsilon"] = float(self.explore.eps)
         if self.kind == "dqn":
             self.buffer.extend(data.reshape(-1))
-            if self.config.exploration == "epsilon":  # anneal the EGreedyModule's epsilon
-                self.explore.step(data.numel())
             losses = []
             if len(self.buffer) >= self.config.init_frames:
                 for _ in range(self.config.updates_per_batch):
@@ -293,21 +338,23 @@ class DeepLearner:
                     losses.append(float(loss.detach()))
             if losses:
                 out["loss/dqn"] = float(np.mean(losses))
-            if self.config.exploration == "epsilon":
-                out["exploration/epsilon"] = float(self.explore.eps)
         else:
-            with torch.no_grad():
-                self.estimator(data)  # advantage = TD(0) error, value_target = r + gamma V(s')
-            terms = self.loss(data)
-            total = terms["loss_objective"] + terms["loss_critic"] + terms.get("loss_entropy", torch.zeros(()))
-            for opt in self.optimizers:
-                opt.zero_grad()
-            total.backward()
-            for opt in self.optimizers:
-                opt.step()
-            out.update({"loss/actor": float(terms["loss_objective"].detach()),
-                        "loss/critic": float(terms["loss_critic"].detach()),
-                        "loss/entropy": float(terms.get("loss_entropy", torch.zeros(())).detach())})
+            logs = {"loss/actor": [], "loss/critic": [], "loss/entropy": []}
+            for piece in data.reshape(-1).chunk(self.config.updates_per_batch):
+                with torch.no_grad():
+                    self.estimator(piece)  # advantage = TD(0) error, value_target = r + gamma V(s')
+                terms = self.loss(piece)
+                entropy = terms.get("loss_entropy", torch.zeros(()))
+                total = terms["loss_objective"] + terms["loss_critic"] + entropy
+                for opt in self.optimizers:
+                    opt.zero_grad()
+                total.backward()
+                for opt in self.optimizers:
+                    opt.step()
+                for key, v in (("loss/actor", terms["loss_objective"]), ("loss/critic", terms["loss_critic"]),
+                               ("loss/entropy", entropy)):
+                    logs[key].append(float(v.detach()))
+            out.update({k: float(np.mean(v)) for k, v in logs.items()})
         out["exploration/rate"] = self.exploration_rate
         return out
 
@@ -337,8 +384,9 @@ class DeepLearner:
         sd = {"config": asdict(self.config), "kind": self.kind, "loss": self.loss.state_dict(),
               "optimizers": [o.state_dict() for o in self.optimizers], "visits": self.visits.copy(),
               "iteration": self.iteration, "rng": torch.get_rng_state()}
-        if self.kind == "dqn":
+        if self.config.exploration == "epsilon":
             sd["explore"] = self.explore.state_dict()
+        if self.kind == "dqn":
             sd["buffer"] = self.buffer.state_dict()
         return sd
 
@@ -352,8 +400,9 @@ class DeepLearner:
             o.load_state_dict(s)
         self.visits = np.array(sd["visits"], dtype=np.int64)
         self.iteration = int(sd["iteration"])
-        if self.kind == "dqn":
+        if self.config.exploration == "epsilon":
             self.explore.load_state_dict(sd["explore"])
+        if self.kind == "dqn":
             self.buffer.load_state_dict(sd["buffer"])
         # make the fresh collector now, then put torch's generator back where the checkpoint had
         # it: whatever building a collector draws, the uninterrupted run drew before its first episode
