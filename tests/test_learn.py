@@ -34,6 +34,11 @@ def test_learning_time_follows_spec():
     assert learning_time([10, 5, 1, 2.0, 1.0, 1.0]) == 4  # iteration 3 left the band
     assert learning_time([3, 3, 3]) == 0 and learning_time([]) == 0
     assert learning_time([10, 0, 10, 0], final=0.0) == 3
+    # a curve recorded once per 30-step episode answers in iterations, not episodes
+    assert learning_time([10, 5, 1, 2.0, 1.0, 1.0], iterations=[0, 30, 60, 90, 120, 150]) == 120
+    assert learning_time([10, 5, 3], final=1.0, iterations=[0, 30, 60]) == 60  # never settled: the last point
+    with pytest.raises(tp.InvalidInputError, match="iterations must match"):
+        learning_time([1, 2], iterations=[0])
 
 
 def test_gradient_run_meets_its_targets_and_writes_everything(tmp_path, cache):
@@ -171,9 +176,16 @@ def test_compare_writes_table_4_1(tmp_path, cache):
                  "--cache-dir", str(cache), "--workers", "2"]) == 0
     md = (out / "table_4_1.md").read_text()
     assert "| q | 2 |" in md and "| gradient | 2 |" in md and "2390" in md  # the thesis' Q-learning time
+    assert "map_error_reduction_pct_median" in md and "fis_gap_ratio_median" in md
     runs = json.loads((out / "runs.json").read_text())
     assert sorted((r["trainer"], r["seed"]) for r in runs) == [("gradient", 0), ("gradient", 1), ("q", 0), ("q", 1)]
     assert all((out / f"{r['trainer']}-seed{r['seed']}" / "summary.json").exists() for r in runs)
+    timing = json.loads((out / "compare.json").read_text())
+    assert timing["states_computed"] == 0 and 0 <= timing["fill_seconds"] <= timing["total_seconds"]
+    for r in runs:  # the gradient trainer brings its FIS closer to the truth everywhere, not only here
+        assert r["fis_gap_initial"] > 0.05 and r["fis_gap_final"] >= 0
+        if r["trainer"] == "gradient":
+            assert r["fis_gap_final"] < 0.1 * r["fis_gap_initial"]
     assert main(["compare", "--trainers", "q,sarsa", "--out", str(out), "--cache-dir", str(cache)]) == 2
 
 

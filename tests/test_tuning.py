@@ -10,7 +10,7 @@ import torch
 
 import torchprox as tp
 from torchprox.scenarios import visit_group
-from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, greedy_rollout, grid_steps,
+from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, fis_gap, greedy_rollout, grid_steps,
                               means_of, set_relationship_means, state_of, step)
 
 
@@ -195,3 +195,21 @@ def test_feedback_surrogate_gradient_matches_finite_differences():
     assert float(feedback_surrogate(at_truth, truth, s).detach()) == pytest.approx(0.0, abs=1e-24)
     errs = approach_errors(model, truth, s.people, torch.tensor(s.start))
     assert errs.shape == (len(s.people),) and torch.isfinite(errs).all()
+
+
+def test_fis_gap_measures_the_whole_input_space():
+    truth = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    init = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    assert fis_gap(truth, truth) == 0.0
+    gap = fis_gap(init, truth)
+    assert gap == fis_gap(init, truth) and gap == pytest.approx(fis_gap(truth, init))  # same inputs every call
+    assert 0.05 < gap < 0.1  # docs/learning.md §6: 0.0763 m
+    # the gap is over random inputs, not one scenario: moving only the familiar mean changes it
+    assert fis_gap(set_relationship_means(init, (0.1, 0.5, 1.0)), truth) < gap
+    float32 = tp.SocialModel.from_preset("thesis-initial")
+    assert fis_gap(float32, truth, samples=1000) == pytest.approx(fis_gap(init, truth, samples=1000), abs=1e-5)
+    for kwargs, match in (({"samples": 0}, "samples"), ({"max_distance": float("nan")}, "max_distance")):
+        with pytest.raises(tp.InvalidInputError, match=match):
+            fis_gap(init, truth, **kwargs)
+    with pytest.raises(tp.InvalidInputError, match="truth must be a SocialModel"):
+        fis_gap(init, None)

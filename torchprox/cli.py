@@ -159,8 +159,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     result = compare(trainers=args.trainers.split(","), seeds=args.seeds, iterations=args.iterations,
                      scenario=args.scenario, out=args.out, workers=args.workers, cache_dir=args.cache_dir,
                      overwrite=args.overwrite)
+    t = result["timing"]
     print(f"R at the true means: {result['reward_truth']:.3f}")
+    print(f"reward cache: {t['states_computed']} states computed in {t['fill_seconds']:.1f} s ({t['reward_cache']})")
     print(result["markdown"])
+    print(f"total wall time: {t['total_seconds']:.1f} s with {t['workers']} workers")
     for p in result["written"]:
         print(f"wrote {p}")
     return 0

@@ -9,7 +9,17 @@ of the table gives the learner's mean ± standard deviation over the seeds of:
 - the converged social-map error (x 1e-3, the thesis' unit);
 - the reward error ``|R(final) - R(truth)| / |R(truth)|`` (SPEC);
 - the exploration rate (%);
-- the final means' largest distance from the true means.
+- the final means' largest distance from the true means;
+- the median over the seeds of the social-map error's reduction, ``1 - final / initial`` (%), the
+  learning issue's target measure;
+- the median of the FIS gap's ratio ``fis_gap(final) / fis_gap(initial)``
+  (:func:`torchprox.tuning.fis_gap`: the lateral spread's mean error over the whole input space;
+  below 1 means the learned FIS is closer to the truth everywhere on average, not only on the
+  training scenario);
+- the median environment steps (iterations) per second of a run, the cache being warm.
+
+``out/compare.json`` records how long the cache fill took (with how many states it computed),
+the whole run's wall time and the worker count.
 
 The thesis' Table 4.1 numbers are printed beside ours; the gradient trainer has none.
 """
@@ -18,13 +28,14 @@ from __future__ import annotations
 
 import json
 import statistics
+import time
 from pathlib import Path
 from typing import Any
 
 from torchprox import atomic_write_text
 from torchprox.errors import InvalidInputError
 from torchprox.scenarios import load_scenario
-from torchprox.tuning import FeedbackReward, default_cache_dir, state_of
+from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
 
 from .run import TRAINERS, LearnConfig, learn
 
@@ -72,8 +83,11 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
         raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
     out_dir = Path(out)
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
+    t0 = time.perf_counter()
     reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
+    cold = N_STATES - len(reward)
     reward.precompute(workers=workers)  # every run then reads the rewards, none recomputes them
+    fill_seconds = time.perf_counter() - t0
     truth_reward = reward(state_of(_TRUE_MEANS)).reward
     configs = [LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k,
                            out=str(out_dir / f"{t}-seed{k}"), cache_dir=cache, overwrite=overwrite)
@@ -91,6 +105,8 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
         reward_error = [abs(s["reward_final"] - truth_reward) / abs(truth_reward) for s in runs]
         dist = [max(abs(a - b) for a, b in zip(s["means_final"], _TRUE_MEANS)) for s in runs]
         rate = [None if s["exploration_rate"] is None else 100 * s["exploration_rate"] for s in runs]
+        reduction = [100 * (1 - s["social_map_error_final"] / s["social_map_error_initial"]) for s in runs]
+        gap = [s["fis_gap_final"] / s["fis_gap_initial"] for s in runs]
         rows.append({
             "trainer": t, "seeds": len(runs),
             "learning_time": _fmt([s["learning_time"] for s in runs], digits=0),
@@ -99,16 +115,23 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
             "exploration_rate_pct": _fmt(rate, digits=2),
             "max_mean_distance": _fmt(dist),
             "iterations": _fmt([s["iterations"] for s in runs], digits=0),
+            "map_error_reduction_pct_median": f"{statistics.median(reduction):.1f}",
+            "fis_gap_ratio_median": f"{statistics.median(gap):.3f}",
+            "steps_per_s_median": f"{statistics.median(s['iterations'] / s['wall_seconds'] for s in runs):.0f}",
             "thesis": THESIS_TABLE_4_1.get(t),
         })
     header = ["trainer", "seeds", "iterations", "learning_time", "social_map_error_1e-3", "reward_error",
-              "exploration_rate_pct", "max_mean_distance", "thesis (time, error 1e-3, reward error, rate %)"]
+              "exploration_rate_pct", "max_mean_distance", "map_error_reduction_pct_median", "fis_gap_ratio_median",
+              "steps_per_s_median", "thesis (time, error 1e-3, reward error, rate %)"]
     csv_lines = [",".join(header)] + [",".join(f'"{r[k]}"' for k in header[:-1]) + f',"{r["thesis"]}"' for r in rows]
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(str(r[k]) for k in header[:-1]) + f" | {r['thesis'] or 'n/a'} |" for r in rows]
     written = [atomic_write_text(out_dir / "table_4_1.csv", "\n".join(csv_lines) + "\n"),
                atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
                atomic_write_text(out_dir / "runs.json", json.dumps(summaries, indent=1) + "\n")]
+    timing = {"fill_seconds": fill_seconds, "states_computed": cold, "total_seconds": time.perf_counter() - t0,
+              "workers": workers, "reward_cache": str(reward.cache_path)}
+    written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],
-            "markdown": "\n".join(md)}
+            "markdown": "\n".join(md), "timing": timing}
 

@@ -42,7 +42,7 @@ from torchprox import atomic_path, atomic_write_text, export_model
 from torchprox.errors import InvalidInputError, TorchproxError
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import FeedbackReward, default_cache_dir, means_of, set_relationship_means, state_of
+from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, means_of, set_relationship_means, state_of
 
 __all__ = ["SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time"]
 
@@ -102,18 +102,26 @@ class LearnConfig:
             raise InvalidInputError(f"iterations must be None or an int >= 1, got {self.iterations!r}")
 
 
-def learning_time(curve, final: float | None = None) -> int:
+def learning_time(curve, final: float | None = None, iterations=None) -> int:
     """SPEC's learning time: the first iteration after which ``curve`` stays within 5 % of
-    ``|initial - final|`` of its final value. ``curve[k]`` is the value after iteration ``k``
-    (``curve[0]`` the initial one); ``final`` defaults to ``curve[-1]``. 0 when the curve never
-    leaves the band (flat, or empty)."""
+    ``|initial - final|`` of its final value. ``curve[k]`` is the value after iteration
+    ``iterations[k]`` (default ``k``; ``curve[0]`` the initial one, at iteration 0), so a curve
+    recorded once per episode gives its answer in iterations, not episodes. ``final`` defaults
+    to ``curve[-1]``; when even the last point lies outside the band, the answer is the last
+    point's iteration. 0 when the curve never leaves the band (flat, or empty)."""
     c = np.asarray(curve, dtype=np.float64)
     if c.size == 0:
         return 0
+    its = np.arange(c.size) if iterations is None else np.asarray(iterations, dtype=np.int64)
+    if its.shape != c.shape:
+        raise InvalidInputError(f"iterations must match the curve's length {c.size}, got shape {its.shape}")
     end = float(c[-1]) if final is None else float(final)
     band = 0.05 * abs(float(c[0]) - end)
     outside = np.flatnonzero(np.abs(c - end) > band)
-    return int(outside[-1]) + 1 if outside.size else 0
+    if not outside.size:
+        return 0
+    k = int(outside[-1]) + 1
+    return int(its[k]) if k < c.size else int(its[-1])
 
 
 @contextmanager
@@ -165,7 +173,8 @@ class _Tabular:
         from .tabular import TabularConfig, TabularLearner
 
         self.reward, self.base = reward, base
-        self.learner = TabularLearner(TuningEnv(reward), TabularConfig(algorithm=algorithm, seed=seed, **options))
+        config = TabularConfig(algorithm=algorithm, seed=seed, **options)
+        self.learner = TabularLearner(TuningEnv(reward, reward_transform=config.reward_transform), config)
         self.config = asdict(self.learner.config)
 
     def done(self, iterations: int) -> bool:
@@ -399,9 +408,10 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     writer.add_figure("mf/plot", plot_memberships(final_model.fis, compare=truth.fis,
                                                   labels=("learned", "thesis-truth")), learner.iteration)
     curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
+    at = [0] + [h["iteration"] for h in history]
     summary = {
         "trainer": config.trainer, "seed": config.seed, "scenario": scenario.name, "iterations": learner.iteration,
-        "learning_time": learning_time(curve, final.social_map_error),
+        "learning_time": learning_time(curve, final.social_map_error, at),
         "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
         "reward_initial": initial.reward, "reward_final": final.reward,
         "exploration_rate": learner.exploration_rate(),
@@ -409,6 +419,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
         "unacceptable_degree_initial": initial.unacceptable_degree,
         "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
         "means_initial": list(initial.means), "means_final": list(final.means), "means_true": [0.1, 0.3, 0.8],
+        "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
         "wall_seconds": wall, "reward_cache": str(reward.cache_path),
     }
     if config.trainer != "gradient":
