@@ -69,8 +69,9 @@ def main() -> None:
         ax_e.plot(it, [h["social_map_error/E"] for h in history], label=name, lw=1)
         pts = [(h["iteration"], h["reward/R"]) for h in history if "reward/R" in h]
         ax_r.plot([p[0] for p in pts], [p[1] for p in pts], label=name, lw=1)
-    ax_e.set_yscale("log")
-    ax_e.set_title("Fig. 4.6 (a) social-map error (greedy answer)")
+    ax_e.set_yscale("symlog", linthresh=1e-6)  # linear near 0, so an error of exactly 0 stays on the plot
+    ax_e.set_ylim(bottom=0)
+    ax_e.set_title("Fig. 4.6 (a) social-map error (greedy answer; symlog, linear below 1e-6)")
     ax_r.set_yscale("log")
     ax_r.set_title("Fig. 4.6 (b) reward R at the learner's answer")
     for ax in (ax_e, ax_r):

@@ -22,15 +22,10 @@ import torch
 
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import FeedbackReward
+from torchprox.tuning import FeedbackReward, fis_gap
 from trainers.gradient import GradientConfig, GradientTrainer
 
 TRUE = torch.tensor([0.1, 0.3, 0.8], dtype=torch.float64)
-
-
-def fis_gap(a: SocialModel, b: SocialModel, inputs) -> float:
-    with torch.no_grad():
-        return float((a.fis(*inputs) - b.fis(*inputs)).abs().mean())
 
 
 def main() -> None:
@@ -42,10 +37,7 @@ def main() -> None:
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     init = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     reward = FeedbackReward(s)
-    g = torch.Generator().manual_seed(1234)
-    inputs = (torch.rand(100_000, generator=g, dtype=torch.float64), 8 * torch.rand(100_000, generator=g, dtype=torch.float64),
-              torch.rand(100_000, generator=g, dtype=torch.float64))
-    e0, gap0 = reward.social_map_error(init), fis_gap(init, truth, inputs)
+    e0, gap0 = reward.social_map_error(init), fis_gap(init, truth)
     d0 = float((init.fis.relationship_means.detach() - TRUE).abs().max())
     print(f"initial: social-map error {e0:.4e}, means {init.fis.relationship_means.tolist()} "
           f"(max |mean - true| {d0:.3f}), FIS mean |sigma_s - true| {gap0:.4f} m")
@@ -62,7 +54,7 @@ def main() -> None:
             ratio = reward.social_map_error(t.model) / e0
             means = t.model.fis.relationship_means.detach()
             dist = float((means - TRUE).abs().max())
-            gap = fis_gap(t.model, truth, inputs)
+            gap = fis_gap(t.model, truth)
             rows.append((t.iteration, secs, ratio, dist, gap))
             print(f"{params:<10} {seed:>4} {t.iteration:>5} {secs:>7.2f} {ratio:>9.2e} "
                   f"{str([round(v, 3) for v in means.tolist()]):<24} {dist:>7.3f} {gap:>9.4f} {gap / gap0:>8.3f}")

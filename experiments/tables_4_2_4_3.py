@@ -1,10 +1,13 @@
 """Thesis Tables 4.2 and 4.3: ID and UD before and after learning, by group size and facing.
 
-    .venv/bin/python experiments/tables_4_2_4_3.py [--seeds 5] [--out results/tables_4_2_4_3]
+    .venv/bin/python experiments/tables_4_2_4_3.py [--trainer gradient|q] [--seeds 5] [--out DIR]
+        [--iterations 5000] [--workers 2] [--cache-dir results/reward_cache]
 
 For each group (``visit-2`` to ``visit-5`` facing into the group, and ``visit-4-outward``)
-the robot's model is learned on that group's people by the gradient trainer (the RL learners do
-not yet reach the truth, docs/learning.md §9). Then the visit-everyone task is planned with
+the robot's model is learned on that group's people: by the gradient trainer (default; output in
+``results/tables_4_2_4_3``), or by tabular Q-learning with its defaults (``--trainer q``,
+``--iterations`` steps, seed 0, on the group's visit-task reward, whose cache is filled first in
+``--workers`` processes; output in ``results/tables_4_2_4_3_q``). Then the visit-everyone task is planned with
 T-RRT (the thesis' planner) on the initial and on the learned model, ``--seeds`` seeds each, and
 scored against the people's true model. Prints and writes (``tables.md``, ``tables.csv``) the mean
 interaction degree ID and unacceptable degree UD before and after, beside the thesis' numbers.
@@ -25,7 +28,10 @@ from torchprox import atomic_write_text
 from torchprox.planning.tasks import plan_scenario
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
+from torchprox.tuning import FeedbackReward, means_of, set_relationship_means
+from trainers.env import TuningEnv
 from trainers.gradient import GradientTrainer
+from trainers.tabular import TabularConfig, TabularLearner
 
 #: Thesis Table 4.2 (people: ID initial, ID after, UD initial, UD after) and Table 4.3 (facing
 #: into / out of the centre, 4 people; the "out" row repeats Table 4.2's 3-person row, SPEC 15).
@@ -38,11 +44,33 @@ THESIS = {
 }
 
 
+def learn(s, init: SocialModel, truth: SocialModel, args) -> tuple[SocialModel, list[float], int]:
+    """The model learned on scenario ``s`` by ``args.trainer``, its means and its iterations."""
+    if args.trainer == "gradient":
+        trainer = GradientTrainer(init, truth, s)
+        while not trainer.done:
+            trainer.step()
+        return trainer.model, trainer.means(), trainer.iteration
+    reward = FeedbackReward(s, truth=truth, base=init, cache_dir=args.cache_dir)
+    reward.precompute(workers=args.workers)
+    learner = TabularLearner(TuningEnv(reward), TabularConfig(seed=0))
+    for _ in range(args.iterations):
+        learner.step()
+    means = means_of(learner.final_state()).tolist()
+    return set_relationship_means(init, means), means, learner.iteration
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--out", type=Path, default=Path("results/tables_4_2_4_3"))
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--trainer", choices=("gradient", "q"), default="gradient")
+    ap.add_argument("--iterations", type=int, default=5000)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))
     args = ap.parse_args()
+    if args.out is None:
+        args.out = Path("results/tables_4_2_4_3" + ("" if args.trainer == "gradient" else f"_{args.trainer}"))
     torch.set_num_threads(1)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     init = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
@@ -50,19 +78,17 @@ def main() -> None:
     t0 = time.perf_counter()
     for name in THESIS:
         s = builtin_scenario(name)
-        trainer = GradientTrainer(init, truth, s)
-        while not trainer.done:
-            trainer.step()
-        row = {"scenario": name, "people": len(s.people), "learned_means": [round(v, 3) for v in trainer.means()],
-               "iterations": trainer.iteration}
-        for label, model in (("before", init), ("after", trainer.model)):
+        learned, means, iterations = learn(s, init, truth, args)
+        row = {"scenario": name, "people": len(s.people), "learned_means": [round(v, 3) for v in means],
+               "iterations": iterations}
+        for label, model in (("before", init), ("after", learned)):
             outs = [plan_scenario(s, model, truth=truth, seed=k) for k in range(args.seeds)]
             row[f"id_{label}"] = statistics.mean(o.interaction_degree for o in outs)
             row[f"ud_{label}"] = statistics.mean(o.unacceptable_degree for o in outs)
             row[f"success_{label}"] = sum(o.success for o in outs)
         rows.append(row)
         print(f"{name}: {row}", flush=True)
-    head = ("| group | people | learned means (gradient) | ID before | ID after | UD before | UD after | "
+    head = (f"| group | people | learned means ({args.trainer}) | ID before | ID after | UD before | UD after | "
             "thesis ID before / after | thesis UD before / after |")
     md = [head, "|" + "---|" * 9]
     for r in rows:
