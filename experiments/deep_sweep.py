@@ -14,11 +14,10 @@ truth, the median exploration rate and the median seconds per run.
 
 from __future__ import annotations
 
-import argparse
 import multiprocessing as mp
-import statistics
 import time
-from pathlib import Path
+
+from _sweep import cell, common_args, full_reward, outcome  # experiments/_sweep.py (sys.path[0] is this folder)
 
 SETTINGS = [
     ("dqn", {}),
@@ -31,36 +30,21 @@ SETTINGS = [
 
 
 def _run(job: tuple[str, str, str, dict, int, int]) -> tuple[str, str, float, int, float, float]:
-    import torch
-
-    torch.set_num_threads(1)
-    from torchprox.scenarios import load_scenario
-    from torchprox.tuning import FeedbackReward, grid_steps, state_of
+    reward = full_reward(job[0], job[1])
     from trainers.deep import ACConfig, DeepLearner, DQNConfig
 
-    scenario, cache_dir, kind, options, seed, iterations = job
-    reward = FeedbackReward(load_scenario(scenario), cache_dir=cache_dir)
-    if len(reward) < 1331:
-        raise SystemExit(f"the reward cache {reward.cache_path} is not full: run "
-                         f"experiments/reward_landscape.py --scenario {scenario} --cache-dir {cache_dir}")
-    cfg = (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options)
-    learner = DeepLearner(reward, cfg)
+    scenario, _, kind, options, seed, iterations = job
+    learner = DeepLearner(reward, (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options))
     t0 = time.perf_counter()
     while learner.iteration < iterations:
         learner.step()
-    final = learner.final_state()
-    e0 = reward(learner.start).social_map_error
-    return (scenario, f"{kind} {options}", reward(final).social_map_error / e0,
-            grid_steps(final, state_of((0.1, 0.3, 0.8))), learner.exploration_rate, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return (scenario, f"{kind} {options}", *outcome(reward, learner.start, learner.final_state()),
+            learner.exploration_rate, seconds)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--iterations", type=int, default=5000)
-    ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scenarios", default="learning,visit-5")
-    ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))
+    ap = common_args(__doc__.splitlines()[0])
     args = ap.parse_args()
     scenarios = args.scenarios.split(",")
     jobs = [(sc, str(args.cache_dir), kind, opts, seed, args.iterations)
@@ -72,13 +56,7 @@ def main() -> None:
     print(f"{'setting':<52} " + "  ".join(f"{sc:^36}" for sc in scenarios))
     for kind, opts in SETTINGS:
         name = f"{kind} {opts}"
-        cells = []
-        for sc in scenarios:
-            rs = [r for r in results if r[0] == sc and r[1] == name]
-            ratios = [r[2] for r in rs]
-            cells.append(f"{sum(x <= 0.2 for x in ratios):>2}/{len(rs)}  {statistics.median(ratios):>6.3f}  "
-                         f"{sum(r[3] == 0 for r in rs):>2}/{len(rs)}  {100 * statistics.median(r[4] for r in rs):>5.1f}"
-                         f"  {statistics.median(r[5] for r in rs):>5.1f}")
+        cells = [cell([r[2:] for r in results if r[0] == sc and r[1] == name]) for sc in scenarios]
         print(f"{name:<52} " + "  ".join(f"{c:^36}" for c in cells), flush=True)
 
 

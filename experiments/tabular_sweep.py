@@ -21,45 +21,29 @@ chosen on these two problems; docs/learning.md §5 says so.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import multiprocessing as mp
-import statistics
-from pathlib import Path
+
+from _sweep import cell, common_args, full_reward, outcome  # experiments/_sweep.py (sys.path[0] is this folder)
 
 
 
 def _run(job: tuple[str, str, dict, int, int, str]) -> tuple[str, str, float, int, float]:
-    import torch
-
-    torch.set_num_threads(1)
-    from torchprox.scenarios import load_scenario
-    from torchprox.tuning import FeedbackReward, grid_steps, state_of
+    reward = full_reward(job[0], job[1])
     from trainers.env import TuningEnv
     from trainers.tabular import TabularConfig, TabularLearner
 
-    scenario, cache_dir, setting, seed, iterations, transform = job
-    reward = FeedbackReward(load_scenario(scenario), cache_dir=cache_dir)
-    if len(reward) < 1331:
-        raise SystemExit(f"the reward cache {reward.cache_path} is not full: run "
-                         f"experiments/reward_landscape.py --scenario {scenario} --cache-dir {cache_dir}")
+    scenario, _, setting, seed, iterations, transform = job
     cfg = TabularConfig(seed=seed, reward_transform=transform, **setting)
     learner = TabularLearner(TuningEnv(reward, reward_transform=cfg.reward_transform), cfg)
     for _ in range(iterations):
         learner.step()
-    final = learner.final_state()
-    e0 = reward(learner.env.start).social_map_error
-    return scenario, repr(setting), reward(final).social_map_error / e0, grid_steps(final, state_of((0.1, 0.3, 0.8))), \
-        learner.exploration_rate
+    return (scenario, repr(setting), *outcome(reward, learner.env.start, learner.final_state()),
+            learner.exploration_rate)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--iterations", type=int, default=5000)
-    ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scenarios", default="learning,visit-5")
-    ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))
+    ap = common_args(__doc__.splitlines()[0])
     ap.add_argument("--reward-transform", default="bound", choices=("bound", "log1p", "raw"))
     ap.add_argument("--alphas", default="0.1,1.0")
     ap.add_argument("--epsilons", default="0.2,0.5,0.7,1.0")
@@ -77,12 +61,7 @@ def main() -> None:
           "initial / median final/initial error / greedy rollouts on the truth / median explored %")
     print(f"{'setting':<62} " + "  ".join(f"{sc:^30}" for sc in scenarios))
     for st in settings:
-        cells = []
-        for sc in scenarios:
-            rs = [r for r in results if r[0] == sc and r[1] == repr(st)]
-            ratios = [r[2] for r in rs]
-            cells.append(f"{sum(x <= 0.2 for x in ratios):>2}/{len(rs)}  {statistics.median(ratios):>6.3f}  "
-                         f"{sum(r[3] == 0 for r in rs):>2}/{len(rs)}  {100 * statistics.median(r[4] for r in rs):>5.1f}")
+        cells = [cell([r[2:] for r in results if r[0] == sc and r[1] == repr(st)]) for sc in scenarios]
         print(f"{str(st):<62} " + "  ".join(f"{c:^30}" for c in cells), flush=True)
 
 

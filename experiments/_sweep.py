@@ -1,0 +1,58 @@
+"""What the learner sweeps share (experiments/tabular_sweep.py, experiments/deep_sweep.py): the
+full reward of a scenario, a run's outcome, and one printed cell per scenario."""
+
+from __future__ import annotations
+
+import statistics
+
+TRUE_MEANS = (0.1, 0.3, 0.8)
+
+
+def full_reward(scenario: str, cache_dir: str):
+    """The scenario's :class:`~torchprox.tuning.FeedbackReward`, one torch thread; exits naming
+    the command that fills its cache when the cache is not full."""
+    import torch
+
+    torch.set_num_threads(1)
+    from torchprox.scenarios import load_scenario
+    from torchprox.tuning import N_STATES, FeedbackReward
+
+    reward = FeedbackReward(load_scenario(scenario), cache_dir=cache_dir)
+    if len(reward) < N_STATES:
+        raise SystemExit(f"the reward cache {reward.cache_path} is not full: run "
+                         f"experiments/reward_landscape.py --scenario {scenario} --cache-dir {cache_dir}")
+    return reward
+
+
+def outcome(reward, start: int, final: int) -> tuple[float, int]:
+    """(final/initial social-map error, grid steps from the final state to the true means)."""
+    from torchprox.tuning import grid_steps, state_of
+
+    return (reward(final).social_map_error / reward(start).social_map_error,
+            grid_steps(final, state_of(TRUE_MEANS)))
+
+
+def cell(runs: list[tuple]) -> str:
+    """One scenario's summary of runs ``(error ratio, steps to the truth, exploration rate, ...)``:
+    runs within 20 % of the initial error, the median ratio, rollouts on the truth, the median
+    explored %, and the median of a fourth field (seconds) when there is one."""
+    ratios = [r[0] for r in runs]
+    text = (f"{sum(x <= 0.2 for x in ratios):>2}/{len(runs)}  {statistics.median(ratios):>6.3f}  "
+            f"{sum(r[1] == 0 for r in runs):>2}/{len(runs)}  {100 * statistics.median(r[2] for r in runs):>5.1f}")
+    if runs and len(runs[0]) > 3:
+        text += f"  {statistics.median(r[3] for r in runs):>5.1f}"
+    return text
+
+
+def common_args(description: str):
+    """An argument parser with the options both sweeps take."""
+    import argparse
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--iterations", type=int, default=5000)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scenarios", default="learning,visit-5")
+    ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))
+    return ap
