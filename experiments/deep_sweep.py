@@ -20,8 +20,8 @@ import time
 from _sweep import cell, common_args, full_reward, outcome  # experiments/_sweep.py (sys.path[0] is this folder)
 
 SETTINGS = [
-    ("dqn", {}),
-    ("dqn", {"inputs": "onehot"}),
+    ("dqn", {"inputs": "means"}),
+    ("dqn", {"inputs": "onehot"}),  # the default
     ("ac", {}),
     ("ac", {"inputs": "onehot"}),
     ("ac", {"exploration": "epsilon"}),

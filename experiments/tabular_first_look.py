@@ -1,4 +1,4 @@
-"""A first look at tabular Q- and R-learning on the real tuning problem (not yet Table 4.1).
+"""Tabular Q- and R-learning on the real tuning problem, run by run (Table 4.1 is `torchprox compare`).
 
     .venv/bin/python experiments/tabular_first_look.py [--iterations 5000] [--seeds 3] [--cache-dir tests/data]
 

@@ -6,7 +6,7 @@
 For Q- and R-learning, every combination of the learning rate ``alpha`` (``--alphas``, default
 0.1 and 1.0), the exploration ``epsilon`` (``--epsilons``, default 0.2, 0.5, 0.7 and 1.0;
 ε-greedy) and the initial table ``q_init`` (``--q-inits``, default 0 and 1, 1 being the largest
-one-step reward on the env's default ``"bound"`` scale), the other settings at their defaults. ``--reward-transform log1p`` runs the same grid on the env's ``log1p`` scale. Each runs ``--iterations`` steps for ``--seeds`` seeds on each scenario's reward (the
+one-step reward on the env's default ``"bound"`` scale, though Q itself can reach ``1 / (1 - gamma)``), the other settings at their defaults. ``--reward-transform log1p`` runs the same grid on the env's ``log1p`` scale. Each runs ``--iterations`` steps for ``--seeds`` seeds on each scenario's reward (the
 visit-everyone task, grid-optimal robot planner; fill the caches first with
 ``experiments/reward_landscape.py --scenario NAME``: the `learning` one is also in ``tests/data``).
 

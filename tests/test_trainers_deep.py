@@ -19,18 +19,20 @@ def peaked():
 
 
 SMALL = {"dqn": DQNConfig(init_frames=30, updates_per_batch=4, batch_size=16, episode_length=10, hidden=(16,)),
+         "dqn-means": DQNConfig(init_frames=30, updates_per_batch=4, batch_size=16, episode_length=10, hidden=(16,),
+                                inputs="means"),
          "ac": ACConfig(episode_length=10, hidden=(16,)),
          "ac-epsilon": ACConfig(episode_length=10, hidden=(16,), exploration="epsilon", eps_steps=40,
                                 updates_per_batch=5)}
 
 
-@pytest.mark.parametrize("kind", ["dqn", "ac"])
+@pytest.mark.parametrize("kind", ["dqn", "dqn-means", "ac"])
 def test_one_episode_per_step_and_the_measures(peaked, kind):
     learner = DeepLearner(peaked, SMALL[kind])
     outs = [learner.step() for _ in range(4)]
     assert learner.iteration == 40 and learner.visits.sum() == 40
     assert 0 < learner.exploration_rate <= 40 / (N_STATES * N_ACTIONS)
-    keys = {"dqn": "loss/dqn", "ac": "loss/critic"}[kind]
+    keys = {"dqn": "loss/dqn", "dqn-means": "loss/dqn", "ac": "loss/critic"}[kind]
     assert any(keys in o for o in outs) and all(np.isfinite(o["reward/env"]) for o in outs)
     q = learner.action_values()
     assert q.shape == (N_STATES, N_ACTIONS) and np.isfinite(q).all()

@@ -70,6 +70,10 @@ def test_env_raw_rewards_episodes_and_bad_input(peaked):
         TuningEnv(peaked, reward_transform="clip")
     with pytest.raises(tp.InvalidInputError, match="reward_transform 'log1p' differs"):
         TabularLearner(TuningEnv(peaked, reward_transform="log1p"), TabularConfig())
+    free = FeedbackReward(visit_group(2), k1=0.0)  # no bound to divide by
+    with pytest.raises(tp.InvalidInputError, match="'bound' reward scale needs a positive"):
+        TuningEnv(free)
+    assert TuningEnv(free, reward_transform="raw").reward_transform == "raw"
     with pytest.raises(tp.InvalidInputError, match="FeedbackReward"):
         TuningEnv(lambda s: 0.0)
     with pytest.raises(tp.InvalidInputError, match="batch_size"):

@@ -202,13 +202,15 @@ def test_fis_gap_measures_the_whole_input_space():
     init = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     assert fis_gap(truth, truth) == 0.0
     gap = fis_gap(init, truth)
-    assert gap == fis_gap(init, truth) and gap == pytest.approx(fis_gap(truth, init))  # same inputs every call
+    assert gap == fis_gap(init, truth)  # the same inputs on every call
+    assert fis_gap(init, truth, seed=7) != gap  # another seed, other inputs
     assert 0.05 < gap < 0.1  # docs/learning.md §6: 0.0763 m
     # the gap is over random inputs, not one scenario: moving only the familiar mean changes it
     assert fis_gap(set_relationship_means(init, (0.1, 0.5, 1.0)), truth) < gap
     float32 = tp.SocialModel.from_preset("thesis-initial")
     assert fis_gap(float32, truth, samples=1000) == pytest.approx(fis_gap(init, truth, samples=1000), abs=1e-5)
-    for kwargs, match in (({"samples": 0}, "samples"), ({"max_distance": float("nan")}, "max_distance")):
+    for kwargs, match in (({"samples": 0}, "samples"), ({"max_distance": float("nan")}, "max_distance"),
+                          ({"max_distance": True}, "max_distance"), ({"seed": None}, "seed"), ({"seed": -1}, "seed")):
         with pytest.raises(tp.InvalidInputError, match=match):
             fis_gap(init, truth, **kwargs)
     with pytest.raises(tp.InvalidInputError, match="truth must be a SocialModel"):

@@ -167,11 +167,14 @@ def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, m
     the mean ``|sigma_s - sigma_s,true|`` (m) of the lateral spread (eqs. 2.3-2.4) over
     ``samples`` inputs drawn uniformly, gender in [0, 1], distance in [0, ``max_distance``] m and
     relationship in [0, 1], from a generator seeded with ``seed`` (the same inputs on every
-    call). Computed in float64 without gradients; 0 when the two FIS agree everywhere."""
+    call). The inputs are drawn in float64; each FIS evaluates them in its own dtype, and the
+    difference is taken in float64, without gradients. 0 when the two FIS agree everywhere."""
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise InvalidInputError(f"samples must be an int >= 1, got {samples!r}")
-    if not (isinstance(max_distance, (int, float)) and 0 < max_distance < math.inf):
+    if isinstance(max_distance, bool) or not (isinstance(max_distance, (int, float)) and 0 < max_distance < math.inf):
         raise InvalidInputError(f"max_distance must be a finite number > 0, got {max_distance!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
+        raise InvalidInputError(f"seed must be an int in [0, 2**63), got {seed!r}")
     for label, m in (("model", model), ("truth", truth)):
         if not isinstance(m, SocialModel):
             raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")

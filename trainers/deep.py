@@ -23,7 +23,7 @@ Actor-critic (Algorithm 6, TD(0) critic of eq. 4.10)
     an MLP's logits) and :class:`~torchrl.modules.ValueOperator` (the critic ``V(s)``),
     :class:`~torchrl.objectives.A2CLoss` with the TD(0) value estimator, so the advantage is the
     TD error ``delta = r + gamma V(s') - V(s)`` of eq. 4.10; ``updates_per_batch`` updates per
-    collected episode (default one; as many as its steps is Algorithm 6's per-step update) with
+    collected episode (default one; as many as its steps gives a per-step update, close to Algorithm 6's) with
     separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic`` (``alpha_w``). Actions
     come from the actor, or through an ε-greedy behaviour policy (``exploration="epsilon"``,
     Algorithm 6's line 1).
@@ -145,8 +145,10 @@ class ACConfig:
             1.0, 0.05, 3000.
         updates_per_batch: the collected episode is cut into this many consecutive pieces, each
             one update in time order, its TD(0) errors taken with the critic as it then is. With
-            ``episode_length`` pieces (one transition each) this is Algorithm 6's update at every
-            step; with 1, one update per episode. Must divide ``episode_length``. Default 1.
+            ``episode_length`` pieces (one transition each) there is an update per step, as in
+            Algorithm 6, but the episode was collected before any of them, so it only comes close
+            to Algorithm 6's online updates; with 1, one update per episode. Must divide
+            ``episode_length``. Default 1.
         episode_length: steps per episode, from the start state. Default 30.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.env`).
@@ -183,7 +185,7 @@ class ACConfig:
             ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
             ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
             ("updates_per_batch", int, lambda v: v >= 1 and self.episode_length % v == 0,
-             "an int >= 1 that divides episode_length"),
+             f"an int >= 1 that divides episode_length ({self.episode_length})"),
             ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
             ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])

@@ -14,8 +14,8 @@ into episodes. ``reset`` puts the means back to the start state (default ``thesi
 
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
     R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
-    learning scenario about 2-50 off the truth and 2,942 at it (``experiments/reward_landscape.py``),
-    with a bound of 5,000. The env's ``reward`` is, by ``reward_transform``:
+    learning scenario a median of 4.5 over all states, a few hundred at the runners-up and
+    2,942 at the truth (``experiments/reward_landscape.py``), with a bound of 5,000. The env's ``reward`` is, by ``reward_transform``:
 
     - ``"bound"`` (default): ``R / bound``, in [0, 1]. A linear scale: the value of reaching the
       truth keeps its true weight against the floor around it, which is what lets a learner's
@@ -86,6 +86,9 @@ class TuningEnv(EnvBase):
         self.start = int(start) if isinstance(start, (int, np.integer)) and not isinstance(start, bool) else state_of(start)
         if not 0 <= self.start < N_STATES:
             raise InvalidInputError(f"start must be a state in [0, {N_STATES}), got {start!r}")
+        if reward_transform == "bound" and not reward.bound > 0:
+            raise InvalidInputError(f"the 'bound' reward scale needs a positive FeedbackReward.bound (k1 N / eps), "
+                                    f"got {reward.bound!r}: use reward_transform='raw' or 'log1p'")
         self.reward_transform = reward_transform
         self._next = transition_table()
         shape = batch_size

@@ -49,7 +49,8 @@ __all__ = ["SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "l
 TRAINERS = ("q", "r", "dqn", "ac", "gradient")
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
                 "reward_initial", "reward_final", "exploration_rate", "interaction_degree_initial",
-                "interaction_degree_final", "unacceptable_degree_initial", "unacceptable_degree_final", "wall_seconds")
+                "interaction_degree_final", "unacceptable_degree_initial", "unacceptable_degree_final", "wall_seconds",
+                "fis_gap_initial", "fis_gap_final")
 _CHECKPOINT = "checkpoint.pt"
 _CHECKPOINT_FORMAT = "torchprox.learn-checkpoint"
 

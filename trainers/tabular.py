@@ -64,10 +64,11 @@ class TabularConfig:
         exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
         epsilon: probability of a random action in [0, 1]. Default 0.7.
         temperature: Boltzmann temperature (> 0, reward units). Default 0.5.
-        q_init: initial value of every table entry. Default 0. An optimistic 1 (no step earns
-            more on the ``"bound"`` scale) helps where a reward comes near the bound, but where
-            they all lie far below it, untried pairs stay above every learned value and the
-            greedy rollout follows them (docs/learning.md §5).
+        q_init: initial value of every table entry. Default 0. A start of 1, the largest
+            one-step reward on the ``"bound"`` scale (Q itself can reach ``1 / (1 - gamma)``),
+            helps where a reward comes near the bound; where they all lie far below it, untried
+            pairs stay above every learned value and the greedy rollout follows them
+            (docs/learning.md §5).
         episode_length: steps after which the means go back to the start state (int >= 1), or
             None for one continuing trajectory. Default 30. The final value is a greedy rollout
             *from the start* (SPEC), and one continuing trajectory leaves the start region for
