@@ -26,6 +26,9 @@ SETTINGS = [
     ("ac", {"inputs": "onehot"}),
     ("ac", {"exploration": "epsilon"}),
     ("ac", {"updates_per_batch": 30, "entropy_coeff": 0.001}),
+    # a tabular softmax actor and critic: one-hot inputs, no hidden layer
+    ("ac", {"inputs": "onehot", "hidden": (), "lr_actor": 0.03, "lr_critic": 0.1, "updates_per_batch": 30,
+            "entropy_coeff": 0.0}),
 ]
 
 
