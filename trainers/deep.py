@@ -23,10 +23,10 @@ Actor-critic (Algorithm 6, TD(0) critic of eq. 4.10)
     an MLP's logits) and :class:`~torchrl.modules.ValueOperator` (the critic ``V(s)``),
     :class:`~torchrl.objectives.A2CLoss` with the TD(0) value estimator, so the advantage is the
     TD error ``delta = r + gamma V(s') - V(s)`` of eq. 4.10; ``updates_per_batch`` updates per
-    collected episode (default one; as many as its steps gives a per-step update, close to Algorithm 6's) with
-    separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic`` (``alpha_w``). Actions
-    come from the actor, or through an ε-greedy behaviour policy (``exploration="epsilon"``,
-    Algorithm 6's line 1).
+    collected episode (default one; as many as its steps gives a per-step update, close to
+    Algorithm 6's) with separate learning rates ``lr_actor`` (``alpha_theta``) and ``lr_critic``
+    (``alpha_w``). Actions come from the actor, or through an ε-greedy behaviour policy
+    (``exploration="epsilon"``, Algorithm 6's line 1).
 
 Measures: the exploration rate counts distinct (state, action) pairs in the collected data; the
 final value is :func:`torchprox.tuning.greedy_rollout` of the learned action values (DQN's
@@ -242,7 +242,8 @@ class DeepLearner:
         self.config = config
         self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
         torch.manual_seed(config.seed)
-        self.env = TransformedEnv(TuningEnv(reward, reward_transform=config.reward_transform), StepCounter(config.episode_length))
+        self.env = TransformedEnv(TuningEnv(reward, reward_transform=config.reward_transform),
+                                  StepCounter(config.episode_length))
         self.start = self.env.base_env.start
         self.encode = TensorDictModule(_Encode(config.inputs), in_keys=["state"], out_keys=["net_in"])
         width = self.encode.module.width

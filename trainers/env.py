@@ -15,11 +15,12 @@ into episodes. ``reset`` puts the means back to the start state (default ``thesi
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
     R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
     learning scenario a median of 4.5 over all states, a few hundred at the runners-up and
-    2,942 at the truth (``experiments/reward_landscape.py``), with a bound of 5,000. The env's ``reward`` is, by ``reward_transform``:
+    2,942 at the truth (``experiments/reward_landscape.py``), with a bound of 5,000. The env's
+    ``reward`` is, by ``reward_transform``:
 
     - ``"bound"`` (default): ``R / bound``, in [0, 1]. A linear scale: the value of reaching the
-      truth keeps its true weight against the floor around it, which is what lets a learner's
-      values lead from the start to the spike (docs/learning.md §5 measures the alternatives).
+      truth keeps its true weight against the floor around it (docs/learning.md §4-§5 measure
+      the alternatives; the scale matters most for R-learning and small learning rates).
     - ``"log1p"``: ``log1p(R)``, in [0, 8] here. Increasing, so the best state stays the best, but
       it flattens the spike to 3x its neighbours, and discounted values then favour nearer, lower
       states.
