@@ -57,6 +57,20 @@ from .env import _MEANS, REWARD_TRANSFORMS, TuningEnv
 __all__ = ["ACConfig", "BoltzmannModule", "DQNConfig", "DeepLearner"]
 
 
+#: Checks of the fields DQNConfig and ACConfig share (:func:`trainers._config.check_fields` specs).
+_SHARED_CHECKS = [
+    ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
+    ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
+    ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
+    ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+    ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
+    ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
+    ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+    ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
+    ("seed", int, lambda v: v >= 0, "an int >= 0"),
+]
+
+
 @dataclass(frozen=True)
 class DQNConfig:
     """Settings of the DQN learner (Algorithm 7).
@@ -105,22 +119,14 @@ class DQNConfig:
         object.__setattr__(self, "hidden", tuple(self.hidden))
         check_fields(self, [
             ("lr", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
-            ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
-            ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
             ("exploration", str, lambda v: v in ("epsilon", "boltzmann"), "'epsilon' or 'boltzmann'"),
-            ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
             ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
             ("buffer_size", int, lambda v: v >= 1, "an int >= 1"),
             ("batch_size", int, lambda v: v >= 1, "an int >= 1"),
             ("init_frames", int, lambda v: v >= 0, "an int >= 0"),
             ("updates_per_batch", int, lambda v: v >= 0, "an int >= 0"),
             ("target_tau", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
-            ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
-            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
-            ("seed", int, lambda v: v >= 0, "an int >= 0"),
+            *_SHARED_CHECKS,
         ])
 
 
@@ -175,19 +181,11 @@ class ACConfig:
         check_fields(self, [
             ("lr_actor", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
             ("lr_critic", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
-            ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
-            ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
             ("entropy_coeff", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
             ("exploration", str, lambda v: v in ("policy", "epsilon"), "'policy' or 'epsilon'"),
-            ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
-            ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+            *_SHARED_CHECKS,  # episode_length is checked before updates_per_batch divides it
             ("updates_per_batch", int, lambda v: v >= 1 and self.episode_length % v == 0,
              f"an int >= 1 that divides episode_length ({self.episode_length})"),
-            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
-            ("seed", int, lambda v: v >= 0, "an int >= 0"),
         ])
 
 
