@@ -15,7 +15,7 @@ from ._io import atomic_write_with
 from .costmap import Grid, social_cost_map
 from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
 
-__all__ = ["plot_cost_map", "plot_memberships", "plot_personal_space_panels", "save_figure"]
+__all__ = ["plot_approach", "plot_cost_map", "plot_memberships", "plot_personal_space_panels", "save_figure"]
 
 
 def _plt():
@@ -177,4 +177,28 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
     ax.set_ylabel("y [m]")
     ax.set_title(f"{scenario.name}: ID {outcome.interaction_degree:.2f}, UD {outcome.unacceptable_degree:.3f}")
     ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def plot_approach(name: str, b_p: float, b_i: float, runs: dict[str, list[float]]):
+    """Figs. 5.11-5.15: the stopping distance (m) at every trial of each learner in ``runs``
+    (``{learner: distances}``; trial 0 is the initial model's stop) against the participant's
+    quality-interaction boundary ``B_i`` (green) and private boundary ``B_p`` (red)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    n = max((len(d) for d in runs.values()), default=1)
+    ax.axhspan(b_p, b_i, color="tab:green", alpha=0.08, lw=0)
+    ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m (quality interaction)")
+    ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m (private)")
+    styles = ["-", "--", ":", "-."]
+    colours = ["tab:blue", "tab:purple", "tab:orange", "tab:brown"]
+    for k, (learner, d) in enumerate(runs.items()):
+        ax.plot(range(len(d)), d, styles[k % 4], color=colours[k % 4], marker="o", ms=3, lw=1.5,
+                label=f"{learner}: stopping distance")
+    ax.set_xlim(-0.5, n - 0.5)
+    ax.set_xlabel("trial (0: initial model)")
+    ax.set_ylabel("distance from the person (m)")
+    ax.set_title(f"{name}: interaction distance against B_p and B_i")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
     return fig

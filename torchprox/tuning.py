@@ -189,7 +189,7 @@ def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, m
 def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
     """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, every person seen from the
     scenario's start (not from each leg's start, nor from the head frame's floor point, 3.8 cm
-    ahead on the shipped robot): the gradient trainer's differentiable stand-in for eq. 4.4's
+    behind the base centre on the shipped robot): the gradient trainer's differentiable stand-in for eq. 4.4's
     reward (docs/learning.md §6). Zero when the estimated spread along each bearing is the
     true one; it is a model of the feedback, not the planned task itself."""
     robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)

@@ -43,6 +43,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchprox.approach import ApproachFeedback
 from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
 
@@ -64,7 +65,8 @@ class TuningEnv(EnvBase):
     """Thesis §4.1's MF-tuning problem (module docstring).
 
     Args:
-        reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared).
+        reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
+            participant's :class:`~torchprox.approach.ApproachFeedback` (the approach study, §5.2).
         start: start state index, or means on the grid (default (0, 0.5, 1)).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
@@ -75,8 +77,9 @@ class TuningEnv(EnvBase):
 
     def __init__(self, reward: FeedbackReward, *, start=INITIAL_MEANS, reward_transform: str = "bound",
                  batch_size=(), device=None) -> None:
-        if not isinstance(reward, FeedbackReward):
-            raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward, got {type(reward).__name__}")
+        if not isinstance(reward, (FeedbackReward, ApproachFeedback)):
+            raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward or a "
+                                    f"torchprox.approach.ApproachFeedback, got {type(reward).__name__}")
         if reward_transform not in REWARD_TRANSFORMS:
             raise InvalidInputError(f"reward_transform must be one of {REWARD_TRANSFORMS}, got {reward_transform!r}")
         batch_size = torch.Size(batch_size)

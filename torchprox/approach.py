@@ -1,0 +1,299 @@
+"""The personalised approach study of thesis §5.2 (Figs. 5.10-5.15), simulated.
+
+A robot approaches one person at a time, stops at the approach pose its model of that person
+gives, and asks how that felt. Each simulated participant (:class:`Participant`) carries two
+private boundaries in metres, measured from their centre (SPEC "Simulation protocol"; §5.2.2):
+the private boundary ``B_p`` and the quality-interaction boundary ``B_i > B_p``. The robot
+never sees them; it sees only the answer (:func:`answer`):
+
+* ``"comfortable"`` when it stopped at ``B_p <= d <= B_i``;
+* ``"too far"`` when ``d > B_i`` (the thesis' "hardly noticeable response": the estimated
+  interaction area reaches past the person's);
+* ``"too close"`` when ``d < B_p`` (discomfort: the estimated private area falls short of theirs).
+
+Geometry (:func:`approach_scenario`)
+    The person stands at (6, 4) m in a 10 x 8 m room, the robot starts at (1, 4) m facing them,
+    and the person's heading is turned 0.9 rad (52 degrees) away from the robot, as in the
+    default learning scenario: the lateral spread, which the fuzzy model sets, acts only off a
+    person's axis (eq. 3.4). Their distance from the robot's start (5 m, ``Far``) is the
+    perception range (SPEC decision 14).
+
+Stopping distance (:func:`stopping_distance`)
+    The robot's approach pose is :func:`~torchprox.planning.tasks.approach_pose` on its estimated
+    map: normalised distance 2.5 of the estimated personal space, halfway between the estimated
+    ``B_p`` (2) and ``B_i`` (3), the candidate in the person's front cone nearest the robot. The
+    robot stops there turned to face the person, to talk to them, and the stopping distance is
+    the floor distance from the person's centre to the floor point under its head frame (the
+    shipped robot's head, like Pepper's, sits 3.8 cm behind the base centre, so 3.8 cm farther from
+    the person).
+
+What the robot learns
+    The three relationship means ``(mu_Fam, mu_Acq, mu_Str)`` of its own copy of the model for
+    that person (eq. 4.2; every other parameter stays), so each person ends with a personal
+    model (:func:`set_relationship_means`). "Too far" and "too close" name which boundary the
+    estimate missed; in this model both estimated boundaries follow from the same spreads
+    (normalised distances 2 and 3), so the answer sets the direction of a change of the same
+    parameters. The learners are in ``trainers.approach``.
+
+Settling (:func:`settled_trial`)
+    ``distances[0]`` is the initial model's stop; the study has *settled* at the first trial
+    from which every stop lies in ``[B_p, B_i]`` to the end of the run. It is ``None`` when the
+    last stop is outside.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .errors import InvalidInputError
+from .scenarios import Scenario
+from .social import SocialModel
+
+__all__ = ["ANSWERS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord", "Participant", "answer",
+           "approach_scenario", "load_participants", "participants_document", "settled_trial", "stop_pose", "stopping_distance"]
+
+#: The three answers of §5.2.2, in the order "too close", "comfortable", "too far".
+ANSWERS = ("too close", "comfortable", "too far")
+
+_PERSON_XY = (6.0, 4.0)
+_START = (1.0, 4.0)
+_ROOM = (10.0, 8.0)
+_TURN = 0.9  # rad: the person's heading, turned away from the line to the robot (oblique approach)
+
+
+@dataclass(frozen=True)
+class Participant:
+    """One simulated participant of the approach study (module docstring).
+
+    Attributes:
+        name: identifier (letters, digits, ``-`` and ``_``; used in file names).
+        gender: 0 (man) .. 1 (woman), the FIS input.
+        relationship: 0 (family) .. 1 (stranger), the FIS input.
+        b_p: private boundary ``B_p`` (m from the person's centre, > 0).
+        b_i: quality-interaction boundary ``B_i`` (m, > ``b_p``).
+    """
+
+    name: str
+    gender: float
+    relationship: float
+    b_p: float
+    b_i: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
+            raise InvalidInputError(f"Participant.name must be a non-empty string of letters, digits, '-' or '_', "
+                                    f"got {self.name!r}")
+        for field in ("gender", "relationship", "b_p", "b_i"):
+            v = getattr(self, field)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {v!r}")
+        for field in ("gender", "relationship"):
+            if not 0.0 <= getattr(self, field) <= 1.0:
+                raise InvalidInputError(f"Participant {self.name!r}: {field} must lie in [0, 1], "
+                                        f"got {getattr(self, field)!r}")
+        if not 0.0 < self.b_p < self.b_i:
+            raise InvalidInputError(f"Participant {self.name!r}: need 0 < B_p < B_i (m), got B_p={self.b_p!r}, "
+                                    f"B_i={self.b_i!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"name", "gender", "relationship", "B_p", "B_i"}``: the participants-file entry."""
+        return {"name": self.name, "gender": self.gender, "relationship": self.relationship, "B_p": self.b_p,
+                "B_i": self.b_i}
+
+    @classmethod
+    def from_dict(cls, doc: Any) -> Participant:
+        """Read a participants-file entry (see :meth:`to_dict`); names the missing or extra key."""
+        if not isinstance(doc, dict):
+            raise InvalidInputError(f"a participant must be a JSON object, got {type(doc).__name__}")
+        need = {"name", "gender", "relationship", "B_p", "B_i"}
+        if set(doc) != need:
+            missing, extra = sorted(need - set(doc)), sorted(set(doc) - need)
+            raise InvalidInputError(f"participant {doc.get('name', '?')!r}: missing keys {missing}, "
+                                    f"unknown keys {extra} (expected {sorted(need)})")
+        return cls(name=doc["name"], gender=doc["gender"], relationship=doc["relationship"], b_p=doc["B_p"],
+                   b_i=doc["B_i"])
+
+
+#: The five participants of the simulated study, in the roles of Figs. 5.11-5.15: the initial
+#: model (``thesis-initial``) stops the robot outside ``B_i`` for persons 1, 2, 4 and 5 (at 2.20,
+#: 1.88, 1.89 and 2.21 m) and inside ``B_p`` for person 3 (1.18 m against ``B_p`` = 1.4 m).
+PARTICIPANTS: tuple[Participant, ...] = (
+    Participant("person-1", gender=1.0, relationship=0.6, b_p=1.5, b_i=2.0),
+    Participant("person-2", gender=1.0, relationship=0.3, b_p=1.2, b_i=1.6),
+    Participant("person-3", gender=1.0, relationship=0.1, b_p=1.4, b_i=1.9),
+    Participant("person-4", gender=0.0, relationship=0.8, b_p=1.1, b_i=1.5),
+    Participant("person-5", gender=0.0, relationship=1.0, b_p=1.3, b_i=1.8),
+)
+
+
+def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
+    """Read a participants file: ``{"participants": [{"name", "gender", "relationship", "B_p",
+    "B_i"}, ...]}`` (boundaries in metres). Raises :class:`InvalidInputError` naming the file and
+    the problem; names must be unique."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InvalidInputError(f"participants file {str(p)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"cannot read participants file {str(p)!r}: {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("participants"), list) or not doc["participants"]:
+        raise InvalidInputError(f"{str(p)!r}: expected {{\"participants\": [ ... ]}} with at least one entry")
+    try:
+        people = tuple(Participant.from_dict(d) for d in doc["participants"])
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{str(p)!r}: {exc}") from None
+    names = [q.name for q in people]
+    if len(set(names)) != len(names):
+        raise InvalidInputError(f"{str(p)!r}: participant names must be unique, got {names}")
+    return people
+
+
+def answer(participant: Participant, distance: float) -> str:
+    """The participant's answer (one of :data:`ANSWERS`) to a stop ``distance`` m from them."""
+    d = float(distance)
+    if not math.isfinite(d) or d < 0:
+        raise InvalidInputError(f"distance must be a finite number >= 0 (m), got {distance!r}")
+    if d < participant.b_p:
+        return "too close"
+    if d > participant.b_i:
+        return "too far"
+    return "comfortable"
+
+
+def approach_scenario(participant: Participant) -> Scenario:
+    """The study's scenario for one participant (module docstring's geometry); task ``approach``."""
+    if not isinstance(participant, Participant):
+        raise InvalidInputError(f"participant must be a Participant, got {type(participant).__name__}")
+    facing_robot = math.atan2(_START[1] - _PERSON_XY[1], _START[0] - _PERSON_XY[0])
+    heading = math.remainder(facing_robot + _TURN, 2 * math.pi)
+    people = torch.tensor([[*_PERSON_XY, 0.0, 0.0, heading, participant.gender, participant.relationship]],
+                          dtype=torch.float32)
+    return Scenario(name=f"approach-{participant.name}", task="approach", people=people, start=_START, goal=None,
+                    room=_ROOM, description=f"§5.2 approach study: {participant.name}, met obliquely")
+
+
+def stop_pose(model: SocialModel, participant: Participant, robot=None) -> tuple[float, float, float]:
+    """``(x m, y m, yaw rad)``: where ``model`` makes the robot stop next to ``participant``
+    (module docstring), turned to face them."""
+    from .planning.tasks import approach_pose, planning_map
+    from .robot import RobotModel
+
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    scenario = approach_scenario(participant)
+    merged = planning_map(scenario, model, robot=robot)
+    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    goal = approach_pose(model, scenario, 0, head, merged, scenario.start)
+    if goal is None:  # a lone person in an empty room always has a free pose
+        raise InvalidInputError(f"no free approach pose next to {participant.name!r}")
+    yaw = math.atan2(_PERSON_XY[1] - goal[1], _PERSON_XY[0] - goal[0])  # turned to face the person
+    return goal[0], goal[1], yaw
+
+
+def stopping_distance(model: SocialModel, participant: Participant, robot=None) -> float:
+    """Floor distance (m) from ``participant``'s centre to the robot's head frame when ``model``
+    makes it stop (:func:`stop_pose`; ``robot`` a :class:`~torchprox.robot.RobotModel`, default
+    the shipped one)."""
+    from .robot import RobotModel
+
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    pose = torch.tensor(stop_pose(model, participant, robot), dtype=torch.float64)
+    return float(robot.distance_to(pose, torch.tensor(_PERSON_XY, dtype=torch.float64)))
+
+
+@dataclass(frozen=True)
+class ApproachRecord:
+    """One approach: the means the robot used, where it stopped, and what the participant said.
+
+    Attributes:
+        means: (Fam, Acq, Str) relationship means of the robot's model.
+        distance: stopping distance (m, :func:`stopping_distance`).
+        answer: one of :data:`ANSWERS`.
+        reward: +1 for "comfortable", -1 otherwise (§5.2.2's positive and negative rewards).
+    """
+
+    means: tuple[float, float, float]
+    distance: float
+    answer: str
+    reward: float
+
+
+class ApproachFeedback:
+    """A participant's answers as a reward over the relationship-means grid of
+    :mod:`torchprox.tuning`, for the reinforcement learners (``trainers.env.TuningEnv`` takes it
+    in place of a :class:`~torchprox.tuning.FeedbackReward`).
+
+    ``feedback(state)`` is the :class:`ApproachRecord` of an approach with those means set into
+    ``base`` (default ``thesis-initial``), memoised per state: the approach is deterministic, so
+    asking again gives the same answer. :attr:`bound` is 1, the largest reward.
+    """
+
+    def __init__(self, participant: Participant, *, base: SocialModel | None = None, robot=None) -> None:
+        from .robot import RobotModel
+
+        if not isinstance(participant, Participant):
+            raise InvalidInputError(f"participant must be a Participant, got {type(participant).__name__}")
+        self.participant = participant
+        self.base = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if base is None else base
+        if not isinstance(self.base, SocialModel):
+            raise InvalidInputError(f"base must be a SocialModel, got {type(self.base).__name__}")
+        self.robot = RobotModel(dtype=torch.float64) if robot is None else robot
+        self._records: dict[int, ApproachRecord] = {}
+
+    @property
+    def bound(self) -> float:
+        """The largest reward (1, "comfortable")."""
+        return 1.0
+
+    def __len__(self) -> int:
+        return len(self._records)
+
+    def __call__(self, state) -> ApproachRecord:
+        from .tuning import _index, means_of
+
+        s = _index(state)
+        rec = self._records.get(s)
+        if rec is None:
+            rec = self._records[s] = self.evaluate(means_of(s))
+        return rec
+
+    def evaluate(self, means) -> ApproachRecord:
+        """The approach with ``means`` (any reals) set into the base model (not memoised)."""
+        from .tuning import set_relationship_means
+
+        return self.evaluate_model(set_relationship_means(self.base, means))
+
+    def evaluate_model(self, model: SocialModel) -> ApproachRecord:
+        """The approach with ``model`` as the robot's model of the participant (not memoised)."""
+        d = stopping_distance(model, self.participant, self.robot)
+        a = answer(self.participant, d)
+        means = model.fis.relationship_means.detach().cpu().double().numpy()
+        return ApproachRecord(means=tuple(float(v) for v in means), distance=d, answer=a,
+                              reward=1.0 if a == "comfortable" else -1.0)
+
+
+def settled_trial(distances, b_p: float, b_i: float) -> int | None:
+    """The first trial (0-based; trial 0 is the initial model's stop) from which every stop in
+    ``distances`` (m) lies in ``[b_p, b_i]`` to the end, or None when the last one does not."""
+    d = np.asarray(distances, dtype=np.float64).reshape(-1)
+    if d.size == 0 or not np.isfinite(d).all():
+        raise InvalidInputError(f"distances must be a non-empty list of finite numbers (m), got {distances!r}")
+    inside = (d >= b_p) & (d <= b_i)
+    if not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return int(outside[-1] + 1) if outside.size else 0
+
+
+def participants_document(participants) -> dict[str, Any]:
+    """``{"participants": [...]}``: a participants file for :func:`load_participants`."""
+    return {"participants": [p.to_dict() for p in participants]}
+

@@ -1,0 +1,242 @@
+"""Learners of the approach study (thesis §5.2; :mod:`torchprox.approach`) and ``torchprox approach``.
+
+Every learner starts each participant from ``thesis-initial``'s relationship means (0, 0.5, 1),
+approaches, hears the answer, updates the means of its model of that person, and approaches
+again, for a fixed number of trials (one trial = one approach = one answer). The run is
+deterministic given the seed.
+
+``gradient`` (default): signed gradient steps through the differentiable model
+    The stop lies at ``d(theta) = 2.5 s(phi; sigma_f, sigma_s(theta))`` from the person along the
+    chosen bearing ``phi`` (eqs. 3.3-3.4 and the FIS, eqs. 2.3-2.4; the same expression as
+    :func:`torchprox.tuning.approach_errors`), differentiable in the means ``theta``. "Too far"
+    asks for a smaller ``d``, "too close" for a larger one, "comfortable" for no change. The
+    learner takes the step that changes ``d`` by ``-/+ eta`` metres to first order,
+    ``theta <- clip(theta -/+ eta g / |g|^2, 0, 1)`` with ``g = dd/dtheta`` (each mean moving at
+    most 0.25), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2 after an
+    answer in the same direction as the last, times 0.5 after a reversal, from 0.2 m. The answer
+    gives only a direction, so the step size has to be searched for; halving on a reversal
+    brackets the band like a bisection.
+
+``q``, ``r``: tabular Q- and R-learning of ``trainers.tabular`` on the relationship-means grid
+    The env is :class:`~trainers.env.TuningEnv` on the participant's
+    :class:`~torchprox.approach.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
+    ``reward_transform="raw"``), continuing (``episode_length=None``): every answer moves the
+    next approach. ``epsilon = 0``: the robot does not try random distances on a person. An
+    untried action (Q = 0) still ranks above every tried one that drew a -1, so the greedy
+    policy with random tie-breaking explores the untried moves first; once an approach is
+    comfortable, ``Q(s, stay)`` grows and the robot stays there.
+
+DQN and actor-critic are not offered here: their TorchRL collectors gather fixed batches of
+steps and reset to the start state between episodes, so the robot would go back to its initial
+model every episode, while in this study every answer must move the next approach.
+
+Each learner's model of each person is the one it used for its last approach.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from torchprox._io import atomic_write_text
+from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, answer, approach_scenario, settled_trial,
+                                stop_pose, stopping_distance)
+from torchprox.errors import InvalidInputError
+from torchprox.export import export_model
+from torchprox.planning.tasks import APPROACH_RADIUS
+from torchprox.social import SocialModel
+from torchprox.tuning import RELATIONSHIP_TERMS, means_of, set_relationship_means
+
+__all__ = ["APPROACH_LEARNERS", "ApproachRun", "approach_gradient", "approach_tabular", "run_approach_study",
+           "settle_table"]
+
+#: Learners of the approach study (module docstring).
+APPROACH_LEARNERS = ("gradient", "q", "r")
+_INITIAL_MEANS = (0.0, 0.5, 1.0)
+_ETA0, _GROW, _SHRINK, _MAX_MOVE = 0.2, 1.2, 0.5, 0.25
+
+
+@dataclass
+class ApproachRun:
+    """One learner on one participant.
+
+    Attributes:
+        learner: one of :data:`APPROACH_LEARNERS`.
+        distances: stopping distance (m) of every trial; ``distances[0]`` is the initial model's.
+        answers: the participant's answer to each.
+        means: (trials, 3) the relationship means of each trial's model.
+        settled_trial: :func:`torchprox.approach.settled_trial`, or None.
+        model: the learner's model of the person (its last approach's).
+        seconds: wall time.
+    """
+
+    learner: str
+    distances: list[float]
+    answers: list[str]
+    means: list[list[float]]
+    settled_trial: int | None
+    model: SocialModel
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"distances": self.distances, "answers": self.answers, "means": self.means,
+                "settled_trial": self.settled_trial, "seconds": self.seconds}
+
+
+def _base() -> SocialModel:
+    return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+
+
+def _distance_gradient(model: SocialModel, participant: Participant, robot) -> tuple[float, np.ndarray]:
+    """``(d, dd/dtheta)`` of the pose-level stop distance ``2.5 s(phi)`` in the means (module docstring)."""
+    scenario = approach_scenario(participant)
+    x, y, _ = stop_pose(model, participant, robot)
+    people = scenario.people.to(torch.float64)
+    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    params = [model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
+    terms = model.person_terms(people, head.detach())
+    phi = math.atan2(y - float(people[0, 1]), x - float(people[0, 0])) - float(people[0, 4])
+    c2, s2 = math.cos(phi) ** 2, math.sin(phi) ** 2
+    d = APPROACH_RADIUS * (c2 / terms["sigma_front"][0] ** 2 + s2 / terms["sigma_s"][0] ** 2).rsqrt()
+    grads = torch.autograd.grad(d, params, allow_unused=True)
+    g = np.array([0.0 if v is None else float(v) for v in grads])
+    return float(d.detach()), g
+
+
+def approach_gradient(participant: Participant, *, trials: int = 30, robot=None) -> ApproachRun:
+    """The ``gradient`` learner (module docstring) on one participant for ``trials`` approaches."""
+    from torchprox.robot import RobotModel
+
+    _check_trials(trials)
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    t0 = time.perf_counter()
+    theta = np.array(_INITIAL_MEANS, dtype=np.float64)
+    eta, last = _ETA0, 0
+    distances, answers, means = [], [], []
+    model = set_relationship_means(_base(), theta)
+    for _ in range(trials):
+        model = set_relationship_means(_base(), theta)
+        d = stopping_distance(model, participant, robot)
+        a = answer(participant, d)
+        distances.append(d)
+        answers.append(a)
+        means.append(theta.tolist())
+        sign = {"too far": 1, "too close": -1, "comfortable": 0}[a]
+        if sign == 0:
+            continue
+        if last:
+            eta *= _GROW if sign == last else _SHRINK
+        last = sign
+        _, g = _distance_gradient(model, participant, robot)
+        norm2 = float(g @ g)
+        if norm2 < 1e-12:  # the means no longer move the stop: nothing to step along
+            continue
+        move = np.clip(-sign * eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
+        theta = np.clip(theta + move, 0.0, 1.0)
+    return ApproachRun("gradient", distances, answers, means,
+                       settled_trial(distances, participant.b_p, participant.b_i), model,
+                       time.perf_counter() - t0)
+
+
+def approach_tabular(participant: Participant, algorithm: str = "q", *, trials: int = 30, seed: int = 0,
+                     robot=None) -> ApproachRun:
+    """Tabular Q- (``"q"``) or R-learning (``"r"``) on one participant (module docstring)."""
+    from .env import TuningEnv
+    from .tabular import TabularConfig, TabularLearner
+
+    _check_trials(trials)
+    if algorithm not in ("q", "r"):
+        raise InvalidInputError(f"algorithm must be 'q' or 'r', got {algorithm!r}")
+    t0 = time.perf_counter()
+    feedback = ApproachFeedback(participant, base=_base(), robot=robot)
+    config = TabularConfig(algorithm=algorithm, epsilon=0.0, episode_length=None, reward_transform="raw",
+                           seed=seed)
+    learner = TabularLearner(TuningEnv(feedback, start=_INITIAL_MEANS, reward_transform="raw"), config)
+    states = [learner.state]
+    while len(states) < trials:
+        states.append(int(learner.step()["state"]))
+    records = [feedback(s) for s in states]
+    distances = [r.distance for r in records]
+    return ApproachRun(algorithm, distances, [r.answer for r in records], [list(r.means) for r in records],
+                       settled_trial(distances, participant.b_p, participant.b_i),
+                       set_relationship_means(_base(), means_of(states[-1])), time.perf_counter() - t0)
+
+
+def _check_trials(trials: int) -> None:
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise InvalidInputError(f"trials must be an int >= 1, got {trials!r}")
+
+
+def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=("gradient",), trials: int = 30,
+                       seed: int = 0, figures: bool = True, overwrite: bool = False) -> dict[str, Any]:
+    """Run ``learners`` on every participant and write, in ``out``:
+
+    * ``approach.json``: ``{"learners", "trials", "seed", "participants": [...]}``, each
+      participant with ``name``, ``gender``, ``relationship``, ``B_p``, ``B_i`` (m), the first
+      learner's ``distances`` (m, every trial, the first from the initial model), ``answers``
+      and ``settled_trial``, and under ``"learners"`` the same for every learner;
+    * ``<name>.png`` per participant (Figs. 5.11-5.15, every learner's distances);
+    * ``models/<learner>/<name>.json``: each learner's model of each person
+      (``torchprox.load_model``; ``torchprox export`` turns it into any other format).
+
+    Returns the ``approach.json`` document. Refuses to replace an existing ``approach.json``
+    unless ``overwrite``.
+    """
+    out = Path(out)
+    learners = tuple(learners)
+    if not learners or any(k not in APPROACH_LEARNERS for k in learners) or len(set(learners)) != len(learners):
+        raise InvalidInputError(f"learners must be distinct names from {APPROACH_LEARNERS}, got {list(learners)}")
+    participants = tuple(participants)
+    if not participants or not all(isinstance(p, Participant) for p in participants):
+        raise InvalidInputError("participants must be a non-empty sequence of torchprox.approach.Participant")
+    if len({p.name for p in participants}) != len(participants):
+        raise InvalidInputError(f"participant names must be unique, got {[p.name for p in participants]}")
+    _check_trials(trials)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
+    if (out / "approach.json").exists() and not overwrite:
+        raise InvalidInputError(f"{str(out / 'approach.json')!r} exists; pass overwrite=True (--overwrite)")
+    from torchprox.robot import RobotModel
+
+    robot = RobotModel(dtype=torch.float64)
+    rows = []
+    for p in participants:
+        runs = {}
+        for k in learners:
+            runs[k] = (approach_gradient(p, trials=trials, robot=robot) if k == "gradient"
+                       else approach_tabular(p, k, trials=trials, seed=seed, robot=robot))
+            export_model(runs[k].model, out / "models" / k / f"{p.name}.json")
+        first = runs[learners[0]]
+        rows.append({**p.to_dict(), "distances": first.distances, "answers": first.answers,
+                     "settled_trial": first.settled_trial, "learners": {k: r.to_json() for k, r in runs.items()}})
+        if figures:
+            from torchprox.plotting import plot_approach, save_figure
+
+            save_figure(plot_approach(p.name, p.b_p, p.b_i, {k: r.distances for k, r in runs.items()}),
+                        out / f"{p.name}.png")
+    doc = {"learners": list(learners), "trials": trials, "seed": seed, "participants": rows}
+    atomic_write_text(out / "approach.json", json.dumps(doc, indent=1, allow_nan=False))
+    return doc
+
+
+def settle_table(doc: dict[str, Any]) -> str:
+    """A Markdown table of trials to settle (participant x learner) from an ``approach.json``
+    document; "never" where a learner's last stop was outside the band."""
+    learners = doc["learners"]
+    lines = ["| participant | B_p m | B_i m | initial stop m | " + " | ".join(learners) + " |",
+             "|---" * (4 + len(learners)) + "|"]
+    for p in doc["participants"]:
+        cells = []
+        for k in learners:
+            s = p["learners"][k]["settled_trial"]
+            cells.append("never" if s is None else str(s))
+        lines.append(f"| {p['name']} | {p['B_p']:.2f} | {p['B_i']:.2f} | {p['distances'][0]:.2f} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
