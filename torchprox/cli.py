@@ -158,14 +158,69 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     result = compare(trainers=args.trainers.split(","), seeds=args.seeds, iterations=args.iterations,
                      scenario=args.scenario, out=args.out, workers=args.workers, cache_dir=args.cache_dir,
-                     overwrite=args.overwrite)
+                     overwrite=args.overwrite, ray=args.ray)
     t = result["timing"]
     print(f"R at the true means: {result['reward_truth']:.3f}")
     print(f"reward cache: {t['states_computed']} states computed in {t['fill_seconds']:.1f} s ({t['reward_cache']})")
     print(result["markdown"])
-    print(f"total wall time: {t['total_seconds']:.1f} s with {t['workers']} workers")
+    where = f"on the Ray cluster at {args.ray}" if args.ray else f"with {t['workers']} workers"
+    print(f"total wall time: {t['total_seconds']:.1f} s {where}")
     for p in result["written"]:
         print(f"wrote {p}")
+    return 0
+
+
+def _load_any_model(spec: str):
+    """A model file (``.json``, any :func:`torchprox.load_model` reads) or a preset name."""
+    from .export import load_model
+    from .social import PRESETS, SocialModel
+
+    if spec in PRESETS and not Path(spec).exists():
+        return SocialModel.from_preset(spec), spec
+    return load_model(spec), Path(spec).stem
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_model
+
+    model, stem = _load_any_model(args.model)
+    out = Path(args.out)
+    if args.format == "ros":
+        from .ros import export_ros
+        from .scenarios import load_scenario
+        from .social import SocialModel
+
+        if not isinstance(model, SocialModel):
+            raise ValueError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
+                             f"{type(model).__name__}")
+        scenario = load_scenario(args.scenario)
+        written = export_ros(model, scenario, out, stem=stem)
+        print(f"ros export of {args.model} on scenario {scenario.name!r}: map {scenario.grid().shape[1]}x"
+              f"{scenario.grid().shape[0]} cells at {scenario.grid().resolution} m")
+    else:
+        if args.scenario != "learning":
+            raise ValueError("--scenario applies to --format ros only")
+        written = [export_model(model, out / f"{stem}.{args.format}")]
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def _cmd_approach(args: argparse.Namespace) -> int:
+    from trainers.approach import run_approach_study, settle_table
+
+    from .approach import PARTICIPANTS, load_participants
+
+    participants = PARTICIPANTS if args.participants is None else load_participants(args.participants)
+    t0 = time.perf_counter()
+    doc = run_approach_study(args.out, participants=participants, learners=args.trainer, trials=args.trials,
+                             seed=args.seed, overwrite=args.overwrite)
+    print(f"approach study: {len(participants)} participants, {args.trials} trials, learners "
+          f"{', '.join(args.trainer)}, seed {args.seed}, {time.perf_counter() - t0:.1f} s")
+    print("trials to settle (the first trial from which every stop lies in [B_p, B_i]; trial 0 is the initial model):")
+    print(settle_table(doc))
+    out = Path(args.out)
+    print(f"wrote {out / 'approach.json'}, {len(participants)} figures and the per-person models in {out / 'models'}")
     return 0
 
 
@@ -240,7 +295,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="processes (default: %(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: as `learn`)")
     p.add_argument("--overwrite", action="store_true", help="start afresh in run folders that hold a run")
+    p.add_argument("--ray", metavar="ADDRESS", help="run the learners on a Ray cluster instead of local processes: "
+                   "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
+                   "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
+                       description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
+                       "each participant, hears 'too close', 'comfortable' or 'too far', updates its model of that "
+                       "person and approaches again. Writes DIR/approach.json, DIR/NAME.png per participant and "
+                       "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
+    p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
+                   '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.approach)')
+    p.add_argument("--trainer", nargs="+", default=["gradient"], choices=["gradient", "q", "r"],
+                   help="one or more learners; the first fills approach.json's top-level distances "
+                   "(default: %(default)s)")
+    p.add_argument("--trials", type=int, default=100, help="approaches per participant, the first with the "
+                   "initial model (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the tabular learners (default: %(default)s)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/approach.json")
+    p.set_defaults(func=_cmd_approach)
+    p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
+                       description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
+                       "--format ros writes what a ROS 2 stack loads without torchprox: a map_server map "
+                       "(STEM_costmap.yaml + .pgm) of the scenario's social costs in costmap_2d values, the "
+                       "ONNX model and a Nav2 parameter file for a costmap layer that runs it (STEM_nav2.yaml); "
+                       "docs/deploy.md.")
+    p.add_argument("model", metavar="MODEL", help="model file (.json) or preset (thesis-initial, thesis-truth)")
+    p.add_argument("--format", required=True, choices=["json", "fll", "fcl", "onnx", "ros"], help="what to write")
+    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="the scenario of the ros map "
+                   "(default: %(default)s)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=_cmd_export)
     return parser
 
 
