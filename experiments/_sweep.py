@@ -52,7 +52,24 @@ def common_args(description: str):
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--iterations", type=int, default=5000)
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="local processes (default: %(default)s)")
+    ap.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local', 'auto', 'ray://HOST:10001'; "
+                    "pip install 'torchprox[ray]') instead of local processes; the same results")
     ap.add_argument("--scenarios", default="learning,visit-5")
     ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))
     return ap
+
+
+def run_sweep(fn, jobs: list, args) -> list:
+    """The sweep's jobs on ``--workers`` local processes, or on the Ray cluster at ``--ray``
+    (:func:`trainers.parallel.run_jobs`); results in job order either way. Ray's workers get this
+    folder and the repository root on their ``PYTHONPATH``, so they import ``_sweep`` as the
+    script does (on a remote cluster the same paths must hold the same checkout)."""
+    import os
+    from pathlib import Path
+
+    from trainers.parallel import run_jobs
+
+    here = Path(__file__).resolve().parent
+    env = {"env_vars": {"PYTHONPATH": os.pathsep.join([str(here), str(here.parent)])}} if args.ray else None
+    return run_jobs(fn, jobs, workers=args.workers, ray=args.ray, runtime_env=env)

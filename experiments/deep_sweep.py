@@ -1,6 +1,6 @@
 """DQN and actor-critic settings on two reward landscapes: the sweep behind their defaults.
 
-    .venv/bin/python experiments/deep_sweep.py [--iterations 5000] [--seeds 5] [--workers 2]
+    .venv/bin/python experiments/deep_sweep.py [--iterations 5000] [--seeds 5] [--workers 2 | --ray ADDRESS]
         [--scenarios learning,visit-5] [--cache-dir results/reward_cache]
 
 Runs each setting of :data:`SETTINGS` (options of :class:`trainers.deep.DQNConfig` or
@@ -14,10 +14,9 @@ truth, the median exploration rate and the median seconds per run.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 
-from _sweep import cell, common_args, full_reward, outcome  # experiments/_sweep.py (sys.path[0] is this folder)
+from _sweep import cell, common_args, full_reward, outcome, run_sweep  # experiments/_sweep.py (sys.path[0] is this folder)
 
 SETTINGS = [
     ("dqn", {"inputs": "means"}),
@@ -52,8 +51,7 @@ def main() -> None:
     scenarios = args.scenarios.split(",")
     jobs = [(sc, str(args.cache_dir), kind, opts, seed, args.iterations)
             for kind, opts in SETTINGS for sc in scenarios for seed in range(args.seeds)]
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        results = pool.map(_run, jobs, chunksize=1)
+    results = run_sweep(_run, jobs, args)
     print(f"{args.iterations} iterations, seeds 0-{args.seeds - 1}; per scenario: runs with error <= 20 % of the "
           "initial / median final/initial error / greedy rollouts on the truth / median explored % / median s")
     print(f"{'setting':<52} " + "  ".join(f"{sc:^36}" for sc in scenarios))

@@ -1,6 +1,6 @@
 """Which tabular settings find the true means, on two reward landscapes: the sweep behind the defaults.
 
-    .venv/bin/python experiments/tabular_sweep.py [--iterations 5000] [--seeds 5] [--workers 2]
+    .venv/bin/python experiments/tabular_sweep.py [--iterations 5000] [--seeds 5] [--workers 2 | --ray ADDRESS]
         [--scenarios learning,visit-5] [--cache-dir results/reward_cache] [--reward-transform bound]
 
 For Q- and R-learning, every combination of the learning rate ``alpha`` (``--alphas``, default
@@ -22,9 +22,8 @@ chosen on these two problems; docs/learning.md §5 says so.
 from __future__ import annotations
 
 import itertools
-import multiprocessing as mp
 
-from _sweep import cell, common_args, full_reward, outcome  # experiments/_sweep.py (sys.path[0] is this folder)
+from _sweep import cell, common_args, full_reward, outcome, run_sweep  # experiments/_sweep.py (sys.path[0] is this folder)
 
 
 
@@ -55,8 +54,7 @@ def main() -> None:
                 for a, alpha, eps, q in itertools.product(("q", "r"), *floats)]
     jobs = [(sc, str(args.cache_dir), st, seed, args.iterations, args.reward_transform)
             for st in settings for sc in scenarios for seed in range(args.seeds)]
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        results = pool.map(_run, jobs, chunksize=1)
+    results = run_sweep(_run, jobs, args)
     print(f"{args.iterations} iterations, seeds 0-{args.seeds - 1}, reward scale {args.reward_transform}; per scenario: runs with error <= 20 % of the "
           "initial / median final/initial error / greedy rollouts on the truth / median explored %")
     print(f"{'setting':<62} " + "  ".join(f"{sc:^30}" for sc in scenarios))

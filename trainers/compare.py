@@ -2,7 +2,8 @@
 
 :func:`compare` first fills the shared reward cache of the problem (all 1,331 states, in worker
 processes; nothing to do when it is full), then runs :func:`trainers.run.learn` for each
-(trainer, seed) in a process pool, one torch thread per process, each run in
+(trainer, seed) in a process pool or on a Ray cluster (``ray=ADDRESS``,
+:mod:`trainers.parallel`), one torch thread per process, each run in
 ``out/<trainer>-seed<k>/``, and writes ``out/table_4_1.csv`` and ``out/table_4_1.md``. Each row
 of the table gives the learner's mean ± standard deviation over the seeds of:
 - the learning time (iterations);
@@ -37,6 +38,7 @@ from torchprox.errors import InvalidInputError
 from torchprox.scenarios import load_scenario
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
 
+from .parallel import run_jobs
 from .run import TRAINERS, LearnConfig, learn
 
 __all__ = ["THESIS_TABLE_4_1", "compare"]
@@ -71,8 +73,12 @@ def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
 
 def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
             out: str = "results/compare", workers: int = 2, cache_dir: str | None = None,
-            overwrite: bool = False) -> dict[str, Any]:
-    """Run ``trainers`` x ``seeds`` (module docstring); returns the table rows and per-run summaries."""
+            overwrite: bool = False, ray: str | None = None) -> dict[str, Any]:
+    """Run ``trainers`` x ``seeds`` (module docstring); returns the table rows and per-run summaries.
+
+    The runs go to a local pool of ``workers`` processes, or to the Ray cluster at ``ray``
+    (:func:`trainers.parallel.run_jobs`; the cache is filled locally first, so the cluster's
+    nodes must see ``cache_dir`` and ``out``). The results are the same either way."""
     trainers = tuple(trainers)
     bad = [t for t in trainers if t not in TRAINERS]
     if bad or not trainers:
@@ -92,13 +98,7 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
     configs = [LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k,
                            out=str(out_dir / f"{t}-seed{k}"), cache_dir=cache, overwrite=overwrite)
                for t in trainers for k in range(seeds)]
-    if workers == 1:
-        summaries = [_one(c) for c in configs]
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(workers) as pool:
-            summaries = pool.map(_one, configs, chunksize=1)
+    summaries = run_jobs(_one, configs, workers=workers, ray=ray)
     rows = []
     for t in trainers:
         runs = [s for s in summaries if s["trainer"] == t]
@@ -130,7 +130,7 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
                atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
                atomic_write_text(out_dir / "runs.json", json.dumps(summaries, indent=1) + "\n")]
     timing = {"fill_seconds": fill_seconds, "states_computed": cold, "total_seconds": time.perf_counter() - t0,
-              "workers": workers, "reward_cache": str(reward.cache_path)}
+              "workers": workers, "ray": ray, "reward_cache": str(reward.cache_path)}
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],
             "markdown": "\n".join(md), "timing": timing}

@@ -1,0 +1,78 @@
+"""Jobs on a local pool or a Ray cluster give the same results (trainers.parallel)."""
+
+from __future__ import annotations
+
+import builtins
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from trainers.parallel import run_jobs
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def test_pool_matches_sequential_order():
+    jobs = list(range(7))
+    assert run_jobs(_square, jobs, workers=2) == run_jobs(_square, jobs) == [j * j for j in jobs]
+
+
+def test_bad_arguments_are_named(monkeypatch):
+    with pytest.raises(ValueError, match="workers"):
+        run_jobs(_square, [1], workers=0)
+    with pytest.raises(ValueError, match="runtime_env"):
+        run_jobs(_square, [1], runtime_env={})
+    with pytest.raises(ValueError, match="address"):
+        run_jobs(_square, [1], ray="")
+    real_import = builtins.__import__
+
+    def no_ray(name, *args, **kwargs):
+        if name == "ray":
+            raise ImportError("no ray here")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_ray)
+    with pytest.raises(ValueError, match=r"torchprox\[ray\]"):
+        run_jobs(_square, [1], ray="local")
+
+
+def _strip(runs: list[dict]) -> list[dict]:
+    drop = {"wall_seconds", "out", "written", "steps_per_second"}
+    return sorted(({k: v for k, v in r.items() if k not in drop} for r in runs),
+                  key=lambda r: (r["trainer"], r["seed"]))
+
+
+@pytest.mark.slow
+def test_compare_on_local_ray_equals_local_processes(tmp_path):
+    pytest.importorskip("ray")
+    from trainers.compare import compare
+
+    cache = tmp_path / "cache"
+    shutil.copytree(DATA, cache)
+    common = dict(trainers=("q", "dqn", "gradient"), seeds=2, iterations=60, cache_dir=str(cache))
+    local = compare(out=str(tmp_path / "local"), workers=2, **common)
+    on_ray = compare(out=str(tmp_path / "ray"), ray="local", **common)
+    assert _strip(local["runs"]) == _strip(on_ray["runs"])
+    assert json.loads((tmp_path / "ray" / "compare.json").read_text())["ray"] == "local"
+
+
+@pytest.mark.slow
+def test_sweep_on_local_ray_prints_the_same_table(tmp_path):
+    pytest.importorskip("ray")
+    cache = tmp_path / "cache"
+    shutil.copytree(DATA, cache)
+    base = [sys.executable, str(ROOT / "experiments" / "tabular_sweep.py"), "--scenarios", "learning",
+            "--iterations", "200", "--seeds", "2", "--alphas", "1.0", "--epsilons", "0.7", "--q-inits", "0",
+            "--cache-dir", str(cache)]
+    a = subprocess.run(base + ["--workers", "2"], capture_output=True, text=True, cwd=ROOT, check=True)
+    b = subprocess.run(base + ["--ray", "local"], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert a.stdout == b.stdout and "{'algorithm': 'q'" in a.stdout
