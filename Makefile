@@ -36,7 +36,12 @@ run: $(STAMP)
 test: $(STAMP) system-deps
 	$(BIN)/python -m pytest -q -m "not slow"
 
-test-slow: $(STAMP) system-deps
+# the slow tests include the Ray ones: install the optional ray extra first
+$(VENV)/.ray: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,ray]'
+	touch $@
+
+test-slow: $(VENV)/.ray system-deps
 	$(BIN)/python -m pytest -q -m slow
 
 # OMPL (Debian's libompl-dev) for the planning benchmark's C++ T-RRT peer; best effort: the

@@ -72,13 +72,15 @@ def test_cli_ros_export_is_loadable_without_torchprox(tmp_path, capsys):
     params = yaml.safe_load((tmp_path / "thesis-truth_nav2.yaml").read_text())
     glob = params["global_costmap"]["global_costmap"]["ros__parameters"]
     assert glob["plugins"] == ["static_layer", "social_layer", "inflation_layer"]
-    assert glob["static_layer"]["trinary_costmap"] is False
-    layer = glob["social_layer"]
-    assert (tmp_path / layer["model_path"]).exists() and layer["onnx_inputs"] == ["people", "points", "robot"]
+    assert glob["trinary_costmap"] is False and glob["use_maximum"] is True
+    assert {glob[k]["plugin"] for k in ("static_layer", "social_layer")} == {"nav2_costmap_2d::StaticLayer"}
+    node = params["torchprox_social_map"]["ros__parameters"]
+    assert glob["social_layer"]["map_topic"] == node["map_topic"]
+    assert (tmp_path / node["map_yaml"]).exists() and node["amplitude"] == pytest.approx(1.0)
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(str(tmp_path / layer["model_path"]))
-    assert [i.name for i in sess.get_inputs()] == layer["onnx_inputs"]
+    sess = ort.InferenceSession(str(tmp_path / node["model_path"]))
+    assert [i.name for i in sess.get_inputs()] == ["people", "points", "robot"]
 
 
 @pytest.mark.parametrize("fmt", ["json", "fll", "fcl", "onnx"])

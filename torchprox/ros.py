@@ -1,6 +1,9 @@
 """What a ROS 2 navigation stack loads without torchprox: a map_server map of a scenario's social
 costs and a Nav2 parameter file for a costmap layer driven by the ONNX model (``docs/deploy.md``).
 
+Written for Nav2 (ROS 2); the conversions below are nav2_map_server's ``map_io`` and
+``nav2_costmap_2d::StaticLayer``'s, which ROS 1's map_server does not share.
+
 The map (:func:`ros_cost_image`, :func:`export_ros`)
     A binary PGM whose pixel values *are* ``costmap_2d`` costs (:func:`~torchprox.costmap.to_ros_costmap`):
     0 free, 1-252 the social cost scaled by the model's amplitude ``A`` (252 at ``A``), 254 lethal
@@ -16,11 +19,13 @@ The map (:func:`ros_cost_image`, :func:`export_ros`)
     0 and 1 come back free, the OccupancyGrid having 100 levels). :func:`nav2_costs_from_pgm` is that chain, written out for the tests.
 
 The layer parameters (:func:`nav2_layer_params`)
-    A Nav2 ``costmap`` parameter file whose plugin list is the static layer (the map above), a
-    social layer that evaluates the exported ONNX model on the detected people each update, and
-    Nav2's inflation layer. The social layer's plugin name, ``torchprox_costmap/SocialLayer``,
-    names a layer the integrator writes (``docs/deploy.md`` gives the update in numpy and
-    onnxruntime); torchprox ships no C++ plugin.
+    A Nav2 parameter file that uses Nav2's own layers only: the static layer serves the map
+    above, and a second ``nav2_costmap_2d::StaticLayer`` named ``social_layer`` subscribes to
+    :data:`SOCIAL_MAP_TOPIC`, where a small node publishes the people's costs as an
+    OccupancyGrid, evaluating the exported ONNX model on the map's cell centres each cycle
+    (``docs/deploy.md`` gives that evaluation in numpy and onnxruntime, tested). The values it
+    publishes are ``rint(100 c / 254)`` for costmap_2d costs ``c``, which the static layer turns
+    back into ``floor(254 v / 100)``, the chain above without the image.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from .errors import InvalidInputError
 from .scenarios import Scenario
 from .social import SocialModel
 
-__all__ = ["FREE_THRESH", "MAP_MODE", "OCCUPIED_THRESH", "SOCIAL_LAYER_PLUGIN", "export_ros", "map_yaml",
+__all__ = ["FREE_THRESH", "MAP_MODE", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros", "map_yaml",
            "nav2_costs_from_pgm", "nav2_layer_params", "read_pgm", "ros_cost_image", "write_pgm"]
 
 #: map_server's mode for graded costs (trinary, the default, would make every social cell unknown).
@@ -46,8 +51,8 @@ MAP_MODE = "scale"
 #: Thresholds that make map_server + the static layer give back the PGM's costs (module docstring).
 FREE_THRESH = 0.0
 OCCUPIED_THRESH = 0.996
-#: The plugin name the parameter file gives the ONNX-driven layer (written by the integrator).
-SOCIAL_LAYER_PLUGIN = "torchprox_costmap/SocialLayer"
+#: Where the node of docs/deploy.md publishes the people's costs for the social layer.
+SOCIAL_MAP_TOPIC = "/torchprox/social_map"
 
 
 def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.ndarray:
@@ -127,39 +132,44 @@ def map_yaml(image: str, scenario: Scenario) -> str:
             f"free_thresh: {FREE_THRESH!r}\n")
 
 
-def nav2_layer_params(model: SocialModel, onnx_file: str, *, resolution: float = 0.05,
-                      people_topic: str = "/people") -> str:
-    """A Nav2 parameter YAML (``local_costmap`` and ``global_costmap``) whose social layer
-    evaluates ``onnx_file`` (module docstring). ``amplitude`` is the model's ``A``: the cost the
-    layer maps to 252."""
+def nav2_layer_params(model: SocialModel, onnx_file: str, map_yaml_file: str, *,
+                      people_topic: str = "/people", social_map_topic: str = SOCIAL_MAP_TOPIC) -> str:
+    """The Nav2 parameter YAML of the module docstring: the ``torchprox_social_map`` node's
+    parameters (the ONNX model, the people topic, the map whose grid it publishes on, the
+    amplitude ``A`` that maps to 252) and a ``global_costmap`` whose ``social_layer`` is Nav2's
+    own ``StaticLayer`` subscribed to that node's OccupancyGrid."""
     if not isinstance(model, SocialModel):
         raise InvalidInputError(f"the ros export needs a SocialModel, got {type(model).__name__}")
-    if not (isinstance(resolution, (int, float)) and math.isfinite(resolution) and resolution > 0):
-        raise InvalidInputError(f"resolution must be a positive number of metres, got {resolution!r}")
     amplitude = float(model.amplitude.detach())
-
-    def costmap(name: str, static: bool) -> str:
-        plugins = (["static_layer"] if static else []) + ["social_layer", "inflation_layer"]
-        lines = [f"{name}:", f"  {name}:", "    ros__parameters:", f"      resolution: {float(resolution)!r}",
-                 "      plugins: [" + ", ".join(f'"{p}"' for p in plugins) + "]"]
-        if static:
-            lines += ["      static_layer:", '        plugin: "nav2_costmap_2d::StaticLayer"',
-                      "        map_subscribe_transient_local: true",
-                      "        trinary_costmap: false   # keep the graded social costs of the map"]
-        lines += ["      social_layer:", f'        plugin: "{SOCIAL_LAYER_PLUGIN}"   # see docs/deploy.md',
-                  "        enabled: true", f'        model_path: "{onnx_file}"',
-                  '        onnx_inputs: ["people", "points", "robot"]   # (N, 7), (M, 2), (2,) float32',
-                  '        onnx_output: "cost"                          # (M,) float32',
-                  f'        people_topic: "{people_topic}"   # x, y, vx, vy, heading, gender, relationship',
-                  f"        amplitude: {amplitude:.7g}          # cost mapped to {MAX_NON_OBSTACLE}",
-                  f"        max_non_obstacle: {MAX_NON_OBSTACLE}",
-                  "        combination: max            # keep the larger of the master and social costs",
-                  "      inflation_layer:", '        plugin: "nav2_costmap_2d::InflationLayer"',
-                  "        inflation_radius: 0.55", "        cost_scaling_factor: 3.0"]
-        return "\n".join(lines)
-
-    return ("# Nav2 costmap parameters for the torchprox social layer (docs/deploy.md)\n"
-            + costmap("local_costmap", False) + "\n" + costmap("global_costmap", True) + "\n")
+    return f"""# Nav2 parameters: torchprox social costs as a costmap layer (docs/deploy.md)
+torchprox_social_map:   # the node of docs/deploy.md: runs the ONNX model, publishes an OccupancyGrid
+  ros__parameters:
+    model_path: "{onnx_file}"          # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
+    people_topic: "{people_topic}"                 # x, y, vx, vy, heading, gender, relationship per person
+    map_yaml: "{map_yaml_file}"   # publish on this map's grid (origin, resolution, size)
+    map_topic: "{social_map_topic}"
+    amplitude: {amplitude:.6g}                     # the model's cost that maps to {MAX_NON_OBSTACLE}
+    publish_rate_hz: 5.0
+global_costmap:
+  global_costmap:
+    ros__parameters:
+      track_unknown_space: false
+      trinary_costmap: false   # keep graded costs (a costmap-wide setting: every StaticLayer reads it)
+      use_maximum: true        # layers raise costs, never lower them
+      plugins: ["static_layer", "social_layer", "inflation_layer"]
+      static_layer:
+        plugin: "nav2_costmap_2d::StaticLayer"
+        map_subscribe_transient_local: true
+      social_layer:
+        plugin: "nav2_costmap_2d::StaticLayer"
+        map_topic: "{social_map_topic}"
+        map_subscribe_transient_local: false
+        subscribe_to_updates: false
+      inflation_layer:
+        plugin: "nav2_costmap_2d::InflationLayer"
+        inflation_radius: 0.55
+        cost_scaling_factor: 3.0
+"""
 
 
 def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *, stem: str = "model",
@@ -175,7 +185,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                write_pgm(out / f"{stem}_costmap.pgm", image),
                atomic_write_text(out / f"{stem}_costmap.yaml", map_yaml(f"{stem}_costmap.pgm", scenario)),
                atomic_write_text(out / f"{stem}_nav2.yaml",
-                                 nav2_layer_params(model, f"{stem}.onnx", resolution=scenario.grid().resolution))]
+                                 nav2_layer_params(model, f"{stem}.onnx", f"{stem}_costmap.yaml"))]
     return written
 
 

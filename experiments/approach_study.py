@@ -1,0 +1,65 @@
+"""The approach study (thesis §5.2, Figs. 5.11-5.15): trials to settle per participant and learner.
+
+    .venv/bin/python experiments/approach_study.py [--trials 100] [--seeds 5] [--out results/approach]
+        [--workers 2 | --ray ADDRESS]
+
+Runs ``torchprox approach --trainer gradient q r`` once per seed (``OUT/seed-K/``; the gradient
+learner is deterministic, so its seeds agree, which the script checks) and prints, per
+participant: B_p, B_i, the initial model's stop, the gradient learner's trials to settle and
+final stop, and for Q- and R-learning the median trials to settle over the seeds that settle,
+with how many of the seeds did. "Trials to settle" is the first trial from which every stop
+lies in [B_p, B_i] to the end of the run (trial 0 is the initial model's stop). The figures of
+seed 0 are ``OUT/seed-0/person-K.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from pathlib import Path
+
+
+def _one(job: tuple[str, int, int]) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from trainers.approach import run_approach_study
+
+    out, seed, trials = job
+    return run_approach_study(out, learners=("gradient", "q", "r"), trials=trials, seed=seed, overwrite=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=100)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--out", type=Path, default=Path("results/approach"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ray", metavar="ADDRESS", help="run the seeds on a Ray cluster (pip install 'torchprox[ray]')")
+    args = ap.parse_args()
+    from trainers.parallel import run_jobs
+
+    docs = run_jobs(_one, [(str(args.out / f"seed-{k}"), k, args.trials) for k in range(args.seeds)],
+                    workers=args.workers, ray=args.ray)
+    print(f"{args.trials} trials, seeds 0-{args.seeds - 1}; trials to settle (trial 0: the initial model)")
+    print("| participant | gender | relationship | B_p m | B_i m | initial stop m | gradient (final stop m) "
+          "| Q: median (settled seeds) | R: median (settled seeds) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for i, p in enumerate(docs[0]["participants"]):
+        grad = [d["participants"][i]["learners"]["gradient"] for d in docs]
+        if any(g["distances"] != grad[0]["distances"] for g in grad):
+            raise SystemExit("the gradient learner is not deterministic across seeds")
+        g = grad[0]
+        cells = []
+        for k in ("q", "r"):
+            settled = [d["participants"][i]["learners"][k]["settled_trial"] for d in docs]
+            done = [s for s in settled if s is not None]
+            med = f"{statistics.median(done):g}" if done else "never"
+            cells.append(f"{med} ({len(done)}/{len(settled)})")
+        gs = "never" if g["settled_trial"] is None else str(g["settled_trial"])
+        print(f"| {p['name']} | {p['gender']:g} | {p['relationship']:g} | {p['B_p']:.2f} | {p['B_i']:.2f} | "
+              f"{p['distances'][0]:.2f} | {gs} ({g['distances'][-1]:.2f}) | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
