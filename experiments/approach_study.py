@@ -1,7 +1,7 @@
 """The approach study (thesis §5.2, Figs. 5.11-5.15): trials to settle per participant and learner.
 
     .venv/bin/python experiments/approach_study.py [--trials 100] [--seeds 5] [--out results/approach]
-        [--workers 2 | --ray ADDRESS]
+        [--workers 2 | --ray ADDRESS] [--reach]
 
 Runs ``torchprox approach --trainer gradient q r`` once per seed (``OUT/seed-K/``; the gradient
 learner is deterministic, so its seeds agree, which the script checks) and prints, per
@@ -10,6 +10,9 @@ final stop, and for Q- and R-learning the median trials to settle over the seeds
 with how many of the seeds did. "Trials to settle" is the first trial from which every stop
 lies in [B_p, B_i] to the end of the run (trial 0 is the initial model's stop). The figures of
 seed 0 are ``OUT/seed-0/person-K.png``.
+
+``--reach`` prints instead, per participant, the nearest and farthest stops over all 1,331 grid
+states of the means and how many of them stop in the band (about 3.5 min).
 """
 
 from __future__ import annotations
@@ -29,6 +32,24 @@ def _one(job: tuple[str, int, int]) -> dict:
     return run_approach_study(out, learners=("gradient", "q", "r"), trials=trials, seed=seed, overwrite=True)
 
 
+def _reach() -> None:
+    import numpy as np
+    import torch
+
+    from torchprox.approach import PARTICIPANTS, ApproachFeedback
+    from torchprox.robot import RobotModel
+    from torchprox.tuning import N_STATES
+
+    robot = RobotModel(dtype=torch.float64)
+    print("| participant | nearest stop m | farthest stop m | states in [B_p, B_i] |")
+    print("|---|---|---|---|")
+    for p in PARTICIPANTS:
+        feedback = ApproachFeedback(p, robot=robot)
+        d = np.array([feedback(s).distance for s in range(N_STATES)])
+        inside = int(((d >= p.b_p) & (d <= p.b_i)).sum())
+        print(f"| {p.name} | {d.min():.2f} | {d.max():.2f} | {inside} of {N_STATES} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=100)
@@ -36,7 +57,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/approach"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--ray", metavar="ADDRESS", help="run the seeds on a Ray cluster (pip install 'torchprox[ray]')")
+    ap.add_argument("--reach", action="store_true", help="print the stops the grid of means can reach, and stop")
     args = ap.parse_args()
+    if args.reach:
+        return _reach()
     from trainers.parallel import run_jobs
 
     docs = run_jobs(_one, [(str(args.out / f"seed-{k}"), k, args.trials) for k in range(args.seeds)],

@@ -12,7 +12,8 @@ deterministic given the seed.
     asks for a smaller ``d``, "too close" for a larger one, "comfortable" for no change. The
     learner takes the step that changes ``d`` by ``-/+ eta`` metres to first order,
     ``theta <- clip(theta -/+ eta g / |g|^2, 0, 1)`` with ``g = dd/dtheta`` (each mean moving at
-    most 0.25), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2 after an
+    most 0.25; a mean at 0 or 1 that the step would push past it is left out of ``g``, a
+    projected gradient), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2 after an
     answer in the same direction as the last, times 0.5 after a reversal, from 0.2 m. The answer
     gives only a direction, so the step size has to be searched for; halving on a reversal
     brackets the band like a bisection.
@@ -135,6 +136,10 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
             eta *= _GROW if sign == last else _SHRINK
         last = sign
         _, g = _distance_gradient(model, participant, robot)
+        # projected gradient: a mean at a bound that the step would push past it cannot move, so
+        # leave it out of the step (else the normalised step is spent on it and nothing moves)
+        ahead = -sign * g
+        g = np.where(((theta <= 0.0) & (ahead < 0)) | ((theta >= 1.0) & (ahead > 0)), 0.0, g)
         norm2 = float(g @ g)
         if norm2 < 1e-12:  # the means no longer move the stop: nothing to step along
             continue
