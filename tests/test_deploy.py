@@ -45,9 +45,9 @@ def test_deploy_example_needs_only_onnxruntime_and_numpy(tmp_path):
     assert cost.shape == tuple(ref.shape) == (80, 120)
     np.testing.assert_allclose(cost, ref.numpy(), atol=2e-5)
     costmap = np.load(tmp_path / "costmap.npy")
-    want = tp.to_ros_costmap(ref, max_cost=1.0).numpy().astype(int)  # the library's own conversion
+    want = np.minimum(tp.to_ros_costmap(ref, max_cost=1.0).numpy().astype(int), 250)  # the library's, capped
     assert np.abs(costmap.astype(int) - want).max() <= 1 and costmap.max() > 200  # float32 rounding at .5
     # the OccupancyGrid values come back through the static layer within 2 of the costs
     occupancy = np.load(tmp_path / "occupancy.npy").astype(np.float64)
     back = np.floor(254 * occupancy / 100)
-    assert np.abs(back - costmap).max() <= 2 and occupancy.max() <= 100
+    assert np.abs(back - costmap).max() <= 2 and occupancy.max() <= 98  # 99 is newer Nav2's inscribed cost

@@ -33,6 +33,10 @@ def test_bad_arguments_are_named(monkeypatch):
         run_jobs(_square, [1], runtime_env={})
     with pytest.raises(ValueError, match="address"):
         run_jobs(_square, [1], ray="")
+    with pytest.raises(ValueError, match="HOST:PORT"):
+        run_jobs(_square, [1], ray="somewhere")
+    with pytest.raises(ValueError, match="no Ray cluster answers"):
+        run_jobs(_square, [1], ray="ray://127.0.0.1:1")  # nothing listens on port 1
     real_import = builtins.__import__
 
     def no_ray(name, *args, **kwargs):

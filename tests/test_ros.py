@@ -1,8 +1,11 @@
-"""The ROS export: the map_server map of social costs and the Nav2 layer parameters."""
+"""The ROS export: the map_server maps, the Nav2 parameters and the social-map node."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -14,22 +17,30 @@ from torchprox.cli import main
 from torchprox.costmap import social_cost_map, to_ros_costmap
 from torchprox.planning.tasks import _head
 from torchprox.robot import RobotModel
-from torchprox.ros import nav2_costs_from_pgm, read_pgm, ros_cost_image, write_pgm
-from torchprox.scenarios import builtin_scenario, load_scenario
+from torchprox.ros import (MAX_SOCIAL_COST, nav2_costs_from_pgm, obstacle_image, read_pgm, ros_cost_image,
+                           write_pgm)
+from torchprox.scenarios import Scenario, builtin_scenario, load_scenario
+
+WRITTEN = range(0, MAX_SOCIAL_COST + 1)  # the social costs an export writes, and 254 for obstacles
 
 
-def test_map_server_and_static_layer_give_the_costs_back():
-    every = np.arange(255, dtype=np.uint8)[None, :]
-    every = every[every != 253][None, :]  # 253 (inscribed) is never written
-    back = nav2_costs_from_pgm(every).astype(int)
-    assert np.abs(back - every.astype(int)).max() <= 2
-    assert back[0, 0] == 0 and back[0, -1] == 254  # free stays free, lethal stays lethal
-    assert (np.diff(back[0, :-1]) >= 0).all()  # the order of costs is kept
-    # OccupancyGrid's 100 levels: cost 1 rounds to free, every cost from 2 up stays a cost; 252 stays below lethal
-    assert back[0, 1] == 0 and (back[0, 2:253] >= 1).all() and back[0, 252] < 254
+@pytest.mark.parametrize("inscribed", [99, None])  # Nav2 with and without inscribed_obstacle_cost_value
+def test_map_server_and_static_layer_give_the_costs_back(inscribed):
+    pixels = np.array([[*WRITTEN, 254]], dtype=np.uint8)
+    back = nav2_costs_from_pgm(pixels, inscribed_value=inscribed).astype(int)[0]
+    assert np.abs(back - pixels[0].astype(int)).max() <= 2
+    assert back[0] == 0 and back[-1] == 254  # free stays free, lethal stays lethal
+    assert back[1] == 0 and (back[2:-1] >= 1).all()  # 100 levels: cost 1 rounds to free, 2 and up stay costs
+    assert (np.diff(back) >= 0).all() and back[:-1].max() < 253  # order kept; no person turns into an obstacle
 
 
-def test_ros_image_is_the_costmap_flipped_to_image_rows():
+def test_the_cap_is_needed_on_newer_nav2():
+    # 251 and 252 would reach OccupancyGrid 99, which newer Nav2 reads as the inscribed cost 253
+    back = nav2_costs_from_pgm(np.array([[251, 252]], dtype=np.uint8), inscribed_value=99)
+    assert back.tolist() == [[253, 253]]
+
+
+def test_ros_image_is_the_capped_costmap_flipped_to_image_rows():
     scenario = dataclasses.replace(builtin_scenario("demo"), obstacles=(((4.0, 0.0), (4.2, 3.0)),))
     model = tp.SocialModel.from_preset("thesis-initial")
     img = ros_cost_image(model, scenario)
@@ -38,37 +49,57 @@ def test_ros_image_is_the_costmap_flipped_to_image_rows():
     cost = social_cost_map(model, scenario.people.float(), head.float(), scenario.grid())
     ref = to_ros_costmap(cost.double(), max_cost=float(model.amplitude.detach()),
                          occupancy=torch.from_numpy(scenario.occupancy())).numpy()
+    ref = np.where(ref == 254, 254, np.minimum(ref, MAX_SOCIAL_COST))
     assert img.shape == scenario.grid().shape and img.dtype == np.uint8
     assert np.array_equal(img[::-1], ref)
-    assert (img[scenario.occupancy()[::-1]] == 254).all() and scenario.occupancy().any()
-    # the top image row is the largest y: a person near the top wall shows in the top rows
-    y_person = float(scenario.people[:, 1].max())
-    row = int((scenario.room[1] - y_person) / scenario.grid().resolution)
-    assert img[max(row - 3, 0):row + 4].max() > 100
+    assert set(np.unique(obstacle_image(scenario)).tolist()) == {0, 254}
+    assert np.array_equal(obstacle_image(scenario) == 254, img == 254)
 
 
-def test_pgm_round_trip(tmp_path):
+def test_image_rows_and_columns_are_where_map_server_puts_them():
+    # one person at a known place, no walls: the brightest pixels (the capped plateau) centre on
+    # the cell under them, at row H - 1 - floor((y - y0) / res) from the top, column floor((x - x0) / res)
+    x, y = 2.33, 5.61
+    s = Scenario(name="one", task="visit", people=torch.tensor([[x, y, 0, 0, 0, 0, 0.5]]), start=(8.0, 1.0),
+                 goal=None, room=(10.0, 8.0), description="")
+    img = ros_cost_image(tp.SocialModel.from_preset("thesis-initial"), s)
+    h, _ = img.shape
+    rows, cols = np.nonzero(img == img.max())
+    assert abs(rows.mean() - (h - 1 - int(y / 0.05))) <= 1 and abs(cols.mean() - int(x / 0.05)) <= 1
+    assert rows.max() - rows.min() < 10  # a small plateau, not a band
+
+
+def test_pgm_round_trip_and_errors(tmp_path):
     img = np.random.default_rng(0).integers(0, 256, (7, 5), dtype=np.uint8)
     assert np.array_equal(read_pgm(write_pgm(tmp_path / "a.pgm", img)), img)
     (tmp_path / "b.pgm").write_text("P2\n# comment\n2 2\n255\n0 1\n2 254\n")
     assert read_pgm(tmp_path / "b.pgm").tolist() == [[0, 1], [2, 254]]
     with pytest.raises(ValueError, match="uint8"):
         write_pgm(tmp_path / "c.pgm", img.astype(np.int32))
+    for name, text, match in [("d", "P2\n2 x\n255\n", "not a PGM header"), ("e", "P2\n1 1\n9\n10\n", "exceeds maxval"),
+                              ("f", "P2\n2 2\n255\n1 2\n", "expected 4 pixels"), ("g", "P2 2", "truncated")]:
+        (tmp_path / f"{name}.pgm").write_text(text)
+        with pytest.raises(ValueError, match=match):
+            read_pgm(tmp_path / f"{name}.pgm")
+    with pytest.raises(ValueError, match="cannot read"):
+        read_pgm(tmp_path / "missing.pgm")
 
 
 def test_cli_ros_export_is_loadable_without_torchprox(tmp_path, capsys):
     assert main(["export", "thesis-truth", "--format", "ros", "--scenario", "demo", "--out", str(tmp_path)]) == 0
     assert "wrote" in capsys.readouterr().out
-    meta = yaml.safe_load((tmp_path / "thesis-truth_costmap.yaml").read_text())
-    assert {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh"} <= set(meta)
     scenario = load_scenario("demo")
-    assert meta["resolution"] == scenario.grid().resolution and meta["origin"][:2] == list(scenario.grid().origin)
-    img = read_pgm(tmp_path / meta["image"])
     want = ros_cost_image(tp.SocialModel.from_preset("thesis-truth"), scenario)
-    assert np.array_equal(img, want)
-    nav2 = nav2_costs_from_pgm(img, negate=meta["negate"], occupied_thresh=meta["occupied_thresh"],
-                               free_thresh=meta["free_thresh"])
-    assert np.abs(nav2.astype(int) - want.astype(int)).max() <= 2
+    for name, expected in (("costmap", want), ("map", obstacle_image(scenario))):
+        meta = yaml.safe_load((tmp_path / f"thesis-truth_{name}.yaml").read_text())
+        assert {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh"} <= set(meta)
+        assert meta["mode"] == "scale"
+        assert meta["resolution"] == scenario.grid().resolution and meta["origin"][:2] == list(scenario.grid().origin)
+        img = read_pgm(tmp_path / meta["image"])
+        assert np.array_equal(img, expected)
+        nav2 = nav2_costs_from_pgm(img, negate=meta["negate"], occupied_thresh=meta["occupied_thresh"],
+                                   free_thresh=meta["free_thresh"])
+        assert np.abs(nav2.astype(int) - expected.astype(int)).max() <= 2
     params = yaml.safe_load((tmp_path / "thesis-truth_nav2.yaml").read_text())
     glob = params["global_costmap"]["global_costmap"]["ros__parameters"]
     assert glob["plugins"] == ["static_layer", "social_layer", "inflation_layer"]
@@ -76,11 +107,45 @@ def test_cli_ros_export_is_loadable_without_torchprox(tmp_path, capsys):
     assert {glob[k]["plugin"] for k in ("static_layer", "social_layer")} == {"nav2_costmap_2d::StaticLayer"}
     node = params["torchprox_social_map"]["ros__parameters"]
     assert glob["social_layer"]["map_topic"] == node["map_topic"]
-    assert (tmp_path / node["map_yaml"]).exists() and node["amplitude"] == pytest.approx(1.0)
+    # the static layer gets the obstacles alone, so the live people are not counted twice
+    assert params["map_server"]["ros__parameters"]["yaml_filename"] == node["map_yaml"] == \
+        str((tmp_path / "thesis-truth_map.yaml").resolve())
+    assert node["amplitude"] == pytest.approx(1.0) and node["head_frame"] == "Head"
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(str(tmp_path / node["model_path"]))
+    sess = ort.InferenceSession(node["model_path"])
     assert [i.name for i in sess.get_inputs()] == ["people", "points", "robot"]
+
+
+def test_exported_node_publishes_the_models_costs_without_torch(tmp_path):
+    assert main(["export", "thesis-initial", "--format", "ros", "--out", str(tmp_path)]) == 0
+    node = json.loads(json.dumps(yaml.safe_load((tmp_path / "thesis-initial_nav2.yaml").read_text())
+                                 ["torchprox_social_map"]["ros__parameters"]))
+    people = [[2.0, 1.5, 0.0, 0.0, 1.0, 0.0, 0.1], [6.0, 5.0, 0.5, 0.0, 3.0, 1.0, 0.9]]
+    probe = f"""
+import importlib.util, json, sys
+import numpy as np
+spec = importlib.util.spec_from_file_location("node", {str(tmp_path / 'thesis-initial_social_map_node.py')!r})
+mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
+m = mod.SocialMap({node['model_path']!r}, {node['map_yaml']!r}, {node['amplitude']!r})
+occ = m.occupancy(np.array({people!r}), np.array([1.0, 1.0]))
+empty = m.occupancy(np.zeros((0, 7)), np.array([1.0, 1.0]))
+assert "torch" not in sys.modules, "the node pulled in torch"
+np.save("occ.npy", occ); print(json.dumps([m.width, m.height, int(empty.max())]))
+"""
+    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    width, height, empty_max = json.loads(res.stdout)
+    scenario = load_scenario("learning")
+    assert (height, width) == scenario.grid().shape and empty_max == 0
+    occ = np.load(tmp_path / "occ.npy")
+    with torch.no_grad():
+        cost = social_cost_map(tp.SocialModel.from_preset("thesis-initial"), torch.tensor(people),
+                               torch.tensor([1.0, 1.0]), scenario.grid())
+    want = np.minimum(to_ros_costmap(cost, max_cost=1.0).numpy(), MAX_SOCIAL_COST)
+    back = np.floor(254 * occ.astype(np.float64) / 100)  # what the static layer makes of it
+    assert occ.dtype == np.int8 and 0 <= occ.min() and occ.max() <= 98  # never Nav2's inscribed 99
+    assert np.abs(back - want).max() <= 2 and want.max() > 200
 
 
 @pytest.mark.parametrize("fmt", ["json", "fll", "fcl", "onnx"])
@@ -93,6 +158,6 @@ def test_cli_export_errors(tmp_path, capsys):
     tp.export_model(tp.SocialFIS.from_preset("thesis-initial"), tmp_path / "fis.json")
     assert main(["export", str(tmp_path / "fis.json"), "--format", "ros", "--out", str(tmp_path)]) == 2
     assert "SocialModel" in capsys.readouterr().err
-    assert main(["export", "thesis-initial", "--format", "fll", "--scenario", "demo", "--out", str(tmp_path)]) == 2
+    assert main(["export", "thesis-initial", "--format", "fll", "--scenario", "learning", "--out", str(tmp_path)]) == 2
     assert "--format ros" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "none.json"), "--format", "json", "--out", str(tmp_path)]) == 2

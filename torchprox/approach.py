@@ -123,7 +123,7 @@ class Participant:
 
 
 #: The five participants of the simulated study, in the roles of Figs. 5.11-5.15: the initial
-#: model (``thesis-initial``) stops the robot outside ``B_i`` for persons 1, 2, 4 and 5 (at 2.20,
+#: model (``thesis-initial``) stops the robot outside ``B_i`` for persons 1, 2, 4 and 5 (at 2.21,
 #: 1.88, 1.89 and 2.21 m) and inside ``B_p`` for person 3 (1.18 m against ``B_p`` = 1.4 m).
 PARTICIPANTS: tuple[Participant, ...] = (
     Participant("person-1", gender=1.0, relationship=0.6, b_p=1.5, b_i=2.0),

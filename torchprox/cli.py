@@ -193,12 +193,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
         if not isinstance(model, SocialModel):
             raise ValueError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
                              f"{type(model).__name__}")
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario or "learning")
         written = export_ros(model, scenario, out, stem=stem)
         print(f"ros export of {args.model} on scenario {scenario.name!r}: map {scenario.grid().shape[1]}x"
               f"{scenario.grid().shape[0]} cells at {scenario.grid().resolution} m")
     else:
-        if args.scenario != "learning":
+        if args.scenario is not None:
             raise ValueError("--scenario applies to --format ros only")
         written = [export_model(model, out / f"{stem}.{args.format}")]
     for p in written:
@@ -323,8 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "docs/deploy.md.")
     p.add_argument("model", metavar="MODEL", help="model file (.json) or preset (thesis-initial, thesis-truth)")
     p.add_argument("--format", required=True, choices=["json", "fll", "fcl", "onnx", "ros"], help="what to write")
-    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="the scenario of the ros map "
-                   "(default: %(default)s)")
+    p.add_argument("--scenario", metavar="NAME|FILE", help="the scenario of the ros map (default: learning, "
+                   "the default learning scenario)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=_cmd_export)
     return parser

@@ -4,33 +4,42 @@ costs and a Nav2 parameter file for a costmap layer driven by the ONNX model (``
 Written for Nav2 (ROS 2); the conversions below are nav2_map_server's ``map_io`` and
 ``nav2_costmap_2d::StaticLayer``'s, which ROS 1's map_server does not share.
 
-The map (:func:`ros_cost_image`, :func:`export_ros`)
-    A binary PGM whose pixel values *are* ``costmap_2d`` costs (:func:`~torchprox.costmap.to_ros_costmap`):
-    0 free, 1-252 the social cost scaled by the model's amplitude ``A`` (252 at ``A``), 254 lethal
-    (the scenario's walls and obstacles). 253 (inscribed) is left to Nav2's inflation layer,
-    which computes it from the robot's footprint. Row 0 of the image is the top (largest y) row,
-    as map_server expects, and the YAML's ``origin`` is the lower-left corner.
+The maps (:func:`ros_cost_image`, :func:`export_ros`)
+    Binary PGMs whose pixel values *are* ``costmap_2d`` costs (:func:`~torchprox.costmap.to_ros_costmap`):
+    0 free, 1-250 the social cost (``rint(252 cost / A)`` for the model's amplitude ``A``, capped
+    at :data:`MAX_SOCIAL_COST`), 254 lethal (the scenario's walls and obstacles). 253 (inscribed)
+    is left to Nav2's inflation layer, which computes it from the robot's footprint. Row 0 of the
+    image is the top (largest y) row, as map_server expects, and the YAML's ``origin`` is the
+    lower-left corner. ``STEM_costmap`` holds the scenario's people as seen from its start (a
+    snapshot: a fixed scene, RViz, a robot without a people detector); ``STEM_map`` the
+    obstacles alone, for the static layer under a live social layer, which would otherwise count
+    the snapshot's people beside the live ones.
 
     The YAML reads the pixels back into the same costs through Nav2's own conversions:
     ``mode: scale``, ``negate: 1`` (occupancy ``p = pixel / 255``), ``free_thresh: 0.0`` and
     ``occupied_thresh: 0.996``. nav2_map_server then publishes ``rint(100 p / 0.996)`` (100 for
     254), and the static layer with ``trinary_costmap: false`` turns an OccupancyGrid value ``v``
     into ``floor(254 v / 100)``: every cost comes back within 2 of the PGM's (254 stays lethal,
-    0 and 1 come back free, the OccupancyGrid having 100 levels). :func:`nav2_costs_from_pgm` is that chain, written out for the tests.
+    0 and 1 come back free, the OccupancyGrid having 100 levels). The cap at 250 keeps the
+    social costs at OccupancyGrid 98 and below: Nav2 releases with the costmap parameter
+    ``inscribed_obstacle_cost_value`` (default 99) read 99 as the inscribed cost 253, which
+    would turn a person's centre (251-252) into an obstacle. :func:`nav2_costs_from_pgm` is
+    that chain, written out for the tests.
 
-The layer parameters (:func:`nav2_layer_params`)
-    A Nav2 parameter file that uses Nav2's own layers only: the static layer serves the map
-    above, and a second ``nav2_costmap_2d::StaticLayer`` named ``social_layer`` subscribes to
-    :data:`SOCIAL_MAP_TOPIC`, where a small node publishes the people's costs as an
-    OccupancyGrid, evaluating the exported ONNX model on the map's cell centres each cycle
-    (``docs/deploy.md`` gives that evaluation in numpy and onnxruntime, tested). The values it
-    publishes are ``rint(100 c / 254)`` for costmap_2d costs ``c``, which the static layer turns
-    back into ``floor(254 v / 100)``, the chain above without the image.
+The layer parameters (:func:`nav2_layer_params`) and the node
+    A Nav2 parameter file that uses Nav2's own layers only: the static layer serves the
+    obstacle map, and a second ``nav2_costmap_2d::StaticLayer`` named ``social_layer``
+    subscribes to :data:`SOCIAL_MAP_TOPIC`. There the node written beside it
+    (``STEM_social_map_node.py``, from ``torchprox/data/social_map_node.py``: numpy,
+    onnxruntime, PyYAML and rclpy, no torch) publishes the detected people's costs as an
+    OccupancyGrid, evaluating the exported ONNX model on the map's cell centres each cycle. It
+    publishes ``rint(100 c / 254)`` for costmap_2d costs ``c`` capped at 250, which the static
+    layer turns back into ``floor(254 v / 100)``: the chain above without the image.
 """
 
 from __future__ import annotations
 
-import math
+import json
 import os
 from pathlib import Path
 
@@ -38,19 +47,22 @@ import numpy as np
 import torch
 
 from ._io import atomic_path, atomic_write_text
-from .costmap import LETHAL_OBSTACLE, MAX_NON_OBSTACLE, social_cost_map, to_ros_costmap
+from .costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, social_cost_map, to_ros_costmap
 from .errors import InvalidInputError
 from .scenarios import Scenario
 from .social import SocialModel
 
-__all__ = ["FREE_THRESH", "MAP_MODE", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros", "map_yaml",
-           "nav2_costs_from_pgm", "nav2_layer_params", "read_pgm", "ros_cost_image", "write_pgm"]
+__all__ = ["FREE_THRESH", "MAP_MODE", "MAX_SOCIAL_COST", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros",
+           "map_yaml", "nav2_costs_from_pgm", "nav2_layer_params", "obstacle_image", "read_pgm", "ros_cost_image",
+           "write_pgm"]
 
 #: map_server's mode for graded costs (trinary, the default, would make every social cell unknown).
 MAP_MODE = "scale"
 #: Thresholds that make map_server + the static layer give back the PGM's costs (module docstring).
 FREE_THRESH = 0.0
 OCCUPIED_THRESH = 0.996
+#: The largest social cost written: 250 -> OccupancyGrid 98 -> 248 in Nav2 (module docstring).
+MAX_SOCIAL_COST = 250
 #: Where the node of docs/deploy.md publishes the people's costs for the social layer.
 SOCIAL_MAP_TOPIC = "/torchprox/social_map"
 
@@ -58,7 +70,7 @@ SOCIAL_MAP_TOPIC = "/torchprox/social_map"
 def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.ndarray:
     """(H, W) uint8 image, row 0 at the top: the scenario's social costs seen from its start
     (perception range from the head frame's floor point, SPEC decision 14) in ``costmap_2d``
-    values, its obstacles lethal (254)."""
+    values capped at :data:`MAX_SOCIAL_COST`, its obstacles lethal (254)."""
     from .planning.tasks import _head
     from .robot import RobotModel
 
@@ -71,8 +83,17 @@ def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.
     with torch.no_grad():
         cost = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), scenario.grid())
     ros = to_ros_costmap(cost.double().cpu(), max_cost=float(model.amplitude.detach()),
-                         occupancy=torch.from_numpy(scenario.occupancy()))
-    return np.ascontiguousarray(ros.numpy()[::-1])
+                         occupancy=torch.from_numpy(scenario.occupancy())).numpy()
+    ros = np.where(ros < LETHAL_OBSTACLE, np.minimum(ros, MAX_SOCIAL_COST), ros).astype(np.uint8)
+    return np.ascontiguousarray(ros[::-1])
+
+
+def obstacle_image(scenario: Scenario) -> np.ndarray:
+    """(H, W) uint8 image, row 0 at the top: the scenario's obstacles lethal (254), the rest free (0)."""
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    occ = scenario.occupancy()
+    return np.ascontiguousarray(np.where(occ, LETHAL_OBSTACLE, 0).astype(np.uint8)[::-1])
 
 
 def write_pgm(path: str | os.PathLike, image: np.ndarray) -> Path:
@@ -88,42 +109,55 @@ def write_pgm(path: str | os.PathLike, image: np.ndarray) -> Path:
 
 
 def read_pgm(path: str | os.PathLike) -> np.ndarray:
-    """Read a PGM (P5 or P2, maxval <= 255) into an (H, W) uint8 array."""
-    data = Path(path).read_bytes()
+    """Read an 8-bit PGM (P5 or P2; maxval <= 255, values as stored, not rescaled) into an
+    (H, W) uint8 array. Raises :class:`InvalidInputError` naming the file and the problem."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read PGM {str(p)!r}: {exc.strerror or exc}") from None
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:  # magic, width, height, maxval; '#' starts a comment
         while pos < len(data) and data[pos:pos + 1].isspace():
             pos += 1
         if data[pos:pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
+            nl = data.find(b"\n", pos)
+            pos = len(data) if nl < 0 else nl + 1
             continue
         end = pos
         while end < len(data) and not data[end:end + 1].isspace():
             end += 1
         if end == pos:
-            raise InvalidInputError(f"{str(path)!r}: truncated PGM header")
+            raise InvalidInputError(f"{str(p)!r}: truncated PGM header")
         tokens.append(data[pos:end])
         pos = end
-    magic, w, h, maxval = tokens[0], int(tokens[1]), int(tokens[2]), int(tokens[3])
-    if magic not in (b"P5", b"P2") or not 0 < maxval <= 255:
-        raise InvalidInputError(f"{str(path)!r}: not an 8-bit PGM (magic {magic!r}, maxval {maxval})")
-    if magic == b"P5":
-        body = np.frombuffer(data[pos + 1:pos + 1 + w * h], dtype=np.uint8)
+    if tokens[0] not in (b"P5", b"P2") or not all(t.isdigit() for t in tokens[1:]):
+        raise InvalidInputError(f"{str(p)!r}: not a PGM header (got {b' '.join(tokens)!r})")
+    w, h, maxval = (int(t) for t in tokens[1:])
+    if w < 1 or h < 1 or not 0 < maxval <= 255:
+        raise InvalidInputError(f"{str(p)!r}: need an 8-bit PGM of positive size, got {w}x{h}, maxval {maxval}")
+    if tokens[0] == b"P5":
+        body = np.frombuffer(data[pos + 1:pos + 1 + w * h], dtype=np.uint8).astype(np.int64)
     else:
-        body = np.array(data[pos:].split(), dtype=np.int64).astype(np.uint8)
+        words = data[pos:].split()
+        if not all(t.isdigit() for t in words):
+            raise InvalidInputError(f"{str(p)!r}: a P2 pixel is not a non-negative integer")
+        body = np.array([int(t) for t in words], dtype=np.int64)
     if body.size != w * h:
-        raise InvalidInputError(f"{str(path)!r}: expected {w * h} pixels, found {body.size}")
-    return body.reshape(h, w).copy()
+        raise InvalidInputError(f"{str(p)!r}: expected {w * h} pixels, found {body.size}")
+    if body.size and body.max() > maxval:
+        raise InvalidInputError(f"{str(p)!r}: pixel value {int(body.max())} exceeds maxval {maxval}")
+    return body.astype(np.uint8).reshape(h, w)
 
 
 def map_yaml(image: str, scenario: Scenario) -> str:
     """The map_server YAML for ``image`` (a file name beside the YAML) on ``scenario``'s grid."""
     grid = scenario.grid()
     x0, y0 = (float(v) for v in grid.origin)
-    return (f"# map_server map of torchprox social costs: pixel values are costmap_2d costs\n"
-            f"# (0 free, 1-252 social cost, 254 lethal); scale mode + negate give them back (docs/deploy.md)\n"
-            f"image: {image}\n"
+    return (f"# map_server map from torchprox: pixel values are costmap_2d costs\n"
+            f"# (0 free, 1-250 social cost, 254 lethal); scale mode + negate give them back (docs/deploy.md)\n"
+            f"image: {json.dumps(image)}\n"
             f"mode: {MAP_MODE}\n"
             f"resolution: {float(grid.resolution)!r}\n"
             f"origin: [{x0!r}, {y0!r}, 0.0]\n"
@@ -132,23 +166,37 @@ def map_yaml(image: str, scenario: Scenario) -> str:
             f"free_thresh: {FREE_THRESH!r}\n")
 
 
-def nav2_layer_params(model: SocialModel, onnx_file: str, map_yaml_file: str, *,
-                      people_topic: str = "/people", social_map_topic: str = SOCIAL_MAP_TOPIC) -> str:
-    """The Nav2 parameter YAML of the module docstring: the ``torchprox_social_map`` node's
-    parameters (the ONNX model, the people topic, the map whose grid it publishes on, the
-    amplitude ``A`` that maps to 252) and a ``global_costmap`` whose ``social_layer`` is Nav2's
-    own ``StaticLayer`` subscribed to that node's OccupancyGrid."""
+def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml_file: str | os.PathLike, *,
+                      people_topic: str = "/people", social_map_topic: str = SOCIAL_MAP_TOPIC,
+                      head_frame: str = "Head") -> str:
+    """The Nav2 parameter YAML of the module docstring:
+
+    * ``map_server``: serves ``map_yaml_file`` (the obstacle map) for the static layer;
+    * ``torchprox_social_map``: the node shipped beside it (``*_social_map_node.py``): the ONNX
+      model, the people topic, the map whose grid it publishes on, the head frame and the
+      amplitude ``A`` that maps to 252;
+    * ``global_costmap``: the static layer, a ``social_layer`` that is Nav2's own
+      ``StaticLayer`` subscribed to the node's OccupancyGrid, and the inflation layer.
+
+    Paths are written as given: pass absolute ones (ROS resolves relative paths against each
+    node's working directory, not this file's folder)."""
     if not isinstance(model, SocialModel):
         raise InvalidInputError(f"the ros export needs a SocialModel, got {type(model).__name__}")
     amplitude = float(model.amplitude.detach())
+    q = json.dumps  # a YAML-safe quoted string
     return f"""# Nav2 parameters: torchprox social costs as a costmap layer (docs/deploy.md)
-torchprox_social_map:   # the node of docs/deploy.md: runs the ONNX model, publishes an OccupancyGrid
+map_server:
   ros__parameters:
-    model_path: "{onnx_file}"          # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
-    people_topic: "{people_topic}"                 # x, y, vx, vy, heading, gender, relationship per person
-    map_yaml: "{map_yaml_file}"   # publish on this map's grid (origin, resolution, size)
-    map_topic: "{social_map_topic}"
-    amplitude: {amplitude:.6g}                     # the model's cost that maps to {MAX_NON_OBSTACLE}
+    yaml_filename: {q(str(map_yaml_file))}   # the obstacles alone: the people come from the social layer
+torchprox_social_map:   # the node written beside this file: runs the ONNX model, publishes an OccupancyGrid
+  ros__parameters:
+    model_path: {q(str(onnx_file))}   # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
+    map_yaml: {q(str(map_yaml_file))}   # publish on this map's grid (origin, resolution, size)
+    people_topic: {q(people_topic)}   # std_msgs/Float32MultiArray, N x 7: x, y, vx, vy, heading, gender, relationship
+    map_topic: {q(social_map_topic)}
+    head_frame: {q(head_frame)}   # the perception range is measured from this frame's floor point
+    map_frame: "map"
+    amplitude: {amplitude:.6g}   # the model's cost that maps to 252 (social costs are capped at {MAX_SOCIAL_COST})
     publish_rate_hz: 5.0
 global_costmap:
   global_costmap:
@@ -162,7 +210,7 @@ global_costmap:
         map_subscribe_transient_local: true
       social_layer:
         plugin: "nav2_costmap_2d::StaticLayer"
-        map_topic: "{social_map_topic}"
+        map_topic: {q(social_map_topic)}
         map_subscribe_transient_local: false
         subscribe_to_updates: false
       inflation_layer:
@@ -174,31 +222,49 @@ global_costmap:
 
 def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *, stem: str = "model",
                robot=None) -> list[Path]:
-    """Write, in ``out``: ``<stem>.onnx`` (the model's cost function), ``<stem>_costmap.pgm`` and
-    ``<stem>_costmap.yaml`` (the map, module docstring) and ``<stem>_nav2.yaml`` (the layer
-    parameters). Returns the paths written."""
+    """Write, in ``out``:
+
+    * ``<stem>.onnx``: the model's cost function;
+    * ``<stem>_costmap.pgm`` + ``.yaml``: the scenario's social costs and obstacles (module docstring);
+    * ``<stem>_map.pgm`` + ``.yaml``: its obstacles alone, for the static layer;
+    * ``<stem>_nav2.yaml``: the Nav2 parameters (:func:`nav2_layer_params`, with absolute paths);
+    * ``<stem>_social_map_node.py``: the ROS 2 node that feeds the social layer (numpy,
+      onnxruntime, PyYAML and rclpy; no torch).
+
+    Returns the paths written."""
     from .export import export_model
 
-    out = Path(out)
+    if not isinstance(stem, str) or not stem or "/" in stem or "\\" in stem:
+        raise InvalidInputError(f"stem must be a file-name stem without a folder, got {stem!r}")
+    out = Path(out).resolve()
     image = ros_cost_image(model, scenario, robot=robot)
+    node_source = Path(__file__).resolve().parent / "data" / "social_map_node.py"
     written = [export_model(model, out / f"{stem}.onnx"),
                write_pgm(out / f"{stem}_costmap.pgm", image),
                atomic_write_text(out / f"{stem}_costmap.yaml", map_yaml(f"{stem}_costmap.pgm", scenario)),
+               write_pgm(out / f"{stem}_map.pgm", obstacle_image(scenario)),
+               atomic_write_text(out / f"{stem}_map.yaml", map_yaml(f"{stem}_map.pgm", scenario)),
                atomic_write_text(out / f"{stem}_nav2.yaml",
-                                 nav2_layer_params(model, f"{stem}.onnx", f"{stem}_costmap.yaml"))]
+                                 nav2_layer_params(model, out / f"{stem}.onnx", out / f"{stem}_map.yaml")),
+               atomic_write_text(out / f"{stem}_social_map_node.py", node_source.read_text(encoding="utf-8"))]
     return written
 
 
 def nav2_costs_from_pgm(image: np.ndarray, *, negate: int = 1, occupied_thresh: float = OCCUPIED_THRESH,
-                        free_thresh: float = FREE_THRESH, lethal_threshold: int = 100) -> np.ndarray:
+                        free_thresh: float = FREE_THRESH, lethal_threshold: int = 100,
+                        inscribed_value: int | None = 99) -> np.ndarray:
     """What Nav2 makes of the PGM: nav2_map_server's ``scale`` mode (``occ = shade`` with
     ``negate``, else ``1 - shade``; 100 above ``occupied_thresh``, 0 below ``free_thresh``, else
     ``rint(100 (occ - free) / (occupied - free))``), then the static layer's ``interpretValue``
-    without ``trinary_costmap`` (254 at ``lethal_threshold`` and above, else
-    ``floor(254 v / lethal_threshold)``). (H, W) uint8; no unknown cells (the PGM is opaque)."""
+    without ``trinary_costmap``: 253 at ``inscribed_value`` (the costmap parameter
+    ``inscribed_obstacle_cost_value`` of newer Nav2 releases, default 99; None for releases
+    without it), 254 at ``lethal_threshold`` and above, else ``floor(254 v / lethal_threshold)``.
+    (H, W) uint8; no unknown cells (the PGM is opaque)."""
     shade = np.asarray(image, dtype=np.float64) / 255.0
     occ = shade if negate else 1.0 - shade
     value = np.rint((occ - free_thresh) / (occupied_thresh - free_thresh) * 100.0)
     value = np.where(occ > occupied_thresh, 100, np.where(occ < free_thresh, 0, value))
     cost = np.where(value >= lethal_threshold, LETHAL_OBSTACLE, np.floor(value / lethal_threshold * LETHAL_OBSTACLE))
+    if inscribed_value is not None:
+        cost = np.where(value == inscribed_value, INSCRIBED_OBSTACLE, cost)
     return cost.astype(np.uint8)

@@ -13,10 +13,13 @@ deterministic given the seed.
     learner takes the step that changes ``d`` by ``-/+ eta`` metres to first order,
     ``theta <- clip(theta -/+ eta g / |g|^2, 0, 1)`` with ``g = dd/dtheta`` (each mean moving at
     most 0.25; a mean at 0 or 1 that the step would push past it is left out of ``g``, a
-    projected gradient), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2 after an
-    answer in the same direction as the last, times 0.5 after a reversal, from 0.2 m. The answer
-    gives only a direction, so the step size has to be searched for; halving on a reversal
-    brackets the band like a bisection.
+    projected gradient), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2
+    after an answer in the same direction as the last (at most 0.5 m), times 0.5 after a
+    reversal, from 0.2 m. The answer gives only a direction, so the step size has to be searched
+    for; halving on a reversal brackets the band like a bisection. The robot knows where it
+    stopped, though not where the person's boundaries are: when a step moved the stop the wrong
+    way (the linear step overshot a curved stretch), it goes back to where that step started
+    and tries half of it (a backtracking line search), and halves ``eta``.
 
 ``q``, ``r``: tabular Q- and R-learning of ``trainers.tabular`` on the relationship-means grid
     The env is :class:`~trainers.env.TuningEnv` on the participant's
@@ -61,7 +64,7 @@ __all__ = ["APPROACH_LEARNERS", "ApproachRun", "approach_gradient", "approach_ta
 #: Learners of the approach study (module docstring).
 APPROACH_LEARNERS = ("gradient", "q", "r")
 _INITIAL_MEANS = (0.0, 0.5, 1.0)
-_ETA0, _GROW, _SHRINK, _MAX_MOVE = 0.2, 1.2, 0.5, 0.25
+_ETA0, _ETA_MAX, _GROW, _SHRINK, _MAX_MOVE = 0.2, 0.5, 1.2, 0.5, 0.25
 
 
 @dataclass
@@ -120,6 +123,8 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
     t0 = time.perf_counter()
     theta = np.array(_INITIAL_MEANS, dtype=np.float64)
     eta, last = _ETA0, 0
+    # the best stop so far under the current answer: (means, stop m, the step taken from there)
+    anchor: tuple[np.ndarray, float, np.ndarray] | None = None
     distances, answers, means = [], [], []
     model = set_relationship_means(_base(), theta)
     for _ in range(trials):
@@ -131,9 +136,18 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
         means.append(theta.tolist())
         sign = {"too far": 1, "too close": -1, "comfortable": 0}[a]
         if sign == 0:
+            last, anchor = 0, None
+            continue
+        if sign == last and anchor is not None and sign * (d - anchor[1]) >= 0:
+            # the last step did not move the stop the way asked (the linear step overshot):
+            # back to where it started, half as far along the same direction
+            move = 0.5 * anchor[2]
+            eta *= _SHRINK
+            anchor = (anchor[0], anchor[1], move)
+            theta = np.clip(anchor[0] + move, 0.0, 1.0)
             continue
         if last:
-            eta *= _GROW if sign == last else _SHRINK
+            eta = min(eta * _GROW, _ETA_MAX) if sign == last else eta * _SHRINK
         last = sign
         _, g = _distance_gradient(model, participant, robot)
         # projected gradient: a mean at a bound that the step would push past it cannot move, so
@@ -144,6 +158,7 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
         if norm2 < 1e-12:  # the means no longer move the stop: nothing to step along
             continue
         move = np.clip(-sign * eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
+        anchor = (theta.copy(), d, move)
         theta = np.clip(theta + move, 0.0, 1.0)
     return ApproachRun("gradient", distances, answers, means,
                        settled_trial(distances, participant.b_p, participant.b_i), model,

@@ -10,7 +10,9 @@ checks it on a local Ray instance).
 
 * ``"local"`` starts a Ray instance on this machine for the call and stops it afterwards;
 * ``"auto"`` joins the cluster this machine is part of (``ray start --head`` / ``--address``);
-* ``"ray://HOST:10001"`` connects through Ray Client to a remote cluster's head.
+* ``"ray://HOST:10001"`` connects through Ray Client to a remote cluster's head (``HOST:6379``,
+  the head's GCS address, works from inside the cluster). Both are tried with a plain TCP
+  connection first, so an unreachable address fails in seconds, naming it.
 
 On a cluster of several machines every node must be able to import ``torchprox`` and
 ``trainers`` (install the package on each, or pass a ``runtime_env``), and the folders the jobs
@@ -57,6 +59,7 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
             return pool.map(fn, jobs, chunksize=1)
     if not isinstance(ray, str) or not ray:
         raise InvalidInputError(f"ray must be an address such as 'local', 'auto' or 'ray://HOST:10001', got {ray!r}")
+    _check_reachable(ray)
     try:
         import ray as ray_mod
     except ImportError:
@@ -78,3 +81,20 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
     finally:
         if started:
             ray_mod.shutdown()
+
+
+def _check_reachable(address: str, timeout: float = 10.0) -> None:
+    """Fail fast, naming the address, when a ``HOST:PORT`` or ``ray://HOST:PORT`` cluster does
+    not answer: ``ray.init`` would otherwise retry for minutes. ``local`` and ``auto`` pass."""
+    import socket
+
+    if address in ("local", "auto"):
+        return
+    hostport = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise InvalidInputError(f"ray must be 'local', 'auto', 'HOST:PORT' or 'ray://HOST:PORT', got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise InvalidInputError(f"no Ray cluster answers at {address!r}: {exc}") from None
