@@ -3,11 +3,11 @@
     .venv/bin/python experiments/approach_study.py [--trials 100] [--seeds 5] [--out results/approach]
         [--workers 2 | --ray ADDRESS] [--reach]
 
-Runs ``torchprox approach --trainer gradient q r`` once per seed (``OUT/seed-K/``; the gradient
+Runs ``torchprox approach --trainer gradient q r dqn ac`` once per seed (``OUT/seed-K/``; the gradient
 learner is deterministic, so its seeds agree, which the script checks) and prints, per
 participant: B_p, B_i, the initial model's stop, the gradient learner's trials to settle and
-final stop, and for Q- and R-learning the median trials to settle over the seeds that settle,
-with how many of the seeds did. "Trials to settle" is the first trial from which every stop
+final stop, and for Q-learning, R-learning, DQN and actor-critic the median trials to settle over
+the seeds that settle, with how many of the seeds did. "Trials to settle" is the first trial from which every stop
 lies in [B_p, B_i] to the end of the run (trial 0 is the initial model's stop). The figures of
 seed 0 are ``OUT/seed-0/person-K.png``.
 
@@ -29,7 +29,8 @@ def _one(job: tuple[str, int, int]) -> dict:
     from trainers.approach import run_approach_study
 
     out, seed, trials = job
-    return run_approach_study(out, learners=("gradient", "q", "r"), trials=trials, seed=seed, overwrite=True)
+    return run_approach_study(out, learners=("gradient", "q", "r", "dqn", "ac"), trials=trials, seed=seed,
+                              overwrite=True)
 
 
 def _reach() -> None:
@@ -66,16 +67,20 @@ def main() -> None:
     docs = run_jobs(_one, [(str(args.out / f"seed-{k}"), k, args.trials) for k in range(args.seeds)],
                     workers=args.workers, ray=args.ray)
     print(f"{args.trials} trials, seeds 0-{args.seeds - 1}; trials to settle (trial 0: the initial model)")
+    for k in ("q", "r", "dqn", "ac"):
+        per_seed = {p["name"]: [d["participants"][i]["learners"][k]["settled_trial"] for d in docs]
+                    for i, p in enumerate(docs[0]["participants"])}
+        print(f"  {k} per seed: " + "; ".join(f"{n} {v}" for n, v in per_seed.items()))
     print("| participant | gender | relationship | B_p m | B_i m | initial stop m | gradient (final stop m) "
-          "| Q: median (settled seeds) | R: median (settled seeds) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| Q: median (settled seeds) | R | DQN | actor-critic |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for i, p in enumerate(docs[0]["participants"]):
         grad = [d["participants"][i]["learners"]["gradient"] for d in docs]
         if any(g["distances"] != grad[0]["distances"] for g in grad):
             raise SystemExit("the gradient learner is not deterministic across seeds")
         g = grad[0]
         cells = []
-        for k in ("q", "r"):
+        for k in ("q", "r", "dqn", "ac"):
             settled = [d["participants"][i]["learners"][k]["settled_trial"] for d in docs]
             done = [s for s in settled if s is not None]
             med = f"{statistics.median(done):g}" if done else "never"

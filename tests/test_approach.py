@@ -15,7 +15,7 @@ from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, ans
 from torchprox.cli import main
 from torchprox.robot import RobotModel
 from torchprox.tuning import set_relationship_means, state_of
-from trainers.approach import approach_gradient, approach_tabular, run_approach_study, settle_table
+from trainers.approach import approach_deep, approach_gradient, approach_tabular, run_approach_study, settle_table
 
 
 @pytest.fixture(scope="module")
@@ -122,6 +122,26 @@ def test_tabular_learner_is_deterministic_and_consistent(robot):
         approach_tabular(p, "q", trials=0)
 
 
+@pytest.mark.parametrize("kind", ["dqn", "ac"])
+def test_deep_learners_update_after_every_answer(robot, kind):
+    p = PARTICIPANTS[2]
+    a = approach_deep(p, kind, trials=12, seed=1, robot=robot)
+    b = approach_deep(p, kind, trials=12, seed=1, robot=robot)
+    assert a.distances == b.distances and len(a.distances) == 12  # seeded: the same run twice
+    assert len({round(d, 6) for d in a.distances}) > 1  # the approaches change from answer to answer
+    assert a.settled_trial == settled_trial(a.distances, p.b_p, p.b_i)
+    with pytest.raises(ValueError, match="kind"):
+        approach_deep(p, "q", trials=2)
+
+
+def test_learn_refuses_online_batches(tmp_path):
+    from trainers.run import LearnConfig, learn
+
+    with pytest.raises(ValueError, match="frames_per_batch"):
+        learn(LearnConfig(trainer="dqn", out=str(tmp_path), iterations=30, options={"frames_per_batch": 1}),
+              progress=False)
+
+
 def test_study_writes_json_figures_and_models(tmp_path):
     doc = run_approach_study(tmp_path, participants=PARTICIPANTS[:2], learners=("gradient", "q"), trials=12)
     on_disk = json.loads((tmp_path / "approach.json").read_text())
@@ -138,7 +158,7 @@ def test_study_writes_json_figures_and_models(tmp_path):
     with pytest.raises(ValueError, match="exists"):
         run_approach_study(tmp_path, participants=PARTICIPANTS[:1], trials=2)
     with pytest.raises(ValueError, match="learners"):
-        run_approach_study(tmp_path, learners=("dqn",), trials=2, overwrite=True)
+        run_approach_study(tmp_path, learners=("ppo",), trials=2, overwrite=True)
 
 
 def test_cli_approach_and_export_of_a_personal_model(tmp_path, capsys):

@@ -306,12 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
                    '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.approach)')
-    p.add_argument("--trainer", nargs="+", default=["gradient"], choices=["gradient", "q", "r"],
+    p.add_argument("--trainer", nargs="+", default=["gradient"], choices=["gradient", "q", "r", "dqn", "ac"],
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")
     p.add_argument("--trials", type=int, default=100, help="approaches per participant, the first with the "
                    "initial model (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the tabular learners (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the q, r, dqn and ac learners (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/approach.json")
     p.set_defaults(func=_cmd_approach)

@@ -181,24 +181,26 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
 
 
 def plot_approach(name: str, b_p: float, b_i: float, runs: dict[str, list[float]]):
-    """Figs. 5.11-5.15: the stopping distance (m) at every trial of each learner in ``runs``
-    (``{learner: distances}``; trial 0 is the initial model's stop) against the participant's
-    quality-interaction boundary ``B_i`` (green) and private boundary ``B_p`` (red)."""
+    """Figs. 5.11-5.15: the stopping distance (m, blue) at every trial of each learner in
+    ``runs`` (``{learner: distances}``, one panel each; trial 0 is the initial model's stop)
+    against the participant's quality-interaction boundary ``B_i`` (green) and private boundary
+    ``B_p`` (red)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    n = max((len(d) for d in runs.values()), default=1)
-    ax.axhspan(b_p, b_i, color="tab:green", alpha=0.08, lw=0)
-    ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m (quality interaction)")
-    ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m (private)")
-    styles = ["-", "--", ":", "-."]
-    colours = ["tab:blue", "tab:purple", "tab:orange", "tab:brown"]
-    for k, (learner, d) in enumerate(runs.items()):
-        ax.plot(range(len(d)), d, styles[k % 4], color=colours[k % 4], marker="o", ms=3, lw=1.5,
-                label=f"{learner}: stopping distance")
-    ax.set_xlim(-0.5, n - 0.5)
-    ax.set_xlabel("trial (0: initial model)")
-    ax.set_ylabel("distance from the person (m)")
-    ax.set_title(f"{name}: interaction distance against B_p and B_i")
-    ax.legend(fontsize=7, loc="best")
-    ax.grid(alpha=0.3)
+    rows = max(len(runs), 1)
+    fig, axes = plt.subplots(rows, 1, figsize=(6.4, 0.6 + 1.7 * rows), sharex=True, squeeze=False)
+    everything = [v for d in runs.values() for v in d] + [b_p, b_i]
+    lo, hi = min(everything), max(everything)
+    pad = 0.08 * (hi - lo + 1e-9)
+    for ax, (learner, d) in zip(axes[:, 0], runs.items()):
+        ax.axhspan(b_p, b_i, color="tab:green", alpha=0.08, lw=0)
+        ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m")
+        ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m")
+        ax.plot(range(len(d)), d, "-", color="tab:blue", marker="o", ms=2.5, lw=1.3, label="stopping distance")
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(f"{learner}\n(m)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
+    axes[0, 0].set_title(f"{name}: interaction distance against B_i (green) and B_p (red)")
+    axes[-1, 0].set_xlabel("trial (0: initial model)")
+    fig.tight_layout()
     return fig

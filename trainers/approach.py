@@ -30,9 +30,15 @@ deterministic given the seed.
     policy with random tie-breaking explores the untried moves first; once an approach is
     comfortable, ``Q(s, stay)`` grows and the robot stays there.
 
-DQN and actor-critic are not offered here: their TorchRL collectors gather fixed batches of
-steps and reset to the start state between episodes, so the robot would go back to its initial
-model every episode, while in this study every answer must move the next approach.
+``dqn``, ``ac``: DQN and actor-critic of ``trainers.deep`` (TorchRL) on the same env
+    One episode as long as the run and one frame per collected batch (``frames_per_batch=1``),
+    so that every answer updates the learner before the next approach, one-hot state inputs and
+    the raw +1/-1 reward. DQN: one replay update per answer once 8 are stored (batches of 32),
+    ε annealed from 0.5 to 0 over the first half of the trials, soft target updates with
+    ``tau = 0.05``. Actor-critic: a softmax policy and a critic that are tables (one-hot input,
+    no hidden layer: the best setting of ``experiments/deep_sweep.py``), one A2C update per
+    answer, actions sampled from the policy. These settings were chosen before the study was
+    run and not tuned on it.
 
 Each learner's model of each person is the one it used for its last approach.
 """
@@ -40,6 +46,7 @@ Each learner's model of each person is the one it used for its last approach.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -58,11 +65,11 @@ from torchprox.planning.tasks import APPROACH_RADIUS
 from torchprox.social import SocialModel
 from torchprox.tuning import RELATIONSHIP_TERMS, means_of, set_relationship_means
 
-__all__ = ["APPROACH_LEARNERS", "ApproachRun", "approach_gradient", "approach_tabular", "run_approach_study",
+__all__ = ["APPROACH_LEARNERS", "ApproachRun", "approach_deep", "approach_gradient", "approach_tabular", "run_approach_study",
            "settle_table"]
 
 #: Learners of the approach study (module docstring).
-APPROACH_LEARNERS = ("gradient", "q", "r")
+APPROACH_LEARNERS = ("gradient", "q", "r", "dqn", "ac")
 _INITIAL_MEANS = (0.0, 0.5, 1.0)
 _ETA0, _ETA_MAX, _GROW, _SHRINK, _MAX_MOVE = 0.2, 0.5, 1.2, 0.5, 0.25
 
@@ -189,6 +196,39 @@ def approach_tabular(participant: Participant, algorithm: str = "q", *, trials: 
                        set_relationship_means(_base(), means_of(states[-1])), time.perf_counter() - t0)
 
 
+def approach_deep(participant: Participant, kind: str = "dqn", *, trials: int = 30, seed: int = 0,
+                  robot=None) -> ApproachRun:
+    """DQN (``"dqn"``) or actor-critic (``"ac"``) of ``trainers.deep`` on one participant
+    (module docstring): one long episode, one frame per batch, an update after every answer."""
+    from .deep import ACConfig, DeepLearner, DQNConfig
+
+    _check_trials(trials)
+    if kind not in ("dqn", "ac"):
+        raise InvalidInputError(f"kind must be 'dqn' or 'ac', got {kind!r}")
+    t0 = time.perf_counter()
+    feedback = ApproachFeedback(participant, base=_base(), robot=robot)
+    online = dict(episode_length=trials, frames_per_batch=1, reward_transform="raw", seed=seed, inputs="onehot")
+    config = (DQNConfig(eps_init=0.5, eps_end=0.0, eps_steps=max(trials // 2, 1), init_frames=8, batch_size=32,
+                        updates_per_batch=1, target_tau=0.05, **online) if kind == "dqn"
+              else ACConfig(hidden=(), exploration="policy", updates_per_batch=1, **online))
+    torchrl_log = logging.getLogger("torchrl")
+    level = torchrl_log.level
+    torchrl_log.setLevel(logging.WARNING)  # not one "Initialized LazyTensorStorage" line per participant
+    try:
+        learner = DeepLearner(feedback, config)
+        states = [learner.start]
+        while len(states) < trials:
+            learner.step()
+            states.append(int(learner.last_batch["next", "state"].reshape(-1)[-1]))
+    finally:
+        torchrl_log.setLevel(level)
+    records = [feedback(s) for s in states]
+    distances = [r.distance for r in records]
+    return ApproachRun(kind, distances, [r.answer for r in records], [list(r.means) for r in records],
+                       settled_trial(distances, participant.b_p, participant.b_i),
+                       set_relationship_means(_base(), means_of(states[-1])), time.perf_counter() - t0)
+
+
 def _check_trials(trials: int) -> None:
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise InvalidInputError(f"trials must be an int >= 1, got {trials!r}")
@@ -230,8 +270,12 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     for p in participants:
         runs = {}
         for k in learners:
-            runs[k] = (approach_gradient(p, trials=trials, robot=robot) if k == "gradient"
-                       else approach_tabular(p, k, trials=trials, seed=seed, robot=robot))
+            if k == "gradient":
+                runs[k] = approach_gradient(p, trials=trials, robot=robot)
+            elif k in ("q", "r"):
+                runs[k] = approach_tabular(p, k, trials=trials, seed=seed, robot=robot)
+            else:
+                runs[k] = approach_deep(p, k, trials=trials, seed=seed, robot=robot)
             export_model(runs[k].model, out / "models" / k / f"{p.name}.json")
         first = runs[learners[0]]
         rows.append({**p.to_dict(), "distances": first.distances, "answers": first.answers,

@@ -2,7 +2,8 @@
 
 Both act in a :class:`~trainers.env.TuningEnv` cut into episodes of ``episode_length`` steps from
 the start state (:class:`torchrl.envs.StepCounter`), collected by a :class:`torchrl.collectors.Collector`
-one whole episode per batch (``frames_per_batch = episode_length``). One *iteration* is one
+one whole episode per batch (``frames_per_batch = episode_length``, unless the config's
+``frames_per_batch`` asks for fewer). One *iteration* is one
 environment step (SPEC), so a learner advances by ``episode_length`` iterations per
 :meth:`DeepLearner.step`; a run's iteration count is rounded up to whole episodes. The networks
 see a one-hot state (``inputs="onehot"``, DQN's default) or the means (``"means"``, 3 floats,
@@ -49,6 +50,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
 from torchprox.errors import InvalidInputError
+from torchprox.approach import ApproachFeedback
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
 
 from ._config import NUMBER, check_fields
@@ -66,6 +68,7 @@ _SHARED_CHECKS = [
     ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
     ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
     ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
+    ("frames_per_batch", (int, type(None)), lambda v: v is None or v >= 1, "None or an int >= 1"),
     ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
     ("seed", int, lambda v: v >= 0, "an int >= 0"),
 ]
@@ -92,6 +95,11 @@ class DQNConfig:
         updates_per_batch: gradient steps per collected episode. Default 30 (one per frame).
         target_tau: the soft target update's weight of the online network (in (0, 1]). Default 0.01.
         episode_length: steps per episode, from the start state. Default 30.
+        frames_per_batch: frames collected between updates; None (default): one whole episode,
+            ``episode_length``. Fewer lets updates come within an episode: the approach study
+            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
+            answer updates the learner before the next approach. ``torchprox learn`` keeps the
+            default, under which a checkpoint falls between episodes and resumes exactly.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.env`).
         seed: torch's seed. Default 0.
@@ -112,6 +120,7 @@ class DQNConfig:
     updates_per_batch: int = 30
     target_tau: float = 0.01
     episode_length: int = 30
+    frames_per_batch: int | None = None
     reward_transform: str = "bound"
     seed: int = 0
 
@@ -128,6 +137,11 @@ class DQNConfig:
             ("target_tau", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
             *_SHARED_CHECKS,
         ])
+
+    @property
+    def batch_frames(self) -> int:
+        """Frames per collected batch: ``frames_per_batch``, else one episode."""
+        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
 
 
 @dataclass(frozen=True)
@@ -153,9 +167,14 @@ class ACConfig:
             one update in time order, its TD(0) errors taken with the critic as it then is. With
             ``episode_length`` pieces (one transition each) there is an update per step, as in
             Algorithm 6, but the episode was collected before any of them, so it only comes close
-            to Algorithm 6's online updates; with 1, one update per episode. Must divide
-            ``episode_length``. Default 1.
+            to Algorithm 6's online updates; with 1, one update per episode. Must divide the
+            frames per batch (``frames_per_batch``, else ``episode_length``). Default 1.
         episode_length: steps per episode, from the start state. Default 30.
+        frames_per_batch: frames collected between updates; None (default): one whole episode,
+            ``episode_length``. Fewer lets updates come within an episode: the approach study
+            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
+            answer updates the learner before the next approach. ``torchprox learn`` keeps the
+            default, under which a checkpoint falls between episodes and resumes exactly.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.env`).
         seed: torch's seed. Default 0.
@@ -173,6 +192,7 @@ class ACConfig:
     eps_steps: int = 3000
     updates_per_batch: int = 1
     episode_length: int = 30
+    frames_per_batch: int | None = None
     reward_transform: str = "bound"
     seed: int = 0
 
@@ -183,10 +203,15 @@ class ACConfig:
             ("lr_critic", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
             ("entropy_coeff", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
             ("exploration", str, lambda v: v in ("policy", "epsilon"), "'policy' or 'epsilon'"),
-            *_SHARED_CHECKS,  # episode_length is checked before updates_per_batch divides it
-            ("updates_per_batch", int, lambda v: v >= 1 and self.episode_length % v == 0,
-             f"an int >= 1 that divides episode_length ({self.episode_length})"),
+            *_SHARED_CHECKS,  # the batch size is checked before updates_per_batch divides it
+            ("updates_per_batch", int, lambda v: v >= 1 and self.batch_frames % v == 0,
+             f"an int >= 1 that divides the frames per batch ({self.batch_frames})"),
         ])
+
+    @property
+    def batch_frames(self) -> int:
+        """Frames per collected batch: ``frames_per_batch``, else one episode."""
+        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
 
 
 class BoltzmannModule(TensorDictModule):
@@ -228,11 +253,15 @@ class DeepLearner:
     """DQN or actor-critic on a :class:`~torchrl.envs.TransformedEnv` of the tuning env (module docstring).
 
     Args:
-        reward: the :class:`~torchprox.tuning.FeedbackReward` (shared memo).
+        reward: the :class:`~torchprox.tuning.FeedbackReward` (shared memo), or a participant's
+            :class:`~torchprox.approach.ApproachFeedback` (the approach study).
         config: a :class:`DQNConfig` or an :class:`ACConfig`.
+
+    :attr:`last_batch` is the batch the latest :meth:`step` collected (a TensorDict of its
+    transitions, ``("next", "state")`` among them).
     """
 
-    def __init__(self, reward: FeedbackReward, config: DQNConfig | ACConfig):
+    def __init__(self, reward: FeedbackReward | ApproachFeedback, config: DQNConfig | ACConfig):
         from torchrl.envs import StepCounter, TransformedEnv
 
         if not isinstance(config, (DQNConfig, ACConfig)):
@@ -252,6 +281,7 @@ class DeepLearner:
         else:
             self._build_ac(width)
         self._collector = None
+        self.last_batch = None
 
     # ------------------------------------------------------------------ construction
     def _build_dqn(self, width: int) -> None:
@@ -307,7 +337,7 @@ class DeepLearner:
             from torchrl.collectors import Collector
 
             # whole episodes from a reset: a collector made afresh continues exactly (module docstring)
-            self._collector = iter(Collector(self.env, self.policy, frames_per_batch=self.config.episode_length,
+            self._collector = iter(Collector(self.env, self.policy, frames_per_batch=self.config.batch_frames,
                                              total_frames=-1, auto_register_policy_transforms=False))
         return self._collector
 
@@ -318,6 +348,7 @@ class DeepLearner:
     def step(self) -> dict[str, float]:
         """Collect one episode, update, and return what the logs record."""
         data = self._collect()
+        self.last_batch = data
         states = data["state"].reshape(-1).numpy()
         actions = data["action"].reshape(-1).numpy()
         np.add.at(self.visits, (states, actions), 1)

@@ -220,6 +220,9 @@ class _Deep(_Tabular):
         from .deep import ACConfig, DeepLearner, DQNConfig
 
         self.reward, self.base = reward, base
+        if "frames_per_batch" in options:
+            raise InvalidInputError("frames_per_batch is for online learning (the approach study): torchprox learn "
+                                    "collects whole episodes, so that a checkpoint falls between them and resumes exactly")
         cfg = (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options)
         self.learner = DeepLearner(reward, cfg)
         self.config = asdict(cfg)
