@@ -58,7 +58,7 @@ from .scenarios import Scenario
 from .social import SocialModel
 
 __all__ = ["ANSWERS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord", "Participant", "answer",
-           "approach_scenario", "load_participants", "participants_document", "settled_trial", "stop_pose", "stopping_distance"]
+           "approach_scenario", "head_distance", "load_participants", "participants_document", "settled_trial", "stop_pose", "stopping_distance"]
 
 #: The three answers of §5.2.2, in the order "too close", "comfortable", "too far".
 ANSWERS = ("too close", "comfortable", "too far")
@@ -205,7 +205,17 @@ def stopping_distance(model: SocialModel, participant: Participant, robot=None) 
     from .robot import RobotModel
 
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    pose = torch.tensor(stop_pose(model, participant, robot), dtype=torch.float64)
+    return head_distance(stop_pose(model, participant, robot), robot)
+
+
+def head_distance(pose, robot=None) -> float:
+    """Floor distance (m) from the study's person (at (6, 4) m, :func:`approach_scenario`) to the
+    floor point under the robot's head frame at base ``pose`` ``(x m, y m, yaw rad)``: the
+    stopping distance of a :func:`stop_pose`."""
+    from .robot import RobotModel
+
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    pose = torch.as_tensor(pose, dtype=torch.float64)
     return float(robot.distance_to(pose, torch.tensor(_PERSON_XY, dtype=torch.float64)))
 
 

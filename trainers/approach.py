@@ -57,8 +57,8 @@ import numpy as np
 import torch
 
 from torchprox._io import atomic_write_text
-from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, answer, approach_scenario, settled_trial,
-                                stop_pose, stopping_distance)
+from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, answer, approach_scenario, head_distance,
+                                settled_trial, stop_pose)
 from torchprox.errors import InvalidInputError
 from torchprox.export import export_model
 from torchprox.planning.tasks import APPROACH_RADIUS
@@ -105,10 +105,11 @@ def _base() -> SocialModel:
     return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
 
 
-def _distance_gradient(model: SocialModel, participant: Participant, robot) -> tuple[float, np.ndarray]:
-    """``(d, dd/dtheta)`` of the pose-level stop distance ``2.5 s(phi)`` in the means (module docstring)."""
+def _distance_gradient(model: SocialModel, participant: Participant, robot, pose) -> np.ndarray:
+    """``dd/dtheta``: the gradient in the means of the pose-level stop distance ``2.5 s(phi)``
+    along the bearing of ``pose`` (:func:`torchprox.approach.stop_pose`; module docstring)."""
     scenario = approach_scenario(participant)
-    x, y, _ = stop_pose(model, participant, robot)
+    x, y, _ = pose
     people = scenario.people.to(torch.float64)
     head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
     params = [model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
@@ -117,8 +118,7 @@ def _distance_gradient(model: SocialModel, participant: Participant, robot) -> t
     c2, s2 = math.cos(phi) ** 2, math.sin(phi) ** 2
     d = APPROACH_RADIUS * (c2 / terms["sigma_front"][0] ** 2 + s2 / terms["sigma_s"][0] ** 2).rsqrt()
     grads = torch.autograd.grad(d, params, allow_unused=True)
-    g = np.array([0.0 if v is None else float(v) for v in grads])
-    return float(d.detach()), g
+    return np.array([0.0 if v is None else float(v) for v in grads])
 
 
 def approach_gradient(participant: Participant, *, trials: int = 30, robot=None) -> ApproachRun:
@@ -133,10 +133,11 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
     # the best stop so far under the current answer: (means, stop m, the step taken from there)
     anchor: tuple[np.ndarray, float, np.ndarray] | None = None
     distances, answers, means = [], [], []
-    model = set_relationship_means(_base(), theta)
+    base = _base()
     for _ in range(trials):
-        model = set_relationship_means(_base(), theta)
-        d = stopping_distance(model, participant, robot)
+        model = set_relationship_means(base, theta)
+        pose = stop_pose(model, participant, robot)
+        d = head_distance(pose, robot)
         a = answer(participant, d)
         distances.append(d)
         answers.append(a)
@@ -156,7 +157,7 @@ def approach_gradient(participant: Participant, *, trials: int = 30, robot=None)
         if last:
             eta = min(eta * _GROW, _ETA_MAX) if sign == last else eta * _SHRINK
         last = sign
-        _, g = _distance_gradient(model, participant, robot)
+        g = _distance_gradient(model, participant, robot, pose)
         # projected gradient: a mean at a bound that the step would push past it cannot move, so
         # leave it out of the step (else the normalised step is spent on it and nothing moves)
         ahead = -sign * g
@@ -189,11 +190,7 @@ def approach_tabular(participant: Participant, algorithm: str = "q", *, trials: 
     states = [learner.state]
     while len(states) < trials:
         states.append(int(learner.step()["state"]))
-    records = [feedback(s) for s in states]
-    distances = [r.distance for r in records]
-    return ApproachRun(algorithm, distances, [r.answer for r in records], [list(r.means) for r in records],
-                       settled_trial(distances, participant.b_p, participant.b_i),
-                       set_relationship_means(_base(), means_of(states[-1])), time.perf_counter() - t0)
+    return _grid_run(algorithm, feedback, states, t0)
 
 
 def approach_deep(participant: Participant, kind: str = "dqn", *, trials: int = 30, seed: int = 0,
@@ -222,11 +219,18 @@ def approach_deep(participant: Participant, kind: str = "dqn", *, trials: int = 
             states.append(int(learner.last_batch["next", "state"].reshape(-1)[-1]))
     finally:
         torchrl_log.setLevel(level)
+    return _grid_run(kind, feedback, states, t0)
+
+
+def _grid_run(learner: str, feedback: ApproachFeedback, states: list[int], t0: float) -> ApproachRun:
+    """The :class:`ApproachRun` of an RL learner that approached with the grid ``states`` in turn
+    (the answers are the memoised ones of ``feedback``); its model is the last state's."""
     records = [feedback(s) for s in states]
     distances = [r.distance for r in records]
-    return ApproachRun(kind, distances, [r.answer for r in records], [list(r.means) for r in records],
-                       settled_trial(distances, participant.b_p, participant.b_i),
-                       set_relationship_means(_base(), means_of(states[-1])), time.perf_counter() - t0)
+    p = feedback.participant
+    return ApproachRun(learner, distances, [r.answer for r in records], [list(r.means) for r in records],
+                       settled_trial(distances, p.b_p, p.b_i), set_relationship_means(feedback.base, means_of(states[-1])),
+                       time.perf_counter() - t0)
 
 
 def _check_trials(trials: int) -> None:

@@ -4,8 +4,8 @@ Both act in a :class:`~trainers.env.TuningEnv` cut into episodes of ``episode_le
 the start state (:class:`torchrl.envs.StepCounter`), collected by a :class:`torchrl.collectors.Collector`
 one whole episode per batch (``frames_per_batch = episode_length``, unless the config's
 ``frames_per_batch`` asks for fewer). One *iteration* is one
-environment step (SPEC), so a learner advances by ``episode_length`` iterations per
-:meth:`DeepLearner.step`; a run's iteration count is rounded up to whole episodes. The networks
+environment step (SPEC), so a learner advances by one batch (``episode_length`` iterations by
+default) per :meth:`DeepLearner.step`; a run's iteration count is rounded up to whole batches. The networks
 see a one-hot state (``inputs="onehot"``, DQN's default) or the means (``"means"``, 3 floats,
 actor-critic's default).
 
@@ -170,11 +170,8 @@ class ACConfig:
             to Algorithm 6's online updates; with 1, one update per episode. Must divide the
             frames per batch (``frames_per_batch``, else ``episode_length``). Default 1.
         episode_length: steps per episode, from the start state. Default 30.
-        frames_per_batch: frames collected between updates; None (default): one whole episode,
-            ``episode_length``. Fewer lets updates come within an episode: the approach study
-            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
-            answer updates the learner before the next approach. ``torchprox learn`` keeps the
-            default, under which a checkpoint falls between episodes and resumes exactly.
+        frames_per_batch: frames collected between updates, as :class:`DQNConfig`'s. Default None
+            (one episode).
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.env`).
         seed: torch's seed. Default 0.
