@@ -4,9 +4,9 @@ The public API; implementation lives in the submodules. ``import torchprox`` nee
 and numpy (never TorchRL or ``trainers``).
 """
 
-from ._io import atomic_path, atomic_write_text
+from ._io import atomic_path, atomic_write_text, read_json
 from .costmap import Grid, merge_static, social_cost_map, to_ros_costmap
-from .errors import InvalidInputError, ModelFormatError, TorchproxError
+from .errors import FileFormatError, InvalidInputError, ModelFormatError, OutputExistsError, TorchproxError
 from .export import export_model, load_model
 from .fis import MamdaniFIS, Rule, discrete_centroid
 from .membership import GaussianMF, MembershipFunction, SigmoidMF
@@ -18,9 +18,9 @@ from .social import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "D_MAX", "GaussianMF", "Grid", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "InvalidInputError",
-    "MamdaniFIS", "MembershipFunction", "ModelFormatError", "PEOPLE_COLUMNS", "PRESETS",
+    "D_MAX", "FileFormatError", "GaussianMF", "Grid", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "InvalidInputError",
+    "MamdaniFIS", "MembershipFunction", "ModelFormatError", "OutputExistsError", "PEOPLE_COLUMNS", "PRESETS",
     "PRIVATE_THRESHOLD", "People", "Rule", "SigmoidMF", "SocialFIS", "SocialModel", "TABLE_3_1",
-    "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid", "export_model", "load_model", "merge_static", "private_boundary",
+    "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid", "export_model", "load_model", "merge_static", "read_json", "private_boundary",
     "social_cost_map", "to_ros_costmap",
 ]

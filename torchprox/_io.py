@@ -1,5 +1,6 @@
-"""Atomic file writes: a reader never sees a half-written file (``torchprox.atomic_path``,
-``torchprox.atomic_write_text``)."""
+"""The file boundary: atomic writes, so that a reader never sees a half-written file
+(``torchprox.atomic_path``, ``torchprox.atomic_write_text``), and one strict JSON reader for every
+document torchprox reads (``torchprox.read_json``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,14 @@ import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from .errors import InvalidInputError
+import json
+from typing import Any
+
+from .errors import FileFormatError, InvalidInputError
+
+#: The largest JSON document :func:`read_json` reads, in bytes (64 MiB: a full reward cache is
+#: about 1 MB, a model document a few kB).
+MAX_JSON_BYTES = 64 * 1024 * 1024
 
 
 @contextlib.contextmanager
@@ -67,3 +75,49 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], object]) 
     with atomic_path(path) as tmp:
         write(tmp)
     return Path(path)
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"non-standard JSON constant {name} (JSON has no NaN or Infinity)")
+
+
+def parse_json(text: str | bytes, source: str = "document") -> Any:
+    """Parse standard JSON strictly: ``NaN``, ``Infinity`` and ``-Infinity``, which Python's
+    :mod:`json` accepts by default, are refused, as are bytes that are not UTF-8.
+
+    Raises:
+        FileFormatError: naming ``source``, the problem and, for a syntax error, the line and column.
+    """
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise FileFormatError(f"{source}: not UTF-8 text (byte {exc.start})") from None
+    try:
+        return json.loads(text, parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{source}: not a complete JSON document (truncated or not JSON): {exc}") from None
+    except ValueError as exc:  # _no_constant, or a number too long to convert
+        raise FileFormatError(f"{source}: {exc}") from None
+    except RecursionError:
+        raise FileFormatError(f"{source}: JSON nested too deeply") from None
+
+
+def read_json(path: str | os.PathLike, what: str = "file") -> Any:
+    """Read a JSON document from ``path`` strictly (:func:`parse_json`), at most
+    :data:`MAX_JSON_BYTES` bytes; ``what`` names the kind of file in error messages
+    ("model file", "scenario file", ...).
+
+    Raises:
+        FileFormatError: the file cannot be read, is too large, is not UTF-8 or not standard
+            JSON; the message names the file.
+    """
+    p = Path(os.fspath(path))
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_JSON_BYTES + 1)
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot read the {what}: {exc.strerror or exc}") from None
+    if len(data) > MAX_JSON_BYTES:
+        raise FileFormatError(f"{p}: the {what} is larger than the {MAX_JSON_BYTES // 2**20} MiB limit")
+    return parse_json(data, source=str(p))

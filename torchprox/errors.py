@@ -6,7 +6,7 @@ argument and the problem, so callers can catch ``ValueError`` without knowing to
 
 from __future__ import annotations
 
-__all__ = ["InvalidInputError", "ModelFormatError", "TorchproxError"]
+__all__ = ["FileFormatError", "InvalidInputError", "ModelFormatError", "OutputExistsError", "TorchproxError"]
 
 
 class TorchproxError(Exception):
@@ -17,6 +17,16 @@ class InvalidInputError(TorchproxError, ValueError):
     """An argument has the wrong shape, dtype, range, or contains NaN/inf."""
 
 
-class ModelFormatError(TorchproxError, ValueError):
+class FileFormatError(TorchproxError, ValueError):
+    """A file torchprox reads (model, scenario, reward cache, checkpoint, run config,
+    participants) is unreadable, truncated, not standard JSON, of an unknown version, or holds a
+    field with a wrong type or value. The message names the file and the field."""
+
+
+class ModelFormatError(FileFormatError):
     """A model file is truncated, is not a torchprox document, has an unknown version, or an
     unsupported suffix was asked for."""
+
+
+class OutputExistsError(InvalidInputError):
+    """An output (a run folder, an export file) already exists and overwriting it was not asked for."""
