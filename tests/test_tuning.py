@@ -106,8 +106,8 @@ def test_memo_and_cache_file(tmp_path):
     assert coarse.fingerprint != fr.fingerprint
     with pytest.raises(tp.InvalidInputError, match="save_every"):
         fr.precompute([1], save_every=0)
-    fr.cache_path.write_text(fr.cache_path.read_text()[:50])  # truncated
-    with pytest.raises(tp.ModelFormatError, match="unreadable reward cache"):
+    fr.cache_path.write_text(fr.cache_path.read_text()[:50])  # truncated (tests/test_reward_cache.py: the rest)
+    with pytest.raises(tp.FileFormatError, match="not a complete JSON document.*delete the file"):
         FeedbackReward(scenario, cache_dir=tmp_path)
 
 

@@ -24,10 +24,13 @@ Reward (eq. 4.4, SPEC decision 9)
 Cache
     Rewards depend only on the state, so :class:`FeedbackReward` memoises them, and with
     ``cache_dir`` keeps them in one JSON file per problem, named by a fingerprint of everything
-    the reward depends on (scenario, both models, planner, seed, weights, cost weight, this
-    module's format version): ``<cache_dir>/reward-<fingerprint>.json``, written atomically.
-    Learners, seeds and runs of the same problem share it. :func:`default_cache_dir` is
-    ``$TORCHPROX_CACHE`` or ``$XDG_CACHE_HOME/torchprox`` (``~/.cache/torchprox``).
+    the reward depends on (:meth:`FeedbackReward.config`: scenario, both models, robot, planner
+    and its constants, metrics thresholds, seed, weights, cost weight, this module's format
+    version): ``<cache_dir>/reward-<fingerprint>.json``, written atomically. Learners, seeds and
+    runs of the same problem share it. :func:`default_cache_dir` is ``$TORCHPROX_CACHE`` or
+    ``$XDG_CACHE_HOME/torchprox`` (``~/.cache/torchprox``). A malformed file is refused whole
+    (:class:`~torchprox.errors.FileFormatError` naming the file and the field, and saying to
+    delete it to recompute), never half-loaded.
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ from __future__ import annotations
 import contextlib
 import copy
 import hashlib
+import inspect
 import itertools
 import json
 import math
 import os
+import re
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,9 +52,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from ._io import atomic_write_text
+from ._io import atomic_write_text, parse_json, read_json
 from .costmap import social_cost_map
-from .errors import InvalidInputError, ModelFormatError
+from .errors import FileFormatError, InvalidInputError
 from .export import model_from_document, model_to_document
 from .metrics import REWARD_EPS, reward, social_map_error
 from .planning.objective import DEFAULT_COST_WEIGHT
@@ -57,8 +62,8 @@ from .scenarios import Scenario, builtin_scenario
 from .social import SocialModel
 
 __all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
-           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "fis_gap", "greedy_rollout", "grid_steps", "means_of", "set_relationship_means", "state_of",
-           "step"]
+           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "fis_gap", "greedy_rollout",
+           "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of", "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
 RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
@@ -71,7 +76,11 @@ N_ACTIONS = len(ACTIONS)
 #: The action that leaves every mean where it is.
 STAY = 13
 _CACHE_FORMAT = "torchprox.reward-cache"
-_CACHE_VERSION = 1
+#: 2: the fingerprint hashes the robot, the approach, grid and metrics constants too (issue 11).
+_CACHE_VERSION = 2
+#: The fields of a cached record, in :class:`RewardRecord`'s order.
+_RECORD_FIELDS = ("means", "reward", "interaction_degree", "unacceptable_degree", "dl", "social_map_error",
+                  "success")
 
 
 def _index(state) -> int:
@@ -210,10 +219,14 @@ class RewardRecord:
 
     Attributes:
         means: (Fam, Acq, Str) relationship means evaluated.
-        reward: ``R`` of eq. 4.4 (decision 9); 0 when a leg failed.
-        interaction_degree, unacceptable_degree: ID and UD of the planned task against the truth.
-        dl: ``L_est - L_opt`` in metres.
-        social_map_error: mean squared difference of the estimated and true social maps (Fig. 4.6a).
+        reward: ``R`` of eq. 4.4 (decision 9, dimensionless); 0 when a leg failed.
+        interaction_degree: ID of the planned task against the truth (0..N, dimensionless).
+        unacceptable_degree: UD of the planned task against the truth (m times spreads); ``+inf``
+            when a leg failed.
+        dl: ``L_est - L_opt`` in metres; ``+inf`` when a leg failed (the cache file stores both
+            infinities as ``null`` and reads ``null`` back as ``+inf``).
+        social_map_error: mean squared difference of the estimated and true social maps
+            (Fig. 4.6a; squared cost units).
         success: whether every leg was planned.
     """
 
@@ -241,6 +254,16 @@ class FeedbackReward:
         cost_weight: ``w`` of the planning objective.
         cache_dir: folder of the persistent cache (None: in memory only).
 
+    Attributes:
+        robot: the :class:`~torchprox.robot.RobotModel` (float64) that plans the task: the
+            shipped URDF (``torchprox/data/robot.urdf``), ``plan_scenario``'s default robot, passed
+            to it explicitly so that the fingerprint (:meth:`config`) hashes the robot in use.
+        fingerprint: 16 hex digits of the SHA-256 of :meth:`config`; names the cache file.
+
+    Raises:
+        FileFormatError: the cache file of this problem exists but is malformed
+            (:func:`parse_reward_cache`); nothing of it is loaded.
+
     Call ``reward(state)`` for a grid state's :class:`RewardRecord` (memoised; persisted with
     :meth:`save`), :meth:`evaluate` for any means (not memoised).
     """
@@ -267,6 +290,7 @@ class FeedbackReward:
         self.planner, self.seed = planner, int(seed)
         self.weights = {"k1": float(k1), "k2": float(k2), "k3": float(k3), "eps": float(eps)}
         self.cost_weight = float(cost_weight)
+        self._urdf, self.robot = _default_robot()
         self.cache_dir = None if cache_dir is None else Path(os.fspath(cache_dir))
         self._records: dict[int, RewardRecord] = {}
         self._true_map: torch.Tensor | None = None
@@ -276,13 +300,39 @@ class FeedbackReward:
 
     # ------------------------------------------------------------------ identity and cache
     def config(self) -> dict[str, Any]:
-        """Everything the reward depends on, as plain data (what the fingerprint hashes): both
-        models' whole documents (class, dtype, spec with rules and resolution, raw parameters;
-        the base's relationship means, which the state replaces, left out), the scenario, the
-        planner and its T-RRT settings, the seed, the weights, the planning cost weight, the
-        library's version and this cache format's."""
+        """Everything the reward depends on, as plain JSON data (what the fingerprint hashes):
+
+        * ``scenario``: the scenario's whole document (room and resolution, obstacles, people,
+          start, yaw, task);
+        * ``truth``, ``base``: both models' whole documents (class, dtype, spec with rules and
+          resolution, raw parameters; the base's relationship means, which the state replaces,
+          left out);
+        * ``robot``: the robot :func:`~torchprox.planning.tasks.plan_scenario` is given
+          (:attr:`robot`, the shipped URDF): the SHA-256 of its URDF text, its head and base
+          frames, its footprint rectangle (m, base frame) and the circumscribed radius the
+          obstacles are inflated by (m), and the head frame's floor point at the zero base pose
+          (m; the perception range is measured from it, decision 14);
+        * ``approach``: ``APPROACH_RADIUS`` (normalised distance of an approach pose), the front
+          cone (rad, half-angle) and the private threshold (fraction of ``A``) of the fallback
+          candidates, read from :mod:`torchprox.planning.tasks`;
+        * ``grid``: the grid planner's connectivity (``plan_grid``'s default, which
+          ``plan_scenario`` uses) and its move set (``(d_row, d_col)`` offsets);
+        * ``maps``: ``social_cost_map``'s ``cutoff`` and ``compiled`` defaults and
+          ``merge_static``'s lethal cost (``"inf"``), the ones the planning maps are made with;
+        * ``metrics``: ``evaluate_path``'s defaults that ID and UD depend on: the private and
+          interaction thresholds ``tau_p``, ``tau_i`` (fractions of ``A``) and the midpoint step
+          of UD (m);
+        * ``planner``, ``trrt`` (the :class:`~torchprox.planning.trrt.TRRTConfig` passed to the
+          planner and the perturbation's half-width, T-RRT only), ``seed``, ``weights`` (k1, k2,
+          k3, eps of eq. 4.4), ``cost_weight`` (``w`` of the objective, m per unit cost-metre);
+        * ``torchprox``'s version and this cache format's name and version.
+
+        The numeric literals inside the planner and the metrics (the approach candidates' 0.05
+        cost limit and their count, the objective's quarter-cell sub-segments, the inflation
+        tolerance) are not parameters: the library's version stands for them."""
         from . import __version__
-        from .planning.trrt import TRRTConfig
+        from . import costmap, metrics
+        from .planning import grid_planner, tasks, trrt
 
         base = model_to_document(self.base)
         base["state"] = {k: v for k, v in base["state"].items()
@@ -291,14 +341,42 @@ class FeedbackReward:
             if term["name"] == "relationship":
                 for t in term["terms"].values():
                     t.pop("mean", None)
-        trrt = asdict(TRRTConfig(cost_weight=self.cost_weight)) if self.planner == "trrt" else None
+        trrt_cfg = None
+        if self.planner == "trrt":
+            trrt_cfg = {"config": {k: _plain(v) for k, v in asdict(self._trrt_config()).items()},
+                        "max_half_width": trrt._MAX_HALF_WIDTH}
+        connectivity = _kw_default(tasks.plan_grid, "connectivity")
+        moves = grid_planner.CONNECTIVITIES.get(connectivity)
+        fp = self.robot.footprint()
+        head = self.robot.head_floor_position(torch.zeros(3, dtype=torch.float64))
+        robot = {"urdf_sha256": hashlib.sha256(self._urdf.encode("utf-8")).hexdigest(),
+                 "head_frame": self.robot.head_frame, "base_frame": self.robot.base_frame,
+                 "footprint": {k: float(getattr(fp, k)) for k in ("x_min", "x_max", "y_min", "y_max", "height")},
+                 "inflation_radius": float(fp.circumscribed_radius),
+                 "head_floor_point": [float(v) for v in head.detach().cpu().reshape(-1)]}
         return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "torchprox": __version__,
                 "scenario": self.scenario.to_dict(), "truth": model_to_document(self.truth), "base": base,
-                "planner": self.planner, "trrt": trrt, "seed": self.seed, "weights": self.weights,
+                "robot": robot,
+                "approach": {"radius": float(tasks.APPROACH_RADIUS), "front_cone": float(tasks._FRONT_CONE),
+                             "fallback_threshold": float(tasks.PRIVATE_THRESHOLD)},
+                "grid": {"connectivity": _plain(connectivity),
+                         "moves": None if moves is None else [list(m) for m in moves]},
+                "maps": {"cutoff": _plain(_kw_default(costmap.social_cost_map, "cutoff")),
+                         "compiled": _plain(_kw_default(costmap.social_cost_map, "compiled")),
+                         "lethal": _plain(_kw_default(costmap.merge_static, "lethal"))},
+                "metrics": {k: _plain(_kw_default(metrics.evaluate_path, k))
+                            for k in ("private_threshold", "interaction_threshold", "step")},
+                "planner": self.planner, "trrt": trrt_cfg, "seed": self.seed, "weights": self.weights,
                 "cost_weight": self.cost_weight}
 
+    def _trrt_config(self):
+        """The T-RRT settings the planner is given (defaults, with this problem's cost weight)."""
+        from .planning.trrt import TRRTConfig
+
+        return TRRTConfig(cost_weight=self.cost_weight)
+
     def _fingerprint(self) -> str:
-        text = json.dumps(self.config(), sort_keys=True, separators=(",", ":"))
+        text = json.dumps(self.config(), sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
@@ -307,28 +385,27 @@ class FeedbackReward:
         return None if self.cache_dir is None else self.cache_dir / f"reward-{self.fingerprint}.json"
 
     def _load(self) -> None:
+        """Add the records of the cache file (if any) to the memo; all of them or none."""
         path = self.cache_path
         if path is None or not path.exists():
             return
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-            if doc.get("format") != _CACHE_FORMAT or doc.get("version") != _CACHE_VERSION \
-                    or doc.get("fingerprint") != self.fingerprint:
-                raise ModelFormatError(f"{path}: not a reward cache of this problem")
-            for key, rec in doc["records"].items():
-                self._records.setdefault(_index(int(key)), RewardRecord(means=tuple(rec["means"]), **{
-                    k: (math.inf if rec[k] is None else rec[k]) for k in (
-                        "reward", "interaction_degree", "unacceptable_degree", "dl", "social_map_error", "success")}))
-        except (OSError, ValueError, KeyError, TypeError) as exc:  # JSONDecodeError is a ValueError
-            raise ModelFormatError(f"{path}: unreadable reward cache ({exc}); delete it to recompute") from None
+            doc = read_json(path, "reward cache")  # strict JSON, at most MAX_JSON_BYTES
+        except FileFormatError as exc:
+            raise FileFormatError(f"{exc}{_DELETE_HINT}") from None
+        records = _cache_records(doc, str(path), self.fingerprint)  # every record checked first
+        for s, rec in records.items():
+            self._records.setdefault(s, rec)
 
     def save(self) -> Path | None:
         """Write the cache file atomically (no-op without ``cache_dir`` or records); returns its path.
 
         Runs of the same problem share the file: under an exclusive lock on ``<file>.lock`` the
         records already on disk are read and merged with this memo's first, so concurrent
-        runs add to each other's records instead of overwriting them. Non-finite numbers (a
-        failed leg's ``dL``) are stored as ``null``: the file stays standard JSON."""
+        runs add to each other's records instead of overwriting them (a malformed file on disk
+        is refused, :meth:`_load`, not overwritten). Non-finite numbers (a failed plan's ``UD``
+        and ``dL``, both ``+inf``) are stored as ``null``, read back as ``+inf``: the file stays
+        standard JSON."""
         path = self.cache_path
         if path is None or (not self._records and not path.exists()):
             return None  # nothing to keep: no empty cache files (a gradient run memoises nothing)
@@ -378,7 +455,7 @@ class FeedbackReward:
             raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
         means = model.fis.relationship_means.detach().cpu().double().numpy()
         out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
-                            cost_weight=self.cost_weight)
+                            cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config())
         r = reward(out.interaction_degree, out.unacceptable_degree, out.dl, **self.weights) if out.success else 0.0
         return RewardRecord(means=tuple(float(v) for v in np.asarray(means, dtype=np.float64)), reward=float(r),
                             interaction_degree=float(out.interaction_degree),
@@ -457,6 +534,153 @@ class FeedbackReward:
 _WORKER: FeedbackReward | None = None
 
 
+def _default_robot():
+    """(URDF text, RobotModel) of the shipped robot in float64: the robot of the reward's plans
+    (``plan_scenario``'s default robot, passed explicitly so that the fingerprint hashes the one
+    used)."""
+    from .robot import RobotModel, read_urdf
+
+    text = read_urdf(None)
+    return text, RobotModel(text, dtype=torch.float64)
+
+
+def _kw_default(fn: Callable[..., Any], name: str) -> Any:
+    """The current default of ``fn``'s argument ``name`` (read each time: what a call without it uses)."""
+    return inspect.signature(fn).parameters[name].default
+
+
+def _plain(v: Any) -> Any:
+    """``v`` as JSON data for the fingerprint: numbers as themselves, non-finite floats as their
+    name (``"inf"``), other non-JSON values by ``repr``."""
+    if v is None or isinstance(v, (bool, str)):
+        return v
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else repr(float(v))
+    return repr(v)
+
+
+def _show(v: Any) -> str:
+    """A short ``repr`` of a JSON value for an error message."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _number(v: Any) -> float | None:
+    """``v`` as a float if it is a finite JSON number (not a bool), else None."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        f = float(v)
+    except OverflowError:  # an integer too large for a float
+        return None
+    return f if math.isfinite(f) else None
+
+
+_STATE_KEY = re.compile(r"0|[1-9][0-9]{0,3}")
+_DELETE_HINT = "; delete the file to recompute it"
+
+
+def parse_reward_cache(data: bytes | str, path: str | os.PathLike, fingerprint: str) -> dict[int, RewardRecord]:
+    """The records of a reward-cache file's bytes ``data`` (read from ``path``, named in errors)
+    for the problem ``fingerprint``, as ``{state: RewardRecord}``; every record is checked
+    before any is returned.
+
+    The document (written by :meth:`FeedbackReward.save`) is a JSON object: ``format``
+    (``"torchprox.reward-cache"``), ``version`` (this module's), ``fingerprint`` (16 hex digits,
+    the problem's), ``config`` (an object, informative) and ``records``, an object whose keys
+    are state indices (decimal, in ``[0, 1331)``) and whose values hold exactly: ``means`` (the
+    state's three means, each in [0, 1]), ``reward``, ``interaction_degree`` and
+    ``social_map_error`` (finite numbers >= 0), ``unacceptable_degree`` (a number >= 0, or
+    ``null`` = ``+inf`` for a failed plan), ``dl`` (m; a number, or ``null`` = ``+inf``: a failed
+    plan's, or a path with no true optimum) and ``success`` (a bool; a failed plan has
+    ``reward`` 0 and ``null`` for ``unacceptable_degree`` and ``dl``).
+
+    Raises:
+        FileFormatError: naming the file and the field (``records['17'].reward``), for any
+            malformed input bytes; the message says to delete the file to recompute.
+    """
+    source = str(os.fspath(path))
+    try:
+        doc = parse_json(data, source=source)
+    except FileFormatError as exc:
+        raise FileFormatError(f"{exc} (reward cache){_DELETE_HINT}") from None
+    return _cache_records(doc, source, fingerprint)
+
+
+def _cache_records(doc: Any, source: str, fingerprint: str) -> dict[int, RewardRecord]:
+    """:func:`parse_reward_cache` on a parsed JSON document ``doc`` read from ``source``."""
+
+    def bad(where: str, problem: str) -> FileFormatError:
+        return FileFormatError(f"{source}: {where}: {problem}{_DELETE_HINT}")
+
+    if not isinstance(doc, dict):
+        raise bad("top level", f"must be a JSON object (a reward cache), got {type(doc).__name__}")
+    unknown = sorted(set(doc) - {"format", "version", "fingerprint", "config", "records"})
+    if unknown:
+        raise bad(_show(unknown[0]), "unknown field of a reward cache")
+    if doc.get("format") != _CACHE_FORMAT:
+        raise bad("format", f"must be {_CACHE_FORMAT!r}, got {_show(doc.get('format'))}")
+    version = doc.get("version")
+    if isinstance(version, bool) or version != _CACHE_VERSION:
+        raise bad("version", f"must be {_CACHE_VERSION} (this torchprox's reward-cache version), got {_show(version)}")
+    if doc.get("fingerprint") != fingerprint:
+        raise bad("fingerprint", f"must be {fingerprint!r} (not a reward cache of this problem), "
+                                 f"got {_show(doc.get('fingerprint'))}")
+    if "config" in doc and not isinstance(doc["config"], dict):
+        raise bad("config", f"must be an object, got {type(doc['config']).__name__}")
+    records = doc.get("records")
+    if not isinstance(records, dict):
+        raise bad("records", f"must be an object {{state: record}}, got "
+                             f"{'nothing' if 'records' not in doc else type(records).__name__}")
+    out: dict[int, RewardRecord] = {}
+    for key, rec in records.items():
+        where = f"records[{key!r}]" if len(key) <= 40 else f"records[{key[:37]!r}...]"
+        if not _STATE_KEY.fullmatch(key) or int(key) >= N_STATES:
+            raise bad(where, f"the key must be a state index in [0, {N_STATES}) written in decimal")
+        s = int(key)
+        if not isinstance(rec, dict):
+            raise bad(where, f"must be an object (a record), got {type(rec).__name__}")
+        for f in _RECORD_FIELDS:
+            if f not in rec:
+                raise bad(f"{where}.{f}", "missing")
+        extra = sorted(set(rec) - set(_RECORD_FIELDS))
+        if extra:
+            raise bad(f"{where}.{_show(extra[0])}", "unknown field of a record")
+        means = rec["means"]
+        if not isinstance(means, list) or len(means) != 3:
+            raise bad(f"{where}.means", f"must be three numbers (Fam, Acq, Str), got {_show(means)}")
+        m = tuple(_number(v) for v in means)
+        want = means_of(s)
+        if any(v is None or not 0.0 <= v <= 1.0 for v in m) or np.abs(np.asarray(m) - want).max() > 1e-9:
+            raise bad(f"{where}.means", f"must be state {s}'s means {want.tolist()}, got {_show(means)}")
+        success = rec["success"]
+        if not isinstance(success, bool):
+            raise bad(f"{where}.success", f"must be true or false, got {_show(success)}")
+        vals: dict[str, float] = {}
+        for f in ("reward", "interaction_degree", "unacceptable_degree", "dl", "social_map_error"):
+            v = rec[f]
+            if v is None and f in ("unacceptable_degree", "dl"):
+                if f == "unacceptable_degree" and success:
+                    raise bad(f"{where}.{f}", "is null (a failed plan) but success is true")
+                vals[f] = math.inf
+                continue
+            x = _number(v)
+            if x is None or (f != "dl" and x < 0):
+                what = "a finite number" if f == "dl" else "a finite number >= 0"
+                raise bad(f"{where}.{f}", f"must be {what}{' or null' if f in ('unacceptable_degree', 'dl') else ''}"
+                                          f", got {_show(v)}")
+            vals[f] = x
+        if not success:
+            if vals["reward"] != 0.0:
+                raise bad(f"{where}.reward", f"must be 0 for a failed plan (success false), got {_show(rec['reward'])}")
+            if math.isfinite(vals["unacceptable_degree"]) or math.isfinite(vals["dl"]):
+                raise bad(where, "a failed plan (success false) has null unacceptable_degree and dl")
+        out[s] = RewardRecord(means=m, success=success, **vals)  # type: ignore[arg-type]
+    return out
+
+
 @contextlib.contextmanager
 def _locked(lock: Path):
     """An exclusive advisory lock (``fcntl.flock``) on ``lock``; no lock where fcntl is missing."""
@@ -474,7 +698,14 @@ def _locked(lock: Path):
 
 
 def _worker_init(spec: dict[str, Any]) -> None:
+    # Out of the caller's process group and deaf to SIGINT: a terminal's Ctrl-C reaches the
+    # caller alone, which stops the pool (and keeps what was computed) without a traceback from
+    # every worker.
+    import signal
+
     global _WORKER
+    os.setpgid(0, 0)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)
     _WORKER = FeedbackReward._from_spec(spec)
 
