@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -17,8 +19,9 @@ from torchprox.cli import main
 from torchprox.costmap import social_cost_map, to_ros_costmap
 from torchprox.planning.tasks import _head
 from torchprox.robot import RobotModel
-from torchprox.ros import (MAX_SOCIAL_COST, nav2_costs_from_pgm, obstacle_image, read_pgm, ros_cost_image,
-                           write_pgm)
+from torchprox.errors import OutputExistsError
+from torchprox.ros import (MAX_SOCIAL_COST, export_ros, nav2_costs_from_pgm, obstacle_image, read_pgm, ros_cost_image,
+                           ros_export_names, write_pgm)
 from torchprox.scenarios import Scenario, builtin_scenario, load_scenario
 
 WRITTEN = range(0, MAX_SOCIAL_COST + 1)  # the social costs an export writes, and 254 for obstacles
@@ -107,13 +110,13 @@ def test_cli_ros_export_is_loadable_without_torchprox(tmp_path, capsys):
     assert {glob[k]["plugin"] for k in ("static_layer", "social_layer")} == {"nav2_costmap_2d::StaticLayer"}
     node = params["torchprox_social_map"]["ros__parameters"]
     assert glob["social_layer"]["map_topic"] == node["map_topic"]
-    # the static layer gets the obstacles alone, so the live people are not counted twice
-    assert params["map_server"]["ros__parameters"]["yaml_filename"] == node["map_yaml"] == \
-        str((tmp_path / "thesis-truth_map.yaml").resolve())
+    # the static layer gets the obstacles alone, so the live people are not counted twice; bare
+    # names, opened in the export's folder on the robot
+    assert params["map_server"]["ros__parameters"]["yaml_filename"] == node["map_yaml"] == "thesis-truth_map.yaml"
     assert node["amplitude"] == pytest.approx(1.0) and node["head_frame"] == "Head"
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(node["model_path"])
+    sess = ort.InferenceSession(str(tmp_path / node["model_path"]))
     assert [i.name for i in sess.get_inputs()] == ["people", "points", "robot"]
 
 
@@ -161,3 +164,75 @@ def test_cli_export_errors(tmp_path, capsys):
     assert main(["export", "thesis-initial", "--format", "fll", "--scenario", "learning", "--out", str(tmp_path)]) == 2
     assert "--format ros" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "none.json"), "--format", "json", "--out", str(tmp_path)]) == 2
+
+
+def _strings(node):
+    """Every string scalar of a parsed YAML document."""
+    if isinstance(node, dict):
+        return [s for v in node.values() for s in _strings(v)]
+    if isinstance(node, list):
+        return [s for v in node for s in _strings(v)]
+    return [node] if isinstance(node, str) else []
+
+
+def test_ros_export_is_portable(tmp_path):
+    """Issue 11.8: nothing of the exporting machine in the parameter file; map_dir prefixes the paths."""
+    model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
+    out = tmp_path / "exporting-machine-folder"
+    written = export_ros(model, scenario, out, stem="m")
+    assert [p.name for p in written] == ros_export_names("m") and all(p.is_file() for p in written)
+    text = (out / "m_nav2.yaml").read_text()
+    assert str(tmp_path) not in text and "exporting-machine-folder" not in text
+    params = yaml.safe_load(text)
+    node = params["torchprox_social_map"]["ros__parameters"]
+    paths = [params["map_server"]["ros__parameters"]["yaml_filename"], node["model_path"], node["map_yaml"]]
+    assert paths == ["m_map.yaml", "m.onnx", "m_map.yaml"] and all((out / p).is_file() for p in paths)
+    files = [v for v in _strings(params) if re.search(r"\.(yaml|onnx|pgm|py)$", v)]  # (topics start with /)
+    assert sorted(files) == sorted(paths) and not any(v.startswith(("/", "~")) or ":" in v for v in files)
+    # the node's docstring names the files the export writes (STEM is the stem)
+    source = (out / "m_social_map_node.py").read_text()
+    names = set(re.findall(r"[\w*.-]+\.(?:py|yaml|onnx|pgm)\b", ast.get_docstring(ast.parse(source))))
+    assert {"STEM_social_map_node.py", "STEM_nav2.yaml", "STEM.onnx", "STEM_map.yaml"} <= names
+    for name in names:
+        assert (out / name.replace("STEM", "m")).is_file(), name
+    # its parameter defaults are the file names of export_ros's default stem
+    assert '("model_path", "model.onnx")' in source and '("map_yaml", "model_map.yaml")' in source
+    assert ros_export_names()[0] == "model.onnx" and ros_export_names()[4] == "model_map.yaml"
+    # the map YAMLs name their images bare: map_server resolves them against the YAML's folder
+    for name in ("m_map", "m_costmap"):
+        assert yaml.safe_load((out / f"{name}.yaml").read_text())["image"] == f"{name}.pgm"
+    for bad in ("", "  ", "a\nb", 3):
+        with pytest.raises(tp.InvalidInputError, match="map_dir"):
+            export_ros(model, scenario, tmp_path / "bad", map_dir=bad)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_ros_export_does_not_overwrite_without_asking(tmp_path):
+    """Issue 11.1/11.8: a second export into the folder raises before writing; overwrite=True
+    replaces it (here with map_dir: the robot's folder prefixes every path)."""
+    model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
+    written = export_ros(model, scenario, tmp_path, stem="m")
+    before = {p.name: p.read_bytes() for p in written}
+    other = tp.SocialModel.from_preset("thesis-truth")
+    with pytest.raises(OutputExistsError, match=r"m\.onnx.*--overwrite"):
+        export_ros(other, builtin_scenario("cross-room"), tmp_path, stem="m", map_dir="/opt/robot/maps")
+    assert {p.name: p.read_bytes() for p in written} == before
+    # one file of an export is enough, and it is the one named; nothing else is written
+    (tmp_path / "n_nav2.yaml").write_text("mine\n")
+    with pytest.raises(OutputExistsError, match="n_nav2.yaml"):
+        export_ros(model, scenario, tmp_path, stem="n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*before, "n_nav2.yaml"])
+    assert (tmp_path / "n_nav2.yaml").read_text() == "mine\n"
+    rewritten = export_ros(other, scenario, tmp_path, stem="m", map_dir="/opt/robot/maps/", overwrite=True)
+    assert [p.name for p in rewritten] == list(before)
+    assert (tmp_path / "m.onnx").read_bytes() != before["m.onnx"]
+    text = (tmp_path / "m_nav2.yaml").read_text()
+    assert str(tmp_path) not in text
+    params = yaml.safe_load(text)
+    node = params["torchprox_social_map"]["ros__parameters"]
+    assert params["map_server"]["ros__parameters"]["yaml_filename"] == node["map_yaml"] == "/opt/robot/maps/m_map.yaml"
+    assert node["model_path"] == "/opt/robot/maps/m.onnx"
+    assert [v for v in _strings(params) if v.endswith((".yaml", ".onnx"))] == [
+        "/opt/robot/maps/m_map.yaml", "/opt/robot/maps/m.onnx", "/opt/robot/maps/m_map.yaml"]
+    with pytest.raises(tp.InvalidInputError, match="overwrite"):
+        export_ros(model, scenario, tmp_path / "o", overwrite="yes")

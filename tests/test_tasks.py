@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -12,8 +13,53 @@ import torchprox as tp
 from torchprox.cli import main
 from torchprox.metrics import normalised_distance
 from torchprox.planning import cost_at
-from torchprox.planning.tasks import APPROACH_RADIUS, plan_scenario
-from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario
+from torchprox.planning import TRRTConfig
+from torchprox.planning.tasks import (APPROACH_RADIUS, FAILURE_KINDS, GOAL_IN_COLLISION, ITERATION_BUDGET_EXHAUSTED,
+                                      NO_COLLISION_FREE_PATH, NO_FREE_APPROACH_POSE, NO_PATH_UNDER_C_MAX,
+                                      START_IN_COLLISION, plan_scenario)
+from torchprox.scenarios import BUILTIN_SCENARIOS, Scenario, builtin_scenario
+
+
+def _no_constant(name):
+    raise AssertionError(f"plan.json holds {name}, which is not JSON")
+
+
+def _scenario(task, people, start, goal, room, obstacles=()):
+    return Scenario(name="failing", description="", task=task, start=start, goal=goal, room=room, obstacles=obstacles,
+                    people=torch.tensor(people, dtype=torch.float64).reshape(-1, 7))
+
+
+A_PERSON = [0.0, 0.0, 0.0, 0.5, 0.5]  # after x, y: vx, vy (standing), heading (facing +x), neutral factors
+FREE = ((0.5, 1.0), (2.5, 1.0), (3.0, 2.0))  # start, goal, room (m) of a small empty cross task
+#: issue 11.9: every way a plan fails, on small scenarios (a 3 m x 2 m room plans in a fraction of a second)
+FAILURES = {
+    "start in an obstacle": (_scenario("cross", [], *FREE, (((0.3, 0.8), (0.7, 1.2)),)), {},
+                             START_IN_COLLISION, "the start (0.50, 1.00) m lies in an obstacle"),
+    "start beside an obstacle": (_scenario("cross", [], *FREE, (((0.75, 0.8), (0.9, 1.2)),)), {},
+                                 START_IN_COLLISION, "circumscribed radius"),
+    "goal in an obstacle": (_scenario("cross", [], *FREE, (((2.3, 0.8), (2.7, 1.2)),)), {},
+                            GOAL_IN_COLLISION, "the goal (2.50, 1.00) m lies in an obstacle"),
+    "goal on the wall": (_scenario("cross", [], (0.5, 1.0), (3.0, 1.0), (3.0, 2.0)), {},
+                         GOAL_IN_COLLISION, "outside the room"),
+    "tiny iteration budget": (_scenario("cross", [], *FREE), {"config": TRRTConfig(max_iterations=1)},
+                              ITERATION_BUDGET_EXHAUSTED, "max_iterations = 1"),
+    "a wall across (T-RRT)": (_scenario("cross", [], *FREE, (((1.4, 0.0), (1.6, 2.0)),)),
+                              {"config": TRRTConfig(max_iterations=50)}, NO_COLLISION_FREE_PATH, "separate the start"),
+    "a wall across (grid)": (_scenario("cross", [], *FREE, (((1.4, 0.0), (1.6, 2.0)),)), {"planner": "grid"},
+                             NO_COLLISION_FREE_PATH, "separate the start"),
+    "a person across a corridor": (_scenario("cross", [[1.5, 0.5, *A_PERSON]], (0.2, 0.5), (2.8, 0.5), (3.0, 1.0)),
+                                   {"config": TRRTConfig(c_max=0.05, max_iterations=50)}, NO_PATH_UNDER_C_MAX,
+                                   "crosses cells costing more than c_max = 0.05"),
+    "a goal above c_max": (_scenario("cross", [[1.5, 0.5, *A_PERSON]], (0.2, 0.5), (2.0, 0.5), (3.0, 1.0)),
+                           {"config": TRRTConfig(c_max=0.5)}, NO_PATH_UNDER_C_MAX, "itself costs"),
+    # every approach candidate (about 1.1-1.3 m out) lies outside the 1.2 m room
+    "no approach pose": (_scenario("approach", [[0.6, 0.6, *A_PERSON]], (0.1, 0.1), None, (1.2, 1.2)), {},
+                         NO_FREE_APPROACH_POSE, "leg 1/1 (to person 0): every candidate"),
+    # person 0 stands in an obstacle; person 1, nearer, is visited first, then the robot gives up on 0
+    "no approach pose on a later leg": (_scenario("visit", [[3.5, 1.5, 0, 0, math.pi, 0.5, 0.5], [1.0, 1.5, *A_PERSON]],
+                                                  (0.3, 0.3), None, (4.0, 3.0), (((2.3, 0.0), (4.0, 3.0)),)), {},
+                                        NO_FREE_APPROACH_POSE, "leg 2/2 (to person 0)"),
+}
 
 
 @pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
@@ -57,10 +103,11 @@ def test_plans_avoid_obstacles_and_are_seeded():
 
 def test_plan_command_writes_json_and_png(tmp_path, capsys):
     assert main(["plan", "--scenario", "approach-1", "--seed", "2", "--out", str(tmp_path)]) == 0
-    doc = json.loads((tmp_path / "plan.json").read_text())
+    doc = json.loads((tmp_path / "plan.json").read_text(), parse_constant=_no_constant)
     for key in ("path", "start", "goal", "length_m", "cost", "optimal_length_m", "optimal_cost",
-                "interaction_degree", "unacceptable_degree", "min_distance_m", "plan_seconds"):
+                "interaction_degree", "unacceptable_degree", "min_distance_m", "plan_seconds", "failure_reason"):
         assert key in doc, key
+    assert doc["success"] is True and doc["failure_reason"] is None and doc["failure_kind"] is None
     assert doc["path"][0] == doc["start"] and doc["seed"] == 2
     assert (tmp_path / "plan.png").stat().st_size > 10_000
     assert "wrote" in capsys.readouterr().out
@@ -121,3 +168,33 @@ def test_grid_planner_as_the_robots_planner_gives_dl_zero_at_the_truth():
     assert plan_scenario(s, planner="grid").dl != 0.0  # the initial model's approach poses differ
     with pytest.raises(tp.InvalidInputError, match="planner"):
         plan_scenario(s, planner="rrt*")
+
+
+@pytest.mark.parametrize("case", list(FAILURES))
+def test_a_failed_plan_says_why_in_standard_json(case):
+    s, kwargs, kind, detail = FAILURES[case]
+    out = plan_scenario(s, seed=0, **kwargs)
+    assert not out.success and out.failure_kind == kind and kind in FAILURE_KINDS
+    assert out.failure_reason.startswith(f"{kind}: leg ") and detail in out.failure_reason, out.failure_reason
+    failed = [leg for leg in out.legs if not leg["success"]]
+    assert failed and failed[0]["failure_kind"] == kind and failed[0]["failure_reason"] == out.failure_reason
+    assert all(leg["failure_reason"] is None for leg in out.legs if leg["success"])
+    doc = out.to_json(s.start, s.goal)
+    text = json.dumps(doc, allow_nan=False)  # raises on inf / NaN
+    back = json.loads(text, parse_constant=_no_constant)
+    assert back["success"] is False and back["failure_kind"] == kind and back["failure_reason"] == out.failure_reason
+    assert back["length_m"] is None and back["cost"] is None and back["unacceptable_degree"] is None
+    if case == "no approach pose on a later leg":  # the first leg was planned and scored
+        assert [leg["person"] for leg in out.legs] == [1, 0] and out.legs[0]["success"]
+        assert out.legs[1]["goal"] is None and len(out.waypoints) == 1
+
+
+def test_a_failed_plan_command_writes_standard_json(tmp_path):
+    from torchprox.scenarios import save_scenario
+
+    s = FAILURES["start in an obstacle"][0]
+    save_scenario(s, tmp_path / "s.json")
+    assert main(["plan", "--scenario", str(tmp_path / "s.json"), "--out", str(tmp_path / "o")]) == 1
+    doc = json.loads((tmp_path / "o" / "plan.json").read_text(), parse_constant=_no_constant)
+    assert doc["success"] is False and doc["failure_kind"] == START_IN_COLLISION
+    assert doc["failure_reason"].startswith("start in collision: leg 1/1 (start to goal): the start (0.50, 1.00) m")

@@ -35,26 +35,37 @@ The layer parameters (:func:`nav2_layer_params`) and the node
     OccupancyGrid, evaluating the exported ONNX model on the map's cell centres each cycle. It
     publishes ``rint(100 c / 254)`` for costmap_2d costs ``c`` capped at 250, which the static
     layer turns back into ``floor(254 v / 100)``: the chain above without the image.
+
+Paths (:func:`export_ros`'s ``map_dir``)
+    Nothing of the exporting machine is written: the Nav2 parameter file names the model and the
+    obstacle map by their bare file names (``STEM.onnx``, ``STEM_map.yaml``), or under
+    ``map_dir`` (``--map-dir DIR``), the folder where the files will live on the robot. Nav2
+    does not resolve a parameter's path against the parameter file: map_server opens
+    ``yaml_filename``, and the node its ``model_path`` and ``map_yaml``, relative to the
+    process's working directory. So either start the nodes in the export's folder, or export
+    with ``map_dir`` the folder's absolute path on the robot. Inside a map YAML, ``image`` *is*
+    resolved against the YAML's own folder (nav2_map_server's ``map_io``), so the bare
+    ``STEM_map.pgm`` written there works wherever the folder goes (docs/deploy.md).
 """
 
 from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 import torch
 
 from ._io import atomic_path, atomic_write_text
 from .costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, social_cost_map, to_ros_costmap
-from .errors import InvalidInputError
+from .errors import InvalidInputError, OutputExistsError
 from .scenarios import Scenario
 from .social import SocialModel
 
 __all__ = ["FREE_THRESH", "MAP_MODE", "MAX_SOCIAL_COST", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros",
            "map_yaml", "nav2_costs_from_pgm", "nav2_layer_params", "obstacle_image", "read_pgm", "ros_cost_image",
-           "write_pgm"]
+           "ros_export_names", "write_pgm"]
 
 #: map_server's mode for graded costs (trinary, the default, would make every social cell unknown).
 MAP_MODE = "scale"
@@ -178,8 +189,10 @@ def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml
     * ``global_costmap``: the static layer, a ``social_layer`` that is Nav2's own
       ``StaticLayer`` subscribed to the node's OccupancyGrid, and the inflation layer.
 
-    Paths are written as given: pass absolute ones (ROS resolves relative paths against each
-    node's working directory, not this file's folder)."""
+    ``onnx_file`` and ``map_yaml_file`` are written as given (strings on the robot, not
+    resolved here). A relative path is opened by map_server and the node relative to their
+    working directory, not to this file's folder (module docstring, Paths): :func:`export_ros`
+    writes bare file names, or names under its ``map_dir``."""
     if not isinstance(model, SocialModel):
         raise InvalidInputError(f"the ros export needs a SocialModel, got {type(model).__name__}")
     amplitude = float(model.amplitude.detach())
@@ -220,33 +233,69 @@ global_costmap:
 """
 
 
+def ros_export_names(stem: str = "model") -> list[str]:
+    """The file names :func:`export_ros` writes for ``stem``, in the order it writes them."""
+    if not isinstance(stem, str) or not stem or "/" in stem or "\\" in stem:
+        raise InvalidInputError(f"stem must be a file-name stem without a folder, got {stem!r}")
+    return [f"{stem}.onnx", f"{stem}_costmap.pgm", f"{stem}_costmap.yaml", f"{stem}_map.pgm", f"{stem}_map.yaml",
+            f"{stem}_nav2.yaml", f"{stem}_social_map_node.py"]
+
+
+def _robot_path(map_dir: str | None, name: str) -> str:
+    """``name`` as the robot opens it: bare, or under ``map_dir`` (a POSIX folder on the robot)."""
+    return name if map_dir is None else str(PurePosixPath(map_dir) / name)
+
+
 def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *, stem: str = "model",
-               robot=None) -> list[Path]:
-    """Write, in ``out``:
+               robot=None, map_dir: str | None = None, overwrite: bool = False) -> list[Path]:
+    """Write, in ``out`` (the names of :func:`ros_export_names`):
 
     * ``<stem>.onnx``: the model's cost function;
     * ``<stem>_costmap.pgm`` + ``.yaml``: the scenario's social costs and obstacles (module docstring);
     * ``<stem>_map.pgm`` + ``.yaml``: its obstacles alone, for the static layer;
-    * ``<stem>_nav2.yaml``: the Nav2 parameters (:func:`nav2_layer_params`, with absolute paths);
+    * ``<stem>_nav2.yaml``: the Nav2 parameters (:func:`nav2_layer_params`);
     * ``<stem>_social_map_node.py``: the ROS 2 node that feeds the social layer (numpy,
       onnxruntime, PyYAML and rclpy; no torch).
+
+    Args:
+        map_dir: the folder where these files will live on the robot (``--map-dir``; a POSIX
+            path, best absolute, e.g. ``/opt/robot/maps``). The parameter file then names
+            ``map_dir/<stem>.onnx`` and ``map_dir/<stem>_map.yaml``. None (default): bare file
+            names, which map_server and the node open relative to their working directory, so
+            start them in the folder the files are in (module docstring, Paths). Nothing of
+            ``out`` is written into any file.
+        overwrite: replace files of an earlier export. False (default): if any of the files
+            exists in ``out``, raise :class:`~torchprox.errors.OutputExistsError` naming the
+            first one, before anything is written.
 
     Returns the paths written."""
     from .export import export_model
 
-    if not isinstance(stem, str) or not stem or "/" in stem or "\\" in stem:
-        raise InvalidInputError(f"stem must be a file-name stem without a folder, got {stem!r}")
-    out = Path(out).resolve()
+    names = ros_export_names(stem)
+    if map_dir is not None:
+        if isinstance(map_dir, os.PathLike):
+            map_dir = os.fspath(map_dir)
+        if not isinstance(map_dir, str) or not map_dir.strip() or any(ch in map_dir for ch in "\n\r\0"):
+            raise InvalidInputError(f"map_dir must be a non-empty folder path (on the robot), got {map_dir!r}")
+    if not isinstance(overwrite, (bool, np.bool_)):
+        raise InvalidInputError(f"overwrite must be a bool, got {overwrite!r}")
+    out = Path(out)
+    if not overwrite:
+        for name in names:
+            if os.path.lexists(out / name):
+                raise OutputExistsError(f"{str(out / name)!r} already exists; pass --overwrite (overwrite=True) "
+                                        f"to replace it and the rest of the ros export")
     image = ros_cost_image(model, scenario, robot=robot)
     node_source = Path(__file__).resolve().parent / "data" / "social_map_node.py"
-    written = [export_model(model, out / f"{stem}.onnx"),
-               write_pgm(out / f"{stem}_costmap.pgm", image),
-               atomic_write_text(out / f"{stem}_costmap.yaml", map_yaml(f"{stem}_costmap.pgm", scenario)),
-               write_pgm(out / f"{stem}_map.pgm", obstacle_image(scenario)),
-               atomic_write_text(out / f"{stem}_map.yaml", map_yaml(f"{stem}_map.pgm", scenario)),
-               atomic_write_text(out / f"{stem}_nav2.yaml",
-                                 nav2_layer_params(model, out / f"{stem}.onnx", out / f"{stem}_map.yaml")),
-               atomic_write_text(out / f"{stem}_social_map_node.py", node_source.read_text(encoding="utf-8"))]
+    onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node = names
+    params = nav2_layer_params(model, _robot_path(map_dir, onnx), _robot_path(map_dir, map_yaml_name))
+    written = [export_model(model, out / onnx),
+               write_pgm(out / costmap_pgm, image),
+               atomic_write_text(out / costmap_yaml, map_yaml(costmap_pgm, scenario)),
+               write_pgm(out / map_pgm, obstacle_image(scenario)),
+               atomic_write_text(out / map_yaml_name, map_yaml(map_pgm, scenario)),
+               atomic_write_text(out / nav2, params),
+               atomic_write_text(out / node, node_source.read_text(encoding="utf-8"))]
     return written
 
 

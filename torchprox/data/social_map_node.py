@@ -2,22 +2,31 @@
 """torchprox social map node for ROS 2 / Nav2: runs an exported ONNX model on the people a robot
 detects and publishes their costs as a nav_msgs/OccupancyGrid for Nav2's StaticLayer.
 
-Written by ``torchprox export --format ros`` beside the model, the maps and ``*_nav2.yaml``; it
-needs numpy, onnxruntime and PyYAML, and rclpy, nav_msgs, std_msgs and tf2_ros to run as a node
-(not torch, not torchprox). docs/deploy.md describes it.
+``torchprox export --format ros`` writes this file as ``STEM_social_map_node.py``, STEM being
+the export's stem (the model file's name without its suffix, or the preset's name), beside
+``STEM.onnx`` (the model), ``STEM_map.yaml`` + ``STEM_map.pgm`` (the obstacle map, whose grid
+the costs are published on), ``STEM_costmap.yaml`` + ``STEM_costmap.pgm`` (a snapshot with the
+scenario's people) and ``STEM_nav2.yaml`` (this node's parameters, map_server's and the
+costmap's). It needs numpy, onnxruntime and PyYAML, and rclpy, nav_msgs, std_msgs and tf2_ros to
+run as a node (not torch, not torchprox). docs/deploy.md describes it. Start it in the folder of
+the export (``STEM_nav2.yaml`` names the files there by bare name unless it was exported with
+``--map-dir``; relative paths are opened against the working directory):
 
-    ros2 run ... or: python3 social_map_node.py --ros-args --params-file model_nav2.yaml
+    python3 STEM_social_map_node.py --ros-args --params-file STEM_nav2.yaml
 
-Parameters (node ``torchprox_social_map``, all in ``*_nav2.yaml``):
-    model_path: the ONNX model (inputs people (N, 7), points (M, 2), robot (2,), float32; output cost (M,)).
-    map_yaml: the map whose grid the costs are published on (origin, resolution, size).
+Parameters (node ``torchprox_social_map``, all in ``STEM_nav2.yaml``; the defaults are the
+names of STEM ``model``):
+    model_path: the ONNX model ``STEM.onnx`` (inputs people (N, 7), points (M, 2), robot (2,),
+        float32; output cost (M,)).
+    map_yaml: ``STEM_map.yaml``, the map whose grid the costs are published on (origin, resolution,
+        size; its ``image`` is opened beside it).
     people_topic: std_msgs/Float32MultiArray, N x 7 row-major: x, y (m, map frame), vx, vy (m/s),
         heading (rad), gender (0 man .. 1 woman), relationship (0 family .. 1 stranger).
     map_topic: where the OccupancyGrid goes (the social layer's ``map_topic``).
     head_frame, map_frame: TF frames; the perception range is measured from the head frame's
         floor point (torchprox SPEC decision 14).
     amplitude: the model's cost that maps to costmap_2d's 252.
-    publish_rate_hz: how often to publish.
+    publish_rate_hz: how often to publish (Hz).
 
 OccupancyGrid values (:meth:`SocialMap.occupancy`): costmap_2d costs ``c = 252 cost / A``
 capped at :data:`MAX_SOCIAL_COST` (250), then ``v = rint(100 c / 254)``, at most 98. The static

@@ -16,6 +16,28 @@ the person (within 75 degrees of their heading) where the others' estimated cost
 failing that (a group facing inward has its members' fronts toward each other), among those all
 around the person where the others' cost stays below the private threshold. People are visited
 nearest first.
+
+Failures (:attr:`PlanOutcome.failure_reason`)
+    A plan that fails is an outcome, not an exception: ``success`` is False and
+    ``failure_reason`` says why, as ``"KIND: leg K/N (...): details"`` with ``KIND`` one of
+    :data:`FAILURE_KINDS` (also in ``failure_kind``), for the first leg that failed:
+
+    * :data:`START_IN_COLLISION`: the leg's start lies in an obstacle inflated by the robot
+      footprint's circumscribed radius, or outside the room;
+    * :data:`GOAL_IN_COLLISION`: the same for the goal (a ``cross`` scenario's goal);
+    * :data:`NO_FREE_APPROACH_POSE`: every approach-pose candidate around the person is blocked
+      (the leg is skipped; the robot goes on to the next person from where it stands);
+    * :data:`NO_COLLISION_FREE_PATH`: the inflated obstacles separate the start from the goal;
+    * :data:`NO_PATH_UNDER_C_MAX` (T-RRT): the goal itself costs more than ``TRRTConfig.c_max``,
+      or every way to it crosses cells that do (people block the way);
+    * :data:`ITERATION_BUDGET_EXHAUSTED` (T-RRT): a way under ``c_max`` exists, but the tree did
+      not reach the goal in ``TRRTConfig.max_iterations`` samples.
+
+    The last three are told apart, after T-RRT failed, by the 4-connected components of the
+    estimated map's finite cells and of its cells costing at most ``c_max`` (an edge passes
+    through a 4-connected chain of cells); nothing of this runs, and no random number is drawn
+    for it, when a leg succeeds. The failed legs' entries in ``legs`` carry their own
+    ``failure_kind`` and ``failure_reason``.
 """
 
 from __future__ import annotations
@@ -32,20 +54,43 @@ from ..costmap import merge_static, social_cost_map
 from ..errors import InvalidInputError
 from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
-from .grid_planner import plan_grid
-from .objective import DEFAULT_COST_WEIGHT, cost_at, inflate_obstacles
+from .grid_planner import GridPlanResult, plan_grid
+from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .trrt import TRRTConfig, plan_trrt
 
-__all__ = ["APPROACH_RADIUS", "PlanOutcome", "approach_pose", "plan_scenario", "planning_map"]
+__all__ = ["APPROACH_RADIUS", "FAILURE_KINDS", "GOAL_IN_COLLISION", "ITERATION_BUDGET_EXHAUSTED",
+           "NO_COLLISION_FREE_PATH", "NO_FREE_APPROACH_POSE", "NO_PATH_UNDER_C_MAX", "PlanOutcome",
+           "START_IN_COLLISION", "approach_pose", "plan_scenario", "planning_map"]
 
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
 APPROACH_RADIUS = 2.5
 _FRONT_CONE = math.radians(75.0)
 
+#: Why a plan failed (:attr:`PlanOutcome.failure_kind`; the module docstring, Failures).
+START_IN_COLLISION = "start in collision"
+GOAL_IN_COLLISION = "goal in collision"
+NO_FREE_APPROACH_POSE = "no free approach pose"
+NO_COLLISION_FREE_PATH = "no collision-free path"
+NO_PATH_UNDER_C_MAX = "no path under c_max"
+ITERATION_BUDGET_EXHAUSTED = "iteration budget exhausted"
+FAILURE_KINDS = (START_IN_COLLISION, GOAL_IN_COLLISION, NO_FREE_APPROACH_POSE, NO_COLLISION_FREE_PATH,
+                 NO_PATH_UNDER_C_MAX, ITERATION_BUDGET_EXHAUSTED)
+
 
 @dataclass
 class PlanOutcome:
-    """What :func:`plan_scenario` found; ``to_json`` gives the ``plan.json`` document."""
+    """What :func:`plan_scenario` found; ``to_json`` gives the ``plan.json`` document.
+
+    Lengths are in metres, costs are objective values ``J = L + w * integral c ds`` (metres),
+    ``plan_seconds`` wall-clock seconds. On failure ``length_m``, ``cost`` and
+    ``unacceptable_degree`` are ``inf``; ``true_optimal_length_m`` is ``inf`` when the true
+    model leaves a person no approach pose or the grid finds no path on the true map; ``to_json``
+    writes every non-finite number as ``null``.
+
+    ``failure_kind`` is None on success, else one of :data:`FAILURE_KINDS` (the first failed
+    leg's); ``failure_reason`` is None on success, else ``"KIND: leg K/N (...): details"``
+    naming the leg, the person, the point and the setting involved (module docstring, Failures).
+    """
 
     scenario: str
     task: str
@@ -66,6 +111,8 @@ class PlanOutcome:
     personal_fraction: float
     plan_seconds: float
     legs: list[dict[str, Any]] = field(default_factory=list)
+    failure_reason: str | None = None
+    failure_kind: str | None = None
 
     @property
     def dl(self) -> float:
@@ -73,10 +120,13 @@ class PlanOutcome:
         return self.length_m - self.true_optimal_length_m
 
     def to_json(self, start, goal) -> dict[str, Any]:
+        """The ``plan.json`` document: standard JSON (``json.dumps(..., allow_nan=False)`` accepts
+        it), every non-finite number written as ``null``, with ``failure_kind`` and
+        ``failure_reason`` (``null`` on success)."""
         def f(x: float) -> float | None:
             return float(x) if math.isfinite(x) else None
 
-        return {
+        return _json_safe({
             "scenario": self.scenario, "task": self.task, "seed": self.seed, "success": self.success,
             "start": [float(v) for v in start], "goal": None if goal is None else [float(v) for v in goal],
             "waypoints": [[float(a), float(b)] for a, b in self.waypoints],
@@ -87,7 +137,25 @@ class PlanOutcome:
             "unacceptable_degree": self.unacceptable_degree, "min_distance_m": f(self.min_distance_m),
             "intimate_fraction": self.intimate_fraction, "personal_fraction": self.personal_fraction,
             "plan_seconds": self.plan_seconds, "legs": self.legs,
-        }
+            "failure_kind": self.failure_kind, "failure_reason": self.failure_reason,
+        })
+
+
+def _json_safe(x):
+    """``x`` with numpy scalars and arrays as Python values and every non-finite float as None."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
 
 
 def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated: np.ndarray) -> np.ndarray:
@@ -164,7 +232,8 @@ def _visit_order(scenario: Scenario, start) -> list[int]:
 
 def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, order: list[int]):
     """Yield (leg start, leg goal, merged estimated map, person index or None, head floor point)
-    along the task; the robot faces along each leg it has driven."""
+    along the task; the robot faces along each leg it has driven. The goal is None for a person
+    with no free approach pose: the robot stays where it is for the next person."""
     pos, yaw = scenario.start, scenario.yaw
     if scenario.task == "cross":
         head = _head(robot, pos, yaw)
@@ -174,9 +243,9 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
         head = _head(robot, pos, yaw)
         merged = _merged(model, scenario, head, inflated)
         goal = approach_pose(model, scenario, i, head, merged, pos)
-        if goal is None:
-            raise InvalidInputError(f"no free approach pose for person {i} in scenario {scenario.name!r}")
         yield pos, goal, merged, i, head
+        if goal is None:
+            continue
         yaw = math.atan2(goal[1] - pos[1], goal[0] - pos[0])
         pos = goal
 
@@ -191,7 +260,11 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     ``seed``) or ``"grid"`` (the grid-optimal planner on the estimated map: deterministic, and
     on the true model exactly the plan behind ``L_opt``, so ``dL = 0`` there; the learners'
     reward uses it, docs/learning.md). Either way the reference ``optimal_*`` fields are the
-    grid-optimal planner's on the estimated map."""
+    grid-optimal planner's on the estimated map.
+
+    A plan that fails is returned, not raised: ``success`` False, with
+    :attr:`PlanOutcome.failure_kind` and :attr:`PlanOutcome.failure_reason` (module docstring,
+    Failures). :class:`~torchprox.errors.InvalidInputError` is for bad arguments only."""
     from ..metrics import evaluate_path
     from ..robot import RobotModel
 
@@ -210,10 +283,14 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     grid = scenario.grid()
-    inflated = inflate_obstacles(scenario.occupancy(), grid, robot.footprint().circumscribed_radius)
+    occupancy = scenario.occupancy()
+    radius = float(robot.footprint().circumscribed_radius)
+    inflated = inflate_obstacles(occupancy, grid, radius)
     order = _visit_order(scenario, scenario.start)
+    n_legs = 1 if scenario.task == "cross" else len(order)
     t0 = time.perf_counter()
     paths, optimal, legs, waypoints = [], [], [], []
+    failures: list[tuple[str, str]] = []
     cost = optimal_cost = 0.0
     success = True
     ids = np.zeros(len(scenario.people))
@@ -222,18 +299,42 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     intimate = personal = 0.0
     rng = np.random.default_rng(seed)
     for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
-        ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight)
-        res = plan_trrt(merged, grid, start, goal, config=config, seed=rng) if planner == "trrt" else ref
+        where = "leg 1/1 (start to goal)" if person is None else f"leg {len(legs) + 1}/{n_legs} (to person {person})"
+        if goal is None:  # no approach pose: nothing to plan, the robot stays for the next person
+            detail = (f"every candidate at r = {APPROACH_RADIUS} around person {person} (at "
+                      f"{_xy(scenario.people[person, :2].tolist())}) lies in an obstacle, outside the room, or where "
+                      f"the others' estimated cost reaches the private threshold; the robot stays at {_xy(start)}")
+            failures.append((NO_FREE_APPROACH_POSE, f"{NO_FREE_APPROACH_POSE}: {where}: {detail}"))
+            legs.append({"start": list(start), "goal": None, "person": person, "success": False, "cost": None,
+                         "optimal_cost": None, "iterations": None, "seconds": 0.0,
+                         "failure_kind": failures[-1][0], "failure_reason": failures[-1][1]})
+            success = False
+            cost += math.inf
+            optimal_cost += math.inf
+            continue
+        failure = _blocked(merged, grid, occupancy, radius, start, goal, planner, config)
+        ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight) if _inside(grid, start, goal) else \
+            GridPlanResult(np.empty((0, 2)), False, math.inf, math.inf, 0.0)
+        res = None
+        if failure is None:  # the same calls, in the same order, as before failures were reported
+            res = plan_trrt(merged, grid, start, goal, config=config, seed=rng) if planner == "trrt" else ref
+            if not res.success:
+                failure = _why(merged, grid, radius, start, goal, planner, config, res)
+        ok = res is not None and bool(res.success)
         waypoints.append(goal)
-        legs.append({"start": list(start), "goal": list(goal), "person": person, "success": res.success,
-                     "cost": res.objective if res.success else None, "optimal_cost": ref.objective,
-                     "iterations": res.iterations if planner == "trrt" else None, "seconds": res.seconds})
-        success &= res.success
-        cost += res.objective
+        legs.append({"start": list(start), "goal": list(goal), "person": person, "success": ok,
+                     "cost": res.objective if ok else None, "optimal_cost": ref.objective,
+                     "iterations": res.iterations if res is not None and planner == "trrt" else None,
+                     "seconds": res.seconds if res is not None else 0.0, "failure_kind": None, "failure_reason": None})
+        if failure is not None:
+            failures.append((failure[0], f"{failure[0]}: {where}: {failure[1]}"))
+            legs[-1]["failure_kind"], legs[-1]["failure_reason"] = failures[-1]
+        success &= ok
+        cost += res.objective if res is not None else math.inf
         optimal_cost += ref.objective
-        paths.append(res.path if res.success else np.asarray([start, goal], dtype=np.float64))
+        paths.append(res.path if ok else np.asarray([start, goal], dtype=np.float64))
         optimal.append(ref.path)
-        if res.success and len(scenario.people):
+        if ok and len(scenario.people):
             m = evaluate_path(res.path, scenario.people, head.detach().cpu().numpy(), truth)
             ids = np.maximum(ids, m.interaction_degrees)
             ud += m.unacceptable_degree
@@ -243,11 +344,19 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     seconds = time.perf_counter() - t0
     path = _concat(paths)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if success else math.inf
-    # L_opt: the grid-optimal plan of the same task on the true map (true approach poses)
+    # L_opt: the grid-optimal plan of the same task on the true map (true approach poses); inf
+    # when the truth leaves a person no approach pose (or the start or goal off the grid)
     true_len = 0.0
     for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
+        if goal is None or not _inside(grid, start, goal):
+            true_len = math.inf
+            break
         true_len += plan_grid(merged, grid, start, goal, cost_weight=cost_weight).length_m
     opt = _concat(optimal)
+    reason = None
+    if failures:
+        more = len(failures) - 1
+        reason = failures[0][1] + (f" (and {more} more failed leg{'s' if more > 1 else ''}: see legs)" if more else "")
     return PlanOutcome(
         scenario=scenario.name, task=scenario.task, seed=seed, success=bool(success), path=path, waypoints=waypoints,
         length_m=length, cost=cost if success else math.inf, optimal_path=opt,
@@ -256,7 +365,73 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         unacceptable_degree=ud if success else math.inf, min_distance_m=min_dist,
         intimate_fraction=intimate / length if success and length > 0 else 0.0,
         personal_fraction=personal / length if success and length > 0 else 0.0, plan_seconds=seconds, legs=legs,
+        failure_reason=reason, failure_kind=failures[0][0] if failures else None,
     )
+
+
+def _xy(p) -> str:
+    return f"({float(p[0]):.2f}, {float(p[1]):.2f}) m"
+
+
+def _inside(grid, *points) -> bool:
+    return all(bool(cell_of(np.asarray(p, dtype=np.float64), grid)[2]) for p in points)
+
+
+def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, start, goal, planner: str,
+             config: TRRTConfig) -> tuple[str, str] | None:
+    """(kind, details) when the leg cannot be planned at all: its start or goal in collision
+    (lethal on ``merged``: an obstacle inflated by ``radius`` m, or off the grid), or, for
+    T-RRT, a goal costing more than ``c_max``; else None. The conditions under which
+    :func:`plan_trrt` would raise (and :func:`plan_grid` fail) on the leg."""
+    for kind, label, p in ((START_IN_COLLISION, "start", start), (GOAL_IN_COLLISION, "goal", goal)):
+        row, col, inside = cell_of(np.asarray(p, dtype=np.float64), grid)
+        if not bool(inside):
+            x_min, x_max, y_min, y_max = grid.extent
+            return kind, (f"the {label} {_xy(p)} lies outside the room's grid (x in [{x_min:g}, {x_max:g}), "
+                          f"y in [{y_min:g}, {y_max:g}) m)")
+        if not math.isfinite(float(merged[row, col])):
+            where = "in an obstacle" if occupancy[row, col] else \
+                f"within the robot footprint's circumscribed radius ({radius:.2f} m) of an obstacle"
+            return kind, f"the {label} {_xy(p)} lies {where}"
+    if planner == "trrt":
+        c_goal = float(cost_at(merged, grid, np.asarray(goal, dtype=np.float64)))
+        if c_goal > config.c_max:
+            return NO_PATH_UNDER_C_MAX, (f"the goal {_xy(goal)} itself costs {c_goal:.3g} > c_max = "
+                                         f"{config.c_max:g} (TRRTConfig.c_max)")
+    return None
+
+
+def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: str, config: TRRTConfig,
+         res) -> tuple[str, str]:
+    """(kind, details) of a planner's failure on a leg whose start and goal are free (module
+    docstring, Failures): 4-connected components of the finite cells, then of the cells costing
+    at most ``c_max``. Reads ``merged`` only: no random number, no effect on other legs."""
+    from scipy import ndimage
+
+    (sr, sc, _), (gr, gc, _) = (cell_of(np.asarray(p, dtype=np.float64), grid) for p in (start, goal))
+    sr, sc, gr, gc = int(sr), int(sc), int(gr), int(gc)
+    finite = np.isfinite(merged)
+    labels, _ = ndimage.label(finite)
+    if planner != "trrt" or labels[sr, sc] != labels[gr, gc]:
+        return NO_COLLISION_FREE_PATH, (f"the obstacles, inflated by the robot footprint's circumscribed radius "
+                                        f"({radius:.2f} m), separate the start {_xy(start)} from the goal {_xy(goal)}")
+    c_max = float(config.c_max)
+    labels, _ = ndimage.label(finite & (merged <= c_max))
+    if merged[sr, sc] <= c_max:
+        reached = {int(labels[sr, sc])}
+    else:  # the root may cost more: its first edge (at most step long) leaves it for a cell under c_max
+        xs, ys = (a.numpy() for a in grid.axes(torch.float64))
+        near = (xs[None, :] - float(start[0])) ** 2 + (ys[:, None] - float(start[1])) ** 2 <= float(config.step) ** 2
+        reached = {int(v) for v in np.unique(labels[near])} - {0}
+    if int(labels[gr, gc]) not in reached:
+        return NO_PATH_UNDER_C_MAX, (f"every way from the start {_xy(start)} to the goal {_xy(goal)} crosses cells "
+                                     f"costing more than c_max = {c_max:g} (TRRTConfig.c_max): people block the way")
+    searches = f" over {config.restarts} searches" if config.restarts > 1 else ""
+    samples = f"{res.iterations} sample{'' if res.iterations == 1 else 's'}"
+    return ITERATION_BUDGET_EXHAUSTED, (f"T-RRT drew {samples}{searches} (TRRTConfig.max_iterations = "
+                                        f"{config.max_iterations} per search) without reaching the goal {_xy(goal)}, "
+                                        f"though a way under c_max = {c_max:g} exists: raise max_iterations or try "
+                                        f"another seed")
 
 
 def _concat(paths: list[np.ndarray]) -> np.ndarray:
