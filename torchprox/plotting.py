@@ -1,4 +1,15 @@
-"""Figures: membership functions (Fig. 3.5), personal-space panels (Fig. 3.6), cost maps.
+"""Figures: membership functions (Fig. 3.5), personal-space panels (Fig. 3.6), cost maps, plans,
+approach trials (Figs. 5.11-5.15) and a learning run's maps, curves and memberships.
+
+Every figure labels its axes with units, has a legend entry for each kind of marker and line, and
+stays readable at laptop size (at most about 13.5 in wide, no text under 9 pt). Shared conventions:
+
+* people: grey dot = man (gender ``r_g < 0.5``), white dot = woman, white arrow = heading;
+* the robot's start: green square; a goal: blue ring; obstacles: hatched dark-grey boxes;
+* social cost maps: ``magma_r`` from light (cost 0) to black (the amplitude ``A``); the cost is
+  dimensionless;
+* models: initial = dashed grey, learned = solid in the term's colour, true = a thick light line
+  in the term's colour underneath (so that it shows where the learned curve covers it).
 
 matplotlib is imported lazily with the non-interactive Agg backend; figures are saved atomically.
 """
@@ -7,15 +18,25 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import torch
 
 from ._io import atomic_write_with
 from .costmap import Grid, social_cost_map
+from .errors import InvalidInputError
 from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
 
-__all__ = ["plot_approach", "plot_cost_map", "plot_memberships", "plot_personal_space_panels", "save_figure"]
+__all__ = ["LEARNING_CURVES", "MIN_FONT_SIZE", "plot_approach", "plot_cost_map", "plot_learning_curves",
+           "plot_learning_maps", "plot_memberships", "plot_model_memberships", "plot_personal_space_panels",
+           "plot_plan", "save_figure"]
+
+#: Smallest font size (pt) any figure uses.
+MIN_FONT_SIZE = 9.0
+_LEGEND_FONT = 9.5
+_COST_LABEL = "social cost (dimensionless, 0 = none, A = at a person's centre)"
 
 
 def _plt():
@@ -36,36 +57,211 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = 120) -> Path:
         plt.close(fig)
 
 
-def plot_memberships(fis: SocialFIS, *, compare: SocialFIS | None = None, labels=("model", "compare")):
-    """Fig. 3.5: the input MFs (gender, perception range, relationship) and the output MFs.
-    ``compare`` (e.g. the ``thesis-truth`` FIS) is drawn dashed in the same colours."""
+# ---------------------------------------------------------------------------------------- scenes
+
+def _arrow_handler():
+    """Legend handler drawing a FancyArrow proxy as a small arrow (the people's heading)."""
+    from matplotlib.legend_handler import HandlerPatch
+    from matplotlib.patches import FancyArrow
+
+    def make(legend, orig_handle, xdescent, ydescent, width, height, fontsize):
+        return FancyArrow(-xdescent, -ydescent + height / 2, width, 0, width=0.25 * height,
+                          head_width=0.9 * height, head_length=0.45 * width, length_includes_head=True)
+
+    return {FancyArrow: HandlerPatch(patch_func=make)}
+
+
+def _heading_proxy():
+    from matplotlib.patches import FancyArrow
+
+    return FancyArrow(0, 0, 1, 0, fc="w", ec="k", lw=0.8, label="heading (arrow)")
+
+
+def _legend(target, handles=None, **kwargs):
+    """``target.legend`` (an Axes or a Figure) with the heading-arrow handler and readable fonts;
+    ``handles`` default to the labelled artists of ``target`` (the first Axes' for a Figure)."""
+    from matplotlib.figure import FigureBase
+
+    if handles is None:
+        ax = target.axes[0] if isinstance(target, FigureBase) else target
+        handles = ax.get_legend_handles_labels()[0]
+    kwargs.setdefault("fontsize", _LEGEND_FONT)
+    return target.legend(handles=handles, handler_map=_arrow_handler(), **kwargs)
+
+
+def _draw_people(ax, people, *, arrow: float = 0.6, label: bool = True) -> None:
+    """People (N, 7) as dots (grey: man, white: woman) with heading arrows ``arrow`` m long;
+    ``label``: give the first man and the first woman a legend label."""
+    rows = [] if people is None else torch.as_tensor(people).detach().cpu().double().tolist()
+    seen = set()
+    for x, y, _, _, heading, gender, _ in rows:
+        kind = "man" if gender < 0.5 else "woman"
+        style = ({"color": "0.45", "mec": "w"} if kind == "man" else {"color": "w", "mec": "k"})
+        rule = "gender < 0.5" if kind == "man" else "gender >= 0.5"
+        lab = f"person: {kind} ({rule})" if label and kind not in seen else "_nolegend_"
+        seen.add(kind)
+        ax.arrow(x, y, arrow * math.cos(heading), arrow * math.sin(heading), width=0.045 * arrow / 0.6,
+                 head_width=0.22 * arrow / 0.6, head_length=0.2 * arrow / 0.6, length_includes_head=True,
+                 fc="w", ec="k", lw=0.8, zorder=5)
+        ax.plot(x, y, "o", ms=9, mew=1.4, zorder=6, label=lab, **style)
+
+
+def _draw_robot(ax, xy, *, label: bool = True, text: str = "robot start") -> None:
+    ax.plot(float(xy[0]), float(xy[1]), "s", color="tab:green", mec="k", mew=1.2, ms=10, zorder=7,
+            label=text if label else "_nolegend_")
+
+
+def _draw_goal(ax, xy, *, label: bool = True) -> None:
+    ax.plot(float(xy[0]), float(xy[1]), "o", mfc="none", mec="tab:blue", mew=2.5, ms=16, zorder=10,
+            label="goal" if label else "_nolegend_")
+
+
+def _draw_obstacles(ax, obstacles, *, label: bool = True) -> None:
+    from matplotlib.patches import Rectangle
+
+    for i, ((x0, y0), (x1, y1)) in enumerate(obstacles):
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fc="0.3", ec="k", hatch="//", lw=1.0, zorder=4,
+                               label="obstacle" if label and i == 0 else "_nolegend_"))
+
+
+def _scene_handles(ax, people) -> list:
+    """The labelled artists of ``ax`` plus the heading-arrow proxy when there are people."""
+    handles = ax.get_legend_handles_labels()[0]
+    if people is not None and len(people):
+        handles.append(_heading_proxy())
+    return handles
+
+
+def _colorbar(fig, im, ax, label: str):
+    """A colourbar just right of ``ax``, as tall as the drawn map (an inset axes follows the
+    equal-aspect box, where ``fig.colorbar(ax=...)`` spans the whole layout cell)."""
+    cax = ax.inset_axes([1.04, 0.0, 0.045, 1.0])
+    return fig.colorbar(im, cax=cax, label=label)
+
+
+def _map_axes(ax, grid: Grid) -> None:
+    ax.set_xlim(grid.extent[:2])
+    ax.set_ylim(grid.extent[2:])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+# ----------------------------------------------------------------------------------- memberships
+
+#: (variable, panel title, x label) of the four membership panels.
+_MF_PANELS = (
+    ("gender", "(a) input: gender (M, Fe)", r"gender $r_g$ (0 = male, 1 = female)"),
+    ("distance", "(b) input: perception range (Near, Far)", r"perception range $r_d$ (m)"),
+    ("relationship", "(c) input: relationship (Fam, Acq, Str)", r"relationship $r_i$ (0 = familiar .. 1 = stranger)"),
+    ("lateral_spread", "(d) output: lateral spread (NPA, FPA, SA, PA)", r"lateral spread $\sigma_s$ (m)"),
+)
+#: line style of each role: ``color=None`` means the term's colour.
+_MF_STYLES = {
+    "truth": {"ls": "-", "lw": 7.0, "alpha": 0.33, "color": None, "zorder": 1},
+    "learned": {"ls": "-", "lw": 2.0, "alpha": 1.0, "color": None, "zorder": 3},
+    "initial": {"ls": (0, (4, 4)), "lw": 1.4, "alpha": 1.0, "color": "0.3", "zorder": 4},
+}
+
+
+def _as_fis(m) -> SocialFIS | None:
+    if m is None:
+        return None
+    if isinstance(m, SocialModel):
+        return m.fis
+    if isinstance(m, SocialFIS):
+        return m
+    raise InvalidInputError(f"expected a SocialFIS, a SocialModel or None, got {type(m).__name__}")
+
+
+def _mf_figure(entries: Sequence[tuple[SocialFIS, str, str]], title: str):
+    """The 2x2 membership figure of ``entries`` ``(fis, role, legend label)``, drawn in order
+    (roles: keys of :data:`_MF_STYLES`); term names are written in the term's colour above the
+    peak of the top-most model's curve; one figure legend tells the models apart."""
+    from matplotlib.lines import Line2D
+
     plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
-    ranges = {"gender": (0, 1), "distance": (0, 6), "relationship": (0, 1)}
-    titles = {"gender": "(a) gender r_g", "distance": "(b) perception range r_d [m]",
-              "relationship": "(c) relationship r_i", "lateral_spread": "(d) lateral spread sigma_s [m]"}
-    for ax, var in zip(axes.flat, ["gender", "distance", "relationship", "lateral_spread"]):
-        for fis_i, style, lab in ((fis, "-", labels[0]), (compare, "--", labels[1])):
-            if fis_i is None:
-                continue
-            if var == "lateral_spread":
-                o = fis_i.output_variable
-                x = torch.linspace(o.lo, o.hi, 600, dtype=fis_i.dtype)
-                terms = fis_i.outputs
-            else:
-                x = torch.linspace(*ranges[var], 600, dtype=fis_i.dtype)
-                terms = fis_i.inputs[var]
+    fig, axes = plt.subplots(2, 2, figsize=(11.5, 8.2), layout="constrained")
+    label_fis = entries[-1][0]
+    for role in ("learned", "truth", "initial"):  # term names go on the learned curve if there is one
+        hit = [f for f, r, _ in entries if r == role]
+        if hit:
+            label_fis = hit[0]
+            break
+    for ax, (var, panel_title, xlabel) in zip(axes.flat, _MF_PANELS):
+        for fis, role, lab in entries:
+            st = _MF_STYLES[role]
+            x, terms = _mf_universe(fis, var)
             with torch.no_grad():
                 for i, (name, mf) in enumerate(terms.items()):
-                    ax.plot(x, mf(x), style, color=f"C{i}", label=f"{name} ({lab})" if compare is not None else name)
-        ax.set_title(titles[var])
-        ax.set_ylim(-0.02, 1.05)
-        ax.set_ylabel("membership")
-        ax.legend(fontsize=7)
-    fig.suptitle("Membership functions (thesis Fig. 3.5)")
-    fig.tight_layout()
+                    y = mf(x)
+                    line, = ax.plot(x.cpu().numpy(), y.cpu().numpy(), ls=st["ls"], lw=st["lw"], alpha=st["alpha"],
+                                    color=st["color"] or f"C{i}", zorder=st["zorder"], solid_capstyle="butt")
+                    line.set_gid(f"{role}:{name}")
+                    if fis is label_fis:
+                        k = int(torch.argmax(y))
+                        xk = float(x[k])
+                        ha = "left" if k < 0.03 * len(x) else "right" if k > 0.97 * len(x) else "center"
+                        ax.text(xk, 1.035, name, color=f"C{i}", ha=ha, va="bottom", fontsize=10.5,
+                                fontweight="bold", zorder=6)
+        x0, _ = _mf_universe(entries[0][0], var)
+        ax.set_xlim(float(x0[0]), float(x0[-1]))
+        ax.set_ylim(-0.03, 1.17)
+        ax.set_title(panel_title, fontsize=11.5)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("membership degree")
+        ax.grid(alpha=0.25)
+    handles = []
+    for _, role, lab in entries:
+        st = _MF_STYLES[role]
+        handles.append(Line2D([], [], ls=st["ls"], lw=st["lw"], alpha=st["alpha"], color=st["color"] or "C0",
+                              label=lab, solid_capstyle="butt"))
+    _legend(fig, handles, loc="outside lower center", ncol=len(handles), fontsize=10.5,
+            title="line style = model; colour = term (named above its peak)", title_fontsize=10)
+    fig.suptitle(title, fontsize=13)
     return fig
 
+
+def _mf_universe(fis: SocialFIS, var: str):
+    if var == "lateral_spread":
+        o = fis.output_variable
+        return torch.linspace(o.lo, o.hi, 600, dtype=fis.dtype), fis.outputs
+    hi = {"gender": 1.0, "distance": 6.0, "relationship": 1.0}[var]
+    return torch.linspace(0.0, hi, 600, dtype=fis.dtype), fis.inputs[var]
+
+
+def plot_memberships(fis: SocialFIS, *, compare: SocialFIS | None = None, labels=("model", "compare")):
+    """Fig. 3.5: the input MFs (a) gender, (b) perception range, (c) relationship and (d) the output
+    MFs (lateral spread), one panel each, membership degree against the variable (with its unit).
+    ``fis`` is drawn solid in the terms' colours; ``compare`` (e.g. the ``thesis-truth`` FIS) as a
+    thick light line underneath, so that it shows where the two coincide. ``labels`` name the
+    two in the legend. :func:`plot_model_memberships` draws initial, learned and true together."""
+    fis, compare = _as_fis(fis), _as_fis(compare)
+    if fis is None:
+        raise InvalidInputError("plot_memberships needs a SocialFIS")
+    entries = ([(compare, "truth", str(labels[1]))] if compare is not None else []) + [(fis, "learned", str(labels[0]))]
+    return _mf_figure(entries, "Membership functions (thesis Fig. 3.5)")
+
+
+def plot_model_memberships(initial=None, learned=None, truth=None, *,
+                           labels=("initial (thesis-initial)", "learned", "true (thesis-truth)"),
+                           title: str = "Membership functions: initial, learned and true models"):
+    """``memberships.png`` of a learning run: the MFs of the ``initial``, ``learned`` and ``truth``
+    models (each a :class:`SocialFIS` or a :class:`SocialModel`, or None to leave it out), four
+    panels as :func:`plot_memberships`: (a) gender, (b) perception range (m), (c) relationship,
+    (d) output lateral spread (m), membership degree up. The truth is a thick light line in the
+    term's colour underneath, the learned model solid in the term's colour on top of it, the
+    initial model dashed grey; ``labels`` name them (in that order) in the one legend."""
+    models = [(_as_fis(initial), "initial", labels[0]), (_as_fis(learned), "learned", labels[1]),
+              (_as_fis(truth), "truth", labels[2])]
+    order = [models[2], models[1], models[0]]  # truth underneath, initial on top
+    entries = [(f, role, str(lab)) for f, role, lab in order if f is not None]
+    if not entries:
+        raise InvalidInputError("plot_model_memberships needs at least one of initial, learned, truth")
+    return _mf_figure(entries, title)
+
+
+# ---------------------------------------------------------------------------- personal space
 
 def _boundary(ax, model: SocialModel, person: list[float], robot, color, label, extent=2.5):
     grid = Grid.from_size((person[0] - extent, person[1] - extent), (2 * extent, 2 * extent), 0.02)
@@ -73,71 +269,214 @@ def _boundary(ax, model: SocialModel, person: list[float], robot, color, label, 
     with torch.no_grad():
         cost = social_cost_map(model, people, torch.tensor(robot, dtype=model.dtype), grid)
     level = PRIVATE_THRESHOLD * float(model.amplitude.detach())
-    ax.contour(cost.cpu().numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color])
-    ax.plot([], [], color=color, label=label)  # legend proxy: contour sets carry no label
-    ax.plot(person[0], person[1], "o", color="0.4" if person[5] < 0.5 else "w", mec="k", ms=9)
-    ax.annotate("", xy=(person[0] + 0.4 * math.cos(person[4]), person[1] + 0.4 * math.sin(person[4])),
-                xytext=(person[0], person[1]), arrowprops={"arrowstyle": "->"})
+    ax.contour(cost.cpu().numpy(), levels=[level], extent=grid.extent, origin="lower", colors=[color],
+               linewidths=2.0)
+    ax.plot([], [], color=color, lw=2.0, label=label)  # legend proxy: contour sets carry no label
 
 
 def plot_personal_space_panels(model: SocialModel):
-    """Fig. 3.6: private boundaries (cost = PRIVATE_THRESHOLD * A) for (a) a male and a female
-    acquaintance, (b) a person near and far from the robot, (c) a familiar person and a stranger.
-    Grey dots are men, white dots women; arrows show the heading."""
+    """Fig. 3.6: private boundaries (the contour cost = ``PRIVATE_THRESHOLD * A``, as seen from the
+    robot at the origin) for (a) a male and a female acquaintance, (b) a person near and far from
+    the robot, (c) a familiar person and a stranger; x and y in metres. Grey dots are men, white
+    dots women, arrows the heading, the green square the robot; each panel's legend names its
+    two boundaries, the figure legend the markers."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.7), layout="constrained")
     robot = [0.0, 0.0]
     # columns: x, y, vx, vy, heading, gender, relationship
     # Table 3.1 gives strangers of either gender the same set, so gender shows on acquaintances
-    _boundary(axes[0], model, [4.0, 2.0, 0, 0, 1.5708, 0.0, 0.5], robot, "tab:red", "male")
-    _boundary(axes[0], model, [8.0, 2.0, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:purple", "female")
-    _boundary(axes[1], model, [2.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:blue", "near (2.1 m)")
-    _boundary(axes[1], model, [7.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], robot, "tab:orange", "far (7.0 m)")
-    _boundary(axes[2], model, [4.0, 2.0, 0, 0, 1.5708, 0.0, 0.0], robot, "tab:green", "familiar")
-    _boundary(axes[2], model, [8.0, 2.0, 0, 0, 1.5708, 0.0, 1.0], robot, "tab:red", "stranger")
-    titles = ["(a) gender (acquaintances, Far)", "(b) perception range (acquaintances)", "(c) relationship (men, Far)"]
-    for ax, t in zip(axes, titles):
-        ax.plot(*robot, "ks", ms=8)
-        ax.annotate("robot", robot, textcoords="offset points", xytext=(5, 5))
-        ax.set_title(t)
+    panels = [
+        [([4.0, 2.0, 0, 0, 1.5708, 0.0, 0.5], "tab:red", "male"), ([8.0, 2.0, 0, 0, 1.5708, 1.0, 0.5], "tab:purple",
+                                                                    "female")],
+        [([2.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], "tab:blue", "near (2.1 m)"),
+         ([7.0, 0.5, 0, 0, 1.5708, 1.0, 0.5], "tab:orange", "far (7.0 m)")],
+        [([4.0, 2.0, 0, 0, 1.5708, 0.0, 0.0], "tab:green", "familiar"),
+         ([8.0, 2.0, 0, 0, 1.5708, 0.0, 1.0], "tab:red", "stranger")],
+    ]
+    titles = ["(a) gender (acquaintances, far)", "(b) perception range (women, acquaintances)",
+              "(c) relationship (men, far)"]
+    for j, (ax, panel, t) in enumerate(zip(axes, panels, titles)):
+        for person, color, label in panel:
+            _boundary(ax, model, person, robot, color, f"private boundary: {label}")
+        boundaries = ax.get_legend_handles_labels()[0]
+        _draw_people(ax, [p for p, _, _ in panel], arrow=0.6, label=j == 0)
+        _draw_robot(ax, robot, label=j == 0, text="robot (viewpoint)")
+        _legend(ax, boundaries, loc="upper left")
+        ax.set_title(t, fontsize=11.5)
         ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.legend(fontsize=8, loc="upper left")
-    fig.suptitle("Private boundaries from the fuzzy social model (thesis Fig. 3.6)")
-    fig.tight_layout()
+        ax.set_xlim(-0.6, 10.2)
+        ax.set_ylim(-0.6, 4.8)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.grid(alpha=0.25)
+    markers = [h for h in axes[0].get_legend_handles_labels()[0] if not h.get_label().startswith("private")]
+    _legend(fig, markers + [_heading_proxy()], loc="outside lower center", ncol=4)
+    fig.suptitle(f"Private boundaries (cost = {PRIVATE_THRESHOLD:.3f} A) from the fuzzy social model "
+                 "(thesis Fig. 3.6)", fontsize=13)
     return fig
 
+
+# ------------------------------------------------------------------------------------ cost maps
 
 def plot_cost_map(cost: torch.Tensor, grid: Grid, people: torch.Tensor | None = None, robot=None,
-                  *, threshold: float | None = None, title: str = "social cost map"):
-    """A (H, W) cost map with people (dots, heading arrows), the robot, and optionally the
-    contour ``cost = threshold`` (e.g. the private boundary)."""
+                  *, threshold: float | None = None, title: str = "social cost map",
+                  threshold_label: str | None = None):
+    """A (H, W) social cost map (colour, dimensionless) over ``grid`` (x, y in metres) with the
+    people (grey dot man, white dot woman, arrow heading), the robot (green square) and
+    optionally the contour ``cost = threshold`` (cyan, e.g. the private boundary;
+    ``threshold_label`` names it in the legend). The legend sits under the map."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 8 * grid.shape[0] / grid.shape[1] + 0.5))
-    c = cost.detach().cpu().numpy()
-    im = ax.imshow(c, origin="lower", extent=grid.extent, cmap="magma_r")
-    fig.colorbar(im, ax=ax, label="cost", shrink=0.8)
+    h, w = grid.shape
+    fig, ax = plt.subplots(figsize=(8.5, 8.5 * h / w + 1.3), layout="constrained")
+    c = cost.detach().cpu().double().numpy()
+    im = ax.imshow(c, origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0)
+    _colorbar(fig, im, ax, _COST_LABEL)
     if threshold is not None:
-        ax.contour(c, levels=[threshold], extent=grid.extent, origin="lower", colors=["tab:cyan"])
-    if people is not None:
-        for x, y, _, _, heading, gender, _ in people.detach().cpu().tolist():
-            ax.plot(x, y, "o", color="0.4" if gender < 0.5 else "w", mec="k", ms=8)
-            ax.arrow(x, y, 0.4 * math.cos(heading), 0.4 * math.sin(heading), head_width=0.12, color="k")
+        ax.contour(c, levels=[threshold], extent=grid.extent, origin="lower", colors=["tab:cyan"], linewidths=1.8)
+        ax.plot([], [], color="tab:cyan", lw=1.8,
+                label=threshold_label or f"contour: cost = {threshold:.3g} (e.g. private boundary)")
+    arrow = 0.06 * max(grid.extent[1] - grid.extent[0], grid.extent[3] - grid.extent[2])
+    _draw_people(ax, people, arrow=arrow)
     if robot is not None:
-        r = torch.as_tensor(robot).detach().cpu()
-        ax.plot(r[0], r[1], "s", color="tab:green", mec="k", ms=10, label="robot")
-        ax.legend(loc="upper right")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
+        _draw_robot(ax, torch.as_tensor(robot).detach().cpu().double().tolist(), text="robot")
+    _map_axes(ax, grid)
+    ax.set_title(title, fontsize=12)
+    handles = _scene_handles(ax, people)
+    if handles:
+        _legend(ax, handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=min(len(handles), 3))
     return fig
 
 
+def plot_learning_maps(scenario, initial: SocialModel | None, learned: SocialModel | None,
+                       truth: SocialModel | None, *, labels=("initial (thesis-initial)", "learned",
+                                                               "true (thesis-truth)")):
+    """``maps.png`` of a learning run: the social cost map of the (a) initial, (b) learned and
+    (c) true models over ``scenario``'s grid (x, y in metres), every person seen from the
+    robot's start as the social-map error E measures it, one colour scale from 0 to the largest
+    amplitude ``A`` (dimensionless cost). A None model leaves its panel out; with the truth
+    drawn, the other panels' titles give their E against it. Each panel shows the people (grey
+    dot man, white dot woman, arrow heading), the robot's start (green square), the goal and the
+    obstacles if the scenario has them; one legend under the panels names them."""
+    from .metrics import social_map_error
+
+    plt = _plt()
+    panels = [(m, lab) for m, lab in zip((initial, learned, truth), labels) if m is not None]
+    if not panels:
+        raise InvalidInputError("plot_learning_maps needs at least one of initial, learned, truth")
+    grid = scenario.grid()
+    robot = torch.tensor(scenario.start, dtype=torch.float64)
+    with torch.no_grad():
+        maps = [social_cost_map(m, scenario.people.to(m.device, m.dtype), robot.to(m.device, m.dtype), grid)
+                .double().cpu() for m, _ in panels]
+        true_map = maps[-1] if truth is not None else None
+    vmax = max(float(m.amplitude.detach()) for m, _ in panels)
+    n = len(panels)
+    h, w = grid.shape
+    fig, axes = plt.subplots(1, n, figsize=(min(4.2 * n + 1.3, 13.5), 4.2 * h / w + 1.3), squeeze=False,
+                             layout="constrained")
+    arrow = 0.07 * max(grid.extent[1] - grid.extent[0], grid.extent[3] - grid.extent[2])
+    for j, (ax, c, (m, lab)) in enumerate(zip(axes[0], maps, panels)):
+        im = ax.imshow(c.numpy(), origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0, vmax=vmax)
+        _draw_obstacles(ax, scenario.obstacles, label=j == 0)
+        _draw_people(ax, scenario.people, arrow=arrow, label=j == 0)
+        _draw_robot(ax, scenario.start, label=j == 0)
+        if scenario.goal is not None:
+            _draw_goal(ax, scenario.goal, label=j == 0)
+        _map_axes(ax, grid)
+        title = f"({'abc'[j]}) {lab}"
+        if true_map is not None and c is not true_map:
+            title += f"\nE = {social_map_error(c, true_map):.2e}"
+        elif true_map is not None:
+            title += "\n(the people's hidden model)"
+        ax.set_title(title, fontsize=11.5)
+    _colorbar(fig, im, axes[0][-1], f"social cost (dimensionless, 0 .. A = {vmax:g})")
+    handles = _scene_handles(axes[0][0], scenario.people)
+    _legend(fig, handles, loc="outside lower center", ncol=len(handles))
+    fig.suptitle(f"Social cost maps of the {scenario.name} scenario, seen from the robot's start "
+                 "(E: mean squared cost difference to the truth)", fontsize=12.5)
+    return fig
+
+
+# ------------------------------------------------------------------------------------ curves
+
+#: tag -> (panel title, y label, log scale) of the learning curves.
+LEARNING_CURVES: dict[str, tuple[str, str, bool]] = {
+    "social_map_error/E": ("social-map error E (Fig. 4.6a)",
+                           "E: mean squared cost difference\nto the truth (dimensionless)", True),
+    "reward/R": ("reward R (eq. 4.4)", "R = ID / (UD + |dL| + eps)", False),
+    "loss/surrogate": ("surrogate loss (gradient trainer)",
+                       "mean squared stop error\n(true spreads squared)", True),
+    "exploration/rate": ("exploration rate (eq. 4.16)", "fraction of state-action\npairs visited (0..1)", False),
+}
+
+
+def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence[str] | None = None):
+    """``curves.png`` of a learning run: one panel per logged quantity of ``history`` (the run's
+    list of ``{"iteration": i, tag: value, ...}``), against the iteration: the social-map error
+    E (log scale), the reward R of eq. 4.4, the gradient trainer's surrogate loss (log scale) and
+    the RL trainers' exploration rate, those of :data:`LEARNING_CURVES` that the history holds
+    (``keys``: a subset of them, in the order wanted), each with a human title and a y label with its unit. Tags
+    logged only at some iterations (the gradient trainer's R, every 10 steps) are drawn at those
+    iterations, with markers; other tags are ignored. An empty history (no iteration run) gives
+    one panel that says so instead of failing. Each line's legend gives its TensorBoard tag."""
+    plt = _plt()
+    history = list(history)
+    wanted = list(LEARNING_CURVES) if keys is None else list(keys)
+    unknown = [k for k in wanted if k not in LEARNING_CURVES]
+    if unknown:
+        raise InvalidInputError(f"unknown learning-curve keys {unknown}; known: {list(LEARNING_CURVES)}")
+    present = [k for k in wanted if any(k in h and h[k] is not None for h in history)]
+    if not present:
+        fig, ax = plt.subplots(figsize=(6.5, 3.6), layout="constrained")
+        why = "no iterations run" if not history else "none of " + ", ".join(wanted) + " logged"
+        ax.text(0.5, 0.5, why, ha="center", va="center", fontsize=14, transform=ax.transAxes)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("logged value")
+        ax.set_title(f"learning curves ({len(history)} iterations logged)", fontsize=12)
+        return fig
+    n = len(present)
+    rows, cols = (1, n) if n <= 3 else (2, 2)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 0.5, 3.6 * rows + 0.3), squeeze=False,
+                             layout="constrained")
+    for ax, k in zip(axes.flat, present):
+        title, ylabel, log = LEARNING_CURVES[k]
+        pts = sorted((float(h["iteration"]), float(h[k])) for h in history if k in h and h[k] is not None)
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+        sparse = len(pts) < len(history)
+        every = ""
+        if sparse and len(pts) > 1:
+            steps = sorted({round(b - a) for a, b in zip(xs, xs[1:])})
+            regular = len(steps) == 1 and steps[0] > 0
+            every = f" (every {steps[0]:g} iterations)" if regular else f" ({len(pts)} iterations)"
+        ax.plot(xs, ys, "-", lw=1.5, color="tab:blue", marker="o" if len(pts) <= 60 else None, ms=3.5,
+                label=f"tag {k}{every}")
+        finite = [y for y in ys if math.isfinite(y)]
+        if log and finite and min(finite) > 0:
+            ax.set_yscale("log")
+            ylabel += ", log scale"
+        ax.set_title(title, fontsize=11.5)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        _legend(ax, loc="best", fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.remove()
+    last = max(float(h["iteration"]) for h in history)
+    fig.suptitle(f"Learning curves ({len(history)} logged iterations, last {last:g})", fontsize=12.5)
+    return fig
+
+
+# -------------------------------------------------------------------------------------- plans
+
 def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_xy):
-    """``plan.png``: the estimated social map the robot planned on, the people (dots, heading
-    arrows), their true private (B_p, solid) and quality-interaction (B_i, dashed) boundaries,
-    the T-RRT path, the grid-optimal path and the waypoints."""
+    """``plan.png``: the estimated social map (colour, dimensionless cost) the robot planned on,
+    seen from ``robot_xy`` (m), over the scenario's room (x, y in metres), with the obstacles
+    (hatched), the people (grey dot man, white dot woman, arrow heading), their true private
+    (B_p, cyan solid) and quality-interaction (B_i, cyan dashed) boundaries, the T-RRT path
+    (green), the grid-optimal path (blue dashed), the waypoints (red stars), the start (green
+    square) and the goal if any; the legend sits under the map."""
     from .metrics import normalised_distance
 
     plt = _plt()
@@ -146,37 +485,39 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
     robot = torch.as_tensor(robot_xy, dtype=model.dtype)
     with torch.no_grad():
         est = social_cost_map(model, people, robot, grid)
-    fig, ax = plt.subplots(figsize=(9, 9 * grid.shape[0] / grid.shape[1] + 0.6))
-    im = ax.imshow(est.cpu().numpy(), origin="lower", extent=grid.extent, cmap="magma_r")
-    fig.colorbar(im, ax=ax, label="estimated social cost", shrink=0.8)
-    occ = scenario.occupancy()
-    if occ.any():
-        ax.contourf(occ.astype(float), levels=[0.5, 1.5], extent=grid.extent, origin="lower", colors=["0.3"])
+    h, w = grid.shape
+    fig, ax = plt.subplots(figsize=(9, 9 * h / w + 1.6), layout="constrained")
+    im = ax.imshow(est.double().cpu().numpy(), origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0)
+    _colorbar(fig, im, ax, "estimated " + _COST_LABEL)
+    _draw_obstacles(ax, scenario.obstacles)
     if len(people):
         r = normalised_distance(grid.points(torch.float64).numpy(), scenario.people, robot_xy, truth).min(-1)
         r = r.reshape(grid.shape)
-        ax.contour(r, levels=[2.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="solid")
-        ax.contour(r, levels=[3.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="dashed")
-        ax.plot([], [], color="tab:cyan", label="true B_p")
-        ax.plot([], [], color="tab:cyan", ls="--", label="true B_i")
-    for x, y, _, _, heading, gender, _ in scenario.people.tolist():
-        ax.plot(x, y, "o", color="0.4" if gender < 0.5 else "w", mec="k", ms=8)
-        ax.arrow(x, y, 0.4 * math.cos(heading), 0.4 * math.sin(heading), head_width=0.12, color="k")
+        ax.contour(r, levels=[2.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="solid",
+                   linewidths=1.6)
+        ax.contour(r, levels=[3.0], extent=grid.extent, origin="lower", colors=["tab:cyan"], linestyles="dashed",
+                   linewidths=1.6)
+        ax.plot([], [], color="tab:cyan", lw=1.6, label="true private boundary B_p")
+        ax.plot([], [], color="tab:cyan", lw=1.6, ls="--", label="true interaction boundary B_i")
+    arrow = 0.06 * max(grid.extent[1] - grid.extent[0], grid.extent[3] - grid.extent[2])
+    _draw_people(ax, scenario.people, arrow=arrow)
     if len(outcome.optimal_path):
-        ax.plot(outcome.optimal_path[:, 0], outcome.optimal_path[:, 1], "--", color="tab:blue", lw=1.5,
-                label=f"grid-optimal (J = {outcome.optimal_cost:.2f})")
+        ax.plot(outcome.optimal_path[:, 0], outcome.optimal_path[:, 1], "--", color="tab:blue", lw=1.8, zorder=8,
+                label=f"grid-optimal path (J = {outcome.optimal_cost:.2f})")
     if len(outcome.path):
-        ax.plot(outcome.path[:, 0], outcome.path[:, 1], "-", color="tab:green", lw=2,
-                label=f"T-RRT (J = {outcome.cost:.2f}, L = {outcome.length_m:.2f} m)")
-    for wx, wy in outcome.waypoints:
-        ax.plot(wx, wy, "*", color="tab:red", ms=11)
-    ax.plot(*scenario.start, "s", color="tab:green", mec="k", ms=10, label="start")
-    ax.set_xlim(grid.extent[:2])
-    ax.set_ylim(grid.extent[2:])
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{scenario.name}: ID {outcome.interaction_degree:.2f}, UD {outcome.unacceptable_degree:.3f}")
-    ax.legend(loc="upper left", fontsize=8)
+        ax.plot(outcome.path[:, 0], outcome.path[:, 1], "-", color="tab:green", lw=2.2, zorder=8,
+                label=f"T-RRT path (J = {outcome.cost:.2f}, L = {outcome.length_m:.2f} m)")
+    for i, (wx, wy) in enumerate(outcome.waypoints):
+        ax.plot(wx, wy, "*", color="tab:red", mec="k", mew=0.6, ms=13, zorder=9,
+                label="waypoint" if i == 0 else "_nolegend_")
+    _draw_robot(ax, scenario.start)
+    if scenario.goal is not None:
+        _draw_goal(ax, scenario.goal)
+    _map_axes(ax, grid)
+    ax.set_title(f"{scenario.name} ({scenario.task}): interaction degree ID {outcome.interaction_degree:.2f}, "
+                 f"unacceptable degree UD {outcome.unacceptable_degree:.3f}", fontsize=11.5)
+    handles = _scene_handles(ax, scenario.people)
+    _legend(ax, handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
     return fig
 
 
@@ -184,23 +525,32 @@ def plot_approach(name: str, b_p: float, b_i: float, runs: dict[str, list[float]
     """Figs. 5.11-5.15: the stopping distance (m, blue) at every trial of each learner in
     ``runs`` (``{learner: distances}``, one panel each; trial 0 is the initial model's stop)
     against the participant's quality-interaction boundary ``B_i`` (green) and private boundary
-    ``B_p`` (red)."""
+    ``B_p`` (red), the band between them shaded; one legend above the panels."""
     plt = _plt()
     rows = max(len(runs), 1)
-    fig, axes = plt.subplots(rows, 1, figsize=(6.4, 0.6 + 1.7 * rows), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 1.6 + 2.0 * rows), sharex=True, squeeze=False,
+                             layout="constrained")
     everything = [v for d in runs.values() for v in d] + [b_p, b_i]
     lo, hi = min(everything), max(everything)
     pad = 0.08 * (hi - lo + 1e-9)
-    for ax, (learner, d) in zip(axes[:, 0], runs.items()):
-        ax.axhspan(b_p, b_i, color="tab:green", alpha=0.08, lw=0)
-        ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m")
-        ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m")
-        ax.plot(range(len(d)), d, "-", color="tab:blue", marker="o", ms=2.5, lw=1.3, label="stopping distance")
+    for j, (ax, (learner, d)) in enumerate(zip(axes[:, 0], runs.items())):
+        first = j == 0
+        ax.axhspan(b_p, b_i, color="tab:green", alpha=0.1, lw=0,
+                   label="between B_p and B_i (acceptable)" if first else "_nolegend_")
+        ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m (interaction)" if first else "_nolegend_")
+        ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m (private)" if first else "_nolegend_")
+        ax.plot(range(len(d)), d, "-", color="tab:blue", marker="o", ms=3, lw=1.3,
+                label="stopping distance" if first else "_nolegend_")
         ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"{learner}\n(m)")
+        ax.set_ylabel(f"{learner}:\ndistance (m)")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
-    axes[0, 0].set_title(f"{name}: interaction distance against B_i (green) and B_p (red)")
+    if not runs:
+        ax = axes[0, 0]
+        ax.axhline(b_i, color="tab:green", lw=1.5, label=f"B_i = {b_i:.2f} m (interaction)")
+        ax.axhline(b_p, color="tab:red", lw=1.5, label=f"B_p = {b_p:.2f} m (private)")
+        ax.text(0.5, 0.5, "no learner runs", ha="center", va="center", transform=ax.transAxes, fontsize=12)
+        ax.set_ylabel("distance (m)")
+    _legend(fig, axes[0, 0].get_legend_handles_labels()[0], loc="outside lower center", ncol=2)
+    fig.suptitle(f"{name}: distance at which the robot stopped, per trial", fontsize=12)
     axes[-1, 0].set_xlabel("trial (0: initial model)")
-    fig.tight_layout()
     return fig
