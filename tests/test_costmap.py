@@ -118,3 +118,19 @@ def test_compiled_grid_kernel_matches_tiled_route():
     torch.testing.assert_close(eager, tiled, rtol=1e-12, atol=1e-14)
     compiled = social_cost_map(model, people, robots, grid, valid=valid, compiled=True)
     torch.testing.assert_close(compiled, tiled, rtol=1e-12, atol=1e-14)
+
+
+def test_grid_size_is_capped():
+    from torchprox.costmap import MAX_GRID_CELLS, grid_cells
+
+    with pytest.raises(tp.InvalidInputError, match=r"a 10000000 x 10000000 grid has 1.0e\+14 cells, more than the "
+                                                   r"16,000,000-cell limit \(torchprox.costmap.MAX_GRID_CELLS\)"):
+        Grid((0.0, 0.0), (10**7, 10**7), 0.05)
+    with pytest.raises(tp.InvalidInputError, match="16,000,000-cell limit"):
+        Grid.from_size((0.0, 0.0), (10.0, 8.0), 1e-6)
+    with pytest.raises(tp.InvalidInputError, match="inf cells"):
+        Grid.from_size((0.0, 0.0), (1e300, 1e300), 1e-300)
+    assert Grid((0.0, 0.0), (4000, 4000), 0.05).shape == (4000, 4000)  # exactly at the limit
+    assert grid_cells((10.0, 8.0), 0.05) == 32_000 and MAX_GRID_CELLS == 4000 * 4000
+    with pytest.raises(tp.InvalidInputError, match="shape must be two positive ints"):
+        Grid((0.0, 0.0), (True, 2), 0.05)

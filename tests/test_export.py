@@ -50,8 +50,8 @@ def test_json_refuses_bad_documents(tmp_path):
         "list.json": ("[1, 2]", "not a torchprox model document"),
         "future.json": (text.replace('"version": 1', '"version": 99'), "unknown torchprox model version 99"),
         "class.json": (text.replace('"class": "SocialModel"', '"class": "Robot"'), "unknown model class"),
-        "state.json": (text.replace('"state": {', '"state": {"extra": 1.0, '), "malformed"),
-        "binary.json": (None, "not a text file"),
+        "state.json": (text.replace('"state": {', '"state": {"extra": 1.0, '), "state: unknown parameter 'extra'"),
+        "binary.json": (None, "not UTF-8"),
     }
     for name, (content, match) in cases.items():
         p = tmp_path / name
@@ -206,11 +206,17 @@ def test_load_refuses_non_finite_state_and_unreadable_paths(tmp_path):
     key = next(iter(doc["state"]))
     doc["state"][key] = float("nan")
     (tmp_path / "nan.json").write_text(json.dumps(doc))
-    with pytest.raises(tp.ModelFormatError, match="non-finite"):
+    with pytest.raises(tp.ModelFormatError, match="nan.json: non-standard JSON constant NaN"):
         tp.load_model(tmp_path / "nan.json")
+    (tmp_path / "huge.json").write_text(json.dumps(doc).replace("NaN", "1e999"))  # json reads 1e999 as inf
+    with pytest.raises(tp.ModelFormatError, match=rf"huge.json: state\['{key}'\]: must be a finite number"):
+        tp.load_model(tmp_path / "huge.json")
+    from torchprox.export import model_from_document
+    with pytest.raises(tp.ModelFormatError, match=rf"doc: state\['{key}'\]: must be a finite number"):
+        model_from_document(doc, source="doc")  # a Python document may hold a real NaN
     doc["state"] = [1, 2]
     (tmp_path / "list.json").write_text(json.dumps(doc))
-    with pytest.raises(tp.ModelFormatError, match="'state' must be an object"):
+    with pytest.raises(tp.ModelFormatError, match="list.json: state: must be an object"):
         tp.load_model(tmp_path / "list.json")
     with pytest.raises(tp.ModelFormatError, match="cannot read"):
         tp.load_model(tmp_path)
@@ -260,3 +266,129 @@ def test_written_files_get_the_usual_mode_not_mkstemps_0600(tmp_path):
     finally:
         os.umask(mask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+# ---- issue 11 item 13: the model loader lets no malformed document through
+
+
+def _doc(cls="SocialModel", dtype=torch.float32):
+    from torchprox.export import model_to_document
+
+    model = tp.SocialModel(dtype=dtype)
+    return json.loads(json.dumps(model_to_document(model if cls == "SocialModel" else model.fis)))
+
+
+def _refused(doc, match, tmp_path):
+    path = tmp_path / "model.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(tp.ModelFormatError, match="model.json: " + match):
+        tp.load_model(path)
+
+
+def test_terms_as_a_list_is_a_format_error_not_an_attribute_error(tmp_path):
+    doc = _doc()
+    doc["spec"]["fis"]["inputs"][1]["terms"] = [{"type": "sigmoid", "center": 3.0, "slope": -35.0}]
+    _refused(doc, r"spec.fis.inputs\[1\].terms: must be an object of term name -> parameters", tmp_path)
+
+
+@pytest.mark.parametrize("sign", [5.0, 0, 0.0, 1.0, -0.5])
+def test_sigmoid_sign_must_be_the_terms_fixed_direction(tmp_path, sign):
+    doc = _doc()
+    doc["state"]["fis.inputs.gender.M.sign"] = sign  # M falls: -1, and nothing else
+    _refused(doc, r"state\['fis.inputs.gender.M.sign'\]: must be -1.0 \(M is a falling sigmoid", tmp_path)
+    doc = _doc()
+    doc["state"]["fis.inputs.distance.Far.sign"] = -1.0  # Far rises
+    _refused(doc, r"state\['fis.inputs.distance.Far.sign'\]: must be 1.0 \(Far is a rising sigmoid", tmp_path)
+
+
+def test_flipped_slope_in_spec_is_refused(tmp_path):
+    doc = _doc()
+    doc["spec"]["fis"]["inputs"][0]["terms"]["M"]["slope"] = 10.0
+    doc["state"]["fis.inputs.gender.M.sign"] = 1.0
+    _refused(doc, r"spec.fis.inputs\[0\].terms.M.slope: must be < 0 \(M is a falling sigmoid", tmp_path)
+    with pytest.raises(tp.InvalidInputError, match="M' must be falling"):  # and the API agrees
+        tp.SocialFIS(gender={"M": tp.SigmoidMF(0.5, 10.0), "Fe": tp.SigmoidMF(0.5, 10.0)})
+    with pytest.raises(tp.InvalidInputError, match="must be a gaussian membership function"):
+        tp.SocialFIS(relationship={k: tp.SigmoidMF(0.5, 10.0) for k in ("Fam", "Acq", "Str")})
+
+
+def test_spec_and_state_must_describe_the_same_model(tmp_path):
+    doc = _doc()
+    doc["spec"]["fis"]["inputs"][2]["terms"]["Acq"]["mean"] = 0.3  # the state says 0.5
+    _refused(doc, r"spec.fis.inputs\[2\].terms.Acq.mean: 0.3 disagrees with the value the state gives", tmp_path)
+    doc = _doc()
+    doc["spec"]["amplitude"] = 2.0
+    _refused(doc, "spec.amplitude: 2.0 disagrees", tmp_path)
+    doc = _doc()
+    doc["state"]["parametrizations.f_f.original"] = 3.0  # f_f = 9 in the state, 0.8 in the spec
+    _refused(doc, "spec.f_f: 0.7999999523162842 disagrees", tmp_path)
+    doc = _doc()
+    doc["state"]["fis.inputs.gender.M.center"] = 1e39  # beyond float32
+    _refused(doc, r"state\['fis.inputs.gender.M.center'\]: 1e\+39 does not fit float32", tmp_path)
+    doc = _doc()
+    del doc["state"]["fis.outputs.PA.mean"]
+    _refused(doc, r"state\['fis.outputs.PA.mean'\]: missing", tmp_path)
+    doc = _doc()
+    doc["state"]["fis.outputs.PA.mean"] = [1.0]
+    _refused(doc, r"state\['fis.outputs.PA.mean'\]: must be a finite number, got a list", tmp_path)
+
+
+def test_rules_and_ranges_must_be_the_ones_the_library_builds(tmp_path):
+    doc = _doc()
+    doc["spec"]["fis"]["rules"][5]["then"] = "NPA"
+    _refused(doc, r"spec.fis.rules\[5\]: must be \{'if': \['M', 'Far', 'Str'\], 'then': 'PA'\} \(rule 6 of Table 3.1",
+             tmp_path)
+    doc = _doc()
+    doc["spec"]["fis"]["rules"] = doc["spec"]["fis"]["rules"][:3]
+    _refused(doc, "spec.fis.rules: a SocialFIS has the 12 rules of Table 3.1", tmp_path)
+    doc = _doc()
+    doc["spec"]["fis"]["inputs"][1]["range"] = [0.0, 20.0]
+    _refused(doc, r"spec.fis.inputs\[1\].range: must be \[0.0, None\]", tmp_path)
+    doc = _doc()
+    doc["spec"]["fis"]["output"]["range"] = [0.0, 3.0]
+    _refused(doc, r"spec.fis.output.range: must be \[0.0, 1.5\]", tmp_path)
+    doc = _doc()
+    doc["spec"]["fis"]["inputs"][0]["range"] = [False, True]  # true is not 1
+    _refused(doc, r"spec.fis.inputs\[0\].range: must be \[0.0, 1.0\]", tmp_path)
+
+
+@pytest.mark.parametrize("res, match", [(10**12, "must be an integer from 2 to 1,000,000"),
+                                        (1000.0, "must be an integer"), (1, "must be an integer"),
+                                        (True, "must be an integer")])
+def test_resolution_is_an_int_within_the_limit(tmp_path, res, match):
+    doc = _doc("SocialFIS", torch.float64)
+    doc["spec"]["resolution"] = res
+    _refused(doc, "spec.resolution: " + match, tmp_path)
+    from torchprox.fis import MAX_RESOLUTION
+
+    with pytest.raises(tp.InvalidInputError, match="1,000,000-sample limit"):
+        tp.SocialFIS(resolution=MAX_RESOLUTION + 1)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda d: d.update(extra=1), "unknown field 'extra'"),
+    (lambda d: d.update(version=True), "unknown torchprox model version True"),
+    (lambda d: d.update(dtype="float16"), "dtype: must be one of"),
+    (lambda d: d.pop("state"), "state: missing"),
+    (lambda d: d["spec"].update(sigma_f0="0.45"), "spec.sigma_f0: must be a finite number, got a string"),
+    (lambda d: d["spec"].update(f_f=-1.0), "spec.f_f: must be >= 0.0"),
+    (lambda d: d["spec"]["fis"].update(default=None), "spec.fis.default: must be a finite number, got null"),
+    (lambda d: d["spec"]["fis"]["inputs"].reverse(), r"spec.fis.inputs\[0\].name: must be 'gender'"),
+    (lambda d: d["spec"]["fis"]["inputs"][2]["terms"]["Fam"].update(sd=0.0),
+     r"spec.fis.inputs\[2\].terms.Fam.sd: must be > 0.0001"),
+    (lambda d: d["spec"]["fis"]["inputs"][0]["terms"]["M"].update(slope=10**400),
+     r"spec.fis.inputs\[0\].terms.M.slope: must be a finite"),
+    (lambda d: d["spec"]["fis"]["output"]["terms"].pop("SA"), r"spec.fis.output.terms: must name the terms"),
+])
+def test_malformed_fields_are_named(tmp_path, change, match):
+    doc = _doc()
+    change(doc)
+    _refused(doc, match, tmp_path)
+
+
+def test_both_classes_and_dtypes_still_load(tmp_path):
+    for cls in ("SocialFIS", "SocialModel"):
+        for dtype in (torch.float32, torch.float64):
+            path = tmp_path / "ok.json"
+            path.write_text(json.dumps(_doc(cls, dtype)))
+            assert isinstance(tp.load_model(path), getattr(tp, cls))

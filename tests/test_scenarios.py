@@ -85,14 +85,15 @@ def test_bad_files(tmp_path):
         "trunc.json": (json.dumps(good)[:50], "not a complete JSON"),
         "other.json": (json.dumps({"a": 1}), "not a torchprox scenario"),
         "version.json": (json.dumps({**good, "version": 7}), "unknown scenario version 7"),
-        "task.json": (json.dumps({**good, "task": "dance"}), "task must be one of"),
-        "start.json": (json.dumps({**good, "robot": {"start": [50, 1], "goal": None}}), "start must be a point"),
-        "gender.json": (json.dumps({**good, "people": [{**good["people"][0], "gender": 3.0}]}), "gender"),
-        "missing.json": (json.dumps({**good, "people": [{"x": 1.0}]}), "lacks"),
+        "task.json": (json.dumps({**good, "task": "dance"}), "task: must be one of"),
+        "start.json": (json.dumps({**good, "robot": {"start": [50, 1], "goal": None}}), "robot.start: must be a point"),
+        "gender.json": (json.dumps({**good, "people": [{**good["people"][0], "gender": 3.0}]}),
+                        r"people\[0\].gender: must lie in \[0, 1\]"),
+        "missing.json": (json.dumps({**good, "people": [{"x": 1.0}]}), r"people\[0\].y: missing"),
     }
     for name, (text, match) in cases.items():
         (tmp_path / name).write_text(text)
-        with pytest.raises(tp.ModelFormatError, match=match):
+        with pytest.raises(tp.FileFormatError, match=f"{name}: {match}"):
             load_scenario(tmp_path / name)
     with pytest.raises(tp.InvalidInputError, match="no built-in scenario or file"):
         load_scenario("nowhere")
@@ -101,16 +102,134 @@ def test_bad_files(tmp_path):
 def test_people_must_stand_in_the_room():
     doc = builtin_scenario("visit-2").to_dict()
     doc["people"][0]["x"] = 50.0
-    with pytest.raises(tp.ModelFormatError, match="outside the room"):
+    with pytest.raises(tp.FileFormatError, match=r"scenario: people\[0\]: stands outside the room"):
         Scenario.from_dict(doc)
 
 
 def test_tasks_need_their_people():
     doc = builtin_scenario("visit-2").to_dict()
     doc["people"] = []
-    with pytest.raises(tp.ModelFormatError, match="at least one person"):
+    with pytest.raises(tp.FileFormatError, match="at least one person"):
         Scenario.from_dict(doc)
     doc = builtin_scenario("approach-1").to_dict()
     doc["people"] = doc["people"] * 2
-    with pytest.raises(tp.ModelFormatError, match="exactly one person"):
+    with pytest.raises(tp.FileFormatError, match="exactly one person"):
         Scenario.from_dict(doc)
+
+
+# ---- issue 11 items 11 and 13: the scenario loader lets no nonsense through
+
+
+def _write(tmp_path, doc_or_text, name="room.json"):
+    path = tmp_path / name
+    path.write_text(doc_or_text if isinstance(doc_or_text, str) else json.dumps(doc_or_text))
+    return path
+
+
+@pytest.mark.parametrize("token", ["NaN", "Infinity", "-Infinity"])
+def test_non_standard_numbers_are_refused(tmp_path, token):
+    text = json.dumps(builtin_scenario("demo").to_dict()).replace('"yaw": 0.0', f'"yaw": {token}')
+    assert token in text
+    with pytest.raises(tp.FileFormatError, match=f"room.json: non-standard JSON constant {token}"):
+        load_scenario(_write(tmp_path, text))
+
+
+def test_non_finite_numbers_are_refused_with_their_field(tmp_path):
+    text = json.dumps(builtin_scenario("demo").to_dict()).replace('"yaw": 0.0', '"yaw": 1e999')  # read as inf
+    with pytest.raises(tp.FileFormatError, match="room.json: robot.yaw: must be a finite number, got inf"):
+        load_scenario(_write(tmp_path, text))
+    doc = builtin_scenario("demo").to_dict()
+    doc["robot"]["yaw"] = float("nan")  # a Python document can hold a real NaN
+    with pytest.raises(tp.FileFormatError, match="doc.json: robot.yaw: must be a finite number, got nan"):
+        Scenario.from_dict(doc, "doc.json")
+    doc = builtin_scenario("demo").to_dict()
+    doc["people"][2]["heading"] = float("inf")
+    with pytest.raises(tp.FileFormatError, match=r"people\[2\].heading: must be a finite number, got inf"):
+        Scenario.from_dict(doc, "doc.json")
+
+
+def test_grid_size_is_capped(tmp_path):
+    from torchprox.costmap import MAX_GRID_CELLS
+
+    doc = builtin_scenario("demo").to_dict()
+    doc["room"]["resolution"] = 1e-6
+    with pytest.raises(tp.FileFormatError, match=r"room.json: room.resolution: resolution 1e-06 m gives 8.0e\+13 "
+                                                 r"cells .* more than the 16,000,000-cell limit"):
+        load_scenario(_write(tmp_path, doc))
+    assert MAX_GRID_CELLS == 16_000_000
+    for name in BUILTIN_SCENARIOS:  # every built-in is far below it
+        s = builtin_scenario(name)
+        assert s.grid().shape[0] * s.grid().shape[1] * 100 < MAX_GRID_CELLS
+
+
+@pytest.mark.parametrize("where", ["start", "goal"])
+def test_robot_inside_a_person_is_refused(tmp_path, where):
+    from torchprox.scenarios import MIN_CLEARANCE
+
+    assert MIN_CLEARANCE == pytest.approx(0.45)  # metrics.PERSON_RADIUS + metrics.ROBOT_RADIUS
+    doc = builtin_scenario("demo").to_dict()
+    p = doc["people"][1]
+    doc["robot"][where] = [p["x"] + 0.1, p["y"]]
+    with pytest.raises(tp.FileFormatError, match=rf"room.json: robot.{where}: .* is 0.1 m from the centre of "
+                                                 r"people\[1\]: the robot .* would stand inside their body"):
+        load_scenario(_write(tmp_path, doc))
+    doc["robot"][where] = [p["x"] + 0.46, p["y"]]  # just clear of them: fine
+    load_scenario(_write(tmp_path, doc))
+    with pytest.raises(tp.InvalidInputError, match="would stand inside their body"):  # the API refuses it too
+        Scenario(name="x", description="", task="cross", people=torch.tensor([[1.0, 1.0, 0, 0, 0, 0, 0.5]]),
+                 start=(1.2, 1.0), goal=(3.0, 3.0), room=(4.0, 4.0))
+
+
+def test_missing_heading_means_zero_and_is_documented(tmp_path):
+    from pathlib import Path
+
+    doc = builtin_scenario("demo").to_dict()
+    for key in ("heading", "vx", "vy"):
+        del doc["people"][0][key]
+    s = load_scenario(_write(tmp_path, doc))
+    assert s.people[0, 2:5].tolist() == [0.0, 0.0, 0.0]  # heading 0 rad: facing +x
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    assert "`heading`" in text and "facing +x" in text and "defaults to 0" in text
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda d: d["people"][0].update(headng=1.0), r"people\[0\]: unknown field 'headng'"),
+    (lambda d: d["people"][0].update(x="3.0"), r"people\[0\].x: must be a finite number, got '3.0'"),
+    (lambda d: d["people"][0].update(gender=True), r"people\[0\].gender: must be a finite number, got True"),
+    (lambda d: d["people"][0].update(x=10**400), r"people\[0\].x: must be a finite number"),
+    (lambda d: d["room"].update(width=-1), "room.width: must be > 0"),
+    (lambda d: d["room"].update(resolution=0), "room.resolution: must be > 0"),
+    (lambda d: d["robot"].update(start=[1.0]), r"robot.start: must be a point \[x, y\]"),
+    (lambda d: d["robot"].update(goal=None), "robot.goal: a 'cross' scenario needs a goal"),
+    (lambda d: d.update(name=3), "name: must be a string"),
+    (lambda d: d.update(name=""), "name: must be a non-empty string"),
+    (lambda d: d.update(people={}), "people: must be a list"),
+    (lambda d: d.update(people=[d["people"][0]] * 1001), "people: 1,001 entries, more than the 1,000-entry limit"),
+    (lambda d: d.update(obstacles=[{"min": [1, 1], "max": [0, 2]}]), r"obstacles\[0\]: obstacle box must have max"),
+    (lambda d: d.update(obstacles=[{"min": [1, 1]}]), r"obstacles\[0\].max: missing"),
+    (lambda d: d.update(extra=1), "unknown field 'extra'"),
+    (lambda d: d.update(version=True), "unknown scenario version True"),
+])
+def test_malformed_fields_are_named(tmp_path, change, match):
+    doc = builtin_scenario("demo").to_dict()
+    change(doc)
+    with pytest.raises(tp.FileFormatError, match="room.json: " + match):
+        load_scenario(_write(tmp_path, doc))
+
+
+def test_random_scenarios_keep_clear_of_the_robot():
+    from torchprox.scenarios import MIN_CLEARANCE
+
+    for seed in range(5):
+        s = random_scenario(seed, margin=0.0)  # a margin below the bodies' contact is raised to it
+        d = torch.linalg.vector_norm(s.people[:, :2] - s.robot(), dim=-1)
+        assert bool((d >= MIN_CLEARANCE).all())
+
+
+def test_unreadable_paths(tmp_path):
+    with pytest.raises(tp.FileFormatError, match="cannot read the scenario file"):
+        load_scenario(tmp_path)  # a directory
+    with pytest.raises(tp.InvalidInputError, match="no built-in scenario or file"):
+        load_scenario("bad\0name.json")
+    with pytest.raises(tp.InvalidInputError, match="no built-in scenario or file"):
+        load_scenario(3)

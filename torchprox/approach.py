@@ -43,7 +43,6 @@ Settling (:func:`settled_trial`)
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -53,15 +52,23 @@ from typing import Any
 import numpy as np
 import torch
 
-from .errors import InvalidInputError
+from ._io import read_json
+from .errors import FileFormatError, InvalidInputError, TorchproxError
+from .membership import _brief, _real
 from .scenarios import Scenario
 from .social import SocialModel
 
-__all__ = ["ANSWERS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord", "Participant", "answer",
-           "approach_scenario", "head_distance", "load_participants", "participants_document", "settled_trial", "stop_pose", "stopping_distance"]
+__all__ = ["ANSWERS", "MAX_NAME_LENGTH", "MAX_PARTICIPANTS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord",
+           "Participant", "answer", "approach_scenario", "head_distance", "load_participants", "participants_document",
+           "settled_trial", "stop_pose", "stopping_distance"]
 
 #: The three answers of §5.2.2, in the order "too close", "comfortable", "too far".
 ANSWERS = ("too close", "comfortable", "too far")
+
+#: The longest participant name, in characters (names become file names).
+MAX_NAME_LENGTH = 64
+#: The most participants a participants file holds (the study runs each one's learner in turn).
+MAX_PARTICIPANTS = 1000
 
 _PERSON_XY = (6.0, 4.0)
 _START = (1.0, 4.0)
@@ -74,7 +81,8 @@ class Participant:
     """One simulated participant of the approach study (module docstring).
 
     Attributes:
-        name: identifier (letters, digits, ``-`` and ``_``; used in file names).
+        name: identifier (1 to :data:`MAX_NAME_LENGTH` ASCII letters, digits, ``-`` and ``_``;
+            used in file names).
         gender: 0 (man) .. 1 (woman), the FIS input.
         relationship: 0 (family) .. 1 (stranger), the FIS input.
         b_p: private boundary ``B_p`` (m from the person's centre, > 0).
@@ -88,13 +96,14 @@ class Participant:
     b_i: float
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
-            raise InvalidInputError(f"Participant.name must be a non-empty string of letters, digits, '-' or '_', "
-                                    f"got {self.name!r}")
+        if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH \
+                or not all(c.isascii() and (c.isalnum() or c in "-_") for c in self.name):
+            raise InvalidInputError(f"Participant.name must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
+                                    f"letters, digits, '-' or '_', got {_brief(self.name)}")
         for field in ("gender", "relationship", "b_p", "b_i"):
             v = getattr(self, field)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {v!r}")
+                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {_brief(v)}")
         for field in ("gender", "relationship"):
             if not 0.0 <= getattr(self, field) <= 1.0:
                 raise InvalidInputError(f"Participant {self.name!r}: {field} must lie in [0, 1], "
@@ -109,17 +118,45 @@ class Participant:
                 "B_i": self.b_i}
 
     @classmethod
-    def from_dict(cls, doc: Any) -> Participant:
-        """Read a participants-file entry (see :meth:`to_dict`); names the missing or extra key."""
+    def from_dict(cls, doc: Any, source: str = "participant") -> Participant:
+        """Read a participants-file entry (see :meth:`to_dict`); ``source`` names it in error
+        messages (:func:`load_participants` passes ``"<file>: participants[i]"``).
+
+        Raises:
+            FileFormatError: not an object, a missing or unknown key, a value of the wrong type
+                (numbers must be JSON numbers, not strings or booleans) or out of range; the
+                message names ``source`` and the key.
+        """
         if not isinstance(doc, dict):
-            raise InvalidInputError(f"a participant must be a JSON object, got {type(doc).__name__}")
-        need = {"name", "gender", "relationship", "B_p", "B_i"}
-        if set(doc) != need:
-            missing, extra = sorted(need - set(doc)), sorted(set(doc) - need)
-            raise InvalidInputError(f"participant {doc.get('name', '?')!r}: missing keys {missing}, "
-                                    f"unknown keys {extra} (expected {sorted(need)})")
-        return cls(name=doc["name"], gender=doc["gender"], relationship=doc["relationship"], b_p=doc["B_p"],
-                   b_i=doc["B_i"])
+            raise FileFormatError(f"{source}: a participant must be a JSON object, got {_brief(doc)}")
+        need = ("name", "gender", "relationship", "B_p", "B_i")
+        if set(doc) != set(need):
+            missing, extra = [k for k in need if k not in doc], [k for k in doc if k not in need]
+            raise FileFormatError(f"{source}: missing keys {missing}, unknown keys {_brief(extra)} "
+                                  f"(expected {list(need)})")
+        name = doc["name"]
+        if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME_LENGTH \
+                or not all(c.isascii() and (c.isalnum() or c in "-_") for c in name):
+            raise FileFormatError(f"{source}: name: must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
+                                  f"letters, digits, '-' or '_' (it names files), got {_brief(name)}")
+        values = {}
+        for key, lo, hi in (("gender", 0.0, 1.0), ("relationship", 0.0, 1.0), ("B_p", 0.0, None), ("B_i", 0.0, None)):
+            x = _real(doc[key])
+            if x is None:
+                raise FileFormatError(f"{source}: {key}: must be a finite number, got {_brief(doc[key])}")
+            if hi is not None and not lo <= x <= hi:
+                raise FileFormatError(f"{source}: {key}: must lie in [{lo:g}, {hi:g}], got {x!r}")
+            if hi is None and not x > lo:
+                raise FileFormatError(f"{source}: {key}: must be > 0 (metres), got {x!r}")
+            values[key] = x
+        if not values["B_p"] < values["B_i"]:
+            raise FileFormatError(f"{source}: B_i: must be greater than B_p (m), got B_p={values['B_p']!r}, "
+                                  f"B_i={values['B_i']!r}")
+        try:
+            return cls(name=name, gender=values["gender"], relationship=values["relationship"], b_p=values["B_p"],
+                       b_i=values["B_i"])
+        except InvalidInputError as exc:  # checked above
+            raise FileFormatError(f"{source}: {exc}") from None
 
 
 #: The five participants of the simulated study, in the roles of Figs. 5.11-5.15: the initial
@@ -136,24 +173,39 @@ PARTICIPANTS: tuple[Participant, ...] = (
 
 def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
     """Read a participants file: ``{"participants": [{"name", "gender", "relationship", "B_p",
-    "B_i"}, ...]}`` (boundaries in metres). Raises :class:`InvalidInputError` naming the file and
-    the problem; names must be unique."""
-    p = Path(path)
+    "B_i"}, ...]}`` (boundaries in metres; at least one and at most :data:`MAX_PARTICIPANTS`
+    entries, names unique), read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON
+    without ``NaN``/``Infinity``, at most 64 MiB).
+
+    Raises:
+        FileFormatError: the file does not exist or cannot be read, is not standard JSON, or an
+            entry is wrong (:meth:`Participant.from_dict`); the message names the file and the
+            field, e.g. ``people.json: participants[2]: B_p: must be > 0 (metres), got -1.0``.
+    """
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InvalidInputError(f"participants file {str(p)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"cannot read participants file {str(p)!r}: {exc}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("participants"), list) or not doc["participants"]:
-        raise InvalidInputError(f"{str(p)!r}: expected {{\"participants\": [ ... ]}} with at least one entry")
+        p = Path(path)
+        exists = p.exists()
+    except (TypeError, ValueError, OSError):  # not a path; a NUL byte; a name too long
+        raise FileFormatError(f"participants file {_brief(path)}: not a readable path") from None
+    if not exists:
+        raise FileFormatError(f"{p}: participants file does not exist")
     try:
-        people = tuple(Participant.from_dict(d) for d in doc["participants"])
-    except InvalidInputError as exc:
-        raise InvalidInputError(f"{str(p)!r}: {exc}") from None
+        doc = read_json(p, "participants file")
+    except TorchproxError:
+        raise
+    except ValueError as exc:  # open() refuses a path with a NUL byte
+        raise FileFormatError(f"{p}: cannot read the participants file: {exc}") from None
+    if not isinstance(doc, dict) or set(doc) != {"participants"}:
+        raise FileFormatError(f"{p}: expected {{\"participants\": [ ... ]}} and no other key, got {_brief(doc)}")
+    entries = doc["participants"]
+    if not isinstance(entries, list) or not 0 < len(entries) <= MAX_PARTICIPANTS:
+        raise FileFormatError(f"{p}: participants: must be a list of 1 to {MAX_PARTICIPANTS:,} participants "
+                              f"(torchprox.approach.MAX_PARTICIPANTS), got {_brief(entries)}")
+    people = tuple(Participant.from_dict(d, source=f"{p}: participants[{i}]") for i, d in enumerate(entries))
     names = [q.name for q in people]
     if len(set(names)) != len(names):
-        raise InvalidInputError(f"{str(p)!r}: participant names must be unique, got {names}")
+        dup = next(n for n in names if names.count(n) > 1)
+        raise FileFormatError(f"{p}: participants: names must be unique, {dup!r} appears {names.count(dup)} times")
     return people
 
 

@@ -20,8 +20,8 @@ from .errors import InvalidInputError
 from .social import SocialModel, grid_gaussian_sum
 
 __all__ = [
-    "FREE_SPACE", "Grid", "INSCRIBED_OBSTACLE", "LETHAL_OBSTACLE", "MAX_NON_OBSTACLE", "merge_static",
-    "social_cost_map", "to_ros_costmap",
+    "FREE_SPACE", "Grid", "INSCRIBED_OBSTACLE", "LETHAL_OBSTACLE", "MAX_GRID_CELLS", "MAX_NON_OBSTACLE", "grid_cells",
+    "merge_static", "social_cost_map", "to_ros_costmap",
 ]
 
 #: ``costmap_2d`` values: 0 free .. 252 highest non-obstacle cost, 253 inscribed, 254 lethal;
@@ -31,6 +31,23 @@ MAX_NON_OBSTACLE = 252
 INSCRIBED_OBSTACLE = 253
 LETHAL_OBSTACLE = 254
 
+#: The most cells (``H * W``) a :class:`Grid` may have: 16 million, e.g. 4000 x 4000 cells, a
+#: 200 m x 200 m floor at 5 cm (64 MB per float32 map). The thesis' rooms are 160 x 200 = 32,000
+#: cells; a scenario file or an argument asking for 1e14 cells fails here, naming the limit,
+#: instead of exhausting memory.
+MAX_GRID_CELLS = 16_000_000
+
+
+def grid_cells(size: tuple[float, float], resolution: float) -> float:
+    """How many cells :meth:`Grid.from_size` would make for ``size = (width m, height m)`` at
+    ``resolution`` m: a float, ``inf`` when it overflows (compare it with :data:`MAX_GRID_CELLS`
+    before building anything)."""
+    try:
+        w, h = (max(1.0, math.ceil(s / resolution - 1e-9)) for s in size)
+    except (OverflowError, ValueError, ZeroDivisionError):  # inf or nan cells
+        return math.inf
+    return float(w) * float(h)
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -38,7 +55,8 @@ class Grid:
 
     Attributes:
         origin: (x0, y0) of the lower-left corner of cell [0, 0], metres.
-        shape: (H, W) rows (along y) and columns (along x).
+        shape: (H, W) rows (along y) and columns (along x); ``H * W`` at most
+            :data:`MAX_GRID_CELLS`.
         resolution: cell side in metres (> 0).
     """
 
@@ -49,8 +67,13 @@ class Grid:
     def __post_init__(self) -> None:
         if len(self.origin) != 2 or not all(math.isfinite(float(v)) for v in self.origin):
             raise InvalidInputError(f"origin must be two finite numbers (m), got {self.origin!r}")
-        if len(self.shape) != 2 or not all(isinstance(n, int) and n > 0 for n in self.shape):
+        if len(self.shape) != 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0
+                                           for n in self.shape):
             raise InvalidInputError(f"shape must be two positive ints (H, W), got {self.shape!r}")
+        h, w = self.shape
+        if h * w > MAX_GRID_CELLS:
+            raise InvalidInputError(f"a {h} x {w} grid has {h * w:.1e} cells, more than the {MAX_GRID_CELLS:,}-cell "
+                                    "limit (torchprox.costmap.MAX_GRID_CELLS)")
         if not (math.isfinite(self.resolution) and self.resolution > 0):
             raise InvalidInputError(f"resolution must be a positive number of metres, got {self.resolution!r}")
 
@@ -61,6 +84,11 @@ class Grid:
             raise InvalidInputError(f"size must be two positive widths (m), got {size!r}")
         if not (math.isfinite(resolution) and resolution > 0):
             raise InvalidInputError(f"resolution must be a positive number of metres, got {resolution!r}")
+        cells = grid_cells(size, resolution)
+        if cells > MAX_GRID_CELLS:
+            raise InvalidInputError(f"a {size[0]:g} m x {size[1]:g} m grid at resolution {resolution:g} m has "
+                                    f"{cells:.1e} cells, more than the {MAX_GRID_CELLS:,}-cell limit "
+                                    "(torchprox.costmap.MAX_GRID_CELLS)")
         w, h = (max(1, math.ceil(s / resolution - 1e-9)) for s in size)
         return cls((float(origin[0]), float(origin[1])), (h, w), float(resolution))
 

@@ -18,9 +18,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from ._io import atomic_write_text, atomic_write_with
-from .errors import InvalidInputError, ModelFormatError
-from .fis import MamdaniFIS
+from ._io import atomic_write_text, atomic_write_with, read_json
+from .errors import FileFormatError, InvalidInputError, ModelFormatError, TorchproxError
+from .fis import MAX_RESOLUTION, MamdaniFIS
+from .membership import _KINDS, _brief, _check_mf_spec, _real
 from .social import D_MAX, SocialFIS, SocialModel
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "model_from_document",
@@ -85,19 +86,28 @@ def _to_document(model: nn.Module) -> dict[str, Any]:
 def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
     """Rebuild a model written by ``export_model(model, "....json")``, bit-exactly.
 
+    The file is read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON without
+    ``NaN``/``Infinity``, at most 64 MiB) and checked field by field (:func:`model_from_document`).
+
     Raises:
-        ModelFormatError: the file is truncated or not JSON, is not a torchprox model document,
-            has an unknown version or class, or its contents do not fit the model.
+        ModelFormatError: the file cannot be read, is truncated or not JSON, is not a torchprox
+            model document, has an unknown version or class, or a field that does not fit the
+            model; the message names the file and the field (e.g.
+            ``model.json: spec.fis.inputs[1].terms: must be an object of term name -> parameters``).
+        InvalidInputError: ``path`` is not a path.
     """
-    path = Path(os.fspath(path))
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ModelFormatError(f"{path}: cannot read the model file: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFormatError(f"{path}: not a complete JSON document (truncated or not JSON): {exc}") from None
-    except UnicodeDecodeError:
-        raise ModelFormatError(f"{path}: not a text file") from None
+        path = Path(os.fspath(path))
+    except TypeError:
+        raise InvalidInputError(f"path must be a str or os.PathLike, got {type(path).__name__}") from None
+    try:
+        doc = read_json(path, "model file")
+    except ModelFormatError:
+        raise
+    except FileFormatError as exc:
+        raise ModelFormatError(str(exc)) from None
+    except ValueError as exc:  # open() refuses a path with a NUL byte
+        raise ModelFormatError(f"{path}: cannot read the model file: {exc}") from None
     return model_from_document(doc, source=str(path))
 
 
@@ -111,35 +121,245 @@ def model_to_document(model: SocialFIS | SocialModel) -> dict[str, Any]:
 
 def model_from_document(doc: Any, source: str = "document") -> SocialFIS | SocialModel:
     """Rebuild a model, bit-exactly, from :func:`model_to_document`'s output; ``source`` names it
-    in error messages. Raises :class:`ModelFormatError` as :func:`load_model` does."""
-    path = source
+    in error messages.
+
+    What is checked (docs/model.md §10 "The model file"): the top level has exactly the fields
+    ``format, version, class, dtype, spec, state``; ``spec`` has the structure a
+    :class:`SocialFIS` (or :class:`SocialModel`) has, every number finite and within its
+    constraint, every sigmoid's slope of its term's fixed sign (:attr:`SocialFIS.SIGMOID_SIGNS`);
+    ``rules``, the variable names, ranges and units must be those this library builds (a
+    SocialFIS's rules are Table 3.1, fixed: a document with other rules is refused, not
+    silently re-ruled); ``resolution`` is an int in 2 .. :data:`torchprox.fis.MAX_RESOLUTION`.
+    ``state`` must hold exactly the model's parameters and buffers, each a finite number that
+    fits the dtype, each sigmoid ``sign`` buffer exactly its term's sign; the model is built from
+    ``state`` (bit-exact) and the constrained values it gives must agree with ``spec`` (relative
+    tolerance 1e-5 in float32, 1e-12 in float64: a document whose two halves describe different
+    models is refused).
+
+    Raises:
+        ModelFormatError: any of the above fails; the message names ``source`` and the field.
+    """
+    src = str(source)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-        raise ModelFormatError(f"{path}: not a torchprox model document (expected format {FORMAT_NAME!r})")
-    if doc.get("version") != FORMAT_VERSION:
-        raise ModelFormatError(f"{path}: unknown torchprox model version {doc.get('version')!r} "
+        raise ModelFormatError(f"{src}: not a torchprox model document (expected format {FORMAT_NAME!r})")
+    version = doc.get("version")
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise ModelFormatError(f"{src}: unknown torchprox model version {_brief(version)} "
                                f"(this torchprox reads version {FORMAT_VERSION})")
+    _keys(src, "", doc, _TOP_FIELDS)
+    cls = doc["class"]
+    if cls not in ("SocialFIS", "SocialModel"):
+        raise ModelFormatError(f"{src}: class: unknown model class {_brief(cls)} (known: SocialFIS, SocialModel)")
+    if not isinstance(doc["dtype"], str) or doc["dtype"] not in _DTYPES:
+        raise ModelFormatError(f"{src}: dtype: must be one of {sorted(_DTYPES)}, got {_brief(doc['dtype'])}")
+    dtype = _DTYPES[doc["dtype"]]
+    spec = doc["spec"]
+    if cls == "SocialModel":
+        _keys(src, "spec", spec, ("fis", "sigma_f0", "f_f", "amplitude"))
+        fis_path, fis_spec = "spec.fis", spec["fis"]
+    else:
+        fis_path, fis_spec = "spec", spec
+    fis_spec = _check_fis_spec(src, fis_path, fis_spec)
     try:
-        dtype = _DTYPES[doc["dtype"]]
-        spec = doc["spec"]
-        if doc["class"] == "SocialFIS":
-            model: nn.Module = SocialFIS.from_spec(spec, dtype=dtype)
-        elif doc["class"] == "SocialModel":
-            model = SocialModel(SocialFIS.from_spec(spec["fis"], dtype=dtype), sigma_f0=spec["sigma_f0"],
-                                f_f=spec["f_f"], amplitude=spec["amplitude"])
-        else:
-            raise ModelFormatError(f"{path}: unknown model class {doc['class']!r}")
-        if not isinstance(doc["state"], dict):
-            raise ModelFormatError(f"{path}: 'state' must be an object of parameter values")
-        state = {k: torch.tensor(v, dtype=dtype) for k, v in doc["state"].items()}
-        bad = [k for k, v in state.items() if not bool(torch.isfinite(v).all())]
-        if bad:
-            raise ModelFormatError(f"{path}: non-finite parameter values in {bad}")
-        model.load_state_dict(state, strict=True)
-    except ModelFormatError:
-        raise
-    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise ModelFormatError(f"{path}: malformed torchprox model document: {exc}") from None
+        fis = SocialFIS.from_spec(fis_spec, dtype=dtype)
+    except (TorchproxError, ValueError, TypeError, KeyError, RuntimeError, OverflowError) as exc:  # checked above
+        raise ModelFormatError(f"{src}: {fis_path}: does not build a SocialFIS: {exc}") from None
+    _same_structure(src, fis_path, fis_spec, fis.spec())
+    model: nn.Module = fis
+    if cls == "SocialModel":
+        values = {name: _number(src, f"spec.{name}", spec[name], lo=lo, strict=strict)
+                  for name, lo, strict in _SOCIAL_MODEL_FIELDS}
+        try:
+            model = SocialModel(fis, **values)
+        except (TorchproxError, ValueError, TypeError, RuntimeError, OverflowError) as exc:  # checked above
+            raise ModelFormatError(f"{src}: spec: does not build a SocialModel: {exc}") from None
+    _load_state(src, model, doc["state"], dtype)
+    _spec_matches_state(src, "spec", spec, model.spec(), _SPEC_RTOL[dtype])
     return model
+
+
+_MF_FIELDS = {kind: fields for kind, (_, fields) in _KINDS.items()}
+_TOP_FIELDS = ("format", "version", "class", "dtype", "spec", "state")
+_FIS_FIELDS = ("inputs", "output", "rules", "resolution", "default")
+_VARIABLE_FIELDS = ("name", "range", "unit", "terms")
+# SocialModel scalars: (name, lower bound, strict); the bounds of SocialModel.__init__
+_SOCIAL_MODEL_FIELDS = (("sigma_f0", 1e-3, True), ("f_f", 0.0, False), ("amplitude", 1e-6, True))
+# how far spec's constrained values may be from those the state gives: a GPU's softplus may
+# round differently from the CPU's in the last few ulps; on one machine they agree exactly
+_SPEC_RTOL = {torch.float32: 1e-5, torch.float64: 1e-12}
+
+
+def _err(src: str, field: str, message: str) -> ModelFormatError:
+    return ModelFormatError(f"{src}: {field}: {message}" if field else f"{src}: {message}")
+
+
+def _keys(src: str, field: str, value: Any, fields: tuple[str, ...]) -> None:
+    """``value`` must be an object with exactly ``fields``."""
+    if not isinstance(value, dict):
+        raise _err(src, field, f"must be an object with fields {list(fields)}, got {_kind(value)}")
+    missing = [f for f in fields if f not in value]
+    if missing:
+        raise _err(src, f"{field}.{missing[0]}" if field else missing[0], "missing")
+    extra = [k for k in value if k not in fields]
+    if extra:
+        raise _err(src, field, f"unknown field {_brief(extra[0])} (expected exactly {list(fields)})")
+
+
+def _kind(value: Any) -> str:
+    """The JSON kind of ``value`` with a short repr, for messages."""
+    if value is None:
+        return "null"
+    names = {dict: "an object", list: "a list", str: "a string", bool: "a boolean"}
+    return f"{names.get(type(value), 'a number')} {_brief(value)}"
+
+
+def _number(src: str, field: str, value: Any, *, lo: float | None = None, strict: bool = False) -> float:
+    x = _real(value)
+    if x is None:
+        raise _err(src, field, f"must be a finite number, got {_kind(value)}")
+    if lo is not None and (x <= lo if strict else x < lo):
+        raise _err(src, field, f"must be {'>' if strict else '>='} {lo}, got {x!r}")
+    return x
+
+
+def _check_fis_spec(src: str, path: str, spec: Any) -> dict[str, Any]:
+    """Check a SocialFIS spec's structure and values; returns it with numbers as floats."""
+    _keys(src, path, spec, _FIS_FIELDS)
+    inputs = spec["inputs"]
+    names = list(SocialFIS.TERM_NAMES)[:-1]  # gender, distance, relationship
+    if not isinstance(inputs, list) or len(inputs) != len(names):
+        raise _err(src, f"{path}.inputs", f"must be a list of the {len(names)} input variables {names}, "
+                                          f"got {_kind(inputs)}")
+    out_inputs = []
+    for i, (var, name) in enumerate(zip(inputs, names)):
+        field = f"{path}.inputs[{i}]"
+        _keys(src, field, var, _VARIABLE_FIELDS)
+        if var["name"] != name:
+            raise _err(src, f"{field}.name", f"must be {name!r} (a SocialFIS's inputs are {names}, in this "
+                                             f"order), got {_brief(var['name'])}")
+        out_inputs.append({**var, "terms": _check_terms(src, f"{field}.terms", name, var["terms"])})
+    out = spec["output"]
+    _keys(src, f"{path}.output", out, _VARIABLE_FIELDS)
+    if out["name"] != "lateral_spread":
+        raise _err(src, f"{path}.output.name", f"must be 'lateral_spread', got {_brief(out['name'])}")
+    output = {**out, "terms": _check_terms(src, f"{path}.output.terms", "lateral_spread", out["terms"])}
+    res = spec["resolution"]
+    if isinstance(res, bool) or not isinstance(res, int) or not 2 <= res <= MAX_RESOLUTION:
+        raise _err(src, f"{path}.resolution", f"must be an integer from 2 to {MAX_RESOLUTION:,} (the "
+                                              f"torchprox.fis.MAX_RESOLUTION limit), got {_kind(res)}")
+    default = _number(src, f"{path}.default", spec["default"])
+    if not isinstance(spec["rules"], list):
+        raise _err(src, f"{path}.rules", f"must be a list of rules, got {_kind(spec['rules'])}")
+    return {**spec, "inputs": out_inputs, "output": output, "default": default}
+
+
+def _check_terms(src: str, field: str, var: str, terms: Any) -> dict[str, Any]:
+    """A variable's ``{term: MF spec}``: the SocialFIS term names in order, of the variable's MF
+    type, each sigmoid of its term's fixed direction; returns the specs with float fields."""
+    want = SocialFIS.TERM_NAMES[var]
+    if not isinstance(terms, dict):
+        raise _err(src, field, f"must be an object of term name -> parameters, got {_kind(terms)}")
+    if tuple(terms) != want:
+        raise _err(src, field, f"must name the terms {list(want)} in this order, got {_brief(list(terms))}")
+    kind = SocialFIS.TERM_KINDS[var]
+    checked = {}
+    for term, spec in terms.items():
+        where = f"{src}: {field}.{term}"
+        if isinstance(spec, dict) and spec.get("type") != kind:
+            raise ModelFormatError(f"{where}.type: must be {kind!r} (the {var} terms of a SocialFIS are "
+                                   f"{kind}s), got {_brief(spec.get('type'))}")
+        _, values = _check_mf_spec(spec, where)  # fields, finiteness, floors
+        if kind == "sigmoid":
+            sign = SocialFIS.SIGMOID_SIGNS[term]
+            if (values[1] > 0) != (sign > 0):
+                raise ModelFormatError(
+                    f"{where}.slope: must be {'> 0' if sign > 0 else '< 0'} ({term} is a "
+                    f"{'rising' if sign > 0 else 'falling'} sigmoid; its direction is fixed), got {values[1]!r}")
+        checked[term] = {"type": kind, **dict(zip(_MF_FIELDS[kind], values))}
+    return checked
+
+
+def _same_structure(src: str, path: str, doc: dict[str, Any], built: dict[str, Any]) -> None:
+    """Names, ranges, units and rules of a checked FIS spec must be the ones the built SocialFIS has."""
+    pairs = [(f"{path}.inputs[{i}]", d, b) for i, (d, b) in enumerate(zip(doc["inputs"], built["inputs"]))]
+    pairs.append((f"{path}.output", doc["output"], built["output"]))
+    for field, d, b in pairs:
+        for key in ("range", "unit"):
+            if not _equal(d[key], b[key]):
+                raise _err(src, f"{field}.{key}", f"must be {b[key]!r} (fixed in a SocialFIS), got {_brief(d[key])}")
+    rules, want = doc["rules"], built["rules"]
+    if len(rules) != len(want):
+        raise _err(src, f"{path}.rules", f"a SocialFIS has the {len(want)} rules of Table 3.1 "
+                                         f"(torchprox.TABLE_3_1), got {len(rules)} rules")
+    for i, (r, w) in enumerate(zip(rules, want)):
+        if not _equal(r, w):
+            raise _err(src, f"{path}.rules[{i}]", f"must be {w} (rule {i + 1} of Table 3.1: a SocialFIS's rules "
+                                                  f"are fixed, not read from the file), got {_brief(r)}")
+
+
+def _equal(a: Any, b: Any) -> bool:
+    """JSON equality that does not let ``true`` equal ``1`` or ``1`` equal ``"1"``."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, dict) and isinstance(b, dict):
+        return list(a) == list(b) and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return a == b
+    return type(a) is type(b) and a == b
+
+
+def _load_state(src: str, model: nn.Module, state: Any, dtype: torch.dtype) -> None:
+    """Load ``state`` (raw parameters and buffers, one number each) into ``model`` bit-exactly."""
+    want = model.state_dict()
+    if not isinstance(state, dict):
+        raise _err(src, "state", f"must be an object of parameter name -> value, got {_kind(state)}")
+    missing = [k for k in want if k not in state]
+    if missing:
+        raise _err(src, f"state[{missing[0]!r}]", f"missing (the state lacks {len(missing)} of the {len(want)} "
+                                                  f"parameters and buffers of a {type(model).__name__})")
+    extra = [k for k in state if k not in want]
+    if extra:
+        raise _err(src, "state", f"unknown parameter {_brief(extra[0])} (not one of the {len(want)} parameters and "
+                                 f"buffers of a {type(model).__name__})")
+    tensors = {}
+    for key, ref in want.items():
+        field = f"state[{key!r}]"
+        x = _number(src, field, state[key])
+        t = torch.tensor(x, dtype=dtype)
+        if not bool(torch.isfinite(t)):
+            raise _err(src, field, f"{x!r} does not fit {_dtype_name(dtype)} (non-finite parameter value)")
+        if key.endswith(".sign"):  # a sigmoid's fixed direction: exactly the one its term has
+            sign = float(ref)
+            if x != sign:
+                term = key.split(".")[-2]
+                raise _err(src, field, f"must be {sign} ({term} is a {'rising' if sign > 0 else 'falling'} "
+                                       f"sigmoid; slope = sign * steepness, the sign fixed), got {x!r}")
+        tensors[key] = t.reshape(ref.shape)
+    try:
+        model.load_state_dict(tensors, strict=True)
+    except (RuntimeError, ValueError, TypeError) as exc:  # checked above
+        raise _err(src, "state", f"does not fit the model: {exc}") from None
+
+
+def _dtype_name(dtype: torch.dtype) -> str:
+    return {v: k for k, v in _DTYPES.items()}.get(dtype, str(dtype))
+
+
+def _spec_matches_state(src: str, field: str, doc: Any, built: Any, rtol: float) -> None:
+    """Every number of the (checked) ``doc`` spec must agree with the loaded model's spec."""
+    if isinstance(built, dict):
+        for k, v in built.items():
+            _spec_matches_state(src, f"{field}.{k}", doc[k], v, rtol)
+    elif isinstance(built, list):
+        for i, (d, b) in enumerate(zip(doc, built)):
+            _spec_matches_state(src, f"{field}[{i}]", d, b, rtol)
+    elif isinstance(built, float) and not isinstance(doc, bool) and isinstance(doc, (int, float)):
+        d = float(doc)
+        if not abs(d - built) <= rtol * max(abs(d), abs(built)):
+            raise _err(src, field, f"{d!r} disagrees with the value the state gives, {built!r}: spec and state "
+                                   "must describe the same model (the state is what is loaded)")
 
 
 # --------------------------------------------------------------------------- fuzzylite

@@ -34,7 +34,13 @@ from ._validate import as_float_tensor, broadcast, check_range, tracing
 from .errors import InvalidInputError
 from .membership import MembershipFunction
 
-__all__ = ["MamdaniFIS", "Rule", "Variable", "discrete_centroid", "midpoint_grid"]
+__all__ = ["MAX_RESOLUTION", "MamdaniFIS", "Rule", "Variable", "discrete_centroid", "midpoint_grid"]
+
+#: The largest centroid resolution ``J`` (output-universe samples) a :class:`MamdaniFIS` takes:
+#: each output set is a (J,) tensor and the dense route builds (batch, K, J) ones, so a model
+#: file asking for 1e12 samples must fail at load, not at the first evaluation. A million is
+#: 1000 times the default (the docs' convergence study goes to 200,000).
+MAX_RESOLUTION = 1_000_000
 
 _METHODS = ("sorted", "dense", "compiled")
 # "compiled": the dense route through torch.compile, one compiled function per module, kept here
@@ -155,7 +161,8 @@ class MamdaniFIS(nn.Module):
         output: ``(name, lo, hi, unit)`` of the output universe.
         output_terms: ``{term name: MF}`` over the output universe.
         rules: sequence of :class:`Rule`; antecedents in the order of ``inputs``.
-        resolution: number ``J`` of midpoint samples of the output universe (>= 2).
+        resolution: number ``J`` of midpoint samples of the output universe (2 ..
+            :data:`MAX_RESOLUTION`).
         default: output where no rule fires (aggregate identically zero).
         method: centroid route: ``"sorted"`` (default, eager, never builds the (batch, K, J)
             aggregate), ``"dense"`` (the literal formula; ONNX export uses it) or ``"compiled"``
@@ -180,6 +187,9 @@ class MamdaniFIS(nn.Module):
         super().__init__()
         if not isinstance(resolution, int) or isinstance(resolution, bool) or resolution < 2:
             raise InvalidInputError(f"resolution must be an int >= 2, got {resolution!r}")
+        if resolution > MAX_RESOLUTION:
+            raise InvalidInputError(f"resolution {resolution} is more than the {MAX_RESOLUTION:,}-sample limit "
+                                    "(torchprox.fis.MAX_RESOLUTION)")
         if method not in _METHODS:
             raise InvalidInputError(f"method must be one of {_METHODS}, got {method!r}")
         name, lo, hi, unit = output

@@ -14,8 +14,11 @@ dtype. Parameters are 0-d tensors; ``spec()`` gives plain floats for export and
 from __future__ import annotations
 
 import math
+import numbers
+import reprlib
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -23,7 +26,12 @@ from torch.nn.utils import parametrize
 
 from .errors import InvalidInputError, ModelFormatError
 
-__all__ = ["GaussianMF", "MembershipFunction", "Positive", "SigmoidMF", "mf_from_spec"]
+__all__ = ["MIN_SD", "MIN_STEEPNESS", "GaussianMF", "MembershipFunction", "Positive", "SigmoidMF", "mf_from_spec"]
+
+#: Default floor of a sigmoid's steepness ``|a|`` (1/input-unit): ``SigmoidMF(min_steepness=)``.
+MIN_STEEPNESS = 1e-3
+#: Default floor of a Gaussian's standard deviation (input units): ``GaussianMF(min_sd=)``.
+MIN_SD = 1e-4
 
 
 class Positive(nn.Module):
@@ -94,7 +102,8 @@ class SigmoidMF(MembershipFunction):
 
     kind = "sigmoid"
 
-    def __init__(self, center: float, slope: float, *, min_steepness: float = 1e-3, dtype=None, device=None) -> None:
+    def __init__(self, center: float, slope: float, *, min_steepness: float = MIN_STEEPNESS, dtype=None,
+                 device=None) -> None:
         super().__init__()
         c = _scalar("center", center)
         a = _scalar("slope", slope)
@@ -129,7 +138,7 @@ class GaussianMF(MembershipFunction):
 
     kind = "gaussian"
 
-    def __init__(self, mean: float, sd: float, *, min_sd: float = 1e-4, dtype=None, device=None) -> None:
+    def __init__(self, mean: float, sd: float, *, min_sd: float = MIN_SD, dtype=None, device=None) -> None:
         super().__init__()
         m = _scalar("mean", mean)
         s = _scalar("sd", sd)
@@ -154,20 +163,71 @@ _KINDS: dict[str, tuple[type[MembershipFunction], tuple[str, ...]]] = {
 }
 
 
-def mf_from_spec(spec: dict[str, Any], *, dtype=None, device=None) -> MembershipFunction:
-    """Build an MF from :meth:`MembershipFunction.spec` output.
+def mf_from_spec(spec: dict[str, Any], *, dtype=None, device=None,
+                 source: str = "membership function") -> MembershipFunction:
+    """Build an MF from :meth:`MembershipFunction.spec` output; ``source`` names the spec in
+    error messages (e.g. ``"model.json: spec.fis.inputs[0].terms.M"``).
+
+    Every field must be a real JSON/Python number (a bool or a numeric string is refused) and
+    finite; a Gaussian's ``sd`` must exceed :data:`MIN_SD`, a sigmoid's ``|slope|``
+    :data:`MIN_STEEPNESS`.
 
     Raises:
-        ModelFormatError: unknown ``type`` or missing/extra fields.
+        ModelFormatError: not an object, unknown ``type``, missing/extra fields, a field that is
+            not a finite number or out of its range; the message names ``source`` and the field.
     """
-    if not isinstance(spec, dict) or spec.get("type") not in _KINDS:
-        raise ModelFormatError(f"unknown membership function spec {spec!r}; known types: {sorted(_KINDS)}")
-    cls, fields = _KINDS[spec["type"]]
+    cls, values = _check_mf_spec(spec, source)
+    try:
+        return cls(*values, dtype=dtype, device=device)
+    except InvalidInputError as exc:
+        raise ModelFormatError(f"{source}: {exc}") from None
+
+
+def _check_mf_spec(spec: Any, source: str) -> tuple[type[MembershipFunction], list[float]]:
+    """The class and float parameters an MF spec describes (:func:`mf_from_spec`'s checks)."""
+    if not isinstance(spec, dict):
+        raise ModelFormatError(f"{source}: must be an object {{\"type\": ..., <parameters>}}, got {_brief(spec)}")
+    kind = spec.get("type")
+    if not isinstance(kind, str) or kind not in _KINDS:
+        raise ModelFormatError(f"{source}.type: unknown membership function type {_brief(kind)}; "
+                               f"known types: {sorted(_KINDS)}")
+    cls, fields = _KINDS[kind]
     keys = set(spec) - {"type"}
     if keys != set(fields):
-        raise ModelFormatError(f"{spec['type']} MF needs fields {fields}, got {sorted(keys)}")
+        raise ModelFormatError(f"{source}: a {kind} MF needs fields {list(fields)}, "
+                               f"got {_brief(sorted(map(str, keys)))}")
+    values = []
+    for f in fields:
+        x = _real(spec[f])
+        if x is None:
+            raise ModelFormatError(f"{source}.{f}: must be a finite number, got {_brief(spec[f])}")
+        values.append(x)
+    if kind == "gaussian" and not values[1] > MIN_SD:
+        raise ModelFormatError(f"{source}.sd: must be > {MIN_SD} (input units), got {values[1]!r}")
+    if kind == "sigmoid" and not abs(values[1]) > MIN_STEEPNESS:
+        raise ModelFormatError(f"{source}.slope: must satisfy |slope| > {MIN_STEEPNESS}, got {values[1]!r}")
+    return cls, values
+
+
+def _real(v: Any) -> float | None:
+    """``v`` as a finite float, or None if it is not a finite real number (bools are not numbers)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        return None
     try:
-        values = [float(spec[f]) for f in fields]
-    except (TypeError, ValueError):
-        raise ModelFormatError(f"{spec['type']} MF fields must be numbers, got {spec!r}") from None
-    return cls(*values, dtype=dtype, device=device)
+        x = float(v)
+    except OverflowError:  # an int beyond float range
+        return None
+    return x if math.isfinite(x) else None
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxstring, _REPR.maxother = 2, 4, 4, 40, 40
+
+
+def _brief(value: Any) -> str:
+    """A short ``repr`` of ``value`` for error messages about untrusted documents (a field may hold
+    megabytes, or an int too long to print)."""
+    try:
+        return _REPR.repr(value)
+    except (ValueError, RecursionError):  # ints past the str-conversion limit
+        return f"<{type(value).__name__}>"

@@ -1,19 +1,20 @@
 """Scenarios: people with states and social factors, static obstacles, the room, the robot's start
 and goal; a documented JSON file format, the thesis' built-in scenarios, and a seeded generator.
 
-File format (``*.json``, UTF-8), version 1::
+The file format (``*.json``, UTF-8, version 1) is specified in ``docs/scenarios.md``: every field,
+its unit, default and limits. In short::
 
-    {"format": "torchprox.scenario", "version": 1,
-     "name": "cross-room", "description": "...",
-     "task": "cross" | "visit" | "approach",
+    {"format": "torchprox.scenario", "version": 1, "name": "cross-room", "description": "...",
+     "task": "cross",                                                 # or "visit", "approach"
      "room": {"width": 10.0, "height": 8.0, "resolution": 0.05},      # metres; origin (0, 0)
-     "robot": {"start": [0.7, 0.7], "yaw": 0.0, "goal": [9.3, 7.3]},  # goal null for visit/approach
+     "robot": {"start": [0.7, 0.7], "yaw": 0.0, "goal": [9.3, 7.3]},  # m, rad; goal null for visit/approach
      "people": [{"x": 3.0, "y": 2.5, "vx": 0.0, "vy": 0.0, "heading": 1.57,
-                 "gender": 0.0, "relationship": 0.9}, ...],          # m, m/s, rad, 0..1, 0..1
-     "obstacles": [{"min": [4.0, 0.0], "max": [4.2, 3.0]}, ...]}     # axis-aligned boxes, metres
+                 "gender": 0.0, "relationship": 0.9}],                # m, m/s, rad, 0..1, 0..1
+     "obstacles": [{"min": [4.0, 0.0], "max": [4.2, 3.0]}]}           # axis-aligned boxes, metres
 
-``vx``, ``vy`` and ``heading`` default to 0; ``obstacles`` to none. The room's walls are the grid's
-edges (planners treat everything outside the grid as lethal).
+A person's ``vx``, ``vy`` and ``heading`` default to 0 (a missing ``heading`` is 0 rad: facing
++x); ``resolution`` to 0.05 m, ``yaw`` to 0 rad, ``description`` to "", ``obstacles`` to none.
+The room's walls are the grid's edges (planners treat everything outside the grid as lethal).
 """
 
 from __future__ import annotations
@@ -29,33 +30,57 @@ from typing import Any
 import numpy as np
 import torch
 
-from ._io import atomic_write_text
-from .costmap import Grid
-from .errors import InvalidInputError, ModelFormatError
-from .social import PEOPLE_COLUMNS, People, validate_people
+from ._io import atomic_write_text, read_json
+from .costmap import MAX_GRID_CELLS, Grid, grid_cells
+from .errors import FileFormatError, InvalidInputError, TorchproxError
+from .membership import _brief, _real
+from .metrics import PERSON_RADIUS, ROBOT_RADIUS
+from .social import PEOPLE_COLUMNS, validate_people
 
-__all__ = ["BUILTIN_SCENARIOS", "Scenario", "TASKS", "builtin_scenario", "cross_room", "load_scenario",
-           "random_scenario", "save_scenario", "visit_group"]
+__all__ = ["BUILTIN_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MIN_CLEARANCE", "Scenario",
+           "TASKS", "builtin_scenario", "cross_room", "load_scenario", "random_scenario", "save_scenario",
+           "visit_group"]
 
 FORMAT = "torchprox.scenario"
 VERSION = 1
 TASKS = ("cross", "visit", "approach")
 
+#: The most people a scenario holds (the thesis' have 1 to 8; every planner and cost map is
+#: linear in the count, so a million-person file would only hang them).
+MAX_PEOPLE = 1000
+#: The most obstacle boxes a scenario holds (each is rasterised over the whole grid).
+MAX_OBSTACLES = 10_000
+#: The longest scenario name, in characters.
+MAX_NAME_LENGTH = 200
+#: The least distance (m) between the robot's start or goal and a person's centre:
+#: ``PERSON_RADIUS + ROBOT_RADIUS`` (0.2 + 0.25 = 0.45 m, :mod:`torchprox.metrics`), the distance
+#: at which their bodies touch (clearance 0). Closer, the robot would stand inside the person.
+MIN_CLEARANCE = PERSON_RADIUS + ROBOT_RADIUS
+
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """One planning problem.
+    """One planning problem (file format: ``docs/scenarios.md``).
 
     Attributes:
-        name, description: identifier and one-line description.
+        name, description: identifier (a non-empty string of at most :data:`MAX_NAME_LENGTH`
+            characters) and one-line description.
         task: ``"cross"`` (start to goal), ``"visit"`` (visit everyone, §4.3) or ``"approach"``
             (approach one person, §5.2).
-        people: (N, 7) float64 tensor ``[x m, y m, vx m/s, vy m/s, heading rad, gender, relationship]``.
-        start: (x, y) robot start, metres; ``yaw`` its heading, rad.
-        goal: (x, y) or None (visit/approach tasks pick approach poses).
+        people: (N, 7) float tensor ``[x m, y m, vx m/s, vy m/s, heading rad, gender, relationship]``,
+            N <= :data:`MAX_PEOPLE`, everyone inside the room.
+        start: (x, y) robot start, metres, inside the room and at least :data:`MIN_CLEARANCE` m
+            from every person's centre; ``yaw`` its heading, rad (finite).
+        goal: (x, y) or None (visit/approach tasks pick approach poses); as ``start``.
         room: (width, height) in metres, from the origin.
-        resolution: planning grid cell size, metres.
-        obstacles: axis-aligned boxes ``((x0, y0), (x1, y1))`` in metres.
+        resolution: planning grid cell size, metres; the grid may have at most
+            :data:`torchprox.costmap.MAX_GRID_CELLS` cells.
+        obstacles: axis-aligned boxes ``((x0, y0), (x1, y1))`` in metres, ``x1 > x0``, ``y1 > y0``;
+            at most :data:`MAX_OBSTACLES`.
+
+    Raises:
+        InvalidInputError: any of the above fails; the message names the field as the file
+            format does (``robot.start``, ``people[2]``, ``room.resolution``, ...).
     """
 
     name: str
@@ -70,32 +95,66 @@ class Scenario:
     obstacles: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH:
+            raise InvalidInputError(f"name: must be a non-empty string of at most {MAX_NAME_LENGTH} characters, "
+                                    f"got {_brief(self.name)}")
+        if not isinstance(self.description, str):
+            raise InvalidInputError(f"description: must be a string, got {_brief(self.description)}")
         if self.task not in TASKS:
-            raise InvalidInputError(f"task must be one of {TASKS}, got {self.task!r}")
-        w, h = self.room
-        if not (w > 0 and h > 0 and math.isfinite(w) and math.isfinite(h)):
-            raise InvalidInputError(f"room must be a positive (width, height) in metres, got {self.room!r}")
-        if not (self.resolution > 0 and math.isfinite(self.resolution)):
-            raise InvalidInputError(f"resolution must be positive metres, got {self.resolution!r}")
+            raise InvalidInputError(f"task: must be one of {TASKS}, got {_brief(self.task)}")
+        w, h = _pair("room", self.room)
+        if not (w > 0 and h > 0):
+            raise InvalidInputError(f"room: must be a positive (width, height) in metres, got {self.room!r}")
+        res = _real(self.resolution)
+        if res is None or not res > 0:
+            raise InvalidInputError(f"room.resolution: must be a positive number of metres, "
+                                    f"got {_brief(self.resolution)}")
+        cells = grid_cells((w, h), res)
+        if cells > MAX_GRID_CELLS:
+            raise InvalidInputError(f"room.resolution: resolution {res:g} m gives {cells:.1e} cells for the {w:g} m x "
+                                    f"{h:g} m room, more than the {MAX_GRID_CELLS:,}-cell limit "
+                                    "(torchprox.costmap.MAX_GRID_CELLS)")
+        if _real(self.yaw) is None:
+            raise InvalidInputError(f"robot.yaw: must be a finite angle in rad, got {_brief(self.yaw)}")
+        if not isinstance(self.people, torch.Tensor) or self.people.dim() != 2:
+            raise InvalidInputError(f"people: must be an (N, 7) tensor, got {_brief(self.people)}")
+        if len(self.people) > MAX_PEOPLE:
+            raise InvalidInputError(f"people: {len(self.people)} people, more than the {MAX_PEOPLE:,}-person limit "
+                                    "(torchprox.scenarios.MAX_PEOPLE)")
         validate_people(self.people)
-        outside = (self.people[:, 0] < 0) | (self.people[:, 0] > w) | (self.people[:, 1] < 0) | (self.people[:, 1] > h)
-        if bool(outside.any()):
-            raise InvalidInputError(f"people {outside.nonzero().flatten().tolist()} stand outside the room")
-        for label, p in (("start", self.start), ("goal", self.goal)):
+        xy = self.people[:, :2].tolist()
+        for i, (x, y) in enumerate(xy):
+            if not (0 <= x <= w and 0 <= y <= h):
+                raise InvalidInputError(f"people[{i}]: stands outside the room, at ({x:g}, {y:g}) m (the room is "
+                                        f"{w:g} m x {h:g} m from the origin)")
+        for label, p in (("robot.start", self.start), ("robot.goal", self.goal)):
             if p is None:
                 continue
-            if not (len(p) == 2 and all(math.isfinite(v) for v in p) and 0 <= p[0] <= w and 0 <= p[1] <= h):
-                raise InvalidInputError(f"{label} must be a point inside the {w} m x {h} m room, got {p!r}")
+            px, py = _pair(label, p)
+            if not (0 <= px <= w and 0 <= py <= h):
+                raise InvalidInputError(f"{label}: must be a point inside the {w:g} m x {h:g} m room, got {p!r}")
+            for i, (x, y) in enumerate(xy):
+                d = math.hypot(px - x, py - y)
+                if d < MIN_CLEARANCE:
+                    raise InvalidInputError(
+                        f"{label}: ({px:g}, {py:g}) m is {d:.3g} m from the centre of people[{i}]: the robot (radius "
+                        f"{ROBOT_RADIUS} m) would stand inside their body (radius {PERSON_RADIUS} m); keep it at "
+                        f"least {MIN_CLEARANCE:g} m away (torchprox.scenarios.MIN_CLEARANCE)")
         if self.task == "cross" and self.goal is None:
-            raise InvalidInputError("a 'cross' scenario needs a goal")
+            raise InvalidInputError("robot.goal: a 'cross' scenario needs a goal")
         if self.task == "visit" and len(self.people) == 0:
-            raise InvalidInputError("a 'visit' scenario needs at least one person to visit")
+            raise InvalidInputError("people: a 'visit' scenario needs at least one person to visit")
         if self.task == "approach" and len(self.people) != 1:
-            raise InvalidInputError(f"an 'approach' scenario has exactly one person, got {len(self.people)}")
-        for box in self.obstacles:
-            (x0, y0), (x1, y1) = box
+            raise InvalidInputError(f"people: an 'approach' scenario has exactly one person, got {len(self.people)}")
+        if len(self.obstacles) > MAX_OBSTACLES:
+            raise InvalidInputError(f"obstacles: {len(self.obstacles)} boxes, more than the {MAX_OBSTACLES:,}-box "
+                                    "limit (torchprox.scenarios.MAX_OBSTACLES)")
+        for i, box in enumerate(self.obstacles):
+            if len(box) != 2:
+                raise InvalidInputError(f"obstacles[{i}]: must be a box ((x0, y0), (x1, y1)), got {_brief(box)}")
+            (x0, y0), (x1, y1) = _pair(f"obstacles[{i}].min", box[0]), _pair(f"obstacles[{i}].max", box[1])
             if not (x1 > x0 and y1 > y0):
-                raise InvalidInputError(f"obstacle box must have max > min, got {box!r}")
+                raise InvalidInputError(f"obstacles[{i}]: obstacle box must have max > min, got {box!r}")
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -122,7 +181,7 @@ class Scenario:
         return torch.tensor(self.start, dtype=torch.float64)
 
     def to_dict(self) -> dict[str, Any]:
-        """The file-format document (see the module docstring)."""
+        """The file-format document (``docs/scenarios.md``)."""
         people = [dict(zip(PEOPLE_COLUMNS, map(float, row))) for row in self.people.tolist()]
         return {
             "format": FORMAT, "version": VERSION, "name": self.name, "description": self.description,
@@ -134,48 +193,152 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, doc: Any, source: str = "scenario") -> Scenario:
-        """Parse a file-format document; :class:`ModelFormatError` names what is wrong."""
+        """Parse a file-format document (``docs/scenarios.md``); ``source`` (the file) names it in
+        error messages.
+
+        Every field is checked: the known fields only (a misspelt ``"headng"`` is refused, not read
+        as the default), JSON numbers (not strings or booleans) that are finite, the ranges and
+        limits of :class:`Scenario`.
+
+        Raises:
+            FileFormatError: naming ``source`` and the field, e.g.
+                ``room.json: people[2].yaw: must be a finite number, got inf``.
+        """
+        r = _Reader(str(source))
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise ModelFormatError(f"{source}: not a torchprox scenario (expected format {FORMAT!r})")
-        if doc.get("version") != VERSION:
-            raise ModelFormatError(f"{source}: unknown scenario version {doc.get('version')!r} (reads {VERSION})")
+            raise FileFormatError(f"{source}: not a torchprox scenario (expected format {FORMAT!r})")
+        version = doc.get("version")
+        if isinstance(version, bool) or version != VERSION:
+            raise FileFormatError(f"{source}: unknown scenario version {_brief(version)} (reads {VERSION})")
+        r.fields("", doc, ("format", "version", "name", "task", "room", "robot", "people"),
+                 ("description", "obstacles"))
+        name = r.string("name", doc["name"])
+        description = r.string("description", doc.get("description", ""))
+        task = doc["task"]
+        if not isinstance(task, str) or task not in TASKS:
+            raise r.fail("task", f"must be one of {TASKS}, got {_brief(task)}")
+        room = r.fields("room", doc["room"], ("width", "height"), ("resolution",))
+        width = r.number("room.width", room["width"], lo=0.0, strict=True)
+        height = r.number("room.height", room["height"], lo=0.0, strict=True)
+        resolution = r.number("room.resolution", room.get("resolution", 0.05), lo=0.0, strict=True)
+        robot = r.fields("robot", doc["robot"], ("start",), ("yaw", "goal"))
+        start = r.point("robot.start", robot["start"])
+        yaw = r.number("robot.yaw", robot.get("yaw", 0.0))
+        goal = None if robot.get("goal") is None else r.point("robot.goal", robot["goal"])
+        people = r.items("people", doc["people"], MAX_PEOPLE, "torchprox.scenarios.MAX_PEOPLE")
+        rows = []
+        for i, person in enumerate(people):
+            f = f"people[{i}]"
+            r.fields(f, person, ("x", "y", "gender", "relationship"), ("vx", "vy", "heading"))
+            row = [r.number(f"{f}.{c}", person.get(c, 0.0)) for c in PEOPLE_COLUMNS]
+            for c in ("gender", "relationship"):
+                if not 0.0 <= row[PEOPLE_COLUMNS.index(c)] <= 1.0:
+                    raise r.fail(f"{f}.{c}", f"must lie in [0, 1], got {row[PEOPLE_COLUMNS.index(c)]!r}")
+            rows.append(row)
+        boxes = []
+        for i, box in enumerate(r.items("obstacles", doc.get("obstacles", []), MAX_OBSTACLES,
+                                        "torchprox.scenarios.MAX_OBSTACLES")):
+            r.fields(f"obstacles[{i}]", box, ("min", "max"))
+            boxes.append((r.point(f"obstacles[{i}].min", box["min"]), r.point(f"obstacles[{i}].max", box["max"])))
         try:
-            room = doc["room"]
-            robot = doc["robot"]
-            people = People.from_records(doc["people"], dtype=torch.float64).tensor() if doc["people"] else \
-                torch.zeros(0, 7, dtype=torch.float64)
-            return cls(
-                name=str(doc["name"]), description=str(doc.get("description", "")), task=str(doc["task"]),
-                people=people, start=tuple(map(float, robot["start"])),
-                goal=None if robot.get("goal") is None else tuple(map(float, robot["goal"])),
-                room=(float(room["width"]), float(room["height"])), resolution=float(room.get("resolution", 0.05)),
-                yaw=float(robot.get("yaw", 0.0)),
-                obstacles=tuple((tuple(map(float, o["min"])), tuple(map(float, o["max"])))
-                                for o in doc.get("obstacles", [])),
-            )
-        except InvalidInputError as exc:
-            raise ModelFormatError(f"{source}: {exc}") from None
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f"{source}: malformed scenario: {exc!r}") from None
+            return cls(name=name, description=description, task=task, people=_people(rows), start=start, goal=goal,
+                       room=(width, height), resolution=resolution, yaw=yaw, obstacles=tuple(boxes))
+        except InvalidInputError as exc:  # the checks across fields: they name the field already
+            raise FileFormatError(f"{source}: {exc}") from None
+
+
+class _Reader:
+    """Typed field access for one scenario document: every error a :class:`FileFormatError`
+    naming the source and the field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, field: str, message: str) -> FileFormatError:
+        return FileFormatError(f"{self.source}: {field}: {message}" if field else f"{self.source}: {message}")
+
+    def fields(self, field: str, value: Any, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+        """``value`` must be an object with every ``required`` field and no field beyond ``optional``."""
+        if not isinstance(value, dict):
+            raise self.fail(field, f"must be an object with fields {list(required + optional)}, got {_brief(value)}")
+        for k in required:
+            if k not in value:
+                raise self.fail(f"{field}.{k}" if field else k, "missing")
+        for k in value:
+            if k not in required and k not in optional:
+                raise self.fail(field, f"unknown field {_brief(k)} (known: {list(required + optional)})")
+        return value
+
+    def number(self, field: str, value: Any, *, lo: float | None = None, strict: bool = False) -> float:
+        x = _real(value)
+        if x is None:
+            raise self.fail(field, f"must be a finite number, got {_brief(value)}")
+        if lo is not None and (x <= lo if strict else x < lo):
+            raise self.fail(field, f"must be {'>' if strict else '>='} {lo:g}, got {x!r}")
+        return x
+
+    def point(self, field: str, value: Any) -> tuple[float, float]:
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(field, f"must be a point [x, y] in metres, got {_brief(value)}")
+        return self.number(f"{field}[0]", value[0]), self.number(f"{field}[1]", value[1])
+
+    def string(self, field: str, value: Any) -> str:
+        if not isinstance(value, str):
+            raise self.fail(field, f"must be a string, got {_brief(value)}")
+        return value
+
+    def items(self, field: str, value: Any, limit: int, name: str) -> list:
+        if not isinstance(value, list):
+            raise self.fail(field, f"must be a list, got {_brief(value)}")
+        if len(value) > limit:
+            raise self.fail(field, f"{len(value):,} entries, more than the {limit:,}-entry limit ({name})")
+        return value
+
+
+def _pair(field: str, value: Any) -> tuple[float, float]:
+    """Two finite numbers, or InvalidInputError naming ``field``."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{field}: must be two numbers, got {_brief(value)}") from None
+    x, y = _real(a), _real(b)
+    if x is None or y is None:
+        raise InvalidInputError(f"{field}: must be two finite numbers, got {_brief(value)}")
+    return x, y
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
-    """Write ``scenario`` as JSON, atomically."""
-    return atomic_write_text(path, json.dumps(scenario.to_dict(), indent=1) + "\n")
+    """Write ``scenario`` as JSON (``docs/scenarios.md``), atomically; returns the path."""
+    return atomic_write_text(path, json.dumps(scenario.to_dict(), indent=1, allow_nan=False) + "\n")
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """A built-in scenario by name (see :data:`BUILTIN_SCENARIOS`) or a scenario file."""
+    """A built-in scenario by name (see :data:`BUILTIN_SCENARIOS`) or a scenario file
+    (``docs/scenarios.md``), read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON
+    without ``NaN``/``Infinity``, at most 64 MiB) and checked field by field
+    (:meth:`Scenario.from_dict`).
+
+    Raises:
+        InvalidInputError: neither a built-in name nor an existing file.
+        FileFormatError: the file is unreadable or not a valid scenario; the message names the
+            file and the field.
+    """
     if isinstance(name_or_path, str) and name_or_path in BUILTIN_SCENARIOS:
         return builtin_scenario(name_or_path)
-    path = Path(name_or_path)
-    if not path.exists():
-        raise InvalidInputError(f"no built-in scenario or file named {str(name_or_path)!r}; "
+    try:
+        path = Path(name_or_path)
+        exists = path.exists()
+    except (TypeError, ValueError, OSError):  # not a path; a NUL byte; a name too long
+        exists = False
+    if not exists:
+        raise InvalidInputError(f"no built-in scenario or file named {_brief(str(name_or_path))}; "
                                 f"built-ins: {', '.join(BUILTIN_SCENARIOS)}")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelFormatError(f"{path}: not a complete JSON document: {exc}") from None
+        doc = read_json(path, "scenario file")
+    except TorchproxError:
+        raise
+    except ValueError as exc:  # open() refuses a path with a NUL byte
+        raise FileFormatError(f"{path}: cannot read the scenario file: {exc}") from None
     return Scenario.from_dict(doc, str(path))
 
 
@@ -297,8 +460,10 @@ def random_scenario(seed: int, *, n_people: int = 5, room: tuple[float, float] =
                     task: str = "cross", min_separation: float = 1.2, margin: float = 1.5) -> Scenario:
     """A seeded random scenario: ``n_people`` standing or walking people with uniform social
     factors, at least ``min_separation`` m apart and ``margin`` m from the start (bottom-left)
-    and goal (top-right). Same seed, same scenario."""
+    and goal (top-right), and never closer to them than :data:`MIN_CLEARANCE`, whatever
+    ``margin`` says. Same seed, same scenario."""
     rng = np.random.default_rng(seed)
+    margin = max(margin, MIN_CLEARANCE)
     w, h = room
     start, goal = (0.7, 0.7), (w - 0.7, h - 0.7)
     rows: list[tuple[float, ...]] = []

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
@@ -117,21 +117,25 @@ def private_boundary_inverse(boundary: float, threshold: float = PRIVATE_THRESHO
     return boundary / math.sqrt(-2.0 * math.log(threshold))
 
 
+_DIRECTION = {-1.0: "falling", 1.0: "rising"}
+
+
 class SocialFIS(MamdaniFIS):
     """The Mamdani FIS of thesis §3.3.3: lateral spread ``sigma_s`` (m) from social factors.
 
     Inputs (SPEC decision 6, eqs. 3.7-3.9):
         ``gender`` r_g in [0, 1] (0 male, 1 female, or P(female)); sigmoid sets M (falling) and
         Fe (rising) at 0.5. ``distance`` r_d >= 0 m, the perception range (decision 14); sigmoid
-        sets Near and Far at 3 m, steepness 35 /m (decision 1). ``relationship`` r_i in [0, 1]
-        (0 familiar .. 1 stranger); Gaussian sets Fam, Acq, Str.
+        sets Near (falling) and Far (rising) at 3 m, steepness 35 /m (decision 1).
+        ``relationship`` r_i in [0, 1] (0 familiar .. 1 stranger); Gaussian sets Fam, Acq, Str.
     Output (eq. 3.10, decision 5): ``lateral_spread`` on [0, 1.5] m, Gaussian sets
         NPA < FPA < SA < PA with means 0.23, 0.425, 0.61, 1.0 m and sd 0.06 m.
     Rules: :data:`TABLE_3_1`. Inference: min/max, centroid on ``resolution`` midpoints.
 
     Args:
         gender, distance, relationship, spread: optional ``{term: MF}`` overrides (same term
-            names as above); by default the ``thesis-initial`` sets.
+            names, MF types (:attr:`TERM_KINDS`) and sigmoid directions (:attr:`SIGMOID_SIGNS`)
+            as above); by default the ``thesis-initial`` sets.
         resolution: output-universe samples ``J`` (default 1000).
         default: output (m) where no rule fires; defaults to the PA mean, the most cautious set.
         method: centroid route, ``"sorted"``, ``"dense"`` or ``"compiled"`` (:mod:`torchprox.fis`).
@@ -147,6 +151,12 @@ class SocialFIS(MamdaniFIS):
         "relationship": ("Fam", "Acq", "Str"),
         "lateral_spread": ("NPA", "FPA", "SA", "PA"),
     }
+    #: Membership-function type of each variable's terms (``MembershipFunction.kind``).
+    TERM_KINDS: ClassVar[dict[str, str]] = {"gender": "sigmoid", "distance": "sigmoid", "relationship": "gaussian",
+                                            "lateral_spread": "gaussian"}
+    #: Fixed direction of each sigmoid term, the sign of its slope: -1 falling (M, Near), +1
+    #: rising (Fe, Far). Learning changes only the steepness, so a Male set never turns Female.
+    SIGMOID_SIGNS: ClassVar[dict[str, float]] = {"M": -1.0, "Fe": 1.0, "Near": -1.0, "Far": 1.0}
 
     def __init__(
         self,
@@ -167,6 +177,14 @@ class SocialFIS(MamdaniFIS):
         for var, terms in given.items():
             if tuple(terms) != self.TERM_NAMES[var]:
                 raise InvalidInputError(f"{var} terms must be {self.TERM_NAMES[var]}, got {tuple(terms)}")
+            for term, mf in terms.items():
+                if not isinstance(mf, MembershipFunction) or mf.kind != self.TERM_KINDS[var]:
+                    raise InvalidInputError(f"{var} term {term!r} must be a {self.TERM_KINDS[var]} membership "
+                                            f"function, got {type(mf).__name__}")
+                if mf.kind == "sigmoid" and float(mf.sign) != self.SIGMOID_SIGNS[term]:
+                    raise InvalidInputError(
+                        f"{var} term {term!r} must be {_DIRECTION[self.SIGMOID_SIGNS[term]]} (slope sign "
+                        f"{self.SIGMOID_SIGNS[term]:+.0f}), got slope {float(mf.slope.detach()):.6g}")
         if default is None:
             default = value(given["lateral_spread"]["PA"].mean)
         super().__init__(
@@ -194,7 +212,9 @@ class SocialFIS(MamdaniFIS):
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any], **kwargs: Any) -> SocialFIS:
         """Rebuild from :meth:`spec` output (parameter values; ``load_model`` restores the exact
-        state); kwargs (method, dtype, device) go to ``__init__``."""
+        state); kwargs (method, dtype, device) go to ``__init__``. ``spec`` is trusted (only the
+        constructor's checks apply): :func:`torchprox.export.model_from_document` checks a
+        document field by field before it calls this."""
         f64 = {"dtype": torch.float64}
         terms = {v["name"]: {t: mf_from_spec(s, **f64) for t, s in v["terms"].items()} for v in spec["inputs"]}
         out = {t: mf_from_spec(s, **f64) for t, s in spec["output"]["terms"].items()}
