@@ -145,6 +145,24 @@ def test_r_update_by_hand(peaked):
     assert explorer.rho == 0.5 and explorer.q[s0, a] != -1.0
 
 
+def test_rho_init(peaked):
+    """rho starts at rho_init (default 0, as before the field existed); a checkpoint without the
+    field is one written with rho starting at 0."""
+    assert TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).rho == 0.0
+    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", rho_init=1.0, epsilon=0.0, seed=0))
+    assert learner.rho == 1.0
+    s0 = learner.state
+    out = learner.step()  # greedy (epsilon = 0), so rho moves by beta * delta from 1
+    assert out["td_error"] == pytest.approx(out["reward"] - 1.0)  # the table was flat at 0
+    assert learner.rho == pytest.approx(1.0 + 0.01 * out["td_error"])
+    assert learner.visits[s0].sum() == 1
+    sd = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).state_dict()
+    del sd["config"]["rho_init"]
+    TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).load_state_dict(sd)
+    with pytest.raises(tp.InvalidInputError, match="another TabularConfig"):
+        TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", rho_init=1.0)).load_state_dict(sd)
+
+
 def test_resume_is_exact(peaked):
     cfg = TabularConfig(algorithm="r", exploration="boltzmann", seed=5)
     whole = TabularLearner(TuningEnv(peaked), cfg)
@@ -167,7 +185,8 @@ def test_resume_is_exact(peaked):
 
 @pytest.mark.parametrize("field,value", [("algorithm", "sarsa"), ("alpha", 0.0), ("gamma", 1.0), ("epsilon", 1.5),
                                          ("exploration", "ucb"), ("temperature", 0.0), ("seed", -1), ("beta", True),
-                                         ("episode_length", 0), ("reward_transform", "sqrt")])
+                                         ("episode_length", 0), ("reward_transform", "sqrt"),
+                                         ("rho_init", float("nan"))])
 def test_bad_config(field, value):
     with pytest.raises(tp.InvalidInputError, match=f"TabularConfig.{field}"):
         TabularConfig(**{field: value})

@@ -15,7 +15,15 @@ R-learning (Algorithm 5, eqs. 4.7-4.8; Schwartz 1993, decision 12)
     ``rho += beta * delta`` only when ``a`` was a greedy action in ``s`` (one of the maxima of
     ``Q(s, .)`` before the update; Algorithm 5's line 5 compares with ``s_{t+1}``, a typo). With
     ``a`` greedy, ``Q(s, a) = max_a Q(s, a)``, so this is Sutton & Barto's
-    ``rho += beta (r - rho + max Q(s') - max Q(s))``.
+    ``rho += beta (r - rho + max Q(s') - max Q(s))``. ``rho`` starts at ``rho_init`` (default 0,
+    as in ``torchprox learn``). Differential values have no fixed zero: while ``rho`` lies below
+    the average reward of a loop the greedy policy runs, every value on the loop grows by the
+    difference each time round, above the untried actions' ``q_init``, and with ``epsilon = 0``
+    those are never tried. Starting ``rho`` at the largest reward (an upper bound on the optimal
+    average reward: optimism for the average-reward task, as an optimistic ``q_init`` is for a
+    discounted one) makes every ``r - rho <= 0`` at first, so that tried values fall below the
+    untried ones until ``rho`` has come down to what the learner actually gets; the approach
+    study (``trainers.approach``) does this.
 
 Action selection
     ``"epsilon"`` (the thesis): a uniformly random action with probability ``epsilon``, else a
@@ -61,6 +69,10 @@ class TabularConfig:
             noise (docs/learning.md §5 gives the sweep behind the defaults).
         gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
         beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
+        rho_init: the average reward ``rho`` at the start (R-learning only; a finite number).
+            Default 0. The continuing approach study starts it at the largest reward, 1 (module
+            docstring: with ``epsilon = 0`` a start of 0 let a +1/-1 loop rise above the untried
+            actions, and the robot never tried staying at a comfortable stop).
         exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
         epsilon: probability of a random action in [0, 1]. Default 0.7.
         temperature: Boltzmann temperature (> 0, reward units). Default 0.5.
@@ -83,6 +95,7 @@ class TabularConfig:
     alpha: float = 1.0
     gamma: float = 0.9
     beta: float = 0.01
+    rho_init: float = 0.0
     exploration: str = "epsilon"
     epsilon: float = 0.7
     temperature: float = 0.5
@@ -99,6 +112,7 @@ class TabularConfig:
             ("alpha", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
             ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
             ("beta", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
+            ("rho_init", NUMBER, math.isfinite, "a finite number"),
             ("epsilon", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
             ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
             ("q_init", NUMBER, math.isfinite, "a finite number"),
@@ -127,7 +141,7 @@ class TabularLearner:
                                     f"config's {self.config.reward_transform!r}")
         self.q = np.full((N_STATES, N_ACTIONS), float(self.config.q_init))
         self.visits = np.zeros((N_STATES, N_ACTIONS), dtype=np.int64)
-        self.rho = 0.0
+        self.rho = float(self.config.rho_init)
         self.rng = np.random.default_rng(self.config.seed)
         self.iteration = 0
         self._td = env.reset()
@@ -197,7 +211,10 @@ class TabularLearner:
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
-        if sd.get("config") != asdict(self.config):
+        saved = sd.get("config")
+        if isinstance(saved, dict) and "rho_init" not in saved:
+            saved = {**saved, "rho_init": 0.0}  # written before rho_init existed, when rho started at 0
+        if saved != asdict(self.config):
             raise InvalidInputError("checkpoint was written with another TabularConfig: "
                                     f"{sd.get('config')} != {asdict(self.config)}")
         self.q = np.array(sd["q"], dtype=np.float64).reshape(N_STATES, N_ACTIONS)
