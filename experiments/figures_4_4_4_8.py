@@ -25,6 +25,7 @@ from torchprox.costmap import social_cost_map
 from torchprox.plotting import plot_memberships, save_figure
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
+from trainers.run import read_checkpoint
 
 LEARNERS = ("q", "r", "dqn", "ac", "gradient")
 
@@ -63,7 +64,7 @@ def main() -> None:
         ckpt = args.compare / f"{name}-seed0" / "checkpoint.pt"
         if not ckpt.exists():
             continue
-        history = torch.load(ckpt, weights_only=False)["history"]
+        history = read_checkpoint(ckpt)["history"]
         found += 1
         it = [h["iteration"] for h in history]
         ax_e.plot(it, [h["social_map_error/E"] for h in history], label=name, lw=1)

@@ -98,16 +98,77 @@ def test_feedback_is_memoised_and_matches_a_direct_approach(initial, robot):
     assert fb.bound == 1.0
 
 
-def test_gradient_learner_settles_and_never_leaves(robot):
-    for p in (PARTICIPANTS[0], PARTICIPANTS[2]):  # too far, too close at first
+# docs/approach.md, "Result: trials to settle" (100 trials; the RL learners per seed 0-4)
+INITIAL_STOPS = {"person-1": 2.21, "person-2": 1.88, "person-3": 1.18, "person-4": 1.89, "person-5": 2.21}  # m
+GRADIENT_SETTLES = {"person-1": (1, 1.62), "person-2": (2, 1.35), "person-3": (1, 1.57), "person-4": (11, 1.43),
+                    "person-5": (2, 1.67)}  # trial, final stop m
+TABULAR_SETTLES = {  # participant: (Q per seed, R per seed); None: not settled after 100 trials
+    "person-1": ((20, 10, 15, 15, 27), (20, 10, 15, 15, 27)),
+    "person-2": ((52, None, 54, 76, 24), (52, None, 54, 76, 24)),
+    "person-3": ((15, 70, 31, None, None), (15, 70, 31, None, None)),
+    "person-4": ((25, 29, 18, 48, 67), (25, 29, 18, 48, 67)),
+    "person-5": ((None, 7, 99, 12, 13), (None, 7, 99, 12, 13)),
+}
+
+
+def test_gradient_learner_settles_for_everyone_as_documented(robot):
+    """The documented initial stops; the gradient learner settles for all five people at the
+    documented trial, with the documented final stop, and never leaves the band. After a "comfortable" answer it does not
+    move, so a 15-trial run settles where the documented 100-trial one does."""
+    for p in PARTICIPANTS:
         run = approach_gradient(p, trials=15, robot=robot)
-        assert run.settled_trial is not None and run.settled_trial <= 3
-        assert all(p.b_p <= d <= p.b_i for d in run.distances[run.settled_trial:])
+        trial, final = GRADIENT_SETTLES[p.name]
+        assert run.distances[0] == pytest.approx(INITIAL_STOPS[p.name], abs=0.005), p.name
+        assert run.settled_trial == trial, p.name
+        assert run.distances[-1] == pytest.approx(final, abs=0.005), p.name
+        assert all(p.b_p <= d <= p.b_i for d in run.distances[trial:])
+        assert all(m == run.means[trial] for m in run.means[trial:])  # it stays where it settled
         # the saved per-person model reproduces the last stop
         assert stopping_distance(run.model, p, robot) == pytest.approx(run.distances[-1])
         # moving the right way: the first change goes toward the band
         first_move = run.distances[1] - run.distances[0]
         assert first_move < 0 if run.answers[0] == "too far" else first_move > 0
+
+
+def test_q_learning_settles_for_person_1_as_documented(robot):
+    p = PARTICIPANTS[0]
+    run = approach_tabular(p, "q", trials=100, seed=0, robot=robot)
+    assert run.settled_trial == TABULAR_SETTLES[p.name][0][0] == 20
+
+
+def test_r_learning_stays_at_a_comfortable_stop(robot):
+    """Person 2, seed 0 (docs/approach.md): with rho starting at 0, R-learning's first
+    comfortable stop, (0.3, 0.6, 1), drew it into a +1/-1 loop with (0.2, 0.7, 1) whose values
+    rose above STAY's untried 0, so it never tried staying. The study starts rho at the largest
+    reward, 1, and R-learning settles at trial 52 there and stays."""
+    from trainers.approach import _INITIAL_MEANS
+    from trainers.env import TuningEnv
+    from trainers.tabular import TabularConfig, TabularLearner
+    from torchprox.tuning import STAY
+
+    p = PARTICIPANTS[1]
+    feedback = ApproachFeedback(p, robot=robot)
+    learner = TabularLearner(TuningEnv(feedback, start=_INITIAL_MEANS, reward_transform="raw"),
+                             TabularConfig(algorithm="r", epsilon=0.0, episode_length=None, reward_transform="raw",
+                                           seed=0))  # rho_init = 0, the default
+    states = [learner.state] + [int(learner.step()["state"]) for _ in range(99)]
+    comfortable, close = state_of((0.3, 0.6, 1.0)), state_of((0.2, 0.7, 1.0))
+    assert states[5:] == [close, comfortable] * 47 + [close]
+    assert learner.visits[comfortable, STAY] == 0 and learner.q[comfortable].max() > learner.q[comfortable, STAY] == 0
+    assert settled_trial([feedback(s).distance for s in states], p.b_p, p.b_i) is None
+    run = approach_tabular(p, "r", trials=100, seed=0, robot=robot)
+    assert run.settled_trial == TABULAR_SETTLES[p.name][1][0] == 52
+    assert all(m == run.means[-1] for m in run.means[run.settled_trial:])  # it stayed: STAY, trial after trial
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algorithm", ["q", "r"])
+def test_tabular_learners_settle_as_the_table_says(robot, algorithm):
+    """The per-seed Q and R rows of docs/approach.md (100 trials, seeds 0-4; 0.5-1.5 min each)."""
+    k = ("q", "r").index(algorithm)
+    for p in PARTICIPANTS:
+        got = tuple(approach_tabular(p, algorithm, trials=100, seed=s, robot=robot).settled_trial for s in range(5))
+        assert got == TABULAR_SETTLES[p.name][k], p.name
 
 
 def test_tabular_learner_is_deterministic_and_consistent(robot):
@@ -155,7 +216,7 @@ def test_study_writes_json_figures_and_models(tmp_path):
             m = tp.load_model(tmp_path / "models" / k / f"{p['name']}.json")
             assert np.allclose(m.fis.relationship_means.detach().numpy(), p["learners"][k]["means"][-1])
     assert "| person-1 |" in settle_table(doc)
-    with pytest.raises(ValueError, match="exists"):
+    with pytest.raises(ValueError, match="already holds an approach study"):
         run_approach_study(tmp_path, participants=PARTICIPANTS[:1], trials=2)
     with pytest.raises(ValueError, match="learners"):
         run_approach_study(tmp_path, learners=("ppo",), trials=2, overwrite=True)

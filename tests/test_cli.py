@@ -45,5 +45,7 @@ def test_bad_arguments_exit_with_a_message(capsys):
         main(["render", "--preset", "nope"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
-    assert main(["render", "--resolution", "1", "--out", "/tmp/unused-torchprox"]) == 2
-    assert "resolution must be an int >= 2" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["render", "--resolution", "1", "--out", "/tmp/unused-torchprox"])
+    assert exc.value.code == 2
+    assert "argument --resolution: must be an integer >= 2" in capsys.readouterr().err

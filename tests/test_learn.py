@@ -16,7 +16,7 @@ import torch
 
 import torchprox as tp
 from torchprox.cli import main
-from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time
+from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
 
 DATA = Path(__file__).parent / "data"
 
@@ -85,8 +85,8 @@ def test_resumed_run_ends_as_an_uninterrupted_one(tmp_path, cache):
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time",
                 "social_map_error_final"):
         assert resumed[key] == whole[key], key
-    a = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=False)["learner"]
-    b = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)["learner"]
+    a = read_checkpoint(tmp_path / "whole" / "checkpoint.pt")["learner"]
+    b = read_checkpoint(tmp_path / "part" / "checkpoint.pt")["learner"]
     assert (a["q"] == b["q"]).all() and a["rho"] == b["rho"] and a["rng"] == b["rng"]
 
 
@@ -100,7 +100,7 @@ def test_resume_and_overwrite_are_checked(tmp_path, cache):
     with pytest.raises(tp.InvalidInputError, match="another run configuration"):
         learn(LearnConfig(trainer="q", iterations=9, seed=1, out=str(tmp_path), cache_dir=str(cache), resume=True),
               progress=False)
-    with pytest.raises(tp.InvalidInputError, match="bad trainer option"):
+    with pytest.raises(tp.InvalidInputError, match="unknown setting lr for --trainer q"):
         learn(LearnConfig(trainer="q", out=str(tmp_path / "x"), cache_dir=str(cache), options={"lr": 0.1}),
               progress=False)
     learn(LearnConfig(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache), overwrite=True),
@@ -121,7 +121,11 @@ def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.time() + 120
-    while not (out / "checkpoint.pt").exists():
+
+    def trained() -> bool:  # the set-up checkpoint (iteration 0) comes first: wait for one of training's
+        return (out / "checkpoint.pt").exists() and read_checkpoint(out / "checkpoint.pt")["learner"]["iteration"] > 0
+
+    while not trained():
         assert proc.poll() is None, proc.communicate()
         assert time.time() < deadline
         time.sleep(0.2)
@@ -129,7 +133,7 @@ def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, err
     assert "checkpoint written" in err and "--resume" in err
-    stopped = torch.load(out / "checkpoint.pt", weights_only=False)["learner"]["iteration"]
+    stopped = read_checkpoint(out / "checkpoint.pt")["learner"]["iteration"]
     assert 0 < stopped < 100000
     total = stopped + 150
     assert main(["learn", "--trainer", "q", "--iterations", str(total), "--checkpoint-every", "100", "--out", str(out),

@@ -5,12 +5,11 @@ document torchprox reads (``torchprox.read_json``)."""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
-
-import json
 from typing import Any
 
 from .errors import FileFormatError, InvalidInputError

@@ -14,6 +14,30 @@ from pathlib import Path
 __all__ = ["main"]
 
 
+def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
+    """No command replaces an existing output without ``--overwrite``: refuse before any work."""
+    from .errors import OutputExistsError
+
+    present = [n for n in names if (out / n).exists()]
+    if present and not overwrite:
+        more = f" and {len(present) - 1} more" if len(present) > 1 else ""
+        raise OutputExistsError(f"{out / present[0]}{more} exists: pass --overwrite to replace, or choose another "
+                                "--out")
+
+
+def _int_at_least(low: int):
+    """An argparse type: an int >= ``low`` (argparse names the option in the error)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
+        return value
+    return parse
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     import torch
 
@@ -24,6 +48,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from .social import PRIVATE_THRESHOLD, SocialModel
 
     out = Path(args.out)
+    _refuse_existing(out, ["cost_map.png", "memberships.png", "personal_space.png", "cost_map_ros.pgm",
+                           "model.json", "model.fll", "model.fcl", "model.onnx"], args.overwrite)
     t0 = time.perf_counter()
     model = SocialModel.from_preset(args.preset, resolution=args.resolution)
     scene = builtin_scenario("demo")
@@ -36,7 +62,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
                                   title=f"social cost map, demo scenario ({args.preset}); cyan: private boundary"),
                     out / "cost_map.png"),
         save_figure(plot_memberships(model.fis, compare=SocialModel.from_preset("thesis-truth").fis,
-                                     labels=(args.preset, "thesis-truth")), out / "memberships.png"),
+                                     labels=(args.preset, "thesis-truth (the simulated people's model)")),
+                    out / "memberships.png"),
         save_figure(plot_personal_space_panels(model), out / "personal_space.png"),
     ]
     ros = to_ros_costmap(cost, max_cost=float(model.amplitude.detach()))
@@ -57,6 +84,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     import json
+    import math
 
     import torch
 
@@ -68,6 +96,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .scenarios import load_scenario
     from .social import SocialModel
 
+    out = Path(args.out)
+    _refuse_existing(out, ["plan.json", "plan.png"], args.overwrite)
     scenario = load_scenario(args.scenario)
     if args.model:
         model = load_model(args.model)
@@ -79,16 +109,20 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     robot = RobotModel(dtype=torch.float64)
     outcome = plan_scenario(scenario, model, truth=truth, seed=args.seed, robot=robot)
-    out = Path(args.out)
     head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
     doc = outcome.to_json(scenario.start, scenario.goal)
     doc["model"] = args.model or "thesis-initial"
     written = [atomic_write_text(out / "plan.json", json.dumps(doc, indent=1) + "\n"),
                save_figure(plot_plan(scenario, outcome, model, truth, head.numpy()), out / "plan.png")]
+    def num(v: float, unit: str = "") -> str:
+        return f"{v:.3f}{unit}" if math.isfinite(v) else "n/a"
+
     print(f"{scenario.name} ({scenario.task}), seed {args.seed}: success {outcome.success}, length "
-          f"{outcome.length_m:.2f} m, cost {outcome.cost:.3f} (grid-optimal {outcome.optimal_cost:.3f}), "
-          f"ID {outcome.interaction_degree:.3f}, UD {outcome.unacceptable_degree:.3f}, "
-          f"{outcome.plan_seconds:.2f} s")
+          f"{num(outcome.length_m, ' m')}, objective J = L + w * integral(c ds) {num(outcome.cost)} "
+          f"(grid-optimal {num(outcome.optimal_cost)}), ID {num(outcome.interaction_degree)}, "
+          f"UD {num(outcome.unacceptable_degree)}, {outcome.plan_seconds:.2f} s")
+    if not outcome.success:
+        print(f"planning failed: {outcome.failure_reason}", file=sys.stderr)
     for p in written:
         print(f"wrote {p}")
     return 0 if outcome.success else 1
@@ -97,6 +131,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from .scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
 
+    if args.export:
+        _refuse_existing(Path(args.export), [f"{name}.json" for name in BUILTIN_SCENARIOS], args.overwrite)
     for name in BUILTIN_SCENARIOS:
         s = builtin_scenario(name)
         people = f"{len(s.people)} {'person' if len(s.people) == 1 else 'people'}"
@@ -106,12 +142,20 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _quiet_torchrl() -> None:
+    """torchrl logs colour-coded INFO lines (its replay buffer's storage) to the terminal: keep
+    its warnings and errors only (``trainers.run.quiet_torchrl``)."""
+    from trainers.run import quiet_torchrl
+
+    quiet_torchrl()
+
+
 def _cmd_learn(args: argparse.Namespace) -> int:
     import json
-    import signal
 
-    from trainers.run import Interrupted, LearnConfig, learn
+    from trainers.run import LearnConfig, learn
 
+    _quiet_torchrl()
     options = {}
     for item in args.set or []:
         key, sep, value = item.partition("=")
@@ -125,11 +169,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
                          out=args.out, resume=args.resume, overwrite=args.overwrite,
                          checkpoint_every=args.checkpoint_every,
                          cache_dir=args.cache_dir, options=options)
-    try:
-        summary = learn(config, progress=not args.no_progress)
-    except Interrupted as exc:
-        print(f"torchprox: {exc}", file=sys.stderr)
-        return 128 + (signal.SIGTERM if "SIGTERM" in str(exc) else signal.SIGINT)
+    summary = learn(config, progress=not args.no_progress)
     rows = [("relationship means (Fam, Acq, Str)", summary["means_initial"], summary["means_final"]),
             ("social-map error", summary["social_map_error_initial"], summary["social_map_error_final"]),
             ("reward R (eq. 4.4)", summary["reward_initial"], summary["reward_final"]),
@@ -138,15 +178,21 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             ("dL (m)", summary["dl_initial"], summary["dl_final"])]
 
     def fmt(v) -> str:
+        if v is None:
+            return "n/a"
         return "(" + ", ".join(f"{x:.3f}" for x in v) + ")" if isinstance(v, list) else f"{v:.6g}"
 
-    print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {summary['iterations']} iterations, "
-          f"learning time {summary['learning_time']}, {summary['wall_seconds']:.1f} s"
-          + (f", exploration rate {summary['exploration_rate']:.4f}" if summary["exploration_rate"] is not None else ""))
+    asked = summary.get("iterations_asked")
+    ran = summary["iterations"]
+    note = f" ({asked} asked, rounded up to whole episodes)" if asked is not None and ran > asked else ""
+    print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {ran} iterations{note}, "
+          f"learning time {summary['learning_time']} iterations, {summary['wall_seconds']:.1f} s"
+          + ("" if summary["exploration_rate"] is None else f", exploration rate {summary['exploration_rate']:.4f}"))
     print(f"{'':<36} {'before':>22} {'after':>22}   (truth: means (0.100, 0.300, 0.800))")
     for name, before, after in rows:
         print(f"{name:<36} {fmt(before):>22} {fmt(after):>22}")
-    print(f"reward cache: {summary['reward_cache']}")
+    if summary.get("reward_cache"):
+        print(f"reward cache: {summary['reward_cache']}")
     for p in summary["written"]:
         print(f"wrote {p}")
     print(f"TensorBoard: .venv/bin/tensorboard --logdir {Path(args.out) / 'tb'}")
@@ -156,9 +202,11 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from trainers.compare import compare
 
-    result = compare(trainers=args.trainers.split(","), seeds=args.seeds, iterations=args.iterations,
-                     scenario=args.scenario, out=args.out, workers=args.workers, cache_dir=args.cache_dir,
-                     overwrite=args.overwrite, ray=args.ray)
+    _quiet_torchrl()
+    result = compare(trainers=[t for t in args.trainers.split(",") if t], seeds=args.seeds,
+                     iterations=args.iterations, scenario=args.scenario, out=args.out, workers=args.workers,
+                     cache_dir=args.cache_dir, overwrite=args.overwrite, resume=args.resume, ray=args.ray,
+                     progress=not args.no_progress)
     t = result["timing"]
     print(f"R at the true means: {result['reward_truth']:.3f}")
     print(f"reward cache: {t['states_computed']} states computed in {t['fill_seconds']:.1f} s ({t['reward_cache']})")
@@ -185,6 +233,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     model, stem = _load_any_model(args.model)
     out = Path(args.out)
+    if args.map_dir is not None and args.format != "ros":
+        raise ValueError("--map-dir applies to --format ros only")
     if args.format == "ros":
         from .ros import export_ros
         from .scenarios import load_scenario
@@ -194,12 +244,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
             raise ValueError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
                              f"{type(model).__name__}")
         scenario = load_scenario(args.scenario or "learning")
-        written = export_ros(model, scenario, out, stem=stem)
+        written = export_ros(model, scenario, out, stem=stem, overwrite=args.overwrite, map_dir=args.map_dir)
         print(f"ros export of {args.model} on scenario {scenario.name!r}: map {scenario.grid().shape[1]}x"
               f"{scenario.grid().shape[0]} cells at {scenario.grid().resolution} m")
     else:
         if args.scenario is not None:
             raise ValueError("--scenario applies to --format ros only")
+        _refuse_existing(out, [f"{stem}.{args.format}"], args.overwrite)
         written = [export_model(model, out / f"{stem}.{args.format}")]
     for p in written:
         print(f"wrote {p}")
@@ -211,10 +262,12 @@ def _cmd_approach(args: argparse.Namespace) -> int:
 
     from .approach import PARTICIPANTS, load_participants
 
+    _quiet_torchrl()
     participants = PARTICIPANTS if args.participants is None else load_participants(args.participants)
     t0 = time.perf_counter()
     doc = run_approach_study(args.out, participants=participants, learners=args.trainer, trials=args.trials,
-                             seed=args.seed, overwrite=args.overwrite)
+                             seed=args.seed, overwrite=args.overwrite, resume=args.resume,
+                             progress=not args.no_progress)
     print(f"approach study: {len(participants)} participants, {args.trials} trials, learners "
           f"{', '.join(args.trainer)}, seed {args.seed}, {time.perf_counter() - t0:.1f} s")
     print("trials to settle (the first trial from which every stop lies in [B_p, B_i]; trial 0 is the initial model):")
@@ -236,15 +289,18 @@ def build_parser() -> argparse.ArgumentParser:
                        "(Fig. 3.5, 3.6) and export the model", description="Render the built-in demo "
                        "scenario's social cost map, the membership functions (Fig. 3.5) and personal-space "
                        "panels (Fig. 3.6), and export the model as JSON, FLL, FCL and ONNX.")
-    p.add_argument("--out", default="results/default", help="output folder (default: %(default)s)")
+    p.add_argument("--out", default="results/render", help="output folder (default: %(default)s)")
     p.add_argument("--preset", default="thesis-initial", choices=sorted(PRESETS), help="model preset "
                    "(default: %(default)s)")
-    p.add_argument("--resolution", type=int, default=1000, help="centroid resolution (default: %(default)s)")
+    p.add_argument("--resolution", type=_int_at_least(2), default=1000, help="centroid resolution: samples of the "
+                   "output universe (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier render in --out")
     p.set_defaults(func=_cmd_render)
     p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in "
                        "scenarios (name, task, people, room, description); --export writes each as a scenario "
                        "file, the format `plan --scenario FILE` reads.")
     p.add_argument("--export", metavar="DIR", help="also write each scenario to DIR/NAME.json")
+    p.add_argument("--overwrite", action="store_true", help="replace scenario files already in DIR")
     p.set_defaults(func=_cmd_scenarios)
     p = sub.add_parser("plan", help="plan a scenario's task with T-RRT and score it", description="Plan a "
                        "scenario's task (cross, visit everyone, approach) with T-RRT on the model's estimated "
@@ -254,8 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="built-in name (see `torchprox "
                    "scenarios`) or scenario file")
     p.add_argument("--model", metavar="FILE", help="model .json (a SocialModel; default: thesis-initial)")
-    p.add_argument("--seed", type=int, default=0, help="planner seed (default: %(default)s)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="planner seed (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier plan.json and plan.png in DIR")
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
                        description="Tune the robot's model (thesis-initial) toward the people's hidden one "
@@ -263,38 +320,50 @@ def build_parser() -> argparse.ArgumentParser:
                        "on TorchRL, or gradient descent "
                        "on the differentiable feedback surrogate (gradient; stops by itself at convergence). Writes "
                        "TensorBoard events, summary.json, the learned model (.json, .fll, .fcl, .onnx), figures and "
-                       "a checkpoint to DIR; Ctrl-C or SIGTERM writes the checkpoint and exits (--resume continues). "
+                       "a checkpoint to DIR; Ctrl-C or SIGTERM writes the checkpoint and exits (--resume continues; "
+                       "summary.json is written last, so a folder without it is an incomplete run). "
                        "docs/learning.md describes every output.")
     p.add_argument("--trainer", required=True, choices=["q", "r", "dqn", "ac", "gradient"], help="the learner")
     p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="a visit or approach scenario "
-                   "(default: %(default)s, SPEC's learning scenario)")
-    p.add_argument("--iterations", type=int, metavar="N", help="iterations in total, across resumes (default: "
-                   "5000 for q, r, dqn and ac; the gradient trainer's at most 100)")
-    p.add_argument("--seed", type=int, default=0, help="the trainer's seed (default: %(default)s)")
+                   "(default: %(default)s, the default learning scenario)")
+    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations (environment steps, or "
+                   "the gradient trainer's optimiser steps) in total, across resumes (default: 5000 for q, r, dqn "
+                   "and ac; the gradient trainer's at most 100). dqn and ac step in whole episodes (30 steps by "
+                   "default) and round N up: 100 runs 120")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="the trainer's seed (default: %(default)s)")
     p.add_argument("--out", default="runs/learn", metavar="DIR", help="output folder (default: %(default)s)")
-    p.add_argument("--resume", action="store_true", help="continue the run in DIR from its checkpoint")
-    p.add_argument("--overwrite", action="store_true", help="start afresh in a DIR that holds a run (deletes its "
-                   "checkpoint and TensorBoard events)")
-    p.add_argument("--checkpoint-every", type=int, default=500, metavar="N", help="iterations between "
-                   "checkpoints (default: %(default)s)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--resume", action="store_true", help="continue (or finish) the run in DIR from its "
+                       "checkpoint; ends exactly where an uninterrupted run would")
+    group.add_argument("--overwrite", action="store_true", help="start afresh in a DIR that holds a run (deletes "
+                       "that run's files: checkpoint, TensorBoard events, summary, models, figures)")
+    p.add_argument("--checkpoint-every", type=_int_at_least(1), default=500, metavar="N", help="iterations "
+                   "between checkpoints (default: %(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: $TORCHPROX_CACHE, else "
                    "~/.cache/torchprox)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a trainer setting (TabularConfig or "
-                   "GradientConfig field), e.g. --set epsilon=0.1 --set exploration=boltzmann; repeatable")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a trainer setting (a field of "
+                   "TabularConfig for q and r, DQNConfig, ACConfig or GradientConfig; an unknown key lists the "
+                   "valid ones), e.g. --set epsilon=0.1 --set exploration=boltzmann; repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("compare", help="run every learner over several seeds and write Table 4.1",
                        description="Fill the shared reward cache, run `learn` for each trainer and seed in parallel "
                        "processes (one torch thread each; each run in OUT/TRAINER-seedK/), and write "
                        "OUT/table_4_1.{csv,md} beside the thesis' Table 4.1.")
     p.add_argument("--trainers", default="q,r,dqn,ac,gradient", help="comma-separated (default: %(default)s)")
-    p.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default: %(default)s)")
-    p.add_argument("--iterations", type=int, metavar="N", help="iterations per run (default: each trainer's)")
+    p.add_argument("--seeds", type=_int_at_least(1), default=5, help="seeds 0..N-1 (default: %(default)s)")
+    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations per run (default: each "
+                   "trainer's; dqn and ac round up to whole episodes)")
     p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="(default: %(default)s)")
     p.add_argument("--out", default="results/compare", metavar="DIR", help="(default: %(default)s)")
-    p.add_argument("--workers", type=int, default=2, help="processes (default: %(default)s)")
+    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes (default: %(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: as `learn`)")
-    p.add_argument("--overwrite", action="store_true", help="start afresh in run folders that hold a run")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--overwrite", action="store_true", help="start afresh: every run of an earlier comparison "
+                       "in DIR is deleted")
+    group.add_argument("--resume", action="store_true", help="complete an interrupted comparison in DIR: finished "
+                       "runs are kept, interrupted ones resume from their checkpoints")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     p.add_argument("--ray", metavar="ADDRESS", help="run the learners on a Ray cluster instead of local processes: "
                    "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
                    "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
@@ -309,11 +378,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trainer", nargs="+", default=["gradient"], choices=["gradient", "q", "r", "dqn", "ac"],
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")
-    p.add_argument("--trials", type=int, default=100, help="approaches per participant, the first with the "
-                   "initial model (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the q, r, dqn and ac learners (default: %(default)s)")
+    p.add_argument("--trials", type=_int_at_least(1), default=100, help="approaches per participant, the first "
+                   "with the initial model (default: %(default)s)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the q, r, dqn and ac learners "
+                   "(default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/approach.json")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--overwrite", action="store_true", help="start afresh: an earlier study in DIR is deleted")
+    group.add_argument("--resume", action="store_true", help="complete an interrupted study in DIR (same "
+                       "participants, trials and seed): finished learner runs are kept")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_approach)
     p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
                        description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
@@ -325,21 +399,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", required=True, choices=["json", "fll", "fcl", "onnx", "ros"], help="what to write")
     p.add_argument("--scenario", metavar="NAME|FILE", help="the scenario of the ros map (default: learning, "
                    "the default learning scenario)")
+    p.add_argument("--map-dir", metavar="DIR", help="--format ros: the folder the files will be in on the robot; "
+                   "the Nav2 parameter file names them under it (default: bare file names, resolved from the "
+                   "folder Nav2 is launched in; docs/deploy.md)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace files an earlier export wrote in DIR")
     p.set_defaults(func=_cmd_export)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``torchprox`` console script."""
-    args = build_parser().parse_args(argv)
-    from .errors import TorchproxError
+def _sigterm(signum, _frame):
+    raise KeyboardInterrupt(signum)
 
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``torchprox`` console script.
+
+    Exit status: 0 on success, 1 when ``plan`` found no path, 2 on an error (one line naming
+    it), 128 + the signal's number when SIGINT (130) or SIGTERM (143) stopped the command (one
+    line saying what was kept and how to go on)."""
+    import signal
+    import threading
+
+    args = build_parser().parse_args(argv)
+    from .errors import Interrupted, TorchproxError
+
+    old = None
+    if threading.current_thread() is threading.main_thread():  # SIGTERM stops as Ctrl-C does
+        old = signal.signal(signal.SIGTERM, _sigterm)
     try:
         return args.func(args)
+    except Interrupted as exc:
+        print(f"torchprox: interrupted: {exc}", file=sys.stderr)
+        return 128 + exc.signum
+    except KeyboardInterrupt as exc:
+        signum = exc.args[0] if exc.args and isinstance(exc.args[0], int) else signal.SIGINT
+        print(f"torchprox: interrupted by {signal.Signals(signum).name}; every file written so far is whole "
+              "(written atomically)", file=sys.stderr)
+        return 128 + signum
     except (TorchproxError, ValueError, OSError) as exc:
         print(f"torchprox: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

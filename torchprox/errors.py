@@ -6,7 +6,8 @@ argument and the problem, so callers can catch ``ValueError`` without knowing to
 
 from __future__ import annotations
 
-__all__ = ["FileFormatError", "InvalidInputError", "ModelFormatError", "OutputExistsError", "TorchproxError"]
+__all__ = ["FileFormatError", "Interrupted", "InvalidInputError", "ModelFormatError", "OutputExistsError",
+           "TorchproxError"]
 
 
 class TorchproxError(Exception):
@@ -30,3 +31,16 @@ class ModelFormatError(FileFormatError):
 
 class OutputExistsError(InvalidInputError):
     """An output (a run folder, an export file) already exists and overwriting it was not asked for."""
+
+
+class Interrupted(TorchproxError):
+    """SIGINT (Ctrl-C) or SIGTERM stopped a command; the message says what was kept and how to
+    go on (``--resume``). ``signum`` is the signal's number: the command line exits with
+    ``128 + signum`` (130 for SIGINT, 143 for SIGTERM)."""
+
+    def __init__(self, message: str, signum: int = 2) -> None:
+        super().__init__(message)
+        self.signum = int(signum)
+
+    def __reduce__(self):  # crosses process boundaries (compare's workers) with its signal
+        return (type(self), (str(self), self.signum))

@@ -26,9 +26,13 @@ deterministic given the seed.
     :class:`~torchprox.approach.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
     ``reward_transform="raw"``), continuing (``episode_length=None``): every answer moves the
     next approach. ``epsilon = 0``: the robot does not try random distances on a person. An
-    untried action (Q = 0) still ranks above every tried one that drew a -1, so the greedy
-    policy with random tie-breaking explores the untried moves first; once an approach is
-    comfortable, ``Q(s, stay)`` grows and the robot stays there.
+    untried action (Q = 0) ranks above a tried one that drew a -1 unless the state it led to
+    already leads on to learned +1s, so the greedy policy with random tie-breaking mostly
+    explores the untried moves first; once an approach is comfortable, ``Q(s, stay)`` grows and
+    the robot stays there. R-learning starts its average reward ``rho`` at the largest reward, 1
+    (``TabularConfig.rho_init``): with ``rho = 0`` a loop between a too-close and a comfortable
+    stop gained value every round, above the untried STAY, and the robot never stayed
+    (docs/approach.md). It then takes the same approaches as Q-learning in all 25 documented runs.
 
 ``dqn``, ``ac``: DQN and actor-critic of ``trainers.deep`` (TorchRL) on the same env
     One episode as long as the run and one frame per collected batch (``frames_per_batch=1``),
@@ -57,8 +61,16 @@ import numpy as np
 import torch
 
 from torchprox._io import atomic_write_text
-from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, answer, approach_scenario, head_distance,
-                                settled_trial, stop_pose)
+from torchprox.approach import (
+    PARTICIPANTS,
+    ApproachFeedback,
+    Participant,
+    answer,
+    approach_scenario,
+    head_distance,
+    settled_trial,
+    stop_pose,
+)
 from torchprox.errors import InvalidInputError
 from torchprox.export import export_model
 from torchprox.planning.tasks import APPROACH_RADIUS
@@ -184,8 +196,9 @@ def approach_tabular(participant: Participant, algorithm: str = "q", *, trials: 
         raise InvalidInputError(f"algorithm must be 'q' or 'r', got {algorithm!r}")
     t0 = time.perf_counter()
     feedback = ApproachFeedback(participant, base=_base(), robot=robot)
+    # rho from the largest reward (R-learning; Q ignores it): tried moves start below the untried ones
     config = TabularConfig(algorithm=algorithm, epsilon=0.0, episode_length=None, reward_transform="raw",
-                           seed=seed)
+                           rho_init=feedback.bound, seed=seed)
     learner = TabularLearner(TuningEnv(feedback, start=_INITIAL_MEANS, reward_transform="raw"), config)
     states = [learner.state]
     while len(states) < trials:
@@ -239,20 +252,38 @@ def _check_trials(trials: int) -> None:
 
 
 def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=("gradient",), trials: int = 30,
-                       seed: int = 0, figures: bool = True, overwrite: bool = False) -> dict[str, Any]:
+                       seed: int = 0, figures: bool = True, overwrite: bool = False, resume: bool = False,
+                       progress: bool = False) -> dict[str, Any]:
     """Run ``learners`` on every participant and write, in ``out``:
 
-    * ``approach.json``: ``{"learners", "trials", "seed", "participants": [...]}``, each
-      participant with ``name``, ``gender``, ``relationship``, ``B_p``, ``B_i`` (m), the first
-      learner's ``distances`` (m, every trial, the first from the initial model), ``answers``
-      and ``settled_trial``, and under ``"learners"`` the same for every learner;
-    * ``<name>.png`` per participant (Figs. 5.11-5.15, every learner's distances);
     * ``models/<learner>/<name>.json``: each learner's model of each person
-      (``torchprox.load_model``; ``torchprox export`` turns it into any other format).
+      (``torchprox.load_model``; ``torchprox export`` turns it into any other format);
+    * ``partial/<learner>/<name>.json``: each (learner, participant) run as it finishes, so that
+      an interrupted study resumes where it stopped (``resume=True``);
+    * ``<name>.png`` per participant (Figs. 5.11-5.15, every learner's distances);
+    * ``approach.json``, last (a folder without it is an incomplete study):
+      ``{"learners", "trials", "seed", "participants": [...]}``, each participant with ``name``,
+      ``gender``, ``relationship``, ``B_p``, ``B_i`` (m), the first learner's ``distances`` (m,
+      every trial, the first from the initial model), ``answers`` and ``settled_trial``, and under
+      ``"learners"`` the same for every learner.
 
-    Returns the ``approach.json`` document. Refuses to replace an existing ``approach.json``
-    unless ``overwrite``.
+    Returns the ``approach.json`` document. A folder that holds a study (complete or not) is
+    refused unless ``overwrite`` (start afresh) or ``resume`` (keep the finished runs, which must
+    be of the same participants, trials and seed, and run the rest). With ``progress``, a bar on
+    stderr counts the (learner, participant) runs.
+
+    Raises:
+        OutputExistsError: ``out`` holds a study and neither flag was given.
+        Interrupted: SIGINT or SIGTERM arrived; the finished runs are kept for ``resume``.
     """
+    import shutil
+    import sys
+
+    from torchprox import read_json
+    from torchprox.errors import FileFormatError, Interrupted, OutputExistsError
+
+    from .interrupts import Stop, interrupts_raise, signal_name
+
     out = Path(out)
     learners = tuple(learners)
     if not learners or any(k not in APPROACH_LEARNERS for k in learners) or len(set(learners)) != len(learners):
@@ -265,32 +296,76 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     _check_trials(trials)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
-    if (out / "approach.json").exists() and not overwrite:
-        raise InvalidInputError(f"{str(out / 'approach.json')!r} exists; pass overwrite=True (--overwrite)")
+    if overwrite and resume:
+        raise InvalidInputError("resume and overwrite exclude each other")
+    held = [n for n in ("approach.json", "partial", "models") if (out / n).exists()]
+    if held and not (overwrite or resume):
+        raise OutputExistsError(f"{out} already holds an approach study ({', '.join(held)}): pass --resume to "
+                                "complete it, --overwrite to start it afresh, or choose another --out")
+    if overwrite:
+        for n in held:
+            shutil.rmtree(out / n) if (out / n).is_dir() else (out / n).unlink()
+    (out / "approach.json").unlink(missing_ok=True)  # resuming: incomplete until the end
     from torchprox.robot import RobotModel
 
     robot = RobotModel(dtype=torch.float64)
-    rows = []
-    for p in participants:
-        runs = {}
-        for k in learners:
-            if k == "gradient":
-                runs[k] = approach_gradient(p, trials=trials, robot=robot)
-            elif k in ("q", "r"):
-                runs[k] = approach_tabular(p, k, trials=trials, seed=seed, robot=robot)
-            else:
-                runs[k] = approach_deep(p, k, trials=trials, seed=seed, robot=robot)
-            export_model(runs[k].model, out / "models" / k / f"{p.name}.json")
-        first = runs[learners[0]]
-        rows.append({**p.to_dict(), "distances": first.distances, "answers": first.answers,
-                     "settled_trial": first.settled_trial, "learners": {k: r.to_json() for k, r in runs.items()}})
-        if figures:
-            from torchprox.plotting import plot_approach, save_figure
+    units = [(p, k) for p in participants for k in learners]
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
-            save_figure(plot_approach(p.name, p.b_p, p.b_i, {k: r.distances for k, r in runs.items()}),
-                        out / f"{p.name}.png")
-    doc = {"learners": list(learners), "trials": trials, "seed": seed, "participants": rows}
-    atomic_write_text(out / "approach.json", json.dumps(doc, indent=1, allow_nan=False))
+        bar = tqdm(total=len(units), desc="approach study", unit="run", file=sys.stderr, leave=False)
+    done: dict[tuple[str, str], dict[str, Any]] = {}
+    current = "the set-up"
+    try:
+        with interrupts_raise():
+            for p, k in units:
+                current = f"{k} on {p.name}"
+                partial = out / "partial" / k / f"{p.name}.json"
+                if resume and partial.exists():
+                    doc = read_json(partial, "approach study partial run")
+                    mine = {"participant": p.to_dict(), "trials": trials, "seed": seed, "learner": k}
+                    if not isinstance(doc, dict) or {key: doc.get(key) for key in mine} != mine \
+                            or not isinstance(doc.get("run"), dict):
+                        raise FileFormatError(f"{partial}: a run of another study (participant, trials, seed or "
+                                              f"learner differ from {mine}); --overwrite starts afresh")
+                    done[(p.name, k)] = doc["run"]
+                else:
+                    if k == "gradient":
+                        run = approach_gradient(p, trials=trials, robot=robot)
+                    elif k in ("q", "r"):
+                        run = approach_tabular(p, k, trials=trials, seed=seed, robot=robot)
+                    else:
+                        run = approach_deep(p, k, trials=trials, seed=seed, robot=robot)
+                    export_model(run.model, out / "models" / k / f"{p.name}.json")
+                    done[(p.name, k)] = run.to_json()
+                    atomic_write_text(partial, json.dumps({"participant": p.to_dict(), "trials": trials, "seed": seed,
+                                                           "learner": k, "run": done[(p.name, k)]},
+                                                          allow_nan=False) + "\n")
+                if bar is not None:
+                    bar.update(1)
+            rows = []
+            for p in participants:
+                runs = {k: done[(p.name, k)] for k in learners}
+                first = runs[learners[0]]
+                rows.append({**p.to_dict(), "distances": first["distances"], "answers": first["answers"],
+                             "settled_trial": first["settled_trial"], "learners": runs})
+                if figures:
+                    from torchprox.plotting import plot_approach, save_figure
+
+                    current = f"drawing {p.name}'s figure"
+                    save_figure(plot_approach(p.name, p.b_p, p.b_i, {k: r["distances"] for k, r in runs.items()}),
+                                out / f"{p.name}.png")
+            doc = {"learners": list(learners), "trials": trials, "seed": seed, "participants": rows}
+            atomic_write_text(out / "approach.json", json.dumps(doc, indent=1, allow_nan=False))
+    except (Stop, KeyboardInterrupt) as exc:
+        signum = getattr(exc, "signum", 2)
+        raise Interrupted(f"{signal_name(signum)} during {current}: {len(done)} of {len(units)} learner runs are "
+                          f"kept in {out / 'partial'} and no approach.json yet (incomplete): rerun with --resume "
+                          "to finish", signum) from None
+    finally:
+        if bar is not None:
+            bar.close()
     return doc
 
 

@@ -1,7 +1,9 @@
 """Every learner over several seeds, in parallel processes: ``torchprox compare`` and thesis Table 4.1.
 
 :func:`compare` first fills the shared reward cache of the problem (all 1,331 states, in worker
-processes; nothing to do when it is full), then runs :func:`trainers.run.learn` for each
+processes), when the RL runs could need more states than are missing: short runs (``--iterations
+5``) evaluate the few states they reach themselves instead, and a gradient-only comparison needs
+none. Then it runs :func:`trainers.run.learn` for each
 (trainer, seed) in a process pool or on a Ray cluster (``ray=ADDRESS``,
 :mod:`trainers.parallel`), one torch thread per process, each run in
 ``out/<trainer>-seed<k>/``, and writes ``out/table_4_1.csv`` and ``out/table_4_1.md``. Each row
@@ -22,6 +24,12 @@ of the table gives the learner's mean ± standard deviation over the seeds of:
 ``out/compare.json`` records how long the cache fill took (with how many states it computed),
 the whole run's wall time and the worker count.
 
+An existing comparison in ``out`` is refused unless ``overwrite`` (start every run afresh) or
+``resume``: then each run folder is resumed (a complete run is read back, an interrupted one
+continues from its checkpoint, exactly), and the table is written once all are complete. A
+signal stops the fill (its states are kept in the cache) or the runs (each checkpoints) and
+raises :class:`~torchprox.errors.Interrupted`.
+
 The thesis' Table 4.1 numbers are printed beside ours; the gradient trainer has none.
 """
 
@@ -29,17 +37,19 @@ from __future__ import annotations
 
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from torchprox import atomic_write_text
-from torchprox.errors import InvalidInputError
+from torchprox.errors import InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
 
+from .interrupts import Stop, interrupts_raise, signal_name
 from .parallel import run_jobs
-from .run import TRAINERS, LearnConfig, learn
+from .run import OUTPUTS, TRAINERS, Interrupted, LearnConfig, learn, planned_iterations, quiet_torchrl
 
 __all__ = ["THESIS_TABLE_4_1", "compare"]
 
@@ -54,13 +64,27 @@ THESIS_TABLE_4_1 = {
 _TRUE_MEANS = (0.1, 0.3, 0.8)
 
 
+#: What :func:`compare` writes into ``out`` itself (beside the run folders).
+COMPARE_OUTPUTS = ("table_4_1.csv", "table_4_1.md", "runs.json", "compare.json")
+
+
 def _one(config: LearnConfig) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
+    quiet_torchrl()  # its INFO lines would reach the terminal
     summary = learn(config, progress=False)
     summary.pop("written", None)
     return summary
+
+
+def _bar(progress: bool, total: int, desc: str, unit: str):
+    """A tqdm bar on stderr (counts, rate, time left), or None without ``progress``."""
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
 
 
 def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
@@ -73,12 +97,20 @@ def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
 
 def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
             out: str = "results/compare", workers: int = 2, cache_dir: str | None = None,
-            overwrite: bool = False, ray: str | None = None) -> dict[str, Any]:
+            overwrite: bool = False, resume: bool = False, ray: str | None = None,
+            progress: bool = False) -> dict[str, Any]:
     """Run ``trainers`` x ``seeds`` (module docstring); returns the table rows and per-run summaries.
 
     The runs go to a local pool of ``workers`` processes, or to the Ray cluster at ``ray``
     (:func:`trainers.parallel.run_jobs`; the cache is filled locally first, so the cluster's
-    nodes must see ``cache_dir`` and ``out``). The results are the same either way."""
+    nodes must see ``cache_dir`` and ``out``). The results are the same either way. With
+    ``progress``, what is filled and run is reported on stderr as it happens.
+
+    Raises:
+        OutputExistsError: ``out`` holds a comparison or a run, and neither ``overwrite`` nor
+            ``resume`` was given (checked before any work).
+        Interrupted: SIGINT or SIGTERM arrived; ``resume=True`` continues.
+    """
     trainers = tuple(trainers)
     bad = [t for t in trainers if t not in TRAINERS]
     if bad or not trainers:
@@ -87,18 +119,69 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
         raise InvalidInputError(f"seeds must be an int >= 1, got {seeds!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+    if overwrite and resume:
+        raise InvalidInputError("resume and overwrite exclude each other")
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
     out_dir = Path(out)
+    folders = {(t, k): out_dir / f"{t}-seed{k}" for t in trainers for k in range(seeds)}
+    held = [str(out_dir / n) for n in COMPARE_OUTPUTS if (out_dir / n).exists()]
+    held += [str(f) for f in folders.values() if any((f / n).exists() for n in OUTPUTS)]
+    if held and not (overwrite or resume):
+        more = " and more" if len(held) > 1 else ""
+        raise OutputExistsError(f"{out_dir} already holds a comparison ({held[0]}{more}): pass --resume to complete "
+                                "it, --overwrite to start it afresh, or choose another --out")
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
     t0 = time.perf_counter()
     reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
     cold = N_STATES - len(reward)
-    reward.precompute(workers=workers)  # every run then reads the rewards, none recomputes them
+    rl = [t for t in trainers if t != "gradient"]
+    # each RL iteration plans at most two states it has not seen (the step's and the greedy end's)
+    bound = sum(seeds * (2 * planned_iterations(t, iterations) + 2) for t in rl)
+    fill = bool(rl) and cold > 0 and bound >= cold
+    computed = 0
+    if fill:
+        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; filling the {cold} missing "
+            f"with {workers} worker{'s' if workers > 1 else ''} (each takes a fraction of a second; the bar shows the "
+            "rate and time left; Ctrl-C keeps what is filled)")
+        bar = _bar(progress, cold, "reward cache", "state")
+        try:
+            with interrupts_raise():
+                reward.precompute(workers=workers, progress=(lambda d, n: bar.update(d - bar.n)) if bar else None)
+        except (Stop, KeyboardInterrupt) as exc:
+            signum = getattr(exc, "signum", 2)
+            raise Interrupted(f"{signal_name(signum)} while filling the reward cache: {len(reward)} of {N_STATES} "
+                              f"states are kept in {reward.cache_path}; rerun to fill the rest", signum) from None
+        finally:
+            if bar is not None:
+                bar.close()
+        computed = cold
+    elif rl and cold:
+        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the runs need at most "
+            f"{bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
     fill_seconds = time.perf_counter() - t0
     truth_reward = reward(state_of(_TRUE_MEANS)).reward
-    configs = [LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k,
-                           out=str(out_dir / f"{t}-seed{k}"), cache_dir=cache, overwrite=overwrite)
-               for t in trainers for k in range(seeds)]
-    summaries = run_jobs(_one, configs, workers=workers, ray=ray)
+    reward.save()
+    configs = []
+    for (t, k), folder in folders.items():
+        again = resume and (folder / "checkpoint.pt").exists()
+        configs.append(LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k, out=str(folder),
+                                   cache_dir=cache, overwrite=overwrite, resume=again))
+    say(f"running {len(configs)} learning runs ({', '.join(trainers)} x {seeds} seeds) "
+        + (f"on the Ray cluster at {ray}" if ray else f"with {workers} worker{'s' if workers > 1 else ''}")
+        + (f"; {sum(c.resume for c in configs)} resumed" if resume else ""))
+    bar = _bar(progress, len(configs), "compare", "run")
+    try:
+        summaries = run_jobs(_one, configs, workers=workers, ray=ray,
+                             progress=(lambda d, n: bar.update(d - bar.n)) if bar else None)
+    except Interrupted as exc:
+        raise Interrupted(f"{exc}; rerun with --resume to complete the comparison", exc.signum) from None
+    finally:
+        if bar is not None:
+            bar.close()
     rows = []
     for t in trainers:
         runs = [s for s in summaries if s["trainer"] == t]
@@ -129,7 +212,7 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
     written = [atomic_write_text(out_dir / "table_4_1.csv", "\n".join(csv_lines) + "\n"),
                atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
                atomic_write_text(out_dir / "runs.json", json.dumps(summaries, indent=1) + "\n")]
-    timing = {"fill_seconds": fill_seconds, "states_computed": cold, "total_seconds": time.perf_counter() - t0,
+    timing = {"fill_seconds": fill_seconds, "states_computed": computed, "states_missing_before": cold, "total_seconds": time.perf_counter() - t0,
               "workers": workers, "ray": ray, "reward_cache": str(reward.cache_path)}
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],

@@ -49,8 +49,8 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
-from torchprox.errors import InvalidInputError
 from torchprox.approach import ApproachFeedback
+from torchprox.errors import InvalidInputError
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
 
 from ._config import NUMBER, check_fields

@@ -7,20 +7,30 @@ their hidden model) with one trainer, and writes to ``out``:
   ``ID/``, ``UD/``, ``dL/``, ``loss/``, ``exploration/`` and ``mf/<input>/<term>/<parameter>`` for
   every MF parameter; the MF plots as figures (``mf/plot``, first and last iteration); the
   resolved config as text, and as hparams with the final measures;
-* ``summary.json`` (:data:`SUMMARY_KEYS` and more), ``config.json``;
+* ``config.json`` (the resolved settings) and ``checkpoint.pt``, written before anything else,
+  so that a folder holding anything of a run is a valid, resumable run;
+* ``summary.json`` (:data:`SUMMARY_KEYS` and more), written last: a folder without it is an
+  incomplete run, which ``resume=True`` completes;
 * the learned model as ``model.json`` (a :class:`~torchprox.social.SocialModel`), ``model.fll``,
   ``model.fcl``, ``model.onnx``;
 * ``memberships.png`` (learned beside the truth), ``maps.png`` (initial, learned and true social
   maps), ``curves.png`` (learning curves);
-* ``checkpoint.pt``, written atomically every ``checkpoint_every`` iterations, at the end, and
-  when SIGINT or SIGTERM arrives (the run then exits with :class:`Interrupted`). ``resume=True``
-  continues from it; the resumed run ends exactly as an uninterrupted one with the same seed
-  (the checkpoint holds the trainer's whole state, the curves and the iteration; events after
-  the checkpoint are purged from TensorBoard on resume).
+* ``checkpoint.pt`` is rewritten atomically every ``checkpoint_every`` iterations, at the end,
+  and when SIGINT or SIGTERM arrives during training (the run then raises :class:`Interrupted`).
+  A signal in any other phase (the initial or final evaluation, the exports, the figures) also
+  raises :class:`Interrupted`, leaving every file whole (all writes are atomic) and no
+  ``summary.json``. ``resume=True`` continues from the checkpoint; the resumed run ends exactly
+  as an uninterrupted one with the same seed (the checkpoint holds the trainer's whole state, the
+  curves and the iteration; events after the checkpoint are purged from TensorBoard on resume).
+  Resuming a complete run returns its summary; resuming it with more iterations trains on.
+  Checkpoints are read with ``torch.load(weights_only=True)``: tensors and plain data only, so
+  a foreign ``checkpoint.pt`` cannot run code; anything else is refused with
+  :class:`~torchprox.errors.FileFormatError`.
 
 Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.tabular`), ``"dqn"`` and ``"ac"``
 (:mod:`trainers.deep`, TorchRL; they step in whole episodes, so their iteration count is rounded
-up to one), all 5,000 iterations by default; ``"gradient"`` (:mod:`trainers.gradient`, stops by
+up to a whole number of episodes, 30 steps each by default: 100 asked run 120, and the run says
+so), all 5,000 iterations by default; ``"gradient"`` (:mod:`trainers.gradient`, stops by
 itself at convergence, at most 100).
 """
 
@@ -28,9 +38,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 import signal
+import sys
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,13 +50,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchprox import atomic_path, atomic_write_text, export_model
-from torchprox.errors import InvalidInputError, TorchproxError
+from torchprox import atomic_path, atomic_write_text, export_model, read_json
+from torchprox.errors import FileFormatError, Interrupted, InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, means_of, set_relationship_means, state_of
 
-__all__ = ["SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time"]
+from .interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
+
+__all__ = ["OUTPUTS", "SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time",
+           "planned_iterations", "quiet_torchrl", "read_checkpoint", "read_summary"]
 
 TRAINERS = ("q", "r", "dqn", "ac", "gradient")
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
@@ -53,10 +68,11 @@ SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_er
                 "fis_gap_initial", "fis_gap_final")
 _CHECKPOINT = "checkpoint.pt"
 _CHECKPOINT_FORMAT = "torchprox.learn-checkpoint"
-
-
-class Interrupted(TorchproxError):
-    """The run stopped on SIGINT or SIGTERM after writing its checkpoint (``--resume`` continues)."""
+_SUMMARY = "summary.json"
+#: Everything a run writes into its folder. A folder holding any of them holds a run: a new run
+#: refuses it (``overwrite`` deletes exactly these first), ``resume`` continues it.
+OUTPUTS = (_CHECKPOINT, "config.json", _SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "maps.png",
+           "memberships.png", "curves.png", "tb")
 
 
 @dataclass(frozen=True)
@@ -65,17 +81,20 @@ class LearnConfig:
 
     Attributes:
         trainer: one of :data:`TRAINERS`.
-        scenario: built-in name or scenario file (default ``learning``, SPEC's learning scenario).
+        scenario: built-in name or scenario file (default ``learning``, the default learning scenario).
         iterations: iterations in total, across resumes (None: the trainer's default; the
-            gradient trainer may stop earlier, at convergence).
+            gradient trainer may stop earlier, at convergence; dqn and ac round it up to whole
+            episodes).
         seed: the trainer's seed.
         out: output folder.
-        resume: continue from ``out``'s checkpoint (an error without one).
-        overwrite: start afresh in an ``out`` that holds a run: its checkpoint and TensorBoard
-            events are deleted first (otherwise that is an error, so that no run is lost by accident).
+        resume: continue the run in ``out`` from its checkpoint (an error without one).
+        overwrite: start afresh in an ``out`` that holds a run: the files of :data:`OUTPUTS` are
+            deleted first (otherwise that is an error, so that no run is lost by accident).
         checkpoint_every: iterations between checkpoints (>= 1).
-        cache_dir: the reward cache's folder (default :func:`torchprox.tuning.default_cache_dir`).
-        options: trainer settings (fields of ``TabularConfig`` or ``GradientConfig``).
+        cache_dir: the reward cache's folder (default :func:`torchprox.tuning.default_cache_dir`;
+            used by q, r, dqn and ac, which must be able to write there).
+        options: trainer settings (fields of ``TabularConfig``, ``DQNConfig``, ``ACConfig`` or
+            ``GradientConfig``).
     """
 
     trainer: str = "gradient"
@@ -100,12 +119,20 @@ class LearnConfig:
                 raise InvalidInputError(f"{name} must be an int >= {low}, got {v!r}")
         if self.iterations is not None and (isinstance(self.iterations, bool) or not isinstance(self.iterations, int)
                                             or self.iterations < 1):
-            raise InvalidInputError(f"iterations must be None or an int >= 1, got {self.iterations!r}")
+            raise InvalidInputError(f"iterations must be an int >= 1 (or left out for the trainer's default), "
+                                    f"got {self.iterations!r}")
+        for name in ("scenario", "out"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise InvalidInputError(f"{name} must be a non-empty string, got {getattr(self, name)!r}")
+        if self.cache_dir is not None and (not isinstance(self.cache_dir, str) or not self.cache_dir):
+            raise InvalidInputError(f"cache_dir must be None or a non-empty string, got {self.cache_dir!r}")
+        if not isinstance(self.options, dict) or not all(isinstance(k, str) for k in self.options):
+            raise InvalidInputError(f"options must be a dict of setting name -> value, got {self.options!r}")
 
 
 def learning_time(curve, final: float | None = None, iterations=None) -> int:
-    """SPEC's learning time: the first iteration after which ``curve`` stays within 5 % of
-    ``|initial - final|`` of its final value. ``curve[k]`` is the value after iteration
+    """SPEC's learning time, in iterations: the first iteration after which ``curve`` stays within
+    5 % of ``|initial - final|`` of its final value. ``curve[k]`` is the value after iteration
     ``iterations[k]`` (default ``k``; ``curve[0]`` the initial one, at iteration 0), so a curve
     recorded once per episode gives its answer in iterations, not episodes. ``final`` defaults
     to ``curve[-1]``; when even the last point lies outside the band, the answer is the last
@@ -123,30 +150,6 @@ def learning_time(curve, final: float | None = None, iterations=None) -> int:
         return 0
     k = int(outside[-1]) + 1
     return int(its[k]) if k < c.size else int(its[-1])
-
-
-@contextmanager
-def _signals_to_flag(flag: dict[str, int]):
-    """The first SIGINT/SIGTERM sets ``flag["signal"]`` instead of killing the run; the loop then
-    checkpoints and stops after the current iteration. The previous handlers come back on that
-    first signal and on exit. (Signals can only be handled on the main thread: elsewhere the run
-    has no handler, and an interrupted run loses what came after its last checkpoint.)"""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    def handler(signum, _frame):
-        flag["signal"] = signum
-        for s, h in old.items():  # a second signal acts as usual: Ctrl-C twice aborts at once
-            signal.signal(s, h)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
 
 
 def _mf_scalars(model: SocialModel) -> dict[str, float]:
@@ -168,6 +171,8 @@ class _Tabular:
     """Adapter: a tabular learner behind the run loop's interface."""
 
     default_iterations = 5000
+    uses_cache = True
+    batch = 1
 
     def __init__(self, algorithm: str, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
         from .env import TuningEnv
@@ -180,6 +185,10 @@ class _Tabular:
 
     def done(self, iterations: int) -> bool:
         return self.learner.iteration >= iterations
+
+    def planned(self, iterations: int) -> int:
+        """The iterations a run asked for ``iterations`` takes (whole batches)."""
+        return -(-iterations // self.batch) * self.batch
 
     def step(self) -> dict[str, float]:
         out = self.learner.step()
@@ -226,6 +235,7 @@ class _Deep(_Tabular):
         cfg = (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options)
         self.learner = DeepLearner(reward, cfg)
         self.config = asdict(cfg)
+        self.batch = cfg.batch_frames  # one step() collects a whole episode
 
     def step(self) -> dict[str, float]:
         out = self.learner.step()
@@ -244,6 +254,7 @@ class _Gradient:
         from .gradient import GradientConfig, GradientTrainer
 
         self.reward = reward
+        self.uses_cache, self.batch = False, 1
         self.trainer = GradientTrainer(base, reward.truth, reward.scenario, GradientConfig(seed=seed, **options))
         self.config = asdict(self.trainer.config)
         # --iterations caps the run; the trainer's own limit (max_iterations, 100) caps it too
@@ -251,6 +262,10 @@ class _Gradient:
 
     def done(self, iterations: int) -> bool:
         return self.trainer.done or self.trainer.iteration >= iterations
+
+    def planned(self, iterations: int) -> int:
+        """At most ``iterations``; fewer at convergence."""
+        return iterations
 
     def step(self) -> dict[str, float]:
         out = self.trainer.step()
@@ -282,196 +297,455 @@ class _Gradient:
         self.trainer.load_state_dict(sd)
 
 
+def quiet_torchrl() -> None:
+    """Keep torchrl's colour-coded INFO lines (its replay buffer's storage, ...) off the user's
+    terminal: its warnings and errors only. torchrl sets its logger's level from
+    ``$RL_LOGGING_LEVEL`` when imported, so this sets both (child processes inherit the variable)."""
+    import logging
+
+    os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+    logging.getLogger("torchrl").setLevel(os.environ["RL_LOGGING_LEVEL"])
+    for handler in logging.getLogger("torchrl").handlers:
+        handler.setLevel(os.environ["RL_LOGGING_LEVEL"])
+
+
+def _config_class(trainer: str):
+    """The dataclass whose fields ``options`` may set for ``trainer``."""
+    if trainer == "gradient":
+        from .gradient import GradientConfig
+        return GradientConfig
+    if trainer in ("dqn", "ac"):
+        from .deep import ACConfig, DQNConfig
+        return DQNConfig if trainer == "dqn" else ACConfig
+    from .tabular import TabularConfig
+    return TabularConfig
+
+
+def planned_iterations(trainer: str, iterations: int | None = None, options: dict[str, Any] | None = None) -> int:
+    """How many iterations a run of ``trainer`` asked for ``iterations`` (None: the default) takes
+    at most: dqn and ac round up to whole batches (episodes of ``episode_length`` steps, 30 by
+    default); the gradient trainer stops at its ``max_iterations`` (100) or earlier, at
+    convergence."""
+    if trainer not in TRAINERS:
+        raise InvalidInputError(f"trainer must be one of {TRAINERS}, got {trainer!r}")
+    cfg = _config_class(trainer)(**(options or {}))
+    if trainer == "gradient":
+        return min(iterations or cfg.max_iterations, cfg.max_iterations)
+    n = iterations or 5000
+    batch = cfg.batch_frames if trainer in ("dqn", "ac") else 1
+    return -(-n // batch) * batch
+
+
+def _build_learner(config: LearnConfig, reward: FeedbackReward, base: SocialModel):
+    import dataclasses
+
+    cls = _config_class(config.trainer)
+    fields = [f.name for f in dataclasses.fields(cls) if f.name not in ("seed", "algorithm")]
+    unknown = sorted(set(config.options) - set(fields))
+    if unknown:
+        raise InvalidInputError(f"unknown setting{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for "
+                                f"--trainer {config.trainer} ({cls.__name__}); valid: {', '.join(fields)}")
+    if config.trainer == "gradient":
+        return _Gradient(reward, base, config.options, config.seed)
+    if config.trainer in ("dqn", "ac"):
+        return _Deep(config.trainer, reward, base, config.options, config.seed)
+    return _Tabular(config.trainer, reward, base, config.options, config.seed)
+
+
+# ---------------------------------------------------------------------- checkpoints
+
+_NDARRAY = "__ndarray__"
+
+
+def _encode(obj: Any) -> Any:
+    """Plain data and tensors only (what ``torch.load(weights_only=True)`` reads): numpy arrays
+    become ``{"__ndarray__": tensor}``, numpy scalars Python numbers."""
+    if isinstance(obj, np.ndarray):
+        return {_NDARRAY: torch.from_numpy(np.ascontiguousarray(obj).copy())}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):  # dict or OrderedDict (module state dicts), kept as it is
+        return type(obj)((k, _encode(v)) for k, v in obj.items())
+    if isinstance(obj, list):
+        return [_encode(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(_encode(v) for v in obj)
+    return obj
+
+
+def _decode(obj: Any) -> Any:
+    """The inverse of :func:`_encode`."""
+    if isinstance(obj, dict):
+        if set(obj) == {_NDARRAY} and isinstance(obj[_NDARRAY], torch.Tensor):
+            return obj[_NDARRAY].numpy().copy()
+        return type(obj)((k, _decode(v)) for k, v in obj.items())
+    if isinstance(obj, list):
+        return [_decode(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(_decode(v) for v in obj)
+    return obj
+
+
 def _save_checkpoint(out: Path, config: LearnConfig, learner, history: list[dict[str, float]], wall: float,
                      reward: FeedbackReward) -> None:
-    reward.save()  # keep the rewards evaluated so far for later runs of the same problem
-    doc = {"format": _CHECKPOINT_FORMAT, "config": asdict(config) | {"resume": False, "overwrite": False}, "learner": learner.state_dict(),
-           "history": history, "wall_seconds": wall}
+    if learner.uses_cache:
+        reward.save()  # keep the rewards evaluated so far for later runs of the same problem
+    doc = {"format": _CHECKPOINT_FORMAT, "config": asdict(config) | {"resume": False, "overwrite": False},
+           "learner": _encode(learner.state_dict()), "history": _encode(history), "wall_seconds": float(wall)}
     with atomic_path(out / _CHECKPOINT) as tmp:
         torch.save(doc, tmp)
 
 
-def _load_checkpoint(out: Path, config: LearnConfig) -> dict[str, Any]:
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a ``checkpoint.pt`` that :func:`learn` wrote: ``{"format", "config", "learner",
+    "history", "wall_seconds"}``, with its structure checked (the learner's own state is checked
+    when a learner loads it).
+
+    It is read with ``torch.load(weights_only=True)``, which unpickles only tensors and plain
+    containers, so a foreign file cannot execute code.
+
+    Raises:
+        FileFormatError: the file is unreadable, not a torchprox learn checkpoint, or malformed;
+            the message names the file and the field.
+    """
+    path = Path(path)
+    try:
+        doc = torch.load(path, weights_only=True, map_location="cpu")
+    except FileNotFoundError:
+        raise FileFormatError(f"{path}: no such checkpoint") from None
+    except Exception as exc:  # torch raises many types for damaged or foreign files (pickle, zip, EOF, ...)
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        reason = next((ln for ln in lines if "Unpickler error" in ln), lines[0] if lines else type(exc).__name__)
+        raise FileFormatError(f"{path}: unreadable checkpoint (a damaged file, or one that holds more than "
+                              f"tensors and plain data, which is refused): {reason[:300]}") from None
+    if not isinstance(doc, dict) or doc.get("format") != _CHECKPOINT_FORMAT:
+        raise FileFormatError(f"{path}: not a torchprox learn checkpoint (format {_CHECKPOINT_FORMAT!r} expected)")
+    for key, kind in (("config", dict), ("learner", dict), ("history", list), ("wall_seconds", (int, float))):
+        if not isinstance(doc.get(key), kind) or isinstance(doc.get(key), bool):
+            raise FileFormatError(f"{path}: field {key!r} missing or of the wrong type")
+    if not math.isfinite(doc["wall_seconds"]) or doc["wall_seconds"] < 0:
+        raise FileFormatError(f"{path}: field 'wall_seconds' must be a finite number >= 0")
+    for i, h in enumerate(doc["history"]):
+        if not isinstance(h, dict) or not isinstance(h.get("iteration"), int) or isinstance(h.get("iteration"), bool) \
+                or not all(isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for k, v in h.items()):
+            raise FileFormatError(f"{path}: history[{i}] must map names to numbers, with an int 'iteration'")
+    try:
+        LearnConfig(**doc["config"])
+    except (TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: field 'config': {exc}") from None
+    doc["learner"] = _decode(doc["learner"])
+    return doc
+
+
+def _load_checkpoint(out: Path, config: LearnConfig, learner) -> dict[str, Any]:
     path = out / _CHECKPOINT
     if not path.exists():
         raise InvalidInputError(f"--resume: {out} holds no checkpoint ({_CHECKPOINT}); start the run without --resume")
-    try:
-        doc = torch.load(path, weights_only=False)
-    except Exception as exc:  # torch raises several types for a damaged file
-        raise InvalidInputError(f"{path}: unreadable checkpoint ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != _CHECKPOINT_FORMAT:
-        raise InvalidInputError(f"{path}: not a torchprox learn checkpoint")
+    doc = read_checkpoint(path)
     mine = asdict(config) | {"resume": False, "overwrite": False}
     theirs = dict(doc["config"])
     free = ("iterations", "out", "checkpoint_every")  # how far, where and how often: not what the run is
     if {k: v for k, v in theirs.items() if k not in free} != {k: v for k, v in mine.items() if k not in free}:
-        raise InvalidInputError(f"{path} was written by another run configuration: {theirs} (this run: {mine})")
+        diff = sorted(k for k in set(theirs) | set(mine) if k not in free and theirs.get(k) != mine.get(k))
+        raise InvalidInputError(f"{path} was written by another run configuration (differs in "
+                                f"{', '.join(diff)}: {', '.join(f'{k}={theirs.get(k)!r}' for k in diff)}; this run: "
+                                f"{', '.join(f'{k}={mine.get(k)!r}' for k in diff)})")
+    try:
+        learner.load_state_dict(doc["learner"])
+    except InvalidInputError as exc:
+        raise FileFormatError(f"{path}: field 'learner': {exc}") from None
+    except Exception as exc:  # a malformed state: any of KeyError, TypeError, ValueError, RuntimeError, ...
+        raise FileFormatError(f"{path}: field 'learner': malformed learner state ({type(exc).__name__}: "
+                              f"{str(exc)[:300]})") from None
+    if learner.iteration != (doc["history"][-1]["iteration"] if doc["history"] else 0):
+        raise FileFormatError(f"{path}: field 'history' does not end at the learner's iteration {learner.iteration}")
     return doc
+
+
+_SUMMARY_NUMBERS = ("learning_time", "social_map_error_initial", "social_map_error_final", "reward_initial",
+                    "reward_final", "interaction_degree_initial", "interaction_degree_final",
+                    "unacceptable_degree_initial", "unacceptable_degree_final", "wall_seconds", "fis_gap_initial",
+                    "fis_gap_final", "dl_initial", "dl_final")
+
+
+def read_summary(path: str | os.PathLike, config: LearnConfig | None = None) -> dict[str, Any] | None:
+    """A complete run's ``summary.json``, checked field by field (and against ``config``: the
+    same trainer and seed), or None where there is none (an incomplete run).
+
+    Raises:
+        FileFormatError: the file is not a learn summary (unreadable, not standard JSON, a
+            field missing or of the wrong type); the message names the file and the field.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    doc = read_json(path, "run summary")
+
+    def bad(field: str, what: str):
+        return FileFormatError(f"{path}: {field}: {what} (delete the file, and --resume redoes the run's last "
+                               "phases)")
+
+    if not isinstance(doc, dict):
+        raise bad("the top level", "must be an object")
+
+    def number(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    for key in ("trainer", "scenario"):
+        if not isinstance(doc.get(key), str):
+            raise bad(key, "must be a string")
+    for key in ("seed", "iterations"):
+        if not isinstance(doc.get(key), int) or isinstance(doc.get(key), bool) or doc[key] < 0:
+            raise bad(key, "must be an int >= 0")
+    for key in _SUMMARY_NUMBERS + ("exploration_rate",):
+        if key not in doc or not (doc[key] is None or number(doc[key])):
+            raise bad(key, "must be a number (or null)")
+    for key in ("means_initial", "means_final"):
+        v = doc.get(key)
+        if not isinstance(v, list) or len(v) != 3 or not all(number(x) for x in v):
+            raise bad(key, "must be a list of three numbers")
+    if config is not None and (doc["trainer"], doc["seed"]) != (config.trainer, config.seed):
+        raise bad("trainer, seed", f"describe another run ({doc['trainer']}, seed {doc['seed']})")
+    return doc
+
+
+def _check_writable(folder: Path, what: str) -> None:
+    """Fail now, naming ``what``, if ``folder`` cannot be created or written (before a run writes anything)."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise InvalidInputError(f"{what} {str(folder)!r} is not writable: {exc.strerror or exc}") from None
+
+
+def _claim(out: Path, config: LearnConfig) -> None:
+    """Refuse an ``out`` that holds a run unless resuming or overwriting; with ``overwrite``,
+    delete that run's files (:data:`OUTPUTS`) and nothing else."""
+    present = [name for name in OUTPUTS if (out / name).exists()]
+    if config.resume:
+        if not (out / _CHECKPOINT).exists():
+            extra = f" (it holds {', '.join(present)}: a run that failed before its first checkpoint; " \
+                    "--overwrite starts it afresh)" if present else ""
+            raise InvalidInputError(f"--resume: {out} holds no checkpoint ({_CHECKPOINT}){extra}; "
+                                    "start the run without --resume")
+        return
+    if present and not config.overwrite:
+        raise OutputExistsError(f"{out} already holds a run ({', '.join(present)}): pass --resume to continue it, "
+                                "--overwrite to start it afresh, or choose another --out")
+    for name in present:
+        p = out / name
+        shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
 def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
     """Run ``config`` (module docstring); returns the summary (also written as summary.json).
 
+    With ``progress``, a progress bar and one line per phase go to stderr.
+
     Raises:
-        Interrupted: SIGINT or SIGTERM arrived; the checkpoint holds the run so far.
-        InvalidInputError: bad options, ``resume`` without a checkpoint, or a checkpoint of
-            another configuration.
+        Interrupted: SIGINT or SIGTERM arrived; the message says which, in which phase, and
+            what the folder holds (``resume=True`` completes it).
+        OutputExistsError: ``out`` holds a run and neither ``resume`` nor ``overwrite`` was given.
+        InvalidInputError: bad options, an unwritable cache folder, ``resume`` without a
+            checkpoint, or a checkpoint of another configuration.
+        FileFormatError: a damaged or foreign checkpoint or summary.
     """
-    from torch.utils.tensorboard import SummaryWriter
-
-    from torchprox.plotting import plot_memberships, save_figure
-
     if not isinstance(config, LearnConfig):
         raise InvalidInputError(f"config must be a LearnConfig, got {type(config).__name__}")
-    out = Path(config.out)
-    if not config.resume and (out / _CHECKPOINT).exists():
-        if not config.overwrite:
-            raise InvalidInputError(f"{out} already holds a run ({_CHECKPOINT}): pass --resume to continue it, "
-                                    "--overwrite to start it afresh, or choose another --out")
-        import shutil
+    state = {"phase": "set-up", "saved": None}
+    try:
+        with interrupts_raise():
+            return _learn(config, progress, state)
+    except (Stop, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, Stop) else signal.SIGINT
+        out = Path(config.out)
+        if state["saved"] is None:
+            kept = "nothing was written" if not any((out / n).exists() for n in OUTPUTS) else \
+                f"{out} holds the run's set-up only: rerun with --resume"
+        else:
+            kept = (f"{out} holds the checkpoint at iteration {state['saved']} and no {_SUMMARY} yet "
+                    "(incomplete): rerun with --resume to finish it")
+        raise Interrupted(f"{signal_name(signum)} during {state['phase']}: {kept}", signum) from None
 
-        (out / _CHECKPOINT).unlink()
-        shutil.rmtree(out / "tb", ignore_errors=True)
+
+def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[str, Any]:
+    from torch.utils.tensorboard import SummaryWriter
+
+    from torchprox.plotting import plot_model_memberships
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    out = Path(config.out)
     scenario = load_scenario(config.scenario)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-    reward = FeedbackReward(scenario, truth=truth, base=base,
-                            cache_dir=default_cache_dir() if config.cache_dir is None else config.cache_dir)
-    try:
-        if config.trainer == "gradient":
-            learner = _Gradient(reward, base, config.options, config.seed)
-        elif config.trainer in ("dqn", "ac"):
-            learner = _Deep(config.trainer, reward, base, config.options, config.seed)
-        else:
-            learner = _Tabular(config.trainer, reward, base, config.options, config.seed)
-    except TypeError as exc:  # an option the trainer's config has no field for
-        raise InvalidInputError(f"bad trainer option for {config.trainer!r}: {exc}") from None
-    iterations = config.iterations or learner.default_iterations
+    cache_dir = Path(default_cache_dir() if config.cache_dir is None else config.cache_dir)
+    uses_cache = config.trainer != "gradient"
+    if uses_cache:
+        _check_writable(cache_dir, "the reward cache folder (--cache-dir)")
+    reward = FeedbackReward(scenario, truth=truth, base=base, cache_dir=cache_dir if uses_cache else None)
+    learner = _build_learner(config, reward, base)
+    asked = config.iterations or learner.default_iterations
+    iterations = learner.planned(asked)
+    _claim(out, config)
+
     history: list[dict[str, float]] = []
     wall_before = 0.0
     if config.resume:
-        doc = _load_checkpoint(out, config)
-        learner.load_state_dict(doc["learner"])
+        doc = _load_checkpoint(out, config, learner)
         history = list(doc["history"])
         wall_before = float(doc["wall_seconds"])
+        state["saved"] = learner.iteration
+        done = read_summary(out / _SUMMARY, config)
+        if done is not None and learner.done(iterations) and done["iterations"] == learner.iteration:
+            say(f"{out} holds a complete run of {learner.iteration} iterations: nothing to do")
+            done["written"] = [str(out / n) for n in OUTPUTS if n != "tb" and (out / n).exists()]
+            return done
+        (out / _SUMMARY).unlink(missing_ok=True)  # training on: the folder is incomplete again until the end
     start_iteration = learner.iteration
-    t0 = time.perf_counter()
-    initial = reward.evaluate_model(base)
-    # the checkpoint at iteration T holds step T's events: purge only what came after it
-    writer = SummaryWriter(str(out / "tb"), purge_step=start_iteration + 1 if config.resume else None)
     resolved = {"learn": asdict(config), "trainer": learner.config, "iterations": iterations,
-                "reward_cache": str(reward.cache_path), "scenario": scenario.to_dict()}
+                "reward_cache": str(reward.cache_path) if uses_cache else None, "scenario": scenario.to_dict()}
+    t0 = time.perf_counter()
+    if not config.resume:  # from here on the folder is a valid run, resumable from iteration 0
+        _save_checkpoint(out, config, learner, history, 0.0, reward)
+        state["saved"] = 0
     atomic_write_text(out / "config.json", json.dumps(resolved, indent=1, default=str) + "\n")
-    if start_iteration == 0:
-        writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)
-        writer.add_figure("mf/plot", plot_memberships(base.fis, compare=truth.fis,
-                                                      labels=("initial", "thesis-truth")), 0)
-        for k, v in _mf_scalars(base).items():
-            writer.add_scalar(k, v, 0)
-    flag: dict[str, int] = {}
-    last_checkpoint = start_iteration
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    if iterations != asked:
+        say(f"{config.trainer} steps in whole episodes of {learner.batch} iterations: {asked} asked, "
+            f"{iterations} run")
+    if uses_cache:
+        say(f"reward cache {reward.cache_path}: {len(reward)} of 1331 states known; the rest are planned as the "
+            "learner first reaches them (a fraction of a second each)")
 
-        bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it", leave=False)
+    state["phase"] = "the initial evaluation"
+    say("evaluating the initial model (thesis-initial) on the task ...")
+    initial = reward.evaluate_model(base)
+    # the checkpoint at iteration T holds step T's events: purge only what came after it (all of
+    # them when it is the set-up checkpoint at 0, whose step-0 events are rewritten below)
+    purge = (start_iteration + 1 if start_iteration else 0) if config.resume else None
+    writer = SummaryWriter(str(out / "tb"), purge_step=purge)
     try:
-        with _signals_to_flag(flag):
-            while not learner.done(iterations):
-                before = learner.iteration
-                scalars = learner.step()
-                it = learner.iteration
-                history.append({"iteration": it, **scalars})
-                for k, v in scalars.items():
-                    if math.isfinite(v):
-                        writer.add_scalar(k, v, it)
-                if config.trainer == "gradient":
-                    for k, v in _mf_scalars(learner.current_model()).items():
-                        writer.add_scalar(k, v, it)
-                if bar is not None:
-                    bar.update(it - before)
-                if "signal" in flag:
-                    _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0, reward)
-                    writer.flush()
-                    name = signal.Signals(flag["signal"]).name
-                    raise Interrupted(f"{name} at iteration {it}: checkpoint written to {out / _CHECKPOINT}; "
-                                      "rerun with --resume to continue")
-                if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
-                    last_checkpoint = it
-                    _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0, reward)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = wall_before + time.perf_counter() - t0
-    _save_checkpoint(out, config, learner, history, wall, reward)
+        if start_iteration == 0:
+            writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)
+            writer.add_figure("mf/plot", plot_model_memberships(base.fis, None, truth.fis), 0)
+            for k, v in _mf_scalars(base).items():
+                writer.add_scalar(k, v, 0)
+        state["phase"] = "training"
+        flag: dict[str, int] = {}
+        last_checkpoint = start_iteration
+        bar = None
+        if progress:
+            from tqdm import tqdm
 
-    final_model = learner.final_model()
-    final = reward.evaluate_model(final_model)
-    for k, v in _mf_scalars(final_model).items():
-        writer.add_scalar(k, v, learner.iteration)
-    writer.add_figure("mf/plot", plot_memberships(final_model.fis, compare=truth.fis,
-                                                  labels=("learned", "thesis-truth")), learner.iteration)
-    curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
-    at = [0] + [h["iteration"] for h in history]
-    summary = {
-        "trainer": config.trainer, "seed": config.seed, "scenario": scenario.name, "iterations": learner.iteration,
-        "learning_time": learning_time(curve, final.social_map_error, at),
-        "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
-        "reward_initial": initial.reward, "reward_final": final.reward,
-        "exploration_rate": learner.exploration_rate(),
-        "interaction_degree_initial": initial.interaction_degree, "interaction_degree_final": final.interaction_degree,
-        "unacceptable_degree_initial": initial.unacceptable_degree,
-        "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
-        "means_initial": list(initial.means), "means_final": list(final.means), "means_true": [0.1, 0.3, 0.8],
-        "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
-        "wall_seconds": wall, "reward_cache": str(reward.cache_path),
-    }
-    if config.trainer != "gradient":
-        summary["final_state"] = state_of(final.means)
-    writer.add_hparams({"trainer": config.trainer, "seed": config.seed, **{k: v for k, v in learner.config.items()
-                                                                          if isinstance(v, (int, float, str))}},
-                       {"hparam/social_map_error_final": final.social_map_error, "hparam/reward_final": final.reward},
-                       run_name=".")
-    writer.close()
-    written = [atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")]
-    for suffix in (".json", ".fll", ".fcl", ".onnx"):
-        written.append(export_model(final_model, out / f"model{suffix}"))
-    written += _figures(out, reward, base, final_model, truth, history, save_figure)
+            bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it",
+                       leave=False, file=sys.stderr)
+        known0 = len(reward)
+        try:
+            with signals_to_flag(flag):
+                while not learner.done(iterations):
+                    before = learner.iteration
+                    scalars = learner.step()
+                    it = learner.iteration
+                    history.append({"iteration": it, **scalars})
+                    for k, v in scalars.items():
+                        if math.isfinite(v):
+                            writer.add_scalar(k, v, it)
+                    if config.trainer == "gradient":
+                        for k, v in _mf_scalars(learner.current_model()).items():
+                            writer.add_scalar(k, v, it)
+                    if bar is not None:
+                        bar.update(it - before)
+                        if uses_cache:
+                            bar.set_postfix_str(f"{len(reward) - known0} new rewards planned", refresh=False)
+                    if "signal" in flag:
+                        _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
+                                         reward)
+                        state["saved"] = it
+                        writer.flush()
+                        raise Interrupted(f"{signal_name(flag['signal'])} at iteration {it}: checkpoint written to "
+                                          f"{out / _CHECKPOINT}; rerun with --resume to continue", flag["signal"])
+                    if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
+                        last_checkpoint = it
+                        _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
+                                         reward)
+                        state["saved"] = it
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = wall_before + time.perf_counter() - t0
+        _save_checkpoint(out, config, learner, history, wall, reward)
+        state["saved"] = learner.iteration
+        if learner.iteration == 0:
+            say(f"{config.trainer}: nothing to learn, the initial model already meets the stopping rule")
+
+        state["phase"] = "the final evaluation"
+        say("evaluating the learned model on the task ...")
+        final_model = learner.final_model()
+        final = reward.evaluate_model(final_model)
+        for k, v in _mf_scalars(final_model).items():
+            writer.add_scalar(k, v, learner.iteration)
+        writer.add_figure("mf/plot", plot_model_memberships(base.fis, final_model.fis, truth.fis), learner.iteration)
+        curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
+        at = [0] + [h["iteration"] for h in history]
+        summary = {
+            "trainer": config.trainer, "seed": config.seed, "scenario": scenario.name, "iterations": learner.iteration,
+            "iterations_asked": asked, "learning_time": learning_time(curve, final.social_map_error, at),
+            "learning_time_unit": "iterations",
+            "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
+            "reward_initial": initial.reward, "reward_final": final.reward,
+            "exploration_rate": learner.exploration_rate(),
+            "interaction_degree_initial": initial.interaction_degree,
+            "interaction_degree_final": final.interaction_degree,
+            "unacceptable_degree_initial": initial.unacceptable_degree,
+            "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
+            "means_initial": list(initial.means), "means_final": list(final.means), "means_true": [0.1, 0.3, 0.8],
+            "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
+            "wall_seconds": wall, "reward_cache": str(reward.cache_path) if uses_cache else None,
+        }
+        if config.trainer != "gradient":
+            summary["final_state"] = state_of(final.means)
+        writer.add_hparams({"trainer": config.trainer, "seed": config.seed,
+                            **{k: v for k, v in learner.config.items() if isinstance(v, (int, float, str))}},
+                           {"hparam/social_map_error_final": final.social_map_error,
+                            "hparam/reward_final": final.reward}, run_name=".")
+    finally:
+        writer.close()
+    state["phase"] = "writing the model exports"
+    say("writing the learned model (.json, .fll, .fcl, .onnx) ...")
+    written = [export_model(final_model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
+    state["phase"] = "drawing the figures"
+    say("drawing the figures ...")
+    written += _figures(out, scenario, base, final_model, truth, history)
+    state["phase"] = f"writing {_SUMMARY}"
+    # summary.json last: its presence says the run is complete
+    text = json.dumps(_json_safe(summary), indent=1, allow_nan=False)
+    written.insert(0, atomic_write_text(out / _SUMMARY, text + "\n"))
     summary["written"] = [str(p) for p in written]
     return summary
 
 
-def _figures(out: Path, reward: FeedbackReward, initial: SocialModel, final: SocialModel, truth: SocialModel,
-             history: list[dict[str, float]], save_figure) -> list[Path]:
-    import matplotlib.pyplot as plt
+def _json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (standard JSON has no Infinity: a
+    failed plan's dL is infinite)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
 
-    from torchprox.costmap import social_cost_map
-    from torchprox.plotting import plot_memberships
 
-    s = reward.scenario
-    grid, people = s.grid(), s.people.to(torch.float64)
-    robot = torch.tensor(s.start, dtype=torch.float64)
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
-    with torch.no_grad():
-        maps = [social_cost_map(m, people, robot, grid) for m in (initial, final, truth)]
-    for ax, c, title in zip(axes, maps, ("initial (thesis-initial)", "learned", "true (thesis-truth)")):
-        im = ax.imshow(c.numpy(), origin="lower", extent=grid.extent, cmap="magma_r", vmin=0, vmax=1)
-        ax.plot(people[:, 0], people[:, 1], "c.", ms=8)
-        ax.set_title(f"social map, {title}")
-    fig.colorbar(im, ax=axes, shrink=0.8, label="cost")
-    paths = [save_figure(fig, out / "maps.png")]
-    paths.append(save_figure(plot_memberships(final.fis, compare=truth.fis, labels=("learned", "thesis-truth")),
-                             out / "memberships.png"))
-    keys = [k for k in ("social_map_error/E", "reward/R", "loss/surrogate", "exploration/rate")
-            if any(k in h for h in history)]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.5 * len(keys), 3.6), squeeze=False)
-    for ax, k in zip(axes[0], keys):
-        pts = [(h["iteration"], h[k]) for h in history if k in h]
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=1)
-        ax.set_title(k)
-        ax.set_xlabel("iteration")
-        if k in ("social_map_error/E", "loss/surrogate"):
-            ax.set_yscale("log")
-    fig.tight_layout()
-    paths.append(save_figure(fig, out / "curves.png"))
-    return paths
+def _figures(out: Path, scenario, initial: SocialModel, final: SocialModel, truth: SocialModel,
+             history: list[dict[str, float]]) -> list[Path]:
+    from torchprox.plotting import plot_learning_curves, plot_learning_maps, plot_model_memberships, save_figure
+
+    return [save_figure(plot_learning_maps(scenario, initial, final, truth), out / "maps.png"),
+            save_figure(plot_model_memberships(initial.fis, final.fis, truth.fis), out / "memberships.png"),
+            save_figure(plot_learning_curves(history), out / "curves.png")]
