@@ -84,7 +84,7 @@ def test_suffix_errors(tmp_path):
         tp.export_model(tp.SocialFIS(), tmp_path / "m.yaml")
     with pytest.raises(tp.ModelFormatError, match="needs a SocialModel"):
         tp.export_model(tp.SocialFIS(), tmp_path / "m.onnx")
-    with pytest.raises(TypeError):
+    with pytest.raises(tp.InvalidInputError, match="must be a SocialFIS or SocialModel"):
         tp.export_model(torch.nn.Linear(2, 2), tmp_path / "m.json")
 
 

@@ -26,6 +26,68 @@ def test_pool_matches_sequential_order():
     assert run_jobs(_square, jobs, workers=2) == run_jobs(_square, jobs) == [j * j for j in jobs]
 
 
+def _slow(x: int) -> int:
+    """A job of about 3 s that a signal can stop (sleeps in small steps)."""
+    import time
+
+    for _ in range(60):
+        time.sleep(0.05)
+    return x
+
+
+def _fails_fast(x: int) -> int:
+    if x == 1:
+        raise ArithmeticError("job 1 failed")
+    return _slow(x)
+
+
+@pytest.fixture
+def watchdog():
+    """Fail, instead of hanging the suite, if a pool never returns."""
+    import signal
+
+    def fire(signum, frame):
+        raise TimeoutError("the pool did not return within 90 s")
+
+    old = signal.signal(signal.SIGALRM, fire)
+    signal.alarm(90)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
+
+
+def test_a_failing_job_stops_the_pool_and_is_reported(watchdog):
+    with pytest.raises(ArithmeticError, match="job 1 failed"):
+        run_jobs(_fails_fast, [0, 1, 2, 3, 4, 5], workers=2)
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_signal_stops_the_pool_without_a_traceback(watchdog, capfd, signals):
+    """One Ctrl-C: the running jobs stop, the rest never start. Two: the workers are killed.
+    Either way one Interrupted, and no worker prints anything (they even start with the
+    signals blocked, so a Ctrl-C while they import torch cannot reach them)."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import torchprox as tp
+
+    def send():
+        for k in range(signals):
+            time.sleep(0.3 if k else 0.2)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=send, daemon=True).start()  # arrives while the workers start up
+    t0 = time.perf_counter()
+    with pytest.raises(tp.Interrupted) as exc:
+        run_jobs(_slow, list(range(6)), workers=2)
+    assert exc.value.signum == signal.SIGINT and time.perf_counter() - t0 < 60
+    assert "of 6 jobs finished" in str(exc.value)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
 def test_bad_arguments_are_named(monkeypatch):
     with pytest.raises(ValueError, match="workers"):
         run_jobs(_square, [1], workers=0)

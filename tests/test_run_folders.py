@@ -158,6 +158,16 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
 
     assert strip(resumed) == strip(whole)
     assert (tmp_path / "a" / "approach.json").exists()
+    # a complete study resumed with other settings is refused, and keeps its approach.json
+    with pytest.raises(tp.FileFormatError, match="another study"):
+        run_approach_study(tmp_path / "b", participants=people, trials=5, figures=False, resume=True)
+    assert (tmp_path / "b" / "approach.json").exists()
+    bad = tmp_path / "a" / "partial" / "gradient" / f"{people[0].name}.json"
+    doc = json.loads(bad.read_text())
+    doc["run"] = {}
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(tp.FileFormatError, match="field 'run'"):
+        run_approach_study(tmp_path / "a", participants=people, trials=4, figures=False, resume=True)
 
 
 def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
@@ -273,7 +283,10 @@ def _fuzz_checkpoints(tmp_path, examples: int) -> None:
     path.parent.mkdir()
     base = torch.load(tmp_path / "valid" / "checkpoint.pt", weights_only=True)
 
-    junk = st.recursive(st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats() | st.text(max_size=5),
+    tensors = st.sampled_from([torch.zeros(2, dtype=torch.bfloat16), torch.ones(3), torch.tensor(True),
+                               {"__ndarray__": torch.zeros(2, dtype=torch.bfloat16)}, {"__ndarray__": 5}])
+    junk = st.recursive(st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats() | st.text(max_size=5)
+                        | tensors,
                         lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=4), c, max_size=3),
                         max_leaves=6)
 
@@ -461,3 +474,14 @@ def test_compare_fills_only_what_short_runs_need(tmp_path, monkeypatch, capsys):
     with pytest.raises(tp.OutputExistsError, match="--resume"):
         compare(trainers=["q"], seeds=1, iterations=3, out=str(tmp_path / "cmp"), workers=1,
                 cache_dir=str(tmp_path / "cache"))
+    with pytest.raises(tp.InvalidInputError, match="same comparison"):
+        compare(trainers=["q"], seeds=1, iterations=4, out=str(tmp_path / "cmp"), workers=1,
+                cache_dir=str(tmp_path / "cache"), resume=True)
+    stray = tmp_path / "cmp" / "ac-seed7"  # a run of an earlier, larger comparison
+    stray.mkdir()
+    (stray / "config.json").write_text("{}")
+    (tmp_path / "cmp" / "notes.txt").write_text("mine")
+    compare(trainers=["q"], seeds=1, iterations=3, out=str(tmp_path / "cmp"), workers=1,
+            cache_dir=str(tmp_path / "cache"), overwrite=True)
+    assert not stray.exists() and (tmp_path / "cmp" / "notes.txt").read_text() == "mine"
+    tp.read_json(tmp_path / "cmp" / "runs.json")  # standard JSON: no Infinity

@@ -35,11 +35,14 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
-        with open(tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
-        # mkstemp creates 0600; give the file the mode a plain open() would (0666 less the umask)
-        os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, target)
+        try:
+            with open(tmp_path, "rb+") as fh:
+                os.fsync(fh.fileno())
+            # mkstemp creates 0600; give the file the mode a plain open() would (0666 less the umask)
+            os.chmod(tmp_path, 0o666 & ~_umask())
+            os.replace(tmp_path, target)
+        except OSError as exc:  # disk full, the target a folder, ...: the old file stays as it was
+            raise InvalidInputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
         with contextlib.suppress(OSError):  # persist the rename itself where the OS allows
             dir_fd = os.open(target.parent, os.O_RDONLY)
             try:

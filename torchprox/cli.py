@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from .errors import InvalidInputError
+
 __all__ = ["main"]
 
 
@@ -102,7 +104,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.model:
         model = load_model(args.model)
         if not isinstance(model, SocialModel):
-            raise ValueError(f"--model must hold a SocialModel, {args.model} holds a {type(model).__name__}")
+            raise InvalidInputError(f"--model must hold a SocialModel, {args.model} holds a {type(model).__name__}")
         model = model.double()
     else:
         model = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
@@ -160,7 +162,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     for item in args.set or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"--set takes KEY=VALUE, got {item!r}")
+            raise InvalidInputError(f"--set takes KEY=VALUE, got {item!r}")
         try:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -234,14 +236,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
     model, stem = _load_any_model(args.model)
     out = Path(args.out)
     if args.map_dir is not None and args.format != "ros":
-        raise ValueError("--map-dir applies to --format ros only")
+        raise InvalidInputError("--map-dir applies to --format ros only")
     if args.format == "ros":
         from .ros import export_ros
         from .scenarios import load_scenario
         from .social import SocialModel
 
         if not isinstance(model, SocialModel):
-            raise ValueError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
+            raise InvalidInputError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
                              f"{type(model).__name__}")
         scenario = load_scenario(args.scenario or "learning")
         written = export_ros(model, scenario, out, stem=stem, overwrite=args.overwrite, map_dir=args.map_dir)
@@ -249,7 +251,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
               f"{scenario.grid().shape[0]} cells at {scenario.grid().resolution} m")
     else:
         if args.scenario is not None:
-            raise ValueError("--scenario applies to --format ros only")
+            raise InvalidInputError("--scenario applies to --format ros only")
         _refuse_existing(out, [f"{stem}.{args.format}"], args.overwrite)
         written = [export_model(model, out / f"{stem}.{args.format}")]
     for p in written:
@@ -391,10 +393,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_approach)
     p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
                        description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
-                       "--format ros writes what a ROS 2 stack loads without torchprox: a map_server map "
-                       "(STEM_costmap.yaml + .pgm) of the scenario's social costs in costmap_2d values, the "
-                       "ONNX model and a Nav2 parameter file for a costmap layer that runs it (STEM_nav2.yaml); "
-                       "docs/deploy.md.")
+                       "--format ros writes what a ROS 2 stack loads without torchprox: map_server maps of the "
+                       "scenario's social costs and obstacles (STEM_costmap.yaml + .pgm) and of the obstacles alone "
+                       "(STEM_map.yaml + .pgm) in costmap_2d values, the ONNX model (STEM.onnx), a ROS 2 node that "
+                       "runs it on detected people (STEM_social_map_node.py) and a Nav2 parameter file that "
+                       "stacks them (STEM_nav2.yaml); docs/deploy.md. No file is replaced without --overwrite.")
     p.add_argument("model", metavar="MODEL", help="model file (.json) or preset (thesis-initial, thesis-truth)")
     p.add_argument("--format", required=True, choices=["json", "fll", "fcl", "onnx", "ros"], help="what to write")
     p.add_argument("--scenario", metavar="NAME|FILE", help="the scenario of the ros map (default: learning, "

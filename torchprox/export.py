@@ -46,7 +46,7 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
         TypeError: ``model`` is neither a SocialFIS nor a SocialModel.
     """
     if not isinstance(model, (SocialFIS, SocialModel)):
-        raise TypeError(f"model must be a SocialFIS or SocialModel, got {type(model).__name__}")
+        raise InvalidInputError(f"model must be a SocialFIS or SocialModel, got {type(model).__name__}")
     path = Path(os.fspath(path))
     suffix = path.suffix.lower()
     fis = model.fis if isinstance(model, SocialModel) else model

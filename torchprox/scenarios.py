@@ -202,7 +202,7 @@ class Scenario:
 
         Raises:
             FileFormatError: naming ``source`` and the field, e.g.
-                ``room.json: people[2].yaw: must be a finite number, got inf``.
+                ``room.json: people[2].heading: must be a finite number, got inf``.
         """
         r = _Reader(str(source))
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:

@@ -504,9 +504,18 @@ class FeedbackReward:
                     self.save()
         else:
             import multiprocessing as mp
+            import signal
 
             spec = self._spec()
-            with mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(spec,)) as pool:
+            # workers start with the caller's signal mask: with SIGINT and SIGTERM blocked while
+            # they start, a Ctrl-C then waits for this process instead of killing a half-started
+            # worker with a traceback (each unblocks them in _worker_init, SIGINT ignored)
+            signal.pthread_sigmask(signal.SIG_BLOCK, _POOL_SIGNALS)
+            try:
+                pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(spec,))
+            finally:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, _POOL_SIGNALS)
+            with pool:
                 for s, rec in pool.imap_unordered(_worker_eval, todo, chunksize=4):
                     self._records[s] = rec
                     done += 1
@@ -697,6 +706,9 @@ def _locked(lock: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+_POOL_SIGNALS = (2, 15)  # SIGINT, SIGTERM
+
+
 def _worker_init(spec: dict[str, Any]) -> None:
     # Out of the caller's process group and deaf to SIGINT: a terminal's Ctrl-C reaches the
     # caller alone, which stops the pool (and keeps what was computed) without a traceback from
@@ -706,6 +718,7 @@ def _worker_init(spec: dict[str, Any]) -> None:
     global _WORKER
     os.setpgid(0, 0)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _POOL_SIGNALS)
     torch.set_num_threads(1)
     _WORKER = FeedbackReward._from_spec(spec)
 

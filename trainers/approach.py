@@ -62,6 +62,7 @@ import torch
 
 from torchprox._io import atomic_write_text
 from torchprox.approach import (
+    ANSWERS,
     PARTICIPANTS,
     ApproachFeedback,
     Participant,
@@ -302,6 +303,39 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     if held and not (overwrite or resume):
         raise OutputExistsError(f"{out} already holds an approach study ({', '.join(held)}): pass --resume to "
                                 "complete it, --overwrite to start it afresh, or choose another --out")
+    units = [(p, k) for p in participants for k in learners]
+
+    def partial_path(p: Participant, k: str) -> Path:
+        return out / "partial" / k / f"{p.name}.json"
+
+    def read_partial(p: Participant, k: str) -> dict[str, Any]:
+        path = partial_path(p, k)
+        doc = read_json(path, "approach study partial run")
+        mine = {"participant": p.to_dict(), "trials": trials, "seed": seed, "learner": k}
+        if not isinstance(doc, dict) or {key: doc.get(key) for key in mine} != mine:
+            raise FileFormatError(f"{path}: a run of another study (participant, trials, seed or learner differ "
+                                  f"from {mine}); --overwrite starts afresh")
+        run = doc.get("run")
+        numbers = (int, float)
+        ok = (isinstance(run, dict) and isinstance(run.get("distances"), list) and len(run["distances"]) == trials
+              and all(isinstance(d, numbers) and not isinstance(d, bool) for d in run["distances"])
+              and isinstance(run.get("answers"), list) and len(run["answers"]) == trials
+              and all(a in ANSWERS for a in run["answers"])
+              and isinstance(run.get("means"), list) and len(run["means"]) == trials
+              and all(isinstance(m, list) and len(m) == 3 for m in run["means"])
+              and (run.get("settled_trial") is None or (isinstance(run.get("settled_trial"), int)
+                                                        and not isinstance(run["settled_trial"], bool)))
+              and isinstance(run.get("seconds"), numbers))
+        if not ok:
+            raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers and means, the "
+                                  "settled trial and the seconds; delete the file to rerun that learner")
+        return run
+
+    done: dict[tuple[str, str], dict[str, Any]] = {}
+    if resume:  # check every finished run before touching anything
+        for p, k in units:
+            if partial_path(p, k).exists():
+                done[(p.name, k)] = read_partial(p, k)
     if overwrite:
         for n in held:
             shutil.rmtree(out / n) if (out / n).is_dir() else (out / n).unlink()
@@ -309,28 +343,18 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     from torchprox.robot import RobotModel
 
     robot = RobotModel(dtype=torch.float64)
-    units = [(p, k) for p in participants for k in learners]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(units), desc="approach study", unit="run", file=sys.stderr, leave=False)
-    done: dict[tuple[str, str], dict[str, Any]] = {}
     current = "the set-up"
     try:
         with interrupts_raise():
             for p, k in units:
                 current = f"{k} on {p.name}"
-                partial = out / "partial" / k / f"{p.name}.json"
-                if resume and partial.exists():
-                    doc = read_json(partial, "approach study partial run")
-                    mine = {"participant": p.to_dict(), "trials": trials, "seed": seed, "learner": k}
-                    if not isinstance(doc, dict) or {key: doc.get(key) for key in mine} != mine \
-                            or not isinstance(doc.get("run"), dict):
-                        raise FileFormatError(f"{partial}: a run of another study (participant, trials, seed or "
-                                              f"learner differ from {mine}); --overwrite starts afresh")
-                    done[(p.name, k)] = doc["run"]
-                else:
+                partial = partial_path(p, k)
+                if (p.name, k) not in done:
                     if k == "gradient":
                         run = approach_gradient(p, trials=trials, robot=robot)
                     elif k in ("q", "r"):

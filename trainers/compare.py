@@ -49,7 +49,7 @@ from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_
 
 from .interrupts import Stop, interrupts_raise, signal_name
 from .parallel import run_jobs
-from .run import OUTPUTS, TRAINERS, Interrupted, LearnConfig, learn, planned_iterations, quiet_torchrl
+from .run import OUTPUTS, TRAINERS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
 
 __all__ = ["THESIS_TABLE_4_1", "compare"]
 
@@ -65,7 +65,7 @@ _TRUE_MEANS = (0.1, 0.3, 0.8)
 
 
 #: What :func:`compare` writes into ``out`` itself (beside the run folders).
-COMPARE_OUTPUTS = ("table_4_1.csv", "table_4_1.md", "runs.json", "compare.json")
+COMPARE_OUTPUTS = ("comparison.json", "table_4_1.csv", "table_4_1.md", "runs.json", "compare.json")
 
 
 def _one(config: LearnConfig) -> dict[str, Any]:
@@ -76,6 +76,23 @@ def _one(config: LearnConfig) -> dict[str, Any]:
     summary = learn(config, progress=False)
     summary.pop("written", None)
     return summary
+
+
+def _check_resumable(out_dir: Path, settings: dict[str, Any], folders: dict[tuple[str, int], Path]) -> None:
+    """``resume`` continues only the same comparison, and only run folders that are runs."""
+    from torchprox import read_json
+    from torchprox.errors import FileFormatError
+
+    path = out_dir / "comparison.json"
+    if path.exists():
+        theirs = read_json(path, "comparison settings")
+        if theirs != settings:
+            raise InvalidInputError(f"{path}: --resume continues the same comparison, and this one differs "
+                                    f"({theirs} here, {settings} asked); --overwrite starts afresh")
+    for folder in folders.values():
+        if any((folder / n).exists() for n in OUTPUTS) and not (folder / "checkpoint.pt").exists():
+            raise FileFormatError(f"{folder}: holds part of a run but no checkpoint.pt, so it cannot be resumed; "
+                                  "--overwrite starts the comparison afresh")
 
 
 def _bar(progress: bool, total: int, desc: str, unit: str):
@@ -128,12 +145,23 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
 
     out_dir = Path(out)
     folders = {(t, k): out_dir / f"{t}-seed{k}" for t in trainers for k in range(seeds)}
-    held = [str(out_dir / n) for n in COMPARE_OUTPUTS if (out_dir / n).exists()]
-    held += [str(f) for f in folders.values() if any((f / n).exists() for n in OUTPUTS)]
+    # every run folder of any comparison here (another --seeds or --trainers included)
+    runs_here = sorted(f for f in out_dir.glob("*-seed*") if f.is_dir() and any((f / n).exists() for n in OUTPUTS))
+    held = [out_dir / n for n in COMPARE_OUTPUTS if (out_dir / n).exists()] + runs_here
     if held and not (overwrite or resume):
         more = " and more" if len(held) > 1 else ""
         raise OutputExistsError(f"{out_dir} already holds a comparison ({held[0]}{more}): pass --resume to complete "
                                 "it, --overwrite to start it afresh, or choose another --out")
+    settings = {"format": "torchprox.compare", "trainers": list(trainers), "seeds": seeds, "iterations": iterations,
+                "scenario": scenario}
+    if resume:
+        _check_resumable(out_dir, settings, folders)
+    if overwrite:  # all of it, before any work: an interrupted fresh start is then visibly incomplete
+        import shutil
+
+        for p in held:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    atomic_write_text(out_dir / "comparison.json", json.dumps(settings, indent=1) + "\n")
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
     t0 = time.perf_counter()
     reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
@@ -211,9 +239,11 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
     md += ["| " + " | ".join(str(r[k]) for k in header[:-1]) + f" | {r['thesis'] or 'n/a'} |" for r in rows]
     written = [atomic_write_text(out_dir / "table_4_1.csv", "\n".join(csv_lines) + "\n"),
                atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
-               atomic_write_text(out_dir / "runs.json", json.dumps(summaries, indent=1) + "\n")]
+               atomic_write_text(out_dir / "runs.json",
+                                 json.dumps(json_safe(summaries), indent=1, allow_nan=False) + "\n")]
     timing = {"fill_seconds": fill_seconds, "states_computed": computed, "states_missing_before": cold, "total_seconds": time.perf_counter() - t0,
               "workers": workers, "ray": ray, "reward_cache": str(reward.cache_path)}
+    # compare.json last: its presence says the comparison is complete
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],
             "markdown": "\n".join(md), "timing": timing}

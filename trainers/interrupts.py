@@ -51,8 +51,10 @@ def interrupts_raise():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    old: dict[int, object] = {}
+    try:  # filled inside: a signal while installing still finds every handler put back
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, raise_stop)
         yield
     finally:
         for s, h in old.items():
@@ -71,13 +73,16 @@ def signals_to_flag(flag: dict[str, int]):
         yield
         return
 
+    old: dict[int, object] = {}
+
     def handler(signum, _frame):
         flag["signal"] = signum
         for s, h in old.items():
             signal.signal(s, h)
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    try:  # filled inside, so that the handler and the clean-up see every handler replaced so far
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, handler)
         yield
     finally:
         for s, h in old.items():

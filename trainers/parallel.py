@@ -95,10 +95,12 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
         refs = [remote.remote(j) for j in jobs]
         try:
             return list(ray_mod.get(refs))
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:  # the command line raises it for SIGTERM too, with the number
+            signum = exc.args[0] if exc.args and isinstance(exc.args[0], int) else signal.SIGINT
             for r in refs:
                 ray_mod.cancel(r)
-            raise Interrupted(f"SIGINT: the jobs on the Ray cluster at {ray!r} were cancelled", signal.SIGINT) from None
+            raise Interrupted(f"{signal.Signals(signum).name}: the jobs on the Ray cluster at {ray!r} were "
+                              "cancelled", signum) from None
     finally:
         if started:
             ray_mod.shutdown()
@@ -124,6 +126,7 @@ def _check_reachable(address: str, timeout: float = 10.0) -> None:
 # ---------------------------------------------------------------------- the local pool
 
 _STOP = None  # the pool's stop event, in each worker
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class _Skipped:
@@ -132,25 +135,22 @@ class _Skipped:
 
 def _worker_init(stop) -> None:
     """In each worker: leave the caller's process group (a terminal's Ctrl-C then reaches the
-    caller alone, which forwards exactly one signal), and ignore SIGINT between jobs."""
+    caller alone, which forwards exactly one signal), ignore SIGINT between jobs, and unblock the
+    signals the caller blocked while it started the worker (so that none arrives before this)."""
     global _STOP
     _STOP = stop
     os.setpgid(0, 0)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _worker_call(item):
-    i, fn, job = item
-    return i, _run_one(fn, job)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
 
 
 def _run_one(fn, job):
-    if _STOP.is_set():
-        return _Skipped()
     from .interrupts import Stop, interrupts_raise
 
     try:
         with interrupts_raise():  # a signal stops this job (a learn run checkpoints first)
+            if _STOP.is_set():  # checked with the handler in place: the caller sets it before signalling
+                return _Skipped()
             return fn(job)
     except Interrupted as exc:
         return exc
@@ -161,51 +161,100 @@ def _run_one(fn, job):
 
 
 def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
-    import multiprocessing as mp
+    """``[fn(j) for j in jobs]`` on ``workers`` spawned processes (module docstring).
 
-    from .interrupts import Stop, raise_stop
+    Signals reach this process only (the workers are in their own process group) and are
+    recorded by a handler that raises nothing, so no internal exception can escape: the loop
+    below polls. On the first signal, or when a job fails, the stop event is set, the jobs not
+    yet started are skipped and each worker gets one SIGINT, so that a running ``learn``
+    checkpoints; the loop then waits for the running jobs. A second signal kills the workers
+    (SIGKILL: a worker that handles SIGTERM would keep a multiprocessing pool waiting for ever;
+    ``concurrent.futures`` notices the dead workers and returns)."""
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     ctx = mp.get_context("spawn")
     stop = ctx.Event()
-    pool = ctx.Pool(workers, initializer=_worker_init, initargs=(stop,))
-    old = {s: signal.signal(s, raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    signum = None
-    results: dict[int, Any] = {}
+    arrived: list[int] = []
+    old = {}
+    # start the workers with SIGINT and SIGTERM blocked: a worker starts with the caller's mask
+    # (it unblocks them in _worker_init, after ignoring SIGINT), and a signal meanwhile waits here
+    signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
     try:
-        it = pool.imap_unordered(_worker_call, [(i, fn, j) for i, j in enumerate(jobs)], chunksize=1)
-        while len(results) < len(jobs):
-            try:
-                i, r = it.next(timeout=0.5)
-            except mp.TimeoutError:
-                continue
-            except (Stop, KeyboardInterrupt) as exc:
-                if signum is not None:  # a second signal: stop now
-                    pool.terminate()
-                    raise Interrupted(f"{signal.Signals(signum).name} twice: the workers were killed; what they "
-                                      "checkpointed is kept", signum) from None
-                signum = exc.signum if isinstance(exc, Stop) else signal.SIGINT
-                stop.set()
-                for child in mp.active_children():
-                    try:
-                        os.kill(child.pid, signal.SIGINT)
-                    except ProcessLookupError:
-                        pass
-                continue
-            results[i] = r
-            if progress and not isinstance(r, (Interrupted, _Skipped)):
-                progress(sum(not isinstance(v, (Interrupted, _Skipped)) for v in results.values()), len(jobs))
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(stop,))
+        futures = {pool.submit(_run_one, fn, j): i for i, j in enumerate(jobs)}
+        for sig in _SIGNALS:
+            old[sig] = signal.signal(sig, lambda signum, _frame: arrived.append(signum))
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        pool.join()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
+    results: dict[int, Any] = {}
+    failure: BaseException | None = None
+    stopping = killed = False
+
+    def stop_workers() -> None:
+        # the jobs not yet started see the event and return at once (no Future.cancel(): after a
+        # kill, concurrent.futures' manager thread dies on a cancelled future with a traceback)
+        stop.set()
+        for child in mp.active_children():
+            with _suppress(ProcessLookupError):
+                os.kill(child.pid, signal.SIGINT)
+
+    try:
+        pending = set(futures)
+        while pending:
+            if arrived and not stopping:
+                stopping = True
+                stop_workers()
+            if len(arrived) > 1:  # a second signal: stop now, and wait for nothing more
+                killed = True
+                for child in mp.active_children():
+                    with _suppress(ProcessLookupError):
+                        os.kill(child.pid, signal.SIGKILL)
+                for f in pending:
+                    results[futures[f]] = _Skipped()
+                break
+            done, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            for f in done:
+                i = futures[f]
+                if f.cancelled():
+                    results[i] = _Skipped()
+                    continue
+                try:
+                    results[i] = f.result()
+                except BrokenProcessPool:
+                    results[i] = _Skipped()
+                except Exception as exc:  # a job failed: stop the others cleanly, then report it
+                    results[i] = _Skipped()
+                    if failure is None:
+                        failure = exc
+                    if not stopping:
+                        stopping = True
+                        stop_workers()
+                    continue
+                if progress and not isinstance(results[i], (Interrupted, _Skipped)):
+                    progress(sum(not isinstance(v, (Interrupted, _Skipped)) for v in results.values()), len(jobs))
+    finally:
+        # after a kill, concurrent.futures may never settle the killed jobs' futures (its manager
+        # thread can die on the cancelled ones): do not wait for them
+        pool.shutdown(wait=not killed)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if failure is not None:
+        raise failure
     ordered = [results[i] for i in range(len(jobs))]
     stopped = [r for r in ordered if isinstance(r, (Interrupted, _Skipped))]
-    if signum is not None or stopped:
-        signum = signum or next(r.signum for r in ordered if isinstance(r, Interrupted))
-        raise Interrupted(f"{signal.Signals(signum).name}: {len(ordered) - len(stopped)} of {len(ordered)} jobs "
-                          "finished; the others stopped (what they checkpointed is kept) or did not start", signum)
+    if arrived or stopped:
+        signum = arrived[0] if arrived else next((r.signum for r in ordered if isinstance(r, Interrupted)),
+                                                 signal.SIGINT)
+        how = "the workers were killed (a second signal); " if killed else ""
+        raise Interrupted(f"{signal.Signals(signum).name}: {how}{len(ordered) - len(stopped)} of {len(ordered)} "
+                          "jobs finished; the others stopped (what they checkpointed is kept) or did not start",
+                          signum)
     return ordered
+
+
+def _suppress(*exceptions):
+    import contextlib
+
+    return contextlib.suppress(*exceptions)

@@ -59,7 +59,7 @@ from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, means_o
 from .interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
 
 __all__ = ["OUTPUTS", "SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time",
-           "planned_iterations", "quiet_torchrl", "read_checkpoint", "read_summary"]
+           "json_safe", "planned_iterations", "quiet_torchrl", "read_checkpoint", "read_summary"]
 
 TRAINERS = ("q", "r", "dqn", "ac", "gradient")
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
@@ -355,6 +355,9 @@ def _build_learner(config: LearnConfig, reward: FeedbackReward, base: SocialMode
 # ---------------------------------------------------------------------- checkpoints
 
 _NDARRAY = "__ndarray__"
+#: The largest checkpoint :func:`read_checkpoint` reads (a q/r run's is about 0.6 MB, a DQN run's
+#: with its replay buffer some MB).
+MAX_CHECKPOINT_BYTES = 2 * 2**30
 
 
 def _encode(obj: Any) -> Any:
@@ -410,6 +413,13 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     """
     path = Path(path)
     try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise FileFormatError(f"{path}: cannot read the checkpoint: {exc.strerror or exc}") from None
+    if size > MAX_CHECKPOINT_BYTES:
+        raise FileFormatError(f"{path}: {size / 2**30:.1f} GiB, larger than any learn checkpoint (the limit is "
+                              f"{MAX_CHECKPOINT_BYTES // 2**30} GiB)")
+    try:
         doc = torch.load(path, weights_only=True, map_location="cpu")
     except FileNotFoundError:
         raise FileFormatError(f"{path}: no such checkpoint") from None
@@ -430,12 +440,32 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
                 or not all(isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool)
                            for k, v in h.items()):
             raise FileFormatError(f"{path}: history[{i}] must map names to numbers, with an int 'iteration'")
+    if not _plain(doc["config"]):
+        raise FileFormatError(f"{path}: field 'config' must hold plain data (numbers, strings, lists, objects)")
     try:
         LearnConfig(**doc["config"])
     except (TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: field 'config': {exc}") from None
-    doc["learner"] = _decode(doc["learner"])
+    try:
+        doc["learner"] = _decode(doc["learner"])
+    except (TypeError, ValueError, RuntimeError, RecursionError) as exc:  # a tensor numpy cannot hold, ...
+        raise FileFormatError(f"{path}: field 'learner': {type(exc).__name__}: {str(exc)[:200]}") from None
     return doc
+
+
+def _plain(obj: Any, depth: int = 0) -> bool:
+    """Whether ``obj`` is JSON-like plain data (what a LearnConfig holds), at most 32 levels deep."""
+    if depth > 32:
+        return False
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return True
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    if isinstance(obj, (list, tuple)):
+        return all(_plain(v, depth + 1) for v in obj)
+    if isinstance(obj, dict):
+        return all(isinstance(k, str) and _plain(v, depth + 1) for k, v in obj.items())
+    return False
 
 
 def _load_checkpoint(out: Path, config: LearnConfig, learner) -> dict[str, Any]:
@@ -498,9 +528,11 @@ def read_summary(path: str | os.PathLike, config: LearnConfig | None = None) -> 
     for key in ("seed", "iterations"):
         if not isinstance(doc.get(key), int) or isinstance(doc.get(key), bool) or doc[key] < 0:
             raise bad(key, "must be an int >= 0")
+    nullable = ("exploration_rate", "dl_initial", "dl_final", "unacceptable_degree_initial",
+                "unacceptable_degree_final")  # null: no exploration (gradient), or a failed plan's inf
     for key in _SUMMARY_NUMBERS + ("exploration_rate",):
-        if key not in doc or not (doc[key] is None or number(doc[key])):
-            raise bad(key, "must be a number (or null)")
+        if key not in doc or not (number(doc[key]) or (doc[key] is None and key in nullable)):
+            raise bad(key, "must be a number" + (" or null" if key in nullable else ""))
     for key in ("means_initial", "means_final"):
         v = doc.get(key)
         if not isinstance(v, list) or len(v) != 3 or not all(number(x) for x in v):
@@ -536,7 +568,10 @@ def _claim(out: Path, config: LearnConfig) -> None:
     if present and not config.overwrite:
         raise OutputExistsError(f"{out} already holds a run ({', '.join(present)}): pass --resume to continue it, "
                                 "--overwrite to start it afresh, or choose another --out")
-    for name in present:
+    # summary.json first, checkpoint.pt last: stopped half-way, the folder is still an
+    # incomplete run that --resume (or --overwrite again) takes
+    order = sorted(present, key=lambda n: (n != _SUMMARY, n == _CHECKPOINT))
+    for name in order:
         p = out / name
         shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
@@ -564,8 +599,12 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
         signum = exc.signum if isinstance(exc, Stop) else signal.SIGINT
         out = Path(config.out)
         if state["saved"] is None:
-            kept = "nothing was written" if not any((out / n).exists() for n in OUTPUTS) else \
-                f"{out} holds the run's set-up only: rerun with --resume"
+            if (out / _CHECKPOINT).exists():
+                kept = f"{out} holds the checkpoint it had: rerun with --resume"
+            elif any((out / n).exists() for n in OUTPUTS):
+                kept = f"{out} holds part of an old run and no checkpoint: rerun with --overwrite"
+            else:
+                kept = "nothing was written"
         else:
             kept = (f"{out} holds the checkpoint at iteration {state['saved']} and no {_SUMMARY} yet "
                     "(incomplete): rerun with --resume to finish it")
@@ -724,21 +763,21 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     written += _figures(out, scenario, base, final_model, truth, history)
     state["phase"] = f"writing {_SUMMARY}"
     # summary.json last: its presence says the run is complete
-    text = json.dumps(_json_safe(summary), indent=1, allow_nan=False)
+    text = json.dumps(json_safe(summary), indent=1, allow_nan=False)
     written.insert(0, atomic_write_text(out / _SUMMARY, text + "\n"))
     summary["written"] = [str(p) for p in written]
     return summary
 
 
-def _json_safe(obj: Any) -> Any:
+def json_safe(obj: Any) -> Any:
     """``obj`` with every non-finite float replaced by None (standard JSON has no Infinity: a
     failed plan's dL is infinite)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
