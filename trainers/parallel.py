@@ -19,11 +19,14 @@ On a cluster of several machines every node must be able to import ``torchprox``
 write to (run folders, the reward cache) must be on a file system every node sees, as for any
 Ray job that writes files.
 
-Interruption (local pool): SIGINT or SIGTERM to the calling process stops the pool cleanly.
-The workers live in their own process group, so a terminal's Ctrl-C reaches the caller only;
-the caller then sends one SIGINT to each worker, whose job (``torchprox learn``'s loop, say)
-checkpoints and returns, starts no further job, and raises
-:class:`~torchprox.errors.Interrupted` once the workers are done. No worker prints a traceback.
+Interruption (local pool, ``concurrent.futures`` on spawned processes): SIGINT or SIGTERM to
+the calling process stops the pool cleanly. The workers start with both signals blocked and
+then live in their own process group, so a terminal's Ctrl-C reaches the caller only, even
+while a worker is still importing torch; the caller then sends one SIGINT to each worker, whose
+job (``torchprox learn``'s loop, say) checkpoints and returns, starts no further job, and raises
+:class:`~torchprox.errors.Interrupted` once the workers are done. A second signal kills the
+workers. A job that fails stops the others the same way, and its exception is re-raised. No
+worker prints a traceback.
 """
 
 from __future__ import annotations
