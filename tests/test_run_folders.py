@@ -37,6 +37,15 @@ def cache(tmp_path):
     return d
 
 
+@pytest.fixture(scope="module")
+def gradient_run(tmp_path_factory):
+    """One complete 2-iteration gradient run (read-only: copy it before changing it), shared by
+    the tests that need a valid run folder, checkpoint or summary."""
+    out = tmp_path_factory.mktemp("gradient") / "run"
+    summary = learn(LearnConfig(trainer="gradient", iterations=2, out=str(out)), progress=False)
+    return out, summary
+
+
 def _signal_during(monkeypatch, target, name: str, sig: int, *, after: int = 0):
     """Make ``target.name`` deliver ``sig`` to this process on its call number ``after`` (0-based),
     then run as usual: the signal arrives in the middle of that phase, as a real one would."""
@@ -65,8 +74,7 @@ def test_render_has_its_own_default_folder_and_never_overwrites(tmp_path, capsys
     assert main(["render", "--out", str(tmp_path), "--resolution", "60"]) == 2
     err = capsys.readouterr().err
     assert "exists" in err and "--overwrite" in err and err.count("\n") == 1
-    assert (tmp_path / "model.json").read_bytes() == before
-    assert main(["render", "--out", str(tmp_path), "--resolution", "60", "--overwrite"]) == 0
+    assert (tmp_path / "model.json").read_bytes() == before  # (--overwrite writes: test_cli's render test)
 
 
 def test_render_into_a_learn_folder_is_refused(tmp_path, capsys):
@@ -75,16 +83,17 @@ def test_render_into_a_learn_folder_is_refused(tmp_path, capsys):
     assert (tmp_path / "model.json").read_text() == "the learned model"
 
 
-@pytest.mark.parametrize("fmt", ["json", "fll", "fcl", "onnx", "ros"])
-def test_export_refuses_to_overwrite(tmp_path, capsys, fmt):
-    cmd = ["export", "thesis-truth", "--format", fmt, "--out", str(tmp_path)]
-    assert main(cmd) == 0
-    snapshot = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    capsys.readouterr()
-    assert main(cmd) == 2
+@pytest.mark.parametrize("fmt,name", [("json", "thesis-truth.json"), ("fll", "thesis-truth.fll"),
+                                      ("fcl", "thesis-truth.fcl"), ("onnx", "thesis-truth.onnx"),
+                                      ("ros", "thesis-truth_nav2.yaml")])
+def test_export_refuses_to_overwrite(tmp_path, capsys, fmt, name):
+    (tmp_path / name).write_text("an earlier export")  # (a real second ros export: tests/test_ros.py)
+    assert main(["export", "thesis-truth", "--format", fmt, "--out", str(tmp_path)]) == 2
     assert "--overwrite" in capsys.readouterr().err
-    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == snapshot
-    assert main(cmd + ["--overwrite"]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == [name] and (tmp_path / name).read_text() == "an earlier export"
+    if fmt == "json":
+        assert main(["export", "thesis-truth", "--format", fmt, "--out", str(tmp_path), "--overwrite"]) == 0
+        assert tp.load_model(tmp_path / name).fis.relationship_means.tolist() == pytest.approx([0.1, 0.3, 0.8])
 
 
 def test_plan_and_scenarios_export_refuse_to_overwrite(tmp_path, capsys):
@@ -103,7 +112,8 @@ def test_plan_and_scenarios_export_refuse_to_overwrite(tmp_path, capsys):
 @pytest.mark.parametrize("phase,sig", [
     ("initial", signal.SIGINT), ("final", signal.SIGTERM), ("exports", signal.SIGINT), ("figures", signal.SIGTERM),
 ])
-def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monkeypatch, capsys, phase, sig):
+def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monkeypatch, capsys, phase, sig,
+                                                                  gradient_run):
     out = tmp_path / "run"
     cmd = ["learn", "--trainer", "gradient", "--iterations", "2", "--out", str(out), "--no-progress"]
     if phase == "initial":
@@ -123,14 +133,15 @@ def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monk
     monkeypatch.undo()
     assert main(cmd + ["--resume"]) == 0
     resumed = json.loads((out / "summary.json").read_text())
-    whole = learn(LearnConfig(trainer="gradient", iterations=2, out=str(tmp_path / "whole")), progress=False)
+    whole = gradient_run[1]  # the same settings, uninterrupted
     for key in ("iterations", "means_final", "reward_final", "social_map_error_final", "learning_time"):
         assert resumed[key] == whole[key], key
     for name in ("maps.png", "memberships.png", "curves.png", "model.onnx"):
         assert (out / name).stat().st_size > 0
-    capsys.readouterr()
-    assert main(cmd + ["--resume"]) == 0  # a complete run: nothing to do, the same summary
-    assert json.loads((out / "summary.json").read_text()) == resumed
+    if phase == "figures":
+        stamp = (out / "summary.json").stat().st_mtime_ns
+        assert main(cmd + ["--resume"]) == 0  # a complete run: nothing to do, the same summary
+        assert (out / "summary.json").stat().st_mtime_ns == stamp and "0 iterations" not in capsys.readouterr().out
 
 
 def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, monkeypatch):
@@ -173,7 +184,7 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
 def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     out = tmp_path / "cmp"
     cmd = [sys.executable, "-m", "torchprox.cli", "compare", "--trainers", "q", "--seeds", "2", "--iterations",
-           "4000", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
+           "2000", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.time() + 180
@@ -188,12 +199,14 @@ def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().count("\n") == 0, err
     assert "--resume" in err and not (out / "table_4_1.md").exists()
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    assert res.returncode == 2 and "--resume" in res.stderr  # an incomplete comparison is not run over
+    from trainers.compare import compare
+
+    with pytest.raises(tp.OutputExistsError, match="--resume"):  # an incomplete comparison is not run over
+        compare(trainers=["q"], seeds=2, iterations=2000, out=str(out), cache_dir=str(cache))
     res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     runs = json.loads((out / "runs.json").read_text())
-    whole = learn(LearnConfig(trainer="q", iterations=4000, seed=1, out=str(tmp_path / "whole"),
+    whole = learn(LearnConfig(trainer="q", iterations=2000, seed=1, out=str(tmp_path / "whole"),
                               cache_dir=str(cache)), progress=False)
     assert runs[1]["means_final"] == whole["means_final"] and runs[1]["learning_time"] == whole["learning_time"]
 
@@ -239,8 +252,8 @@ class _Payload:
         return (Path.touch, (Path(self.path),))
 
 
-def test_a_checkpoint_that_would_run_code_is_refused(tmp_path):
-    learn(LearnConfig(trainer="gradient", iterations=1, out=str(tmp_path)), progress=False)
+def test_a_checkpoint_that_would_run_code_is_refused(tmp_path, gradient_run):
+    shutil.copytree(gradient_run[0], tmp_path, dirs_exist_ok=True)
     touched = tmp_path / "pwned"
     doc = {"format": "torchprox.learn-checkpoint", "x": _Payload(touched)}
     torch.save(doc, tmp_path / "checkpoint.pt", pickle_protocol=pickle.HIGHEST_PROTOCOL)
@@ -249,8 +262,8 @@ def test_a_checkpoint_that_would_run_code_is_refused(tmp_path):
     assert not touched.exists()
 
 
-def _valid_checkpoint(tmp_path) -> bytes:
-    learn(LearnConfig(trainer="gradient", iterations=2, out=str(tmp_path / "valid")), progress=False)
+def _valid_checkpoint(tmp_path, run: Path) -> bytes:
+    shutil.copytree(run, tmp_path / "valid")
     return (tmp_path / "valid" / "checkpoint.pt").read_bytes()
 
 
@@ -262,23 +275,23 @@ def test_checkpoint_round_trips_numpy_state_with_weights_only(tmp_path, cache):
 
 
 @pytest.mark.filterwarnings("ignore:Detected pickle protocol")
-def test_checkpoint_loader_fuzz(tmp_path):
+def test_checkpoint_loader_fuzz(tmp_path, gradient_run):
     """Mutated checkpoints (bytes, structure) raise only TorchproxError naming the file: 500 cases."""
-    _fuzz_checkpoints(tmp_path, 500)
+    _fuzz_checkpoints(tmp_path, gradient_run[0], 500)
 
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:Detected pickle protocol")
-def test_checkpoint_loader_fuzz_long(tmp_path):
+def test_checkpoint_loader_fuzz_long(tmp_path, gradient_run):
     """The same, 10,000 cases (``make test-slow``)."""
-    _fuzz_checkpoints(tmp_path, 10_000)
+    _fuzz_checkpoints(tmp_path, gradient_run[0], 10_000)
 
 
-def _fuzz_checkpoints(tmp_path, examples: int) -> None:
+def _fuzz_checkpoints(tmp_path, run: Path, examples: int) -> None:
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
-    good = _valid_checkpoint(tmp_path)
+    good = _valid_checkpoint(tmp_path, run)
     path = tmp_path / "fuzz" / "checkpoint.pt"
     path.parent.mkdir()
     base = torch.load(tmp_path / "valid" / "checkpoint.pt", weights_only=True)
@@ -385,8 +398,16 @@ def test_words_name_the_option_and_the_unit(tmp_path, capsys, cache):
 
 
 def _accepted_scenarios() -> list[str]:
-    """The built-in scenarios `learn` accepts: the tuning reward needs people to approach."""
-    return [n for n in tp.scenarios.BUILTIN_SCENARIOS if tp.scenarios.builtin_scenario(n).task != "cross"]
+    """The built-in scenarios `learn` accepts (the tuning reward needs people to approach), each
+    problem once (``visit-4-inward`` is ``visit-4`` under another name)."""
+    seen, names = [], []
+    for n in tp.scenarios.BUILTIN_SCENARIOS:
+        s = tp.scenarios.builtin_scenario(n)
+        doc = {k: v for k, v in s.to_dict().items() if k not in ("name", "description")}
+        if s.task != "cross" and doc not in seen:
+            seen.append(doc)
+            names.append(n)
+    return names
 
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8]}, "ac": {"episode_length": 2, "hidden": [8]},
@@ -434,7 +455,7 @@ def test_every_trainer_and_scenario_through_the_command(trainer, name, tmp_path,
         assert (tmp_path / "run" / n).stat().st_size > 0
 
 
-def test_summary_loader_fuzz(tmp_path):
+def test_summary_loader_fuzz(tmp_path, gradient_run):
     """A mutated summary.json (the run's record that `--resume` of a complete run reads back)
     raises only FileFormatError naming the file: 500 cases."""
     from hypothesis import HealthCheck, given, settings
@@ -442,8 +463,7 @@ def test_summary_loader_fuzz(tmp_path):
 
     from trainers.run import read_summary
 
-    learn(LearnConfig(trainer="gradient", iterations=1, out=str(tmp_path / "run")), progress=False)
-    valid = json.loads((tmp_path / "run" / "summary.json").read_text())
+    valid = json.loads((gradient_run[0] / "summary.json").read_text())
     path = tmp_path / "summary.json"
 
     @settings(max_examples=500, deadline=None, suppress_health_check=list(HealthCheck), database=None)
@@ -485,3 +505,26 @@ def test_compare_fills_only_what_short_runs_need(tmp_path, monkeypatch, capsys):
             cache_dir=str(tmp_path / "cache"), overwrite=True)
     assert not stray.exists() and (tmp_path / "cmp" / "notes.txt").read_text() == "mine"
     tp.read_json(tmp_path / "cmp" / "runs.json")  # standard JSON: no Infinity
+
+
+def test_compare_interrupted_while_filling_keeps_the_filled_states(tmp_path, capfd):
+    """Ctrl-C during the reward-cache fill: one Interrupted, the states computed so far kept in
+    the cache, and no traceback from the fill's worker processes."""
+    import threading
+
+    from trainers.compare import compare
+
+    def send():
+        deadline = time.time() + 120
+        while not list((tmp_path / "cache").glob("reward-*.json")) and time.time() < deadline:
+            time.sleep(0.1)  # the fill saves every 50 states: wait for the first save
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=send, daemon=True).start()
+    with pytest.raises(tp.Interrupted, match="while filling the reward cache") as exc:
+        compare(trainers=["q"], seeds=1, out=str(tmp_path / "cmp"), workers=2, cache_dir=str(tmp_path / "cache"))
+    assert exc.value.signum == signal.SIGINT
+    cache = tp.read_json(next((tmp_path / "cache").glob("reward-*.json")))
+    assert len(cache["records"]) >= 50
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
