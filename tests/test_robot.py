@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -19,8 +20,10 @@ from torchprox.robot import (
     DEFAULT_FACE_HEIGHT, Footprint, RobotModel, default_urdf_path, head_chain, load_chain, read_urdf,
 )
 
-PEPPER = Path(__file__).resolve().parents[2] / "shared" / "robots" / "pepper.urdf"
-NO_PEPPER = f"Pepper's URDF is not at {PEPPER} (shared folder absent)"
+# Pepper's full URDF (from its ROS description package) is not shipped: point
+# $TORCHPROX_PEPPER_URDF at a copy to check the shipped robot against it.
+PEPPER = Path(os.environ.get("TORCHPROX_PEPPER_URDF", "pepper.urdf"))
+NO_PEPPER = "set TORCHPROX_PEPPER_URDF to Pepper's URDF (pepper_description) to compare the shipped robot with it"
 needs_pepper = pytest.mark.skipif(not PEPPER.is_file(), reason=NO_PEPPER)
 
 # Pepper's published size (SoftBank) and the offsets the shipped URDF takes from pepper.urdf.

@@ -22,9 +22,9 @@ def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
 
     present = [n for n in names if (out / n).exists()]
     if present and not overwrite:
-        more = f" and {len(present) - 1} more" if len(present) > 1 else ""
-        raise OutputExistsError(f"{out / present[0]}{more} exists: pass --overwrite to replace, or choose another "
-                                "--out")
+        what = f"{out / present[0]} and {len(present) - 1} more files exist" if len(present) > 1 else \
+            f"{out / present[0]} exists"
+        raise OutputExistsError(f"{what}: pass --overwrite to replace, or choose another --out")
 
 
 def _int_at_least(low: int):

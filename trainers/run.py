@@ -566,7 +566,8 @@ def _claim(out: Path, config: LearnConfig) -> None:
                                     "start the run without --resume")
         return
     if present and not config.overwrite:
-        raise OutputExistsError(f"{out} already holds a run ({', '.join(present)}): pass --resume to continue it, "
+        listed = ", ".join(present[:3]) + (f" and {len(present) - 3} more" if len(present) > 3 else "")
+        raise OutputExistsError(f"{out} already holds a run ({listed}): pass --resume to continue it, "
                                 "--overwrite to start it afresh, or choose another --out")
     # summary.json first, checkpoint.pt last: stopped half-way, the folder is still an
     # incomplete run that --resume (or --overwrite again) takes
