@@ -392,3 +392,14 @@ def test_both_classes_and_dtypes_still_load(tmp_path):
             path = tmp_path / "ok.json"
             path.write_text(json.dumps(_doc(cls, dtype)))
             assert isinstance(tp.load_model(path), getattr(tp, cls))
+
+
+def test_a_model_with_non_finite_parameters_is_not_exported(tmp_path):
+    """Exporting it would write a file no loader reads back (JSON has no NaN): refuse, write nothing."""
+    model = tp.SocialModel.from_preset("thesis-initial")
+    with torch.no_grad():
+        model.fis.inputs["relationship"]["Fam"].mean.fill_(float("nan"))
+    for suffix in (".json", ".fll"):
+        with pytest.raises(tp.InvalidInputError, match="non-finite parameters"):
+            tp.export_model(model, tmp_path / f"m{suffix}")
+    assert not list(tmp_path.iterdir())

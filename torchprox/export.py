@@ -43,15 +43,19 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
 
     Raises:
         ModelFormatError: unknown suffix, or ``.onnx`` asked of a bare ``SocialFIS``.
-        TypeError: ``model`` is neither a SocialFIS nor a SocialModel.
+        InvalidInputError: ``model`` is neither a SocialFIS nor a SocialModel, or one of its
+            parameters is NaN or infinite (the file could not be read back).
     """
     if not isinstance(model, (SocialFIS, SocialModel)):
         raise InvalidInputError(f"model must be a SocialFIS or SocialModel, got {type(model).__name__}")
+    bad = [k for k, v in model.state_dict().items() if v.is_floating_point() and not bool(v.isfinite().all())]
+    if bad:
+        raise InvalidInputError(f"model has non-finite parameters ({', '.join(bad)}): nothing was exported")
     path = Path(os.fspath(path))
     suffix = path.suffix.lower()
     fis = model.fis if isinstance(model, SocialModel) else model
     if suffix == ".json":
-        return atomic_write_text(path, json.dumps(_to_document(model), indent=1) + "\n")
+        return atomic_write_text(path, json.dumps(_to_document(model), indent=1, allow_nan=False) + "\n")
     if suffix == ".fll":
         return atomic_write_text(path, to_fll(fis))
     if suffix == ".fcl":
