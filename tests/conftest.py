@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
 import torchprox as tp
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture
+def cache(tmp_path):
+    """A private copy of the full reward cache of the learning scenario (tests/data)."""
+    d = tmp_path / "cache"
+    shutil.copytree(DATA, d)
+    return d
 
 
 @pytest.fixture

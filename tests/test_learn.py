@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -19,14 +18,6 @@ from torchprox.cli import main
 from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
 
 DATA = Path(__file__).parent / "data"
-
-
-@pytest.fixture
-def cache(tmp_path):
-    """A private copy of the full reward cache of the learning scenario (tests/data)."""
-    d = tmp_path / "cache"
-    shutil.copytree(DATA, d)
-    return d
 
 
 def test_learning_time_follows_spec():

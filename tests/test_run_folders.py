@@ -29,14 +29,6 @@ from trainers.run import OUTPUTS, LearnConfig, learn, read_checkpoint
 DATA = Path(__file__).parent / "data"
 
 
-@pytest.fixture
-def cache(tmp_path):
-    """A private copy of the full reward cache of the learning scenario (tests/data)."""
-    d = tmp_path / "cache"
-    shutil.copytree(DATA, d)
-    return d
-
-
 @pytest.fixture(scope="module")
 def gradient_run(tmp_path_factory):
     """One complete 2-iteration gradient run (read-only: copy it before changing it), shared by

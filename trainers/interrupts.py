@@ -41,24 +41,32 @@ def raise_stop(signum: int, _frame=None) -> None:
 
 
 @contextmanager
-def interrupts_raise():
-    """Within the block, SIGINT and SIGTERM raise an internal exception (as SIGINT raises
-    KeyboardInterrupt by default, and SIGTERM too instead of killing the process), so that the
-    phase they stop can be named and what was kept reported: the caller catches :class:`Stop`
-    and raises :class:`~torchprox.errors.Interrupted`. No-op off the main thread."""
+def _installed(handler, old: dict[int, object]):
+    """Install ``handler`` for SIGINT and SIGTERM on the main thread, recording in ``old`` each
+    handler it replaces as it goes (so that a signal meanwhile, and the handler itself, find every
+    one to put back), and restore them on exit. Does nothing off the main thread."""
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old: dict[int, object] = {}
-    try:  # filled inside: a signal while installing still finds every handler put back
+    try:
         for s in (signal.SIGINT, signal.SIGTERM):
-            old[s] = signal.signal(s, raise_stop)
+            old[s] = signal.signal(s, handler)
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@contextmanager
+def interrupts_raise():
+    """Within the block, SIGINT and SIGTERM raise an internal exception (as SIGINT raises
+    KeyboardInterrupt by default, and SIGTERM too instead of killing the process), so that the
+    phase they stop can be named and what was kept reported: the caller catches :class:`Stop`
+    and raises :class:`~torchprox.errors.Interrupted`. No-op off the main thread."""
+    with _installed(raise_stop, {}):
+        yield
 
 
 @contextmanager
@@ -67,12 +75,6 @@ def signals_to_flag(flag: dict[str, int]):
     checkpoints and stops after the current iteration. The previous handlers come back on that
     first signal and on exit, so a second signal stops at once (Ctrl-C twice). (Signals can only
     be handled on the main thread: elsewhere the run has no handler.)"""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
     old: dict[int, object] = {}
 
     def handler(signum, _frame):
@@ -80,10 +82,5 @@ def signals_to_flag(flag: dict[str, int]):
         for s, h in old.items():
             signal.signal(s, h)
 
-    try:  # filled inside, so that the handler and the clean-up see every handler replaced so far
-        for s in (signal.SIGINT, signal.SIGTERM):
-            old[s] = signal.signal(s, handler)
+    with _installed(handler, old):
         yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)

@@ -31,6 +31,7 @@ worker prints a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from collections.abc import Callable, Sequence
@@ -200,7 +201,7 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
         # kill, concurrent.futures' manager thread dies on a cancelled future with a traceback)
         stop.set()
         for child in mp.active_children():
-            with _suppress(ProcessLookupError):
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(child.pid, signal.SIGINT)
 
     try:
@@ -212,7 +213,7 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
             if len(arrived) > 1:  # a second signal: stop now, and wait for nothing more
                 killed = True
                 for child in mp.active_children():
-                    with _suppress(ProcessLookupError):
+                    with contextlib.suppress(ProcessLookupError):
                         os.kill(child.pid, signal.SIGKILL)
                 for f in pending:
                     results[futures[f]] = _Skipped()
@@ -220,9 +221,6 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
             done, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             for f in done:
                 i = futures[f]
-                if f.cancelled():
-                    results[i] = _Skipped()
-                    continue
                 try:
                     results[i] = f.result()
                 except BrokenProcessPool:
@@ -256,8 +254,3 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
                           signum)
     return ordered
 
-
-def _suppress(*exceptions):
-    import contextlib
-
-    return contextlib.suppress(*exceptions)
