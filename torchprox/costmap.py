@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ._validate import as_float_tensor, check_finite, check_range
+from .validate import as_float_tensor, check_finite, check_range
 from .errors import InvalidInputError
 from .social import SocialModel, grid_gaussian_sum
 

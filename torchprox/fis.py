@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
-from ._validate import as_float_tensor, broadcast, check_range, tracing
+from .validate import as_float_tensor, broadcast, check_range, tracing
 from .errors import InvalidInputError
 from .membership import MembershipFunction
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ._validate import as_array, as_number, as_path, as_point
+from .validate import as_array, as_number, as_path, as_point
 from .planning.objective import midpoint_samples
 from .errors import InvalidInputError
 from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, SocialModel, validate_people

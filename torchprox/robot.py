@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from ._validate import as_float_tensor, check_finite, check_last_dim, check_range
+from .validate import as_float_tensor, check_finite, check_last_dim, check_range
 from .errors import InvalidInputError, TorchproxError
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 from torch.nn.utils import parametrize
 
-from ._validate import as_float_tensor, check_finite, check_last_dim, check_range, tracing
+from .validate import as_float_tensor, check_finite, check_last_dim, check_range, tracing
 from .errors import InvalidInputError
 from .fis import MamdaniFIS, Rule, Variable
 from .membership import GaussianMF, MembershipFunction, Positive, SigmoidMF, mf_from_spec, value

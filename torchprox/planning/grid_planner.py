@@ -63,7 +63,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._validate import as_number, as_point
+from ..validate import as_number, as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cell_of, objective, path_length, sub_segments

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .._validate import as_number, as_path
+from ..validate import as_number, as_path
 from ..costmap import Grid
 from ..errors import InvalidInputError
 

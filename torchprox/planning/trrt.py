@@ -93,7 +93,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .._validate import as_point
+from ..validate import as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length, sub_segments
