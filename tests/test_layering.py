@@ -44,3 +44,65 @@ def test_torchprox_source_never_imports_upward():
 def test_trainers_never_import_experiments():
     for path in (ROOT / "trainers").rglob("*.py"):
         assert "experiments" not in _imports(path), path
+
+
+def _module_of(path: Path, root: Path) -> str:
+    rel = path.relative_to(root).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _resolve(path: Path, root: Path, node: ast.ImportFrom) -> str:
+    """The absolute module an ``ImportFrom`` names (relative imports resolved from ``path``)."""
+    if not node.level:
+        return node.module or ""
+    package = _module_of(path, root).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    base = package[: len(package) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_imports(path: Path, root: Path = ROOT) -> list[str]:
+    """Imports in ``path`` of another module's private name (``from m import _x``) or of a private
+    module of another package (``torchprox._io`` from ``trainers``)."""
+    own_package = _module_of(path, root).split(".")[0]
+    bad = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            module = _resolve(path, root, node)
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            module, names = "", [a.name for a in node.names]
+        else:
+            continue
+        for full in ([module] if module else []) + [f"{module}.{n}" if module else n for n in names]:
+            parts = full.split(".")
+            hit = next((i for i, part in enumerate(parts[1:], start=1) if _private(part)), None)
+            # a private module of another package, or a private name taken from any other module
+            if hit is not None and (parts[0] != own_package or (hit == len(parts) - 1 and full != module)):
+                bad.append(f"{path.relative_to(root)}:{node.lineno} imports {full}")
+                break
+    return sorted(set(bad))
+
+
+def test_no_module_imports_another_modules_private_names():
+    found = [hit for top in ("torchprox", "trainers", "experiments") for path in sorted((ROOT / top).rglob("*.py"))
+             for hit in private_imports(path)]
+    assert not found, "private names imported across modules:\n" + "\n".join(found)
+
+
+def test_the_private_import_rule_catches_what_it_should(tmp_path):
+    pkg = tmp_path / "trainers"
+    pkg.mkdir()
+    src = pkg / "probe.py"
+    src.write_text("from torchprox._io import atomic_write_text\nfrom .env import _MEANS\n"
+                   "from torchprox.planning.trrt import plan_trrt\nfrom ._config import check\nimport torchprox._io\n")
+    hits = private_imports(src, tmp_path)
+    assert len(hits) == 3 and all(h.split(" imports ")[1] in ("torchprox._io.atomic_write_text",
+                                                                "trainers.env._MEANS", "torchprox._io")
+                                  for h in hits), hits

@@ -54,7 +54,7 @@ import torch
 
 from ._io import read_json
 from .errors import FileFormatError, InvalidInputError, TorchproxError
-from .membership import _brief, _real
+from .validate import brief, finite_real
 from .scenarios import Scenario
 from .social import SocialModel
 
@@ -99,11 +99,11 @@ class Participant:
         if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH \
                 or not all(c.isascii() and (c.isalnum() or c in "-_") for c in self.name):
             raise InvalidInputError(f"Participant.name must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
-                                    f"letters, digits, '-' or '_', got {_brief(self.name)}")
+                                    f"letters, digits, '-' or '_', got {brief(self.name)}")
         for field in ("gender", "relationship", "b_p", "b_i"):
             v = getattr(self, field)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {_brief(v)}")
+                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {brief(v)}")
         for field in ("gender", "relationship"):
             if not 0.0 <= getattr(self, field) <= 1.0:
                 raise InvalidInputError(f"Participant {self.name!r}: {field} must lie in [0, 1], "
@@ -128,22 +128,22 @@ class Participant:
                 message names ``source`` and the key.
         """
         if not isinstance(doc, dict):
-            raise FileFormatError(f"{source}: a participant must be a JSON object, got {_brief(doc)}")
+            raise FileFormatError(f"{source}: a participant must be a JSON object, got {brief(doc)}")
         need = ("name", "gender", "relationship", "B_p", "B_i")
         if set(doc) != set(need):
             missing, extra = [k for k in need if k not in doc], [k for k in doc if k not in need]
-            raise FileFormatError(f"{source}: missing keys {missing}, unknown keys {_brief(extra)} "
+            raise FileFormatError(f"{source}: missing keys {missing}, unknown keys {brief(extra)} "
                                   f"(expected {list(need)})")
         name = doc["name"]
         if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME_LENGTH \
                 or not all(c.isascii() and (c.isalnum() or c in "-_") for c in name):
             raise FileFormatError(f"{source}: name: must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
-                                  f"letters, digits, '-' or '_' (it names files), got {_brief(name)}")
+                                  f"letters, digits, '-' or '_' (it names files), got {brief(name)}")
         values = {}
         for key, lo, hi in (("gender", 0.0, 1.0), ("relationship", 0.0, 1.0), ("B_p", 0.0, None), ("B_i", 0.0, None)):
-            x = _real(doc[key])
+            x = finite_real(doc[key])
             if x is None:
-                raise FileFormatError(f"{source}: {key}: must be a finite number, got {_brief(doc[key])}")
+                raise FileFormatError(f"{source}: {key}: must be a finite number, got {brief(doc[key])}")
             if hi is not None and not lo <= x <= hi:
                 raise FileFormatError(f"{source}: {key}: must lie in [{lo:g}, {hi:g}], got {x!r}")
             if hi is None and not x > lo:
@@ -186,7 +186,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
         p = Path(path)
         exists = p.exists()
     except (TypeError, ValueError, OSError):  # not a path; a NUL byte; a name too long
-        raise FileFormatError(f"participants file {_brief(path)}: not a readable path") from None
+        raise FileFormatError(f"participants file {brief(path)}: not a readable path") from None
     if not exists:
         raise FileFormatError(f"{p}: participants file does not exist")
     try:
@@ -196,11 +196,11 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
     except ValueError as exc:  # open() refuses a path with a NUL byte
         raise FileFormatError(f"{p}: cannot read the participants file: {exc}") from None
     if not isinstance(doc, dict) or set(doc) != {"participants"}:
-        raise FileFormatError(f"{p}: expected {{\"participants\": [ ... ]}} and no other key, got {_brief(doc)}")
+        raise FileFormatError(f"{p}: expected {{\"participants\": [ ... ]}} and no other key, got {brief(doc)}")
     entries = doc["participants"]
     if not isinstance(entries, list) or not 0 < len(entries) <= MAX_PARTICIPANTS:
         raise FileFormatError(f"{p}: participants: must be a list of 1 to {MAX_PARTICIPANTS:,} participants "
-                              f"(torchprox.approach.MAX_PARTICIPANTS), got {_brief(entries)}")
+                              f"(torchprox.approach.MAX_PARTICIPANTS), got {brief(entries)}")
     people = tuple(Participant.from_dict(d, source=f"{p}: participants[{i}]") for i, d in enumerate(entries))
     names = [q.name for q in people]
     if len(set(names)) != len(names):

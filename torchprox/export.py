@@ -21,7 +21,8 @@ from torch import nn
 from ._io import atomic_write_text, atomic_write_with, read_json
 from .errors import FileFormatError, InvalidInputError, ModelFormatError, TorchproxError
 from .fis import MAX_RESOLUTION, MamdaniFIS
-from .membership import _KINDS, _brief, _check_mf_spec, _real
+from .membership import MF_KINDS, check_mf_spec
+from .validate import brief, finite_real
 from .social import D_MAX, SocialFIS, SocialModel
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "model_from_document",
@@ -148,14 +149,14 @@ def model_from_document(doc: Any, source: str = "document") -> SocialFIS | Socia
         raise ModelFormatError(f"{src}: not a torchprox model document (expected format {FORMAT_NAME!r})")
     version = doc.get("version")
     if isinstance(version, bool) or version != FORMAT_VERSION:
-        raise ModelFormatError(f"{src}: unknown torchprox model version {_brief(version)} "
+        raise ModelFormatError(f"{src}: unknown torchprox model version {brief(version)} "
                                f"(this torchprox reads version {FORMAT_VERSION})")
     _keys(src, "", doc, _TOP_FIELDS)
     cls = doc["class"]
     if cls not in ("SocialFIS", "SocialModel"):
-        raise ModelFormatError(f"{src}: class: unknown model class {_brief(cls)} (known: SocialFIS, SocialModel)")
+        raise ModelFormatError(f"{src}: class: unknown model class {brief(cls)} (known: SocialFIS, SocialModel)")
     if not isinstance(doc["dtype"], str) or doc["dtype"] not in _DTYPES:
-        raise ModelFormatError(f"{src}: dtype: must be one of {sorted(_DTYPES)}, got {_brief(doc['dtype'])}")
+        raise ModelFormatError(f"{src}: dtype: must be one of {sorted(_DTYPES)}, got {brief(doc['dtype'])}")
     dtype = _DTYPES[doc["dtype"]]
     spec = doc["spec"]
     if cls == "SocialModel":
@@ -182,7 +183,7 @@ def model_from_document(doc: Any, source: str = "document") -> SocialFIS | Socia
     return model
 
 
-_MF_FIELDS = {kind: fields for kind, (_, fields) in _KINDS.items()}
+_MF_FIELDS = {kind: fields for kind, (_, fields) in MF_KINDS.items()}
 _TOP_FIELDS = ("format", "version", "class", "dtype", "spec", "state")
 _FIS_FIELDS = ("inputs", "output", "rules", "resolution", "default")
 _VARIABLE_FIELDS = ("name", "range", "unit", "terms")
@@ -206,7 +207,7 @@ def _keys(src: str, field: str, value: Any, fields: tuple[str, ...]) -> None:
         raise _err(src, f"{field}.{missing[0]}" if field else missing[0], "missing")
     extra = [k for k in value if k not in fields]
     if extra:
-        raise _err(src, field, f"unknown field {_brief(extra[0])} (expected exactly {list(fields)})")
+        raise _err(src, field, f"unknown field {brief(extra[0])} (expected exactly {list(fields)})")
 
 
 def _kind(value: Any) -> str:
@@ -214,11 +215,11 @@ def _kind(value: Any) -> str:
     if value is None:
         return "null"
     names = {dict: "an object", list: "a list", str: "a string", bool: "a boolean"}
-    return f"{names.get(type(value), 'a number')} {_brief(value)}"
+    return f"{names.get(type(value), 'a number')} {brief(value)}"
 
 
 def _number(src: str, field: str, value: Any, *, lo: float | None = None, strict: bool = False) -> float:
-    x = _real(value)
+    x = finite_real(value)
     if x is None:
         raise _err(src, field, f"must be a finite number, got {_kind(value)}")
     if lo is not None and (x <= lo if strict else x < lo):
@@ -240,12 +241,12 @@ def _check_fis_spec(src: str, path: str, spec: Any) -> dict[str, Any]:
         _keys(src, field, var, _VARIABLE_FIELDS)
         if var["name"] != name:
             raise _err(src, f"{field}.name", f"must be {name!r} (a SocialFIS's inputs are {names}, in this "
-                                             f"order), got {_brief(var['name'])}")
+                                             f"order), got {brief(var['name'])}")
         out_inputs.append({**var, "terms": _check_terms(src, f"{field}.terms", name, var["terms"])})
     out = spec["output"]
     _keys(src, f"{path}.output", out, _VARIABLE_FIELDS)
     if out["name"] != "lateral_spread":
-        raise _err(src, f"{path}.output.name", f"must be 'lateral_spread', got {_brief(out['name'])}")
+        raise _err(src, f"{path}.output.name", f"must be 'lateral_spread', got {brief(out['name'])}")
     output = {**out, "terms": _check_terms(src, f"{path}.output.terms", "lateral_spread", out["terms"])}
     res = spec["resolution"]
     if isinstance(res, bool) or not isinstance(res, int) or not 2 <= res <= MAX_RESOLUTION:
@@ -264,15 +265,15 @@ def _check_terms(src: str, field: str, var: str, terms: Any) -> dict[str, Any]:
     if not isinstance(terms, dict):
         raise _err(src, field, f"must be an object of term name -> parameters, got {_kind(terms)}")
     if tuple(terms) != want:
-        raise _err(src, field, f"must name the terms {list(want)} in this order, got {_brief(list(terms))}")
+        raise _err(src, field, f"must name the terms {list(want)} in this order, got {brief(list(terms))}")
     kind = SocialFIS.TERM_KINDS[var]
     checked = {}
     for term, spec in terms.items():
         where = f"{src}: {field}.{term}"
         if isinstance(spec, dict) and spec.get("type") != kind:
             raise ModelFormatError(f"{where}.type: must be {kind!r} (the {var} terms of a SocialFIS are "
-                                   f"{kind}s), got {_brief(spec.get('type'))}")
-        _, values = _check_mf_spec(spec, where)  # fields, finiteness, floors
+                                   f"{kind}s), got {brief(spec.get('type'))}")
+        _, values = check_mf_spec(spec, where)  # fields, finiteness, floors
         if kind == "sigmoid":
             sign = SocialFIS.SIGMOID_SIGNS[term]
             if (values[1] > 0) != (sign > 0):
@@ -290,7 +291,7 @@ def _same_structure(src: str, path: str, doc: dict[str, Any], built: dict[str, A
     for field, d, b in pairs:
         for key in ("range", "unit"):
             if not _equal(d[key], b[key]):
-                raise _err(src, f"{field}.{key}", f"must be {b[key]!r} (fixed in a SocialFIS), got {_brief(d[key])}")
+                raise _err(src, f"{field}.{key}", f"must be {b[key]!r} (fixed in a SocialFIS), got {brief(d[key])}")
     rules, want = doc["rules"], built["rules"]
     if len(rules) != len(want):
         raise _err(src, f"{path}.rules", f"a SocialFIS has the {len(want)} rules of Table 3.1 "
@@ -298,7 +299,7 @@ def _same_structure(src: str, path: str, doc: dict[str, Any], built: dict[str, A
     for i, (r, w) in enumerate(zip(rules, want)):
         if not _equal(r, w):
             raise _err(src, f"{path}.rules[{i}]", f"must be {w} (rule {i + 1} of Table 3.1: a SocialFIS's rules "
-                                                  f"are fixed, not read from the file), got {_brief(r)}")
+                                                  f"are fixed, not read from the file), got {brief(r)}")
 
 
 def _equal(a: Any, b: Any) -> bool:
@@ -325,7 +326,7 @@ def _load_state(src: str, model: nn.Module, state: Any, dtype: torch.dtype) -> N
                                                   f"parameters and buffers of a {type(model).__name__})")
     extra = [k for k in state if k not in want]
     if extra:
-        raise _err(src, "state", f"unknown parameter {_brief(extra[0])} (not one of the {len(want)} parameters and "
+        raise _err(src, "state", f"unknown parameter {brief(extra[0])} (not one of the {len(want)} parameters and "
                                  f"buffers of a {type(model).__name__})")
     tensors = {}
     for key, ref in want.items():

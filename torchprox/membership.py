@@ -25,6 +25,7 @@ from torch import nn
 from torch.nn.utils import parametrize
 
 from .errors import InvalidInputError, ModelFormatError
+from .validate import brief, finite_real
 
 __all__ = ["MIN_SD", "MIN_STEEPNESS", "GaussianMF", "MembershipFunction", "Positive", "SigmoidMF", "mf_from_spec"]
 
@@ -157,7 +158,7 @@ class GaussianMF(MembershipFunction):
         return {"type": self.kind, "mean": value(self.mean), "sd": value(self.sd)}
 
 
-_KINDS: dict[str, tuple[type[MembershipFunction], tuple[str, ...]]] = {
+MF_KINDS: dict[str, tuple[type[MembershipFunction], tuple[str, ...]]] = {
     "sigmoid": (SigmoidMF, ("center", "slope")),
     "gaussian": (GaussianMF, ("mean", "sd")),
 }
@@ -176,58 +177,34 @@ def mf_from_spec(spec: dict[str, Any], *, dtype=None, device=None,
         ModelFormatError: not an object, unknown ``type``, missing/extra fields, a field that is
             not a finite number or out of its range; the message names ``source`` and the field.
     """
-    cls, values = _check_mf_spec(spec, source)
+    cls, values = check_mf_spec(spec, source)
     try:
         return cls(*values, dtype=dtype, device=device)
     except InvalidInputError as exc:
         raise ModelFormatError(f"{source}: {exc}") from None
 
 
-def _check_mf_spec(spec: Any, source: str) -> tuple[type[MembershipFunction], list[float]]:
+def check_mf_spec(spec: Any, source: str) -> tuple[type[MembershipFunction], list[float]]:
     """The class and float parameters an MF spec describes (:func:`mf_from_spec`'s checks)."""
     if not isinstance(spec, dict):
-        raise ModelFormatError(f"{source}: must be an object {{\"type\": ..., <parameters>}}, got {_brief(spec)}")
+        raise ModelFormatError(f"{source}: must be an object {{\"type\": ..., <parameters>}}, got {brief(spec)}")
     kind = spec.get("type")
-    if not isinstance(kind, str) or kind not in _KINDS:
-        raise ModelFormatError(f"{source}.type: unknown membership function type {_brief(kind)}; "
-                               f"known types: {sorted(_KINDS)}")
-    cls, fields = _KINDS[kind]
+    if not isinstance(kind, str) or kind not in MF_KINDS:
+        raise ModelFormatError(f"{source}.type: unknown membership function type {brief(kind)}; "
+                               f"known types: {sorted(MF_KINDS)}")
+    cls, fields = MF_KINDS[kind]
     keys = set(spec) - {"type"}
     if keys != set(fields):
         raise ModelFormatError(f"{source}: a {kind} MF needs fields {list(fields)}, "
-                               f"got {_brief(sorted(map(str, keys)))}")
+                               f"got {brief(sorted(map(str, keys)))}")
     values = []
     for f in fields:
-        x = _real(spec[f])
+        x = finite_real(spec[f])
         if x is None:
-            raise ModelFormatError(f"{source}.{f}: must be a finite number, got {_brief(spec[f])}")
+            raise ModelFormatError(f"{source}.{f}: must be a finite number, got {brief(spec[f])}")
         values.append(x)
     if kind == "gaussian" and not values[1] > MIN_SD:
         raise ModelFormatError(f"{source}.sd: must be > {MIN_SD} (input units), got {values[1]!r}")
     if kind == "sigmoid" and not abs(values[1]) > MIN_STEEPNESS:
         raise ModelFormatError(f"{source}.slope: must satisfy |slope| > {MIN_STEEPNESS}, got {values[1]!r}")
     return cls, values
-
-
-def _real(v: Any) -> float | None:
-    """``v`` as a finite float, or None if it is not a finite real number (bools are not numbers)."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
-        return None
-    try:
-        x = float(v)
-    except OverflowError:  # an int beyond float range
-        return None
-    return x if math.isfinite(x) else None
-
-
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxstring, _REPR.maxother = 2, 4, 4, 40, 40
-
-
-def _brief(value: Any) -> str:
-    """A short ``repr`` of ``value`` for error messages about untrusted documents (a field may hold
-    megabytes, or an int too long to print)."""
-    try:
-        return _REPR.repr(value)
-    except (ValueError, RecursionError):  # ints past the str-conversion limit
-        return f"<{type(value).__name__}>"

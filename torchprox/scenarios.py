@@ -33,7 +33,7 @@ import torch
 from ._io import atomic_write_text, read_json
 from .costmap import MAX_GRID_CELLS, Grid, grid_cells
 from .errors import FileFormatError, InvalidInputError, TorchproxError
-from .membership import _brief, _real
+from .validate import brief, finite_real
 from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
 
@@ -97,27 +97,27 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH:
             raise InvalidInputError(f"name: must be a non-empty string of at most {MAX_NAME_LENGTH} characters, "
-                                    f"got {_brief(self.name)}")
+                                    f"got {brief(self.name)}")
         if not isinstance(self.description, str):
-            raise InvalidInputError(f"description: must be a string, got {_brief(self.description)}")
+            raise InvalidInputError(f"description: must be a string, got {brief(self.description)}")
         if self.task not in TASKS:
-            raise InvalidInputError(f"task: must be one of {TASKS}, got {_brief(self.task)}")
+            raise InvalidInputError(f"task: must be one of {TASKS}, got {brief(self.task)}")
         w, h = _pair("room", self.room)
         if not (w > 0 and h > 0):
             raise InvalidInputError(f"room: must be a positive (width, height) in metres, got {self.room!r}")
-        res = _real(self.resolution)
+        res = finite_real(self.resolution)
         if res is None or not res > 0:
             raise InvalidInputError(f"room.resolution: must be a positive number of metres, "
-                                    f"got {_brief(self.resolution)}")
+                                    f"got {brief(self.resolution)}")
         cells = grid_cells((w, h), res)
         if cells > MAX_GRID_CELLS:
             raise InvalidInputError(f"room.resolution: resolution {res:g} m gives {cells:.1e} cells for the {w:g} m x "
                                     f"{h:g} m room, more than the {MAX_GRID_CELLS:,}-cell limit "
                                     "(torchprox.costmap.MAX_GRID_CELLS)")
-        if _real(self.yaw) is None:
-            raise InvalidInputError(f"robot.yaw: must be a finite angle in rad, got {_brief(self.yaw)}")
+        if finite_real(self.yaw) is None:
+            raise InvalidInputError(f"robot.yaw: must be a finite angle in rad, got {brief(self.yaw)}")
         if not isinstance(self.people, torch.Tensor) or self.people.dim() != 2:
-            raise InvalidInputError(f"people: must be an (N, 7) tensor, got {_brief(self.people)}")
+            raise InvalidInputError(f"people: must be an (N, 7) tensor, got {brief(self.people)}")
         if len(self.people) > MAX_PEOPLE:
             raise InvalidInputError(f"people: {len(self.people)} people, more than the {MAX_PEOPLE:,}-person limit "
                                     "(torchprox.scenarios.MAX_PEOPLE)")
@@ -151,7 +151,7 @@ class Scenario:
                                     "limit (torchprox.scenarios.MAX_OBSTACLES)")
         for i, box in enumerate(self.obstacles):
             if len(box) != 2:
-                raise InvalidInputError(f"obstacles[{i}]: must be a box ((x0, y0), (x1, y1)), got {_brief(box)}")
+                raise InvalidInputError(f"obstacles[{i}]: must be a box ((x0, y0), (x1, y1)), got {brief(box)}")
             (x0, y0), (x1, y1) = _pair(f"obstacles[{i}].min", box[0]), _pair(f"obstacles[{i}].max", box[1])
             if not (x1 > x0 and y1 > y0):
                 raise InvalidInputError(f"obstacles[{i}]: obstacle box must have max > min, got {box!r}")
@@ -209,14 +209,14 @@ class Scenario:
             raise FileFormatError(f"{source}: not a torchprox scenario (expected format {FORMAT!r})")
         version = doc.get("version")
         if isinstance(version, bool) or version != VERSION:
-            raise FileFormatError(f"{source}: unknown scenario version {_brief(version)} (reads {VERSION})")
+            raise FileFormatError(f"{source}: unknown scenario version {brief(version)} (reads {VERSION})")
         r.fields("", doc, ("format", "version", "name", "task", "room", "robot", "people"),
                  ("description", "obstacles"))
         name = r.string("name", doc["name"])
         description = r.string("description", doc.get("description", ""))
         task = doc["task"]
         if not isinstance(task, str) or task not in TASKS:
-            raise r.fail("task", f"must be one of {TASKS}, got {_brief(task)}")
+            raise r.fail("task", f"must be one of {TASKS}, got {brief(task)}")
         room = r.fields("room", doc["room"], ("width", "height"), ("resolution",))
         width = r.number("room.width", room["width"], lo=0.0, strict=True)
         height = r.number("room.height", room["height"], lo=0.0, strict=True)
@@ -260,36 +260,36 @@ class _Reader:
     def fields(self, field: str, value: Any, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
         """``value`` must be an object with every ``required`` field and no field beyond ``optional``."""
         if not isinstance(value, dict):
-            raise self.fail(field, f"must be an object with fields {list(required + optional)}, got {_brief(value)}")
+            raise self.fail(field, f"must be an object with fields {list(required + optional)}, got {brief(value)}")
         for k in required:
             if k not in value:
                 raise self.fail(f"{field}.{k}" if field else k, "missing")
         for k in value:
             if k not in required and k not in optional:
-                raise self.fail(field, f"unknown field {_brief(k)} (known: {list(required + optional)})")
+                raise self.fail(field, f"unknown field {brief(k)} (known: {list(required + optional)})")
         return value
 
     def number(self, field: str, value: Any, *, lo: float | None = None, strict: bool = False) -> float:
-        x = _real(value)
+        x = finite_real(value)
         if x is None:
-            raise self.fail(field, f"must be a finite number, got {_brief(value)}")
+            raise self.fail(field, f"must be a finite number, got {brief(value)}")
         if lo is not None and (x <= lo if strict else x < lo):
             raise self.fail(field, f"must be {'>' if strict else '>='} {lo:g}, got {x!r}")
         return x
 
     def point(self, field: str, value: Any) -> tuple[float, float]:
         if not isinstance(value, list) or len(value) != 2:
-            raise self.fail(field, f"must be a point [x, y] in metres, got {_brief(value)}")
+            raise self.fail(field, f"must be a point [x, y] in metres, got {brief(value)}")
         return self.number(f"{field}[0]", value[0]), self.number(f"{field}[1]", value[1])
 
     def string(self, field: str, value: Any) -> str:
         if not isinstance(value, str):
-            raise self.fail(field, f"must be a string, got {_brief(value)}")
+            raise self.fail(field, f"must be a string, got {brief(value)}")
         return value
 
     def items(self, field: str, value: Any, limit: int, name: str) -> list:
         if not isinstance(value, list):
-            raise self.fail(field, f"must be a list, got {_brief(value)}")
+            raise self.fail(field, f"must be a list, got {brief(value)}")
         if len(value) > limit:
             raise self.fail(field, f"{len(value):,} entries, more than the {limit:,}-entry limit ({name})")
         return value
@@ -300,10 +300,10 @@ def _pair(field: str, value: Any) -> tuple[float, float]:
     try:
         a, b = value
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{field}: must be two numbers, got {_brief(value)}") from None
-    x, y = _real(a), _real(b)
+        raise InvalidInputError(f"{field}: must be two numbers, got {brief(value)}") from None
+    x, y = finite_real(a), finite_real(b)
     if x is None or y is None:
-        raise InvalidInputError(f"{field}: must be two finite numbers, got {_brief(value)}")
+        raise InvalidInputError(f"{field}: must be two finite numbers, got {brief(value)}")
     return x, y
 
 
@@ -331,7 +331,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     except (TypeError, ValueError, OSError):  # not a path; a NUL byte; a name too long
         exists = False
     if not exists:
-        raise InvalidInputError(f"no built-in scenario or file named {_brief(str(name_or_path))}; "
+        raise InvalidInputError(f"no built-in scenario or file named {brief(str(name_or_path))}; "
                                 f"built-ins: {', '.join(BUILTIN_SCENARIOS)}")
     try:
         doc = read_json(path, "scenario file")

@@ -15,6 +15,8 @@ or by a consumer that owns its inputs.
 from __future__ import annotations
 
 import math
+import numbers
+import reprlib
 from collections.abc import Iterable
 from typing import Any
 
@@ -23,9 +25,33 @@ import torch
 
 from .errors import InvalidInputError
 
-__all__ = ["FieldChecks", "as_array", "as_float_tensor", "as_number", "as_path", "as_point", "broadcast",
+__all__ = ["FieldChecks", "as_array", "as_float_tensor", "as_number", "as_path", "as_point", "brief", "broadcast",
            "check_bool", "check_choice", "check_finite", "check_instance", "check_int", "check_last_dim",
-           "check_number", "check_range", "tracing"]
+           "check_number", "check_range", "finite_real", "is_int", "is_real", "tracing"]
+
+
+def finite_real(v: Any) -> float | None:
+    """``v`` as a finite float, or None if it is not a finite real number (bools are not numbers)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:  # an int beyond float range
+        return None
+    return x if math.isfinite(x) else None
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxdict, _SHORT.maxlist, _SHORT.maxstring, _SHORT.maxother = 2, 4, 4, 40, 40
+
+
+def brief(value: Any) -> str:
+    """A short ``repr`` of ``value`` for error messages about untrusted documents (a field may hold
+    megabytes, or an int too long to print)."""
+    try:
+        return _SHORT.repr(value)
+    except (ValueError, RecursionError):  # ints past the str-conversion limit
+        return f"<{type(value).__name__}>"
 
 
 def _fail(name: str, what: str, value: Any) -> InvalidInputError:
