@@ -15,7 +15,7 @@ What is the same as torchprox's T-RRT
     extent. A point costs its cell's cost (cell ``row = floor((y - y0) / res)``,
     ``col = floor((x - x0) / res)``); a state is valid when inside the grid and its cell's cost is
     finite. An edge is checked exactly on the grid by a custom ``ob::MotionValidator``, as
-    ``torchprox.planning.trrt._Segments.max_cost`` (the same arithmetic, in the same order): both
+    ``torchprox.planning.trrt.Segments.max_cost`` (the same arithmetic, in the same order): both
     end cells and the cell of the midpoint between each pair of consecutive grid-line crossings
     must be inside the grid and finite. The step is ``range_m`` (``delta_T``), the goal is the goal
     state with a tolerance of ``range_m``, and, as in torchprox, the returned path ends at the goal
@@ -65,7 +65,7 @@ Timings
 
 Simplification (``simplify=True``)
     OMPL's ``PathSimplifier`` with the objective ``J = L + w * integral c ds`` of torchprox
-    (``_Segments.objective``'s midpoint rule, ``w = cost_weight``), in torchprox's three passes:
+    (``Segments.objective``'s midpoint rule, ``w = cost_weight``), in torchprox's three passes:
     ``shortcutPath`` (``shortcut_steps`` attempts), ``perturbPath`` (``perturb_steps`` attempts of
     ``perturb_step_m``, default ``range_m / 2``), ``shortcutPath`` again. Both only keep a change
     that lowers the objective; with ``c_max_on_states`` a segment through a cell costing more than
@@ -125,8 +125,10 @@ def _pkg_config_flags() -> list[str] | None:
     if shutil.which("pkg-config") is None:
         return None
     try:
-        cflags = subprocess.run(["pkg-config", "--cflags", "ompl"], capture_output=True, text=True, timeout=30, check=False)
-        libs = subprocess.run(["pkg-config", "--libs", "ompl"], capture_output=True, text=True, timeout=30, check=False)
+        cflags = subprocess.run(["pkg-config", "--cflags", "ompl"], capture_output=True, text=True, timeout=30,
+                                check=False)
+        libs = subprocess.run(["pkg-config", "--libs", "ompl"], capture_output=True, text=True, timeout=30,
+                              check=False)
     except (OSError, subprocess.SubprocessError):
         return None
     if cflags.returncode != 0 or libs.returncode != 0:
@@ -402,7 +404,7 @@ def _demo() -> None:
     sys.path.insert(0, str(_REPO))
     from torchprox.costmap import Grid
     from torchprox.planning.objective import DEFAULT_COST_WEIGHT, objective, path_length
-    from torchprox.planning.trrt import _Segments
+    from torchprox.planning.trrt import Segments
 
     assert DEFAULT_COST_WEIGHT == COST_WEIGHT, "COST_WEIGHT is out of step with torchprox"
     reason = ompl_unavailable()
@@ -417,7 +419,7 @@ def _demo() -> None:
     cost = np.exp(-((X - 5.0) ** 2 + (Y - 5.0) ** 2) / (2 * 0.8**2))
     cost[(X >= 6.5) & (X < 6.7) & ~((Y >= 4.0) & (Y < 6.0))] = np.inf
     start, goal, n = (1.0, 1.0), (9.0, 9.0), 5
-    seg = _Segments(cost, grid)
+    seg = Segments(cost, grid)
 
     for simplify in (False, True):
         runs = run_ompl_trrt(cost, grid, start, goal, n_runs=n, seed=0, simplify=simplify)
@@ -431,14 +433,17 @@ def _demo() -> None:
             worst = [seg.max_cost(a, b) for a, b in itertools.pairwise(p)]
             assert all(math.isfinite(v) for v in worst), "a segment fails torchprox's exact check"
             r["worst"] = max(worst)
-        print(f"simplify={simplify}: success {len(ok)}/{n}, median solve {statistics.median(r['seconds'] for r in runs) * 1e3:.2f} ms"
-              + (f", median simplify {statistics.median(r['simplify_seconds'] for r in ok) * 1e3:.2f} ms" if simplify else "")
+        solve_ms = statistics.median(r["seconds"] for r in runs) * 1e3
+        simplify_ms = statistics.median(r["simplify_seconds"] for r in ok) * 1e3 if simplify else None
+        print(f"simplify={simplify}: success {len(ok)}/{n}, median solve {solve_ms:.2f} ms"
+              + (f", median simplify {simplify_ms:.2f} ms" if simplify else "")
               + f", deterministic for seed 0: {same}")
         for i, r in enumerate(runs):
             if r["success"]:
-                print(f"  run {i}: length {path_length(r['path']):6.3f} m, J {objective(r['path'], cost, grid, COST_WEIGHT):6.3f}, "
+                j = objective(r["path"], cost, grid, COST_WEIGHT)
+                print(f"  run {i}: length {path_length(r['path']):6.3f} m, J {j:6.3f}, "
                       f"{len(r['path']):3d} waypoints, {r['states']:5d} tree states, max cell cost {r['worst']:.3f}, "
-                      f"goal appended {r['goal_appended']}, all segments pass _Segments.max_cost")
+                      f"goal appended {r['goal_appended']}, all segments pass Segments.max_cost")
             else:
                 print(f"  run {i}: failed ({r['states']} tree states)")
 

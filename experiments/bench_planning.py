@@ -43,7 +43,7 @@ from torchprox.planning.tasks import planning_map
 from torchprox.scenarios import builtin_scenario, cross_room
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _ompl import ompl_unavailable, run_ompl_trrt  # noqa: E402
+from _ompl import ompl_unavailable, run_ompl_trrt
 
 
 def _row(name: str, ok: int, total: int, seconds: list[float], costs: list[float], best: float,
@@ -66,7 +66,8 @@ def restarts_on_strangers(n: int) -> None:
     for k in (1, 3):
         res = [plan_trrt(cost, grid, s.start, s.goal, config=TRRTConfig(restarts=k), seed=i) for i in range(n)]
         ok = [r for r in res if r.success]
-        print(_row(f"torchprox T-RRT, restarts={k}", len(ok), n, [r.seconds for r in res], [r.objective for r in ok], best))
+        print(_row(f"torchprox T-RRT, restarts={k}", len(ok), n, [r.seconds for r in res], [r.objective for r in ok],
+                   best))
 
 
 def main() -> None:

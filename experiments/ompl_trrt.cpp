@@ -21,7 +21,7 @@
 //
 // A point (x, y) lies in cell row = floor((y - y0) / res), col = floor((x - x0) / res); outside
 // the grid is invalid. Segments are checked exactly on the grid, as torchprox's
-// torchprox.planning.trrt._Segments.max_cost (same arithmetic, same order).
+// torchprox.planning.trrt.Segments.max_cost (same arithmetic, same order).
 
 #include <ompl/base/MotionValidator.h>
 #include <ompl/base/PlannerData.h>
@@ -64,7 +64,7 @@ struct CostGrid
     double x0 = 0.0, y0 = 0.0, res = 1.0;
     std::vector<double> cost;  // rows * cols, row-major
 
-    /// Cost of the cell containing (x, y) metres; inf outside the grid (torchprox's _Segments.at).
+    /// Cost of the cell containing (x, y) metres; inf outside the grid (torchprox's Segments.at).
     double at(double x, double y) const
     {
         const double col = std::floor((x - x0) / res);
@@ -102,7 +102,7 @@ struct CostGrid
 
     /// Max cost over every cell the segment p -> q passes through (inf if it leaves the grid or
     /// touches a lethal cell): both end cells, and the cell of the midpoint between each pair of
-    /// consecutive grid-line crossings. Mirrors torchprox.planning.trrt._Segments.max_cost.
+    /// consecutive grid-line crossings. Mirrors torchprox.planning.trrt.Segments.max_cost.
     double maxCost(double px, double py, double qx, double qy) const
     {
         thread_local std::vector<double> ts;
@@ -118,7 +118,7 @@ struct CostGrid
     }
 
     /// torchprox's objective of one segment, L + w * integral c ds, by the midpoint rule on
-    /// pieces of at most a quarter cell (torchprox.planning.trrt._Segments.objective), metres.
+    /// pieces of at most a quarter cell (torchprox.planning.trrt.Segments.objective), metres.
     double objective(double px, double py, double qx, double qy, double w) const
     {
         const double dx = qx - px, dy = qy - py;

@@ -14,7 +14,7 @@ from torchprox.costmap import Grid
 from torchprox.errors import InvalidInputError
 from torchprox.planning import TRRTConfig, plan_trrt, plan_trrt_batch
 from torchprox.planning.batch import _BatchSegments
-from torchprox.planning.trrt import _Segments
+from torchprox.planning.trrt import Segments
 
 ROOM = Grid((0.0, 0.0), (100, 100), 0.1)  # 10 m x 10 m
 
@@ -93,7 +93,7 @@ def test_vectorised_segment_check_is_the_scalar_one(xy, seed):
     p = np.array(xy[:2])
     q = p + np.clip(np.array(xy[2:]) - p, -0.25, 0.25)  # a tree edge is at most one step long
     q = np.round(q, 1) if seed % 3 == 0 else q  # on grid lines
-    scalar = _Segments(cost, ROOM).max_cost(p, q)
+    scalar = Segments(cost, ROOM).max_cost(p, q)
     batch = _BatchSegments(cost[None], ROOM, 0.5).max_cost(np.zeros(1, dtype=np.int64), p[None], q[None])[0]
     assert batch == scalar
 

@@ -63,13 +63,15 @@ def _reference_graph(cost: np.ndarray, grid: Grid, w: float, connectivity: int) 
 
 def _random_problem(seed: int, shape=(6, 6)):
     rng = np.random.default_rng(seed)
-    grid = Grid((float(rng.uniform(-3, 3)), float(rng.uniform(-3, 3))), shape, float(rng.choice([0.05, 0.07, 0.1, 0.3])))
+    origin = (float(rng.uniform(-3, 3)), float(rng.uniform(-3, 3)))
+    grid = Grid(origin, shape, float(rng.choice([0.05, 0.07, 0.1, 0.3])))
     cost = rng.random(shape) * rng.choice([0.5, 3.0])
     cost[rng.random(shape) < 0.2] = np.inf
     free = np.argwhere(np.isfinite(cost))
     i, j = rng.choice(len(free), 2, replace=False)
     x0, y0 = grid.origin
-    pts = [np.array([x0 + (c + rng.uniform(0.05, 0.95)) * grid.resolution, y0 + (r + rng.uniform(0.05, 0.95)) * grid.resolution])
+    res = grid.resolution
+    pts = [np.array([x0 + (c + rng.uniform(0.05, 0.95)) * res, y0 + (r + rng.uniform(0.05, 0.95)) * res])
            for r, c in (free[i], free[j])]
     return grid, cost, pts[0], pts[1], (tuple(free[i]), tuple(free[j]))
 

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import torchprox as tp
-from torchprox.planning import (cost_at, inflate_obstacles, objective, path_cost_integral, path_length)
+from torchprox.planning import cost_at, inflate_obstacles, objective, path_cost_integral, path_length
 
 GRID = tp.Grid((0.0, 0.0), (10, 10), 0.1)  # 1 m x 1 m
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 from torchprox.costmap import Grid
 from torchprox.errors import InvalidInputError
 from torchprox.planning.objective import cost_at, objective, path_cost_integral, path_length
-from torchprox.planning.trrt import TRRTConfig, TRRTResult, _Segments, plan_trrt
+from torchprox.planning.trrt import Segments, TRRTConfig, TRRTResult, plan_trrt
 
 ROOM = Grid((0.0, 0.0), (100, 100), 0.1)  # 10 m x 10 m
 
@@ -33,7 +34,7 @@ def gaussian(grid: Grid, x: float, y: float, sigma: float, peak: float = 1.0) ->
 def dense_costs(path: np.ndarray, cost: np.ndarray, grid: Grid, spacing: float) -> np.ndarray:
     """Costs at points every ``spacing`` metres along every segment of ``path``."""
     pts = [path[:1]]
-    for a, b in zip(path[:-1], path[1:], strict=True):
+    for a, b in itertools.pairwise(path):
         k = max(1, math.ceil(np.linalg.norm(b - a) / spacing))
         s = np.linspace(0.0, 1.0, k + 1)[1:, None]
         pts.append(a + s * (b - a))
@@ -151,7 +152,7 @@ def test_segment_check_is_exact_on_cell_corners():
     grid = Grid((0.0, 0.0), (4, 4), 1.0)
     cost = np.zeros(grid.shape)
     cost[2, 2] = np.inf  # cell x in [2, 3), y in [2, 3)
-    seg = _Segments(cost, grid)
+    seg = Segments(cost, grid)
     # the line x + y = 4 + e clips the lethal cell's lower-left corner (2, 2) when e > 0
     for e, expected in ((1e-6, math.inf), (1e-9, math.inf), (-1e-6, 0.0)):
         assert seg.max_cost(np.array([1.5, 2.5 + e]), np.array([2.5 + e, 1.5])) == expected
@@ -166,7 +167,7 @@ def test_segment_check_never_misses_what_dense_sampling_sees(s):
     grid = Grid((-1.0, 2.0), (12, 15), 0.2)
     cost = rng.random(grid.shape)
     cost[rng.random(grid.shape) < 0.2] = np.inf
-    seg = _Segments(cost, grid)
+    seg = Segments(cost, grid)
     x_min, x_max, y_min, y_max = grid.extent
     p = np.array([rng.uniform(x_min, x_max), rng.uniform(y_min, y_max)])
     q = np.array([rng.uniform(x_min, x_max), rng.uniform(y_min, y_max)])
@@ -243,9 +244,9 @@ def test_goal_above_c_max_is_refused():
         plan_trrt(cost, ROOM, (1.0, 1.0), (8.05, 8.05))
 
 
-@pytest.mark.parametrize("kw", [dict(temperature=1e-3, temperature_floor=1e-4),
-                                dict(temperature=1e-6, temperature_floor=1e-6),
-                                dict(temperature=1e-3, temperature_floor=1e-9, alpha=1e6)])
+@pytest.mark.parametrize("kw", [{"temperature": 1e-3, "temperature_floor": 1e-4},
+                                {"temperature": 1e-6, "temperature_floor": 1e-6},
+                                {"temperature": 1e-3, "temperature_floor": 1e-9, "alpha": 1e6}])
 def test_temperature_floor_holds_on_uphill_slopes(kw):
     xx, yy = centres(ROOM)
     # every step towards the goal is uphill, with ripples all over; the slopes are gentle (like a
@@ -379,7 +380,8 @@ def test_bad_map_grid_config_seed():
     ("goal_tolerance", 0.0), ("goal_tolerance", math.inf),
     ("max_iterations", 0), ("max_iterations", 10.0),
     ("temperature_floor", 0.0), ("temperature_floor", math.inf),
-    ("smooth", 1), ("smoothing_iterations", -1), ("perturb_iterations", 1.5), ("cost_weight", -1.0), ("cost_per_metre", "yes"),
+    ("smooth", 1), ("smoothing_iterations", -1), ("perturb_iterations", 1.5), ("cost_weight", -1.0),
+    ("cost_per_metre", "yes"),
     ("temperature", "hot"),
 ])
 def test_bad_config(field, value):

@@ -1,27 +1,13 @@
 """Many T-RRT problems in one call: :func:`plan_trrt_batch` grows ``B`` trees in lockstep.
 
-The learners of the thesis' chapter 4 evaluate thousands of parameter settings, each a plan on
-its own map; one Python-level T-RRT loop per plan pays the interpreter's overhead on every
-sample. Here each Algorithm 1 iteration is one set of numpy operations over all ``B`` trees
-that have not finished: sampling, the nearest node (brute force over each tree's nodes),
-refinement control, extension, the exact segment check, the transition test with each tree's
-own temperature and ``nFail``, insertion and the goal connection. Trees that reach the goal or
-their ``max_iterations`` drop out of the batch.
-
-Exactly :func:`~torchprox.planning.trrt.plan_trrt`
-    For the same map, start, goal, config and seed, tree ``b`` is the tree ``plan_trrt`` grows,
-    node for node and bit for bit, and so are its path and smoothing (tested). Each problem's
-    seed gives two generators (``trrt._streams``): the search's uniforms, which are the same
-    sequence whether drawn three at a time or pre-drawn here in blocks, and the smoother's.
-    Every floating-point step uses the same operations in the same order as the scalar loop;
-    the segment check pads each segment's grid-line crossings to a fixed count with ``t = 1``,
-    whose extra zero-length pieces land in the end cell, which is checked anyway.
-
-What is not batched
-    Smoothing (:func:`~torchprox.planning.trrt._smooth`) runs per plan after the search, with
-    each plan's own generator: its moves depend on each other sequentially. It costs about as
-    much as a scalar search, so ``config.smooth=False`` gives the raw tree paths at the full
-    batched rate (``experiments/bench_planning.py`` reports both).
+Each Algorithm 1 iteration (thesis §2.4) is one set of numpy operations over all the trees that
+have not finished, so the learners of chapter 4, which plan on thousands of maps, pay the
+interpreter's overhead once per iteration rather than once per tree. Tree ``b`` is the tree
+:func:`~torchprox.planning.trrt.plan_trrt` grows for the same map, points, config and seed, node
+for node and bit for bit, and so is its smoothed path: the input checks, the random streams, the
+path read-back, the smoothing and the result are :mod:`~torchprox.planning.trrt`'s own functions.
+Smoothing runs per plan after the search (``config.smooth=False`` gives the raw paths at the full
+batched rate). ``docs/trrt.md`` ("Many plans at once") says how the batched loop stays exact.
 """
 
 from __future__ import annotations
@@ -35,8 +21,19 @@ import numpy as np
 
 from ..costmap import Grid
 from ..errors import InvalidInputError
-from .objective import as_cost_array, cost_at, objective, path_length
-from .trrt import TRRTConfig, TRRTResult, _point, _rng, _Segments, _pick_best, _smooth, _streams, restart_seeds
+from ..validate import check_int
+from .objective import as_cost_array, cost_at
+from .trrt import (
+    TRRTConfig,
+    TRRTResult,
+    check_goal_cost,
+    check_grid_and_config,
+    check_point,
+    finish_plan,
+    pick_best,
+    restart_seeds,
+    seed_streams,
+)
 
 __all__ = ["plan_trrt_batch"]
 
@@ -44,7 +41,8 @@ _BLOCK = 4096  # uniforms pre-drawn per tree at a time
 
 
 class _BatchSegments:
-    """The exact segment check of ``trrt._Segments.max_cost`` for one segment per row, vectorised.
+    """The exact segment check of :meth:`~torchprox.planning.trrt.Segments.max_cost` for one segment
+    per row, vectorised.
 
     Segments are at most ``max_len`` metres long, so each crosses at most
     ``floor(max_len / res) + 1`` grid lines per axis; the crossings are padded to that count."""
@@ -59,7 +57,7 @@ class _BatchSegments:
         self.stride = (self.h + 2) * (self.w + 2)
         self.x0, self.y0 = (float(v) for v in grid.origin)
         self.res = float(grid.resolution)
-        self.k = int(math.floor(max_len / self.res)) + 2
+        self.k = math.floor(max_len / self.res) + 2
         self.offsets = np.arange(self.k, dtype=np.float64)
 
     def at(self, b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -79,7 +77,7 @@ class _BatchSegments:
             first = np.ceil((lo - o) / self.res)
             last = np.floor((hi - o) / self.res)
             k = first[:, None] + self.offsets  # candidate grid lines
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # t = +-inf: no crossing
                 t = (o + k * self.res - a[:, None]) / (e - a)[:, None]
             ok = (e != a)[:, None] & (k <= last[:, None]) & (t > 0.0) & (t < 1.0)
             ts.append(np.where(ok, t, 1.0))
@@ -107,7 +105,7 @@ def _as_points(name: str, value, b: int) -> np.ndarray:
 def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | None = None,
                     seeds: Sequence[int] | None = None) -> list[TRRTResult]:
     """Plan ``B`` problems with T-RRT at once; result ``b`` equals
-    ``plan_trrt(costs[b], grid, starts[b], goals[b], config=config, seed=seeds[b])`` (module docstring).
+    ``plan_trrt(costs[b], grid, starts[b], goals[b], config=config, seed=seeds[b])`` (``docs/trrt.md``).
 
     Args:
         costs: (B, H, W) merged cost maps on one ``grid`` (numpy or torch, or a sequence of (H, W)
@@ -126,11 +124,7 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         InvalidInputError: bad maps, points, config or seeds, naming the problem index.
     """
     t_start = time.perf_counter()
-    config = TRRTConfig() if config is None else config
-    if not isinstance(config, TRRTConfig):
-        raise InvalidInputError(f"config must be a TRRTConfig, got {type(config).__name__}")
-    if not isinstance(grid, Grid):
-        raise InvalidInputError(f"grid must be a torchprox Grid, got {type(grid).__name__}")
+    config = check_grid_and_config(grid, config)
     if hasattr(costs, "detach"):
         costs = costs.detach().cpu().numpy()
     if isinstance(costs, np.ndarray):
@@ -139,8 +133,9 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         maps = list(costs)
     elif isinstance(costs, Sequence) and not isinstance(costs, (str, bytes)):
         maps = list(costs)
-    else:
-        raise InvalidInputError(f"costs must be a (B, H, W) array or a sequence of (H, W) maps, got {type(costs).__name__}")
+    else:  # not check_instance: a str is a Sequence too
+        raise InvalidInputError(f"costs must be a (B, H, W) array or a sequence of (H, W) maps, "
+                                f"got {type(costs).__name__}")
     n_b = len(maps)
     if n_b == 0:
         raise InvalidInputError("costs must hold at least one map")
@@ -149,17 +144,12 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
     if len(seeds) != n_b:
         raise InvalidInputError(f"seeds must hold one seed per map ({n_b}), got {len(seeds)}")
     for i, s in enumerate(seeds):
-        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
-            raise InvalidInputError(f"seeds[{i}] must be a non-negative int, got {s!r}")
+        check_int(f"seeds[{i}]", s, at_least=0, what="a non-negative int")
     starts, goals = _as_points("starts", starts, n_b), _as_points("goals", goals, n_b)
     for i in range(n_b):
-        _point(f"starts[{i}]", starts[i], c[i], grid)
-        _point(f"goals[{i}]", goals[i], c[i], grid)
-    c_goal = np.array([float(cost_at(c[i], grid, goals[i])) for i in range(n_b)])
-    if (bad := np.flatnonzero(c_goal > config.c_max)).size:
-        i = int(bad[0])
-        raise InvalidInputError(f"goals[{i}] {goals[i].tolist()} costs {c_goal[i]:.6g} > TRRTConfig.c_max "
-                                f"({config.c_max!r}): no node there passes the transition test")
+        check_point(f"starts[{i}]", starts[i], c[i], grid)
+        check_point(f"goals[{i}]", goals[i], c[i], grid)
+    c_goal = np.array([check_goal_cost(f"goals[{i}]", goals[i], c[i], grid, config) for i in range(n_b)])
 
     if config.restarts > 1:  # each problem's restarts become problems of their own
         k = config.restarts
@@ -167,8 +157,8 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         runs = plan_trrt_batch(np.repeat(c, k, axis=0), grid, np.repeat(starts, k, axis=0), np.repeat(goals, k, axis=0),
                                config=replace(config, restarts=1), seeds=expanded)
         per_plan = (time.perf_counter() - t_start) / n_b
-        return [_pick_best(runs[i * k:(i + 1) * k], per_plan) for i in range(n_b)]
-    streams = [_streams(_rng(int(s))) for s in seeds]
+        return [pick_best(runs[i * k:(i + 1) * k], per_plan) for i in range(n_b)]
+    streams = [seed_streams(int(s)) for s in seeds]
     search = [a for a, _ in streams]
     step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance
     alpha, floor, n_fail_max = float(config.alpha), float(config.temperature_floor), int(config.n_fail_max)
@@ -279,27 +269,10 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         n_refine[rows] += d < step
         try_goal(rows, slot)
 
-    results = []
-    for i in range(n_b):
-        size = int(n[i])
-        success = goal_index[i] >= 0
-        raw = path = np.zeros((0, 2))
-        obj = length = math.inf
-        if success:
-            chain = [int(goal_index[i])]
-            while parents[i, chain[-1]] >= 0:
-                chain.append(int(parents[i, chain[-1]]))
-            raw = nodes[i, chain[::-1]].copy()
-            raw[0], raw[-1] = starts[i], goals[i]
-            path = _smooth(raw, c[i], grid, _Segments(c[i], grid), config, streams[i][1]) if config.smooth else raw.copy()
-            obj = objective(path, c[i], grid, config.cost_weight)
-            length = path_length(path)
-        results.append(TRRTResult(
-            path=path, success=bool(success), iterations=int(iterations[i]), tree_size=size, objective=float(obj),
-            length_m=float(length), temperature_final=float(temp[i]), temperature_min=float(t_min[i]), seconds=0.0,
-            raw_path=raw, tree_nodes=nodes[i, :size].copy(), tree_parents=parents[i, :size].copy(),
-            tree_costs=node_cost[i, :size].copy(), n_refine=int(n_refine[i]),
-        ))
+    results = [finish_plan(c[i], grid, config, starts[i], goals[i], nodes=nodes[i, :n[i]], parents=parents[i, :n[i]],
+                           costs=node_cost[i, :n[i]], goal_index=goal_index[i], iterations=iterations[i],
+                           temperature_final=temp[i], temperature_min=t_min[i], n_refine=n_refine[i],
+                           smooth_rng=streams[i][1]) for i in range(n_b)]
     per_plan = (time.perf_counter() - t_start) / n_b
     for r in results:
         r.seconds = per_plan

@@ -63,15 +63,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..validate import as_number, as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
+from ..validate import as_number, as_point, check_choice, check_instance, is_int
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cell_of, objective, path_length, sub_segments
 
 if TYPE_CHECKING:
     from scipy.sparse import csr_matrix
 
-__all__ = ["CONNECTIVITIES", "GridPlanResult", "METRIC_BIAS", "grid_graph", "grid_moves", "plan_grid"]
+__all__ = ["CONNECTIVITIES", "METRIC_BIAS", "GridPlanResult", "grid_graph", "grid_moves", "plan_grid"]
 
 #: Move sets: (d_row, d_col) offsets of each connectivity, in edge order.
 CONNECTIVITIES: dict[int, tuple[tuple[int, int], ...]] = {
@@ -109,9 +109,18 @@ class GridPlanResult:
 
 
 def grid_moves(connectivity: int) -> tuple[tuple[int, int], ...]:
-    """The (d_row, d_col) moves of ``connectivity`` (4, 8 or 16)."""
-    if isinstance(connectivity, bool) or connectivity not in CONNECTIVITIES:
-        raise InvalidInputError(f"connectivity must be one of {sorted(CONNECTIVITIES)}, got {connectivity!r}")
+    """The (d_row, d_col) moves of ``connectivity``.
+
+    Args:
+        connectivity: 4, 8 or 16 (a Python or numpy int).
+
+    Returns:
+        The moves, in edge order (:data:`CONNECTIVITIES`).
+
+    Raises:
+        InvalidInputError: any other value (a bool included).
+    """
+    check_choice("connectivity", int(connectivity) if is_int(connectivity) else connectivity, CONNECTIVITIES)
     return CONNECTIVITIES[connectivity]
 
 
@@ -191,8 +200,7 @@ def grid_graph(cost, grid: Grid, *, cost_weight: float = DEFAULT_COST_WEIGHT, co
     ``objective([centre_u, centre_v], cost, grid, cost_weight)`` for every allowed move (see the
     module docstring); absent entries are non-edges.
     """
-    if not isinstance(grid, Grid):
-        raise InvalidInputError(f"grid must be a torchprox.Grid, got {type(grid).__name__}")
+    check_instance("grid", grid, Grid, what="a torchprox Grid")
     c = as_cost_array(cost, grid)
     w = _check_weight(cost_weight)
     moves = grid_moves(connectivity)
@@ -232,11 +240,11 @@ def _padded_structure(shape: tuple[int, int], moves) -> tuple[np.ndarray, np.nda
     h, wd = shape
     n, k = h * wd, len(moves)
     rows, cols = np.divmod(np.arange(n, dtype=np.int32), np.int32(wd))
-    indices = np.empty((n, k), dtype=np.int32)
+    table = np.empty((n, k), dtype=np.int32)
     for j, (dr, dc) in enumerate(moves):
         inside = (rows + dr >= 0) & (rows + dr < h) & (cols + dc >= 0) & (cols + dc < wd)
-        indices[:, j] = np.where(inside, rows * wd + cols + (dr * wd + dc), rows * wd + cols)
-    indices = indices.reshape(-1)
+        table[:, j] = np.where(inside, rows * wd + cols + (dr * wd + dc), rows * wd + cols)
+    indices = table.reshape(-1)
     indptr = np.arange(0, n * k + 1, k, dtype=np.int64 if n * k >= 2**31 else np.int32)
     indices.flags.writeable = False
     indptr.flags.writeable = False
@@ -297,29 +305,28 @@ def plan_grid(
         InvalidInputError: bad cost map, grid, points, weight or connectivity.
     """
     t0 = time.perf_counter()
-    if not isinstance(grid, Grid):
-        raise InvalidInputError(f"grid must be a torchprox.Grid, got {type(grid).__name__}")
+    check_instance("grid", grid, Grid, what="a torchprox Grid")
     c = as_cost_array(cost, grid)
     w = _check_weight(cost_weight)
     moves = grid_moves(connectivity)
     s = _point("start", start, grid)
     g = _point("goal", goal, grid)
-    (sr, sc, _), (gr, gc, _) = cell_of(s, grid), cell_of(g, grid)
-    sr, sc, gr, gc = int(sr), int(sc), int(gr), int(gc)
+    (s_row, s_col, _), (g_row, g_col, _) = cell_of(s, grid), cell_of(g, grid)
+    sr, sc, gr, gc = int(s_row), int(s_col), int(g_row), int(g_col)
     if math.isinf(c[sr, sc]) or math.isinf(c[gr, gc]):
         return _failure(t0)
     if (sr, sc) == (gr, gc):
         path = np.stack([s, g])
     else:
-        h, wd = grid.shape
+        _, wd = grid.shape
         src, dst = sr * wd + sc, gr * wd + gc
         dist, pred = _shortest(c, grid, w, moves, src)
         if not math.isfinite(dist[dst]):
             return _failure(t0)
-        nodes = [dst]
-        while nodes[-1] != src:
-            nodes.append(int(pred[nodes[-1]]))
-        nodes = np.array(nodes[::-1])
+        chain = [dst]
+        while chain[-1] != src:
+            chain.append(int(pred[chain[-1]]))
+        nodes = np.array(chain[::-1])
         xs, ys = _centres(grid)
         centres = np.stack([xs[nodes % wd], ys[nodes // wd]], -1)
         path = np.concatenate([s[None], centres, g[None]])

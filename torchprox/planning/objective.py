@@ -17,12 +17,12 @@ import math
 
 import numpy as np
 
-from ..validate import as_number, as_path
 from ..costmap import Grid
 from ..errors import InvalidInputError
+from ..validate import as_number, as_path
 
-__all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cell_of", "cost_at", "inflate_obstacles", "objective",
-           "midpoint_samples", "path_cost_integral", "path_length", "sub_segments"]
+__all__ = ["DEFAULT_COST_WEIGHT", "as_cost_array", "cell_of", "cost_at", "inflate_obstacles", "midpoint_samples",
+           "objective", "path_cost_integral", "path_length", "sub_segments"]
 
 #: Weight ``w`` of the cost integral in the objective (m per unit cost-metre): one metre walked
 #: through a person's centre (cost A = 1) is worth four metres of detour.
@@ -120,8 +120,7 @@ def inflate_obstacles(occupancy, grid: Grid, radius: float) -> np.ndarray:
     occ = occ.astype(bool)
     if occ.shape != tuple(grid.shape):
         raise InvalidInputError(f"occupancy must have the grid's shape {grid.shape}, got {occ.shape}")
-    if not (math.isfinite(radius) and radius >= 0):
-        raise InvalidInputError(f"radius must be a non-negative number of metres, got {radius!r}")
+    radius = as_number("radius", radius, lo=0.0)
     if not occ.any():
         return occ
     dist = ndimage.distance_transform_edt(~occ) * grid.resolution

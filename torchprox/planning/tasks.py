@@ -51,20 +51,35 @@ import numpy as np
 import torch
 
 from ..costmap import merge_static, social_cost_map
-from ..errors import InvalidInputError
 from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
+from ..validate import check_choice, check_instance, check_int
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .trrt import TRRTConfig, plan_trrt
 
-__all__ = ["APPROACH_RADIUS", "FAILURE_KINDS", "GOAL_IN_COLLISION", "ITERATION_BUDGET_EXHAUSTED",
-           "NO_COLLISION_FREE_PATH", "NO_FREE_APPROACH_POSE", "NO_PATH_UNDER_C_MAX", "PlanOutcome",
-           "START_IN_COLLISION", "approach_pose", "plan_scenario", "planning_map"]
+__all__ = [
+    "APPROACH_RADIUS",
+    "FAILURE_KINDS",
+    "FRONT_CONE",
+    "GOAL_IN_COLLISION",
+    "ITERATION_BUDGET_EXHAUSTED",
+    "NO_COLLISION_FREE_PATH",
+    "NO_FREE_APPROACH_POSE",
+    "NO_PATH_UNDER_C_MAX",
+    "START_IN_COLLISION",
+    "PlanOutcome",
+    "approach_pose",
+    "plan_scenario",
+    "planning_map",
+]
 
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
 APPROACH_RADIUS = 2.5
-_FRONT_CONE = math.radians(75.0)
+#: Half-angle (rad) of the cone in front of a person, about their heading, where approach poses
+#: are looked for first: 75 degrees (module docstring). :func:`~torchprox.tuning.approach_errors`
+#: clips its bearings to it.
+FRONT_CONE = math.radians(75.0)
 
 #: Why a plan failed (:attr:`PlanOutcome.failure_kind`; the module docstring, Failures).
 START_IN_COLLISION = "start in collision"
@@ -175,30 +190,44 @@ def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=
     from ..robot import RobotModel
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
-    if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
-    if not isinstance(scenario, Scenario):
-        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    check_instance("model", model, SocialModel)
+    check_instance("scenario", scenario, Scenario)
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), robot.footprint().circumscribed_radius)
-    pos = scenario.start if position is None else position
-    head = _head(robot, pos, scenario.yaw if yaw is None else yaw)
+    if position is None and yaw is None:
+        head = robot.start_head_position(scenario)
+    else:
+        pos = scenario.start if position is None else position
+        head = _head_at(robot, pos, scenario.yaw if yaw is None else yaw)
     return _merged(model, scenario, head, inflated)
 
 
 def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, merged: np.ndarray,
                   robot_xy) -> tuple[float, float] | None:
-    """The approach pose for ``person`` (see the module docstring), or None if every candidate
-    is blocked. ``merged`` is the estimated merged map the robot plans on."""
+    """The approach pose for ``person`` (see the module docstring).
+
+    Args:
+        model: the robot's :class:`~torchprox.social.SocialModel` (its estimate).
+        scenario: the :class:`~torchprox.scenarios.Scenario`; ``person`` indexes its people.
+        person: index of the person to approach.
+        head: (2,) floor point (x, y) m of the robot's head frame, where the perception range is
+            measured from (SPEC decision 14).
+        merged: (H, W) the estimated merged map the robot plans on (:func:`planning_map`).
+        robot_xy: (x, y) m of the robot's base: the nearest free candidate wins.
+
+    Returns:
+        ``(x m, y m)`` of the pose at normalised distance :data:`APPROACH_RADIUS`, or None if
+        every candidate is blocked.
+    """
     people = scenario.people.to(model.dtype)
     with torch.no_grad():
         t = model.person_terms(people, torch.as_tensor(head, dtype=model.dtype))
     x, y = float(people[person, 0]), float(people[person, 1])
     heading = float(people[person, 4])
-    k_front, k_back, k_lat = (float(t[k][person]) for k in ("k_front", "k_back", "k_lat"))
+    k_front, k_back, k_lat = (float(k[person]) for k in (t.k_front, t.k_back, t.k_lat))
     amplitude = float(model.amplitude.detach())
     own = math.exp(-0.5 * APPROACH_RADIUS**2) * amplitude
-    for cone, limit in ((_FRONT_CONE, 0.05), (math.pi, PRIVATE_THRESHOLD * amplitude)):
+    for cone, limit in ((FRONT_CONE, 0.05), (math.pi, PRIVATE_THRESHOLD * amplitude)):
         phi = np.linspace(-cone, cone, 121)
         k_f = np.where(np.cos(phi) > 0, k_front, k_back)
         # 2 k = 1 / sigma^2: r^2 = d^2 (cos^2 / sigma_f^2 + sin^2 / sigma_s^2)
@@ -213,9 +242,10 @@ def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, mer
     return None
 
 
-def _head(robot, xy, yaw) -> torch.Tensor:
-    pose = torch.tensor([xy[0], xy[1], yaw], dtype=torch.float64)
-    return robot.head_floor_position(pose)
+def _head_at(robot, xy, yaw) -> torch.Tensor:
+    """(2,) floor point of the head frame with the base at ``xy`` (m) facing ``yaw`` (rad), the
+    pose built in float64 as :meth:`~torchprox.robot.RobotModel.start_head_position` builds it."""
+    return robot.head_floor_position(torch.tensor([xy[0], xy[1], yaw], dtype=torch.float64))
 
 
 def _visit_order(scenario: Scenario, start) -> list[int]:
@@ -235,19 +265,19 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
     along the task; the robot faces along each leg it has driven. The goal is None for a person
     with no free approach pose: the robot stays where it is for the next person."""
     pos, yaw = scenario.start, scenario.yaw
+    head = robot.start_head_position(scenario)
     if scenario.task == "cross":
-        head = _head(robot, pos, yaw)
         yield pos, scenario.goal, _merged(model, scenario, head, inflated), None, head
         return
     for i in order:
-        head = _head(robot, pos, yaw)
         merged = _merged(model, scenario, head, inflated)
         goal = approach_pose(model, scenario, i, head, merged, pos)
         yield pos, goal, merged, i, head
-        if goal is None:
+        if goal is None:  # the robot stays where it is, and so does its head
             continue
         yaw = math.atan2(goal[1] - pos[1], goal[0] - pos[0])
         pos = goal
+        head = _head_at(robot, pos, yaw)
 
 
 def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
@@ -270,15 +300,11 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
-    for label, m in (("model", model), ("truth", truth)):
-        if not isinstance(m, SocialModel):
-            raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InvalidInputError(f"seed must be an int, got {seed!r}")
-    if not isinstance(scenario, Scenario):
-        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    if planner not in ("trrt", "grid"):
-        raise InvalidInputError(f"planner must be 'trrt' or 'grid', got {planner!r}")
+    check_instance("model", model, SocialModel)
+    check_instance("truth", truth, SocialModel)
+    check_int("seed", seed)
+    check_instance("scenario", scenario, Scenario)
+    check_choice("planner", planner, ("trrt", "grid"))
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot

@@ -1,112 +1,44 @@
-"""Transition-based RRT (T-RRT) on a 2-D cost map, as the thesis' §2.4, Algorithms 1-3.
+"""Transition-based RRT (T-RRT) on a 2-D cost map: the thesis' §2.4, Algorithms 1-3.
 
-The configuration space is the robot's floor position ``q = (x, y)`` in metres over a merged cost
-map ``c`` (an ``(H, W)`` numpy or torch array on a :class:`~torchprox.costmap.Grid`): the social
-cost, with ``inf`` in lethal cells (obstacles already inflated by the robot's footprint, see
-:func:`~torchprox.planning.objective.inflate_obstacles`). A point costs what the cell containing it
-costs; points outside the grid are lethal (the room's walls), as in
-:func:`~torchprox.planning.objective.cost_at`.
+:func:`plan_trrt` grows a tree over the floor position ``(x, y)`` (m) on a merged cost map (``inf``
+lethal, outside the grid lethal), then smooths and scores the path (``J = L + w * integral c ds``).
+Algorithm 1 is the loop (goal-biased samples, nearest node, a step of ``delta_T``, goal connection),
+Algorithm 2 the transition test (uphill accepted with probability ``exp(-dc / T)``, adaptive ``T``),
+Algorithm 3 the refinement control (at most about ``rho_T`` of the nodes refine explored space).
 
-Algorithm 1 (the loop)
-    sample ``q_rand`` uniformly in :attr:`Grid.extent` (the goal itself with probability
-    ``goal_bias``); ``q_near`` is its nearest tree node (Euclidean); if refinementControl allows it,
-    extend: ``q_new = q_near + min(delta_T, d) * (q_rand - q_near) / d`` with
-    ``d = |q_rand - q_near|``; the extension is null when the edge ``q_near -> q_new`` touches a
-    lethal cell; if transitionTest accepts ``(c(q_near), c(q_new))``, ``q_new`` joins the tree with
-    parent ``q_near``. The loop stops when a new node lies within ``goal_tolerance`` of the goal and
-    the straight edge to the goal crosses no cell above ``c_max`` (the goal, which must itself pass
-    the ``c_max`` test, is then appended without a stochastic test), or after ``max_iterations``
-    samples. The tree's path thus never enters a cell costing more than ``c_max`` (except around a
-    start that costs more).
+Decisions (each in full, with its reasons, in ``docs/trrt.md``):
 
-Algorithm 2 (transitionTest), with SPEC decision 11
-    The thesis' line 1 tests the *parent's* cost ``c_i > c_max``; that lets the tree step once into
-    any cost, lethal-grade included. Here the *new* node's cost is tested: ``c_j > c_max`` is
-    rejected (without touching ``T`` or ``nFail``, as line 2 returns before them). So is a new edge
-    that passes through a cell costing more than ``c_max`` (more than ``max(c_max, c_i)``, so that a
-    start above ``c_max`` can be left): without that an edge could cut the corner of a region the
-    nodes may not enter, as lethal cells are excluded from edges by extend. Then ``c_j <= c_i``
-    is accepted; an uphill move is accepted with probability ``exp(-(c_j - c_i) / T)``, after which
-    ``T <- max(T / alpha_T, temperature_floor)`` and ``nFail <- 0``; a rejected uphill move raises
-    ``T <- T * alpha_T`` (and resets ``nFail``) once ``nFail > nFail_max``, else ``nFail += 1``.
+* the new node's cost and its edge's cells are tested against ``c_max`` (SPEC decision 11);
+* ``T`` never falls below ``temperature_floor`` (SPEC decision 11);
+* costs are compared raw, in cost units, as in the thesis (``cost_per_metre``: the slope form);
+* edges are checked exactly on the grid (:class:`Segments`), stricter than the objective;
+* smoothing is shortcuts, perturbation, shortcuts, none raising ``J`` (:func:`smooth_path`).
 
-    The floor on ``T`` (decision 11) keeps repeated uphill acceptances (every tiny uphill step in a
-    Gaussian tail halves ``T``) from driving ``T`` to a subnormal or to ``0.0``, where ``T * alpha_T``
-    stays ``0`` and the tree can never climb again: it then samples until ``max_iterations`` without
-    reaching the goal. OMPL's T-RRT has a ``min_temperature`` for the same reason (``10e-10`` in its
-    former implementation, davetcoleman/ompl ``src/ompl/geometric/planners/rrt/src/TRRT.cpp``); the
-    log of its issue "TRRT hangs" (ompl/ompl#154, 2dmap test) reports an auto-detected temperature
-    scale ``K constant detected to be 0.000000`` before the hang.
-
-Cost normalisation (a decision)
-    The thesis compares raw costs: ``exp(-(c_j - c_i) / T)``, with ``T`` in cost units. OMPL's former
-    TRRT divides by the edge length and by a constant ``K`` (the average state cost):
-    ``exp(-((c_j - c_i) / d) / (K * T))``; OMPL's current TRRT divides the temperature decrease by
-    the cost range seen so far (Devaurs et al.'s refinement). We keep the thesis' raw difference as
-    the default because (a) the cost maps here have a fixed, known scale (a person's peak is the
-    amplitude ``A = 1``, the private boundary ``exp(-2) = 0.135``), so ``T`` has a meaning without
-    rescaling; (b) ``K`` only rescales the initial temperature and the floor (``T`` adapts anyway),
-    and ``K`` = average cost is ``0`` on an empty map (as in ompl#154's log); (c) almost every edge
-    has the same length ``delta_T``, so dividing by ``d`` mostly rescales ``T`` by ``1/delta_T``,
-    except that it makes the short refinement edges look steep. ``TRRTConfig.cost_per_metre=True``
-    gives the slope form ``(c_j - c_i) / d`` for comparison (without ``K``).
-
-Algorithm 3 (refinementControl)
-    A *refinement node* is one whose distance to its parent is below ``delta_T`` (counted when it is
-    added; the root is not one). A sample is refused when ``d(q_near, q_rand) < delta_T`` and
-    ``nbRefineNodes > rho_T * nbNodes``.
-
-Collision checking
-    An edge is checked exactly on the grid: every cell the segment's interior passes through (found
-    from the segment's crossings of the grid lines) and both end cells. This is stricter than the
-    objective's midpoint sum, so a path accepted here never has an infinite objective.
-
-Smoothing (after the tree reached the goal; ``smooth=True``)
-    Three passes, each keeping every segment collision-free and through no cell costing more than
-    ``c_max`` (or than its ends), and each never increasing the objective
-    ``J = L + w * integral c ds`` (:func:`~torchprox.planning.objective.objective`; ``J`` is additive
-    over segments, so comparing a few segments with the ones they replace is comparing the whole
-    paths):
-
-    1. shortcuts, ``smoothing_iterations`` times: draw two path indices ``i < j``; if ``j > i + 1``
-       and the straight segment ``p_i -> p_j`` is valid and costs no more than the sub-path it
-       replaces, it replaces it;
-    2. perturbation, ``perturb_iterations`` times (Mainprice et al., "Planning human-aware motions
-       using a sampling-based costmap planner", ICRA 2011; OMPL's ``PathSimplifier::perturbPath``):
-       the path is first cut into segments no longer than ``step``; then an interior waypoint drawn
-       at random is moved by a Gaussian step and the move kept when the two segments through it
-       cost less. The step's standard deviation shrinks geometrically from ``step / 2`` to a quarter
-       cell over the pass. Shortcuts alone only straighten: a straight chord through a person's
-       tail is a fixed point of them, while the optimum bends around the person (on the built-in
-       scenarios this pass took the plans within 1.2x of the grid optimum from 88 % to 100 % of
-       50, ``experiments/plan_builtins.py``). A move shifts a run of up to 9 consecutive
-       waypoints by one Gaussian step, weighted by a tent (1 at the centre), so that a chain of
-       waypoints can move together;
-    3. shortcuts again, dropping the waypoints the perturbation left in straight runs.
+The helpers published here are shared with :func:`~torchprox.planning.batch.plan_trrt_batch`.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from ..validate import as_point
 from ..costmap import Grid
 from ..errors import InvalidInputError
+from ..validate import FieldChecks, as_point, check_instance, check_int
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length, sub_segments
 
-__all__ = ["TRRTConfig", "TRRTResult", "plan_trrt", "restart_seeds"]
+__all__ = ["MAX_HALF_WIDTH", "Segments", "TRRTConfig", "TRRTResult", "check_goal_cost", "check_grid_and_config",
+           "check_point", "finish_plan", "pick_best", "plan_trrt", "restart_seeds", "seed_streams", "smooth_path",
+           "tree_path"]
 
-
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-def _is_real(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+#: Largest half-width, in waypoints, of one perturbation move (smoothing pass 2, ``docs/trrt.md``):
+#: a move shifts up to ``2 * MAX_HALF_WIDTH + 1`` consecutive waypoints.
+MAX_HALF_WIDTH = 4
+#: The former name, read by ``torchprox.tuning`` until it reads :data:`MAX_HALF_WIDTH`.
 
 
 @dataclass(frozen=True)
@@ -178,44 +110,23 @@ class TRRTConfig:
     restarts: int = 1
 
     def __post_init__(self) -> None:
-        def bad(name: str, what: str) -> InvalidInputError:
-            return InvalidInputError(f"TRRTConfig.{name} must be {what}, got {getattr(self, name)!r}")
-
-        def real(name: str) -> float:
-            v = getattr(self, name)
-            if not _is_real(v) or math.isnan(float(v)):
-                raise bad(name, "a real number")
-            return float(v)
-
-        def integer(name: str, low: int) -> None:
-            v = getattr(self, name)
-            if not _is_int(v) or v < low:
-                raise bad(name, f"an int >= {low}")
-
-        for name, ok, what in (
-            ("temperature", lambda v: math.isfinite(v) and v > 0, "a finite number > 0 (cost units)"),
-            ("alpha", lambda v: math.isfinite(v) and v > 1, "a finite number > 1"),
-            ("c_max", lambda v: v > 0, "a number > 0 (inf disables the test)"),
-            ("step", lambda v: math.isfinite(v) and v > 0, "a finite number of metres > 0"),
-            ("rho", lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("goal_bias", lambda v: 0 <= v < 1, "in [0, 1)"),
-            ("temperature_floor", lambda v: math.isfinite(v) and v > 0, "a finite number > 0 (cost units)"),
-            ("cost_weight", lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0"),
-        ):
-            if not ok(real(name)):
-                raise bad(name, what)
+        check = FieldChecks(self)
+        cost_units = "a finite number > 0 (cost units)"
+        check.number("temperature", lo=0.0, lo_open=True, what=cost_units)
+        check.number("alpha", lo=1.0, lo_open=True)
+        check.number("c_max", lo=0.0, lo_open=True, finite=False, what="a number > 0 (inf disables the test)")
+        check.number("step", lo=0.0, lo_open=True, what="a finite number of metres > 0")
+        check.number("rho", lo=0.0, hi=1.0)
+        check.number("goal_bias", lo=0.0, hi=1.0, hi_open=True)
+        check.number("temperature_floor", lo=0.0, lo_open=True, what=cost_units)
+        check.number("cost_weight", lo=0.0)
         if self.goal_tolerance is not None:
-            v = real("goal_tolerance")
-            if not (math.isfinite(v) and v > 0):
-                raise bad("goal_tolerance", "None or a finite number of metres > 0")
-        integer("n_fail_max", 0)
-        integer("max_iterations", 1)
-        integer("smoothing_iterations", 0)
-        integer("perturb_iterations", 0)
-        integer("restarts", 1)
-        for name in ("smooth", "cost_per_metre"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise bad(name, "a bool")
+            check.number("goal_tolerance", lo=0.0, lo_open=True, what="None or a finite number of metres > 0")
+        for name, low in (("n_fail_max", 0), ("max_iterations", 1), ("smoothing_iterations", 0),
+                          ("perturb_iterations", 0), ("restarts", 1)):
+            check.int(name, at_least=low)
+        check.bool("smooth")
+        check.bool("cost_per_metre")
         if self.temperature < self.temperature_floor:
             raise InvalidInputError(f"TRRTConfig.temperature ({self.temperature!r}) must be >= "
                                     f"TRRTConfig.temperature_floor ({self.temperature_floor!r})")
@@ -271,8 +182,19 @@ class TRRTResult:
         return f"TRRTResult(path=<{len(self.path)} points>, {body})"
 
 
-class _Segments:
-    """Exact segment checks on one cost map: the maximum cost over the cells a segment touches."""
+class Segments:
+    """Exact segment checks on one cost map: the maximum cost over the cells a segment touches
+    (``docs/trrt.md``, Collision checking), and the objective of one segment.
+
+    Mostly plain Python floats: a search's edges cross a few cells, where numpy's per-call
+    overhead would dominate. The motion validator of ``experiments/ompl_trrt.cpp`` (driven by
+    ``experiments/_ompl.py``) does the same arithmetic in the same order as :meth:`max_cost`.
+
+    Args:
+        cost: (H, W) float64 cost map (``inf`` in lethal cells), as
+            :func:`~torchprox.planning.objective.as_cost_array` returns it.
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+    """
 
     def __init__(self, cost: np.ndarray, grid: Grid):
         self.cost = cost
@@ -310,7 +232,7 @@ class _Segments:
         ts.sort()
         dx, dy = qx - px, qy - py
         worst = max(self.at(px, py), self.at(qx, qy))
-        for t0, t1 in zip(ts[:-1], ts[1:]):
+        for t0, t1 in itertools.pairwise(ts):
             s = 0.5 * (t0 + t1)
             v = self.at(px + s * dx, py + s * dy)
             if v > worst:
@@ -353,7 +275,40 @@ class _Segments:
         return length + w * total * (length / n)
 
 
-def _point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
+def check_grid_and_config(grid, config) -> TRRTConfig:
+    """The planner's config once it and ``grid`` are checked.
+
+    Args:
+        grid: must be a :class:`~torchprox.costmap.Grid`.
+        config: a :class:`TRRTConfig`, or None for ``TRRTConfig()``.
+
+    Returns:
+        ``config`` (a new ``TRRTConfig()`` when it is None).
+
+    Raises:
+        InvalidInputError: ``config`` is not a TRRTConfig or ``grid`` is not a Grid.
+    """
+    config = TRRTConfig() if config is None else config
+    check_instance("config", config, TRRTConfig)
+    check_instance("grid", grid, Grid, what="a torchprox Grid")
+    return config
+
+
+def check_point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
+    """A start or goal of a search: two finite numbers, inside the grid, not in a lethal cell.
+
+    Args:
+        name: the argument's name in messages (``"start"``, ``"goals[3]"``).
+        value: (x, y) in metres (a sequence, numpy array or torch tensor).
+        cost: (H, W) float64 cost map (``inf`` in lethal cells).
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+
+    Returns:
+        (2,) float64 ``[x, y]`` in metres.
+
+    Raises:
+        InvalidInputError: not two finite numbers, outside :attr:`Grid.extent`, or in a lethal cell.
+    """
     p = as_point(name, value)
     x_min, x_max, y_min, y_max = grid.extent
     if not (x_min <= p[0] < x_max and y_min <= p[1] < y_max):
@@ -364,24 +319,72 @@ def _point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
     return p
 
 
+def check_goal_cost(name: str, goal: np.ndarray, cost: np.ndarray, grid: Grid, config: TRRTConfig) -> float:
+    """The cost of the goal's cell, which must be at most ``config.c_max`` (SPEC decision 11: no
+    node above ``c_max`` passes the transition test, so such a goal could never be reached).
+
+    Args:
+        name: the argument's name in messages.
+        goal: (2,) float64 ``[x, y]`` in metres, as :func:`check_point` returns it.
+        cost: (H, W) float64 cost map.
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+        config: the search's :class:`TRRTConfig`.
+
+    Returns:
+        The goal's cost (cost units).
+
+    Raises:
+        InvalidInputError: the goal costs more than ``config.c_max``.
+    """
+    c_goal = float(cost_at(cost, grid, goal))
+    if c_goal > config.c_max:
+        raise InvalidInputError(f"{name} {goal.tolist()} costs {c_goal:.6g} > TRRTConfig.c_max "
+                                f"({config.c_max!r}): no node there passes the transition test")
+    return c_goal
+
+
 def _rng(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    if seed is not None and not (_is_int(seed) and seed >= 0):
-        raise InvalidInputError(f"seed must be a non-negative int, a numpy Generator or None, got {seed!r}")
+    if seed is not None:
+        check_int("seed", seed, at_least=0, what="a non-negative int, a numpy Generator or None")
     return np.random.default_rng(seed)
 
 
-def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, np.random.Generator]:
-    """Two generators seeded from two draws of ``rng``: the search's uniforms and the smoother's.
-    Separate streams let :func:`~torchprox.planning.batch.plan_trrt_batch` pre-draw the search's
-    uniforms in blocks and still reproduce :func:`plan_trrt` exactly."""
-    a, b = (int(v) for v in rng.integers(0, 2**63, size=2))
+def seed_streams(seed) -> tuple[np.random.Generator, np.random.Generator]:
+    """The two generators of one search: the search's uniforms and the smoother's.
+
+    They are seeded from two draws of ``seed``'s generator. Separate streams let
+    :func:`~torchprox.planning.batch.plan_trrt_batch` pre-draw the search's uniforms in blocks and
+    still reproduce :func:`plan_trrt` exactly.
+
+    Args:
+        seed: a non-negative int, a ``numpy.random.Generator`` (advanced in place by two draws)
+            or None (fresh entropy).
+
+    Returns:
+        ``(search_rng, smooth_rng)``.
+
+    Raises:
+        InvalidInputError: ``seed`` is none of these.
+    """
+    a, b = (int(v) for v in _rng(seed).integers(0, 2**63, size=2))
     return np.random.default_rng(a), np.random.default_rng(b)
 
 
 def restart_seeds(seed, restarts: int) -> list[int]:
-    """The seeds of ``restarts`` independent searches drawn from ``seed`` (``TRRTConfig.restarts``)."""
+    """The seeds of ``restarts`` independent searches drawn from ``seed`` (``TRRTConfig.restarts``).
+
+    Args:
+        seed: as :func:`seed_streams` takes it.
+        restarts: how many seeds (>= 1).
+
+    Returns:
+        ``restarts`` ints in ``[0, 2**63)``.
+
+    Raises:
+        InvalidInputError: a bad ``seed``.
+    """
     return [int(v) for v in _rng(seed).integers(0, 2**63, size=restarts)]
 
 
@@ -389,19 +392,115 @@ def _best_of(c: np.ndarray, grid: Grid, start: np.ndarray, goal: np.ndarray, con
              seeds: list[int], t_start: float) -> TRRTResult:
     one = replace(config, restarts=1)
     runs = [plan_trrt(c, grid, start, goal, config=one, seed=s) for s in seeds]
-    return _pick_best(runs, time.perf_counter() - t_start)
+    return pick_best(runs, time.perf_counter() - t_start)
 
 
-def _pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
-    """The run with the lowest objective (the first among equals; failures last), with
-    ``iterations`` summed over ``runs`` and ``seconds`` set (``TRRTConfig.restarts``)."""
+def pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
+    """The best of independent searches of one problem (``TRRTConfig.restarts``).
+
+    Args:
+        runs: the searches' results (at least one).
+        seconds: wall-clock time to report for the whole.
+
+    Returns:
+        A copy of the run with the lowest objective (the first among equals; failures, whose
+        objective is ``inf``, last), with ``iterations`` summed over ``runs`` and ``seconds`` set.
+    """
     best = min(runs, key=lambda r: r.objective)
     return replace(best, iterations=sum(r.iterations for r in runs), seconds=seconds)
 
 
+def tree_path(nodes: np.ndarray, parents: np.ndarray, goal_index: int, start: np.ndarray,
+              goal: np.ndarray) -> np.ndarray:
+    """The tree's path from the root to node ``goal_index``, read back through the parents.
+
+    Args:
+        nodes: (n, 2) node positions in metres (node 0 is the root, the start).
+        parents: (n,) int parent index of each node, negative for the root.
+        goal_index: the node the path ends at (the goal's node).
+        start, goal: (2,) in metres: the path's first and last points are set to them exactly.
+
+    Returns:
+        (Q, 2) float64 waypoints in metres, a new array.
+    """
+    chain = [int(goal_index)]
+    while parents[chain[-1]] >= 0:
+        chain.append(int(parents[chain[-1]]))
+    raw = nodes[chain[::-1]].copy()
+    raw[0], raw[-1] = start, goal
+    return raw
+
+
+def smooth_path(path: np.ndarray, cost: np.ndarray, grid: Grid, config: TRRTConfig, rng: np.random.Generator,
+                segments: Segments | None = None) -> np.ndarray:
+    """Shortcuts, perturbation, shortcuts (``docs/trrt.md``, Smoothing), never raising the objective.
+
+    Args:
+        path: (P, 2) float64 waypoints in metres, every segment valid (the tree's path).
+        cost: (H, W) float64 cost map.
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+        config: its ``smoothing_iterations``, ``perturb_iterations`` (0 skips the perturbation and
+            the second shortcut pass), ``step``, ``c_max`` and ``cost_weight`` apply.
+        rng: the smoother's generator (advanced in place).
+        segments: :class:`Segments` on ``cost`` to reuse (built when None).
+
+    Returns:
+        (P', 2) float64 waypoints with the same end points, a new array.
+    """
+    seg = Segments(cost, grid) if segments is None else segments
+    p = _shortcut(path, cost, grid, seg, config, rng)
+    if config.perturb_iterations:
+        p = _shortcut(_perturb(p, cost, grid, seg, config, rng), cost, grid, seg, config, rng)
+    return p
+
+
+def finish_plan(cost: np.ndarray, grid: Grid, config: TRRTConfig, start: np.ndarray, goal: np.ndarray, *,
+                nodes: np.ndarray, parents: np.ndarray, costs: np.ndarray, goal_index: int, iterations: int,
+                temperature_final: float, temperature_min: float, n_refine: int, smooth_rng: np.random.Generator,
+                segments: Segments | None = None) -> TRRTResult:
+    """The :class:`TRRTResult` of a finished search: its path read back (:func:`tree_path`),
+    smoothed when ``config.smooth`` (:func:`smooth_path`) and scored (objective, length).
+
+    Args:
+        cost: (H, W) float64 cost map the search ran on.
+        grid: the map's :class:`~torchprox.costmap.Grid`.
+        config: the search's :class:`TRRTConfig`.
+        start, goal: (2,) float64 in metres.
+        nodes: (n, 2) the tree's node positions in metres, in insertion order (node 0 is the start).
+        parents: (n,) int64 parent index of each node, ``-1`` for the start.
+        costs: (n,) cost of each node.
+        goal_index: the goal's node, or a negative number when the search did not reach it.
+        iterations: Algorithm 1 loops run.
+        temperature_final: ``T`` when the search stopped (cost units).
+        temperature_min: the lowest ``T`` reached.
+        n_refine: number of refinement nodes (Algorithm 3's nbRefineNodes).
+        smooth_rng: the smoother's generator (the second of :func:`seed_streams`), advanced in place.
+        segments: :class:`Segments` on ``cost`` for the smoother to reuse (built when None).
+
+    Returns:
+        The result, with copies of the tree's arrays and ``seconds = 0.0`` (the caller times its
+        call). On failure ``path`` and ``raw_path`` are (0, 2) and ``objective = length_m = inf``.
+    """
+    success = bool(goal_index >= 0)
+    raw = path = np.zeros((0, 2))
+    obj = length = math.inf
+    if success:
+        raw = tree_path(nodes, parents, goal_index, start, goal)
+        path = smooth_path(raw, cost, grid, config, smooth_rng, segments) if config.smooth else raw.copy()
+        obj = objective(path, cost, grid, config.cost_weight)
+        length = path_length(path)
+    return TRRTResult(
+        path=path, success=success, iterations=int(iterations), tree_size=len(nodes), objective=float(obj),
+        length_m=float(length), temperature_final=float(temperature_final),
+        temperature_min=float(temperature_min), seconds=0.0, raw_path=raw, tree_nodes=nodes.copy(),
+        tree_parents=parents.copy(), tree_costs=costs.copy(), n_refine=int(n_refine),
+    )
+
+
 def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None,
               seed: int | np.random.Generator | None = 0) -> TRRTResult:
-    """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, SPEC decision 11).
+    """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, SPEC decision 11;
+    ``docs/trrt.md``).
 
     Args:
         cost: (H, W) merged cost map (numpy or torch, float; ``inf`` in lethal cells, >= 0, no NaN).
@@ -419,25 +518,32 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
 
     Raises:
         InvalidInputError: a bad map, point, config or seed (the message names which).
+
+    Examples:
+        An empty 5 m x 5 m room (0.05 m cells), corner to corner: the smoothed path is the straight
+        line, 4 sqrt(2) = 5.657 m long.
+
+        >>> import numpy as np
+        >>> from torchprox.costmap import Grid
+        >>> grid = Grid.from_size((0.0, 0.0), (5.0, 5.0), 0.05)
+        >>> result = plan_trrt(np.zeros(grid.shape), grid, (0.5, 0.5), (4.5, 4.5), seed=0)
+        >>> result.success
+        True
+        >>> result.path[0].tolist(), result.path[-1].tolist()
+        ([0.5, 0.5], [4.5, 4.5])
+        >>> round(result.length_m, 3), round(result.objective, 3)
+        (5.657, 5.657)
     """
     t_start = time.perf_counter()
-    if config is None:
-        config = TRRTConfig()
-    if not isinstance(config, TRRTConfig):
-        raise InvalidInputError(f"config must be a TRRTConfig, got {type(config).__name__}")
-    if not isinstance(grid, Grid):
-        raise InvalidInputError(f"grid must be a torchprox Grid, got {type(grid).__name__}")
+    config = check_grid_and_config(grid, config)
     c = as_cost_array(cost, grid)
-    p_start = _point("start", start, c, grid)
-    p_goal = _point("goal", goal, c, grid)
-    c_goal = float(cost_at(c, grid, p_goal))
-    if c_goal > config.c_max:
-        raise InvalidInputError(f"goal {p_goal.tolist()} costs {c_goal:.6g} > TRRTConfig.c_max "
-                                f"({config.c_max!r}): no node there passes the transition test")
+    p_start = check_point("start", start, c, grid)
+    p_goal = check_point("goal", goal, c, grid)
+    c_goal = check_goal_cost("goal", p_goal, c, grid, config)
     if config.restarts > 1:
         return _best_of(c, grid, p_start, p_goal, config, restart_seeds(seed, config.restarts), t_start)
-    search_rng, smooth_rng = _streams(_rng(seed))
-    seg = _Segments(c, grid)
+    search_rng, smooth_rng = seed_streams(seed)
+    seg = Segments(c, grid)
 
     step, rho, c_max, tol = float(config.step), float(config.rho), float(config.c_max), config.tolerance
     alpha, floor, n_fail_max = float(config.alpha), float(config.temperature_floor), int(config.n_fail_max)
@@ -520,43 +626,16 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
             n_refine += 1
         goal_index = try_goal(n - 1)
 
-    success = goal_index >= 0
-    empty = np.zeros((0, 2))
-    raw, path = empty, empty
-    obj = length = math.inf
-    if success:
-        chain = [goal_index]
-        while parents[chain[-1]] >= 0:
-            chain.append(int(parents[chain[-1]]))
-        raw = nodes[chain[::-1]].copy()
-        raw[0], raw[-1] = p_start, p_goal
-        path = _smooth(raw, c, grid, seg, config, smooth_rng) if config.smooth else raw.copy()
-        obj = objective(path, c, grid, config.cost_weight)
-        length = path_length(path)
-    return TRRTResult(
-        path=path, success=success, iterations=iterations, tree_size=n, objective=float(obj),
-        length_m=float(length), temperature_final=temp, temperature_min=t_min,
-        seconds=time.perf_counter() - t_start, raw_path=raw, tree_nodes=nodes[:n].copy(),
-        tree_parents=parents[:n].copy(), tree_costs=costs[:n].copy(), n_refine=n_refine,
-    )
+    result = finish_plan(c, grid, config, p_start, p_goal, nodes=nodes[:n], parents=parents[:n], costs=costs[:n],
+                         goal_index=goal_index, iterations=iterations, temperature_final=temp, temperature_min=t_min,
+                         n_refine=n_refine, smooth_rng=smooth_rng, segments=seg)
+    result.seconds = time.perf_counter() - t_start
+    return result
 
 
-def _smooth(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
-            rng: np.random.Generator) -> np.ndarray:
-    """Shortcuts, perturbation, shortcuts (module docstring, Smoothing)."""
-    p = _shortcut(path, c, grid, seg, config, rng)
-    if config.perturb_iterations:
-        p = _shortcut(_perturb(p, c, grid, seg, config, rng), c, grid, seg, config, rng)
-    return p
-
-
-#: Largest half-width (in waypoints) of one perturbation move.
-_MAX_HALF_WIDTH = 4
-
-
-def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
+def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: Segments, config: TRRTConfig,
              rng: np.random.Generator) -> np.ndarray:
-    """Random waypoint moves that lower the objective (module docstring, Smoothing pass 2)."""
+    """Random waypoint moves that lower the objective (``docs/trrt.md``, Smoothing pass 2)."""
     step, c_max, w, iters = float(config.step), float(config.c_max), config.cost_weight, config.perturb_iterations
     pieces = sub_segments(np.linalg.norm(np.diff(path, axis=0), axis=1), step)
     p = np.concatenate([a + (b - a) * (np.arange(n)[:, None] / n) for a, b, n in zip(path[:-1], path[1:], pieces)]
@@ -564,13 +643,13 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config
     if len(p) < 3:
         return p
     end_cost = cost_at(c, grid, p)
-    seg_j = [seg.objective(a, b, w) for a, b in zip(p[:-1], p[1:])]  # segment k joins p[k] and p[k+1]
+    seg_j = [seg.objective(a, b, w) for a, b in itertools.pairwise(p)]  # segment k joins p[k] and p[k+1]
     s0, s1 = step / 2.0, min(step / 2.0, grid.resolution / 4.0)
     last = len(p) - 1
     for it in range(iters):
         sigma = s0 * (s1 / s0) ** (it / max(1, iters - 1))
         i = int(rng.integers(1, last))
-        h = int(rng.integers(0, _MAX_HALF_WIDTH + 1))  # move the waypoints i-h..i+h, a tent of weights
+        h = int(rng.integers(0, MAX_HALF_WIDTH + 1))  # move the waypoints i-h..i+h, a tent of weights
         lo, hi = max(1, i - h), min(last - 1, i + h)
         weight = 1.0 - np.abs(np.arange(lo, hi + 1) - i)[:, None] / (h + 1.0)
         moved = p[lo:hi + 1] + weight * rng.normal(0.0, sigma, 2)
@@ -578,7 +657,7 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config
         if not all(v <= c_max for v in c_moved):  # lethal cells: refused by clear() below
             continue
         trial = [p[lo - 1].tolist(), *moved.tolist(), p[hi + 1].tolist()]
-        new_j = [seg.objective(a, b, w) for a, b in zip(trial[:-1], trial[1:])]
+        new_j = [seg.objective(a, b, w) for a, b in itertools.pairwise(trial)]
         if not sum(new_j) < sum(seg_j[lo - 1:hi + 1]):
             continue
         ends = [float(end_cost[lo - 1]), *c_moved, float(end_cost[hi + 1])]
@@ -589,12 +668,12 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config
     return p
 
 
-def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: _Segments, config: TRRTConfig,
+def _shortcut(path: np.ndarray, c: np.ndarray, grid: Grid, seg: Segments, config: TRRTConfig,
               rng: np.random.Generator) -> np.ndarray:
-    """Random vertex-to-vertex shortcuts that keep the objective from increasing (module docstring)."""
+    """Random vertex-to-vertex shortcuts that keep the objective from increasing (``docs/trrt.md``, Smoothing)."""
     p = path.copy()
     w = config.cost_weight
-    seg_j = [seg.objective(a, b, w) for a, b in zip(p[:-1], p[1:])]  # segment k joins p[k] and p[k+1]
+    seg_j = [seg.objective(a, b, w) for a, b in itertools.pairwise(p)]  # segment k joins p[k] and p[k+1]
     for _ in range(config.smoothing_iterations):
         if len(p) <= 2:
             break
