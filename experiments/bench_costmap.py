@@ -31,9 +31,9 @@ import statistics
 import time
 
 import torch
+from _timing import timed  # experiments/_timing.py (scripts run from anywhere: sys.path[0] is this folder)
 
 import torchprox as tp
-from _timing import timed  # experiments/_timing.py (scripts run from anywhere: sys.path[0] is this folder)
 
 THREADS = 2
 TARGET_RATIO = 3.0
@@ -53,7 +53,8 @@ def make_people(n: int, g: torch.Generator) -> torch.Tensor:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="0.04 m grid (500 x 500) and 3 repeats (a few seconds)")
     ap.add_argument("--resolution", type=float, default=None, help="cell side in m (default 0.02; quick 0.04)")
     ap.add_argument("--people", type=int, default=20, help="number of people N (default 20)")
@@ -80,7 +81,8 @@ def main() -> None:
     print(f"load average (1/5/15 min) at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
           "(other processes on the machine make the timings noisy; best-of-N is the figure to trust)")
     print(f"mode: {'quick' if args.quick else 'full'}; seed {args.seed}; {n} people in a {ROOM:g} m x {ROOM:g} m room, "
-          f"robot at (1, 1) m; grid {h} x {w} cells of {res:g} m; H*W*N = {elements:,} cell-person evaluations per call")
+          f"robot at (1, 1) m; grid {h} x {w} cells of {res:g} m; H*W*N = {elements:,} cell-person evaluations "
+          "per call")
     print(f"warm-up once at the timed size, then {repeats} timed repeats (time.perf_counter), torch.inference_mode()")
     print()
 

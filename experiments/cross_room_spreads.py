@@ -47,7 +47,7 @@ from torchprox.planning.tasks import plan_scenario
 from torchprox.plotting import save_figure
 from torchprox.robot import RobotModel
 from torchprox.scenarios import cross_room
-from torchprox.social import SocialModel
+from torchprox.social import PersonTerms, SocialModel
 
 N_PEOPLE = 6
 DEFAULT_COUNT = 3  # cross_room's default: half of the six people
@@ -76,19 +76,18 @@ class CommonSpreadModel(SocialModel):
         super().__init__(**kwargs)
         self.common_sigma_s = float(sigma_s)
 
-    def person_terms(self, people, robot) -> dict[str, torch.Tensor]:
+    def person_terms(self, people, robot) -> PersonTerms:
+        """The base model's :class:`~torchprox.social.PersonTerms` with ``sigma_s`` and ``k_lat``
+        replaced by the common spread's."""
         terms = super().person_terms(people, robot)
-        sigma_s = torch.full_like(terms["sigma_s"], self.common_sigma_s)
-        terms["sigma_s"] = sigma_s
-        terms["k_lat"] = 0.5 / sigma_s**2
-        return terms
+        sigma_s = torch.full_like(terms.sigma_s, self.common_sigma_s)
+        return terms._replace(sigma_s=sigma_s, k_lat=0.5 / sigma_s**2)
 
 
 def _head(scenario) -> torch.Tensor:
     """Floor point under the robot's head at the start: where the perception range is measured
     from (SPEC decision 14), as in ``plan_scenario``."""
-    pose = torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64)
-    return RobotModel(dtype=torch.float64).head_floor_position(pose)
+    return RobotModel(dtype=torch.float64).start_head_position(scenario)
 
 
 def sweep_points() -> list[tuple[str, int, int]]:
@@ -105,7 +104,7 @@ def choose_common_spreads() -> tuple[float, float, float, float]:
     with torch.no_grad():
         for _, n_men, n_fam in sweep_points():
             s = cross_room(n_men, n_fam)
-            values += truth.person_terms(s.people, _head(s))["sigma_s"].tolist()
+            values += truth.person_terms(s.people, _head(s)).sigma_s.tolist()
     lo, hi = min(values), max(values)
     return math.floor(0.8 * lo * 100) / 100, math.ceil(1.2 * hi * 100) / 100, lo, hi
 
@@ -153,7 +152,8 @@ def summarise(rows: list[dict]) -> list[dict]:
     out = []
     for sweep, n_men, n_fam in sweep_points():
         for est in ESTIMATORS:
-            g = [r for r in rows if (r["sweep"], r["n_men"], r["n_familiar"], r["estimator"]) == (sweep, n_men, n_fam, est)]
+            g = [r for r in rows
+                 if (r["sweep"], r["n_men"], r["n_familiar"], r["estimator"]) == (sweep, n_men, n_fam, est)]
             ok = [r for r in g if r["success"]]
             s = {"sweep": sweep, "count": n_men if sweep == "men" else n_fam, "n_men": n_men, "n_familiar": n_fam,
                  "estimator": est, "plans": len(g), "successes": len(ok)}
@@ -177,7 +177,8 @@ def plot_sweep(summary: list[dict], sweep: str, small: float, large: float, titl
     for ax, metric, ylabel in ((axes[0], "length_m", "path length [m]"),
                                (axes[1], "unacceptable_degree", "unacceptable degree UD [m x spreads]")):
         for est in ESTIMATORS:
-            pts = sorted((s for s in summary if s["sweep"] == sweep and s["estimator"] == est), key=lambda s: s["count"])
+            pts = sorted((s for s in summary if s["sweep"] == sweep and s["estimator"] == est),
+                         key=lambda s: s["count"])
             x = [s["count"] for s in pts]
             mean = [s[f"{metric}_mean"] for s in pts]
             std = [0.0 if math.isnan(s[f"{metric}_std"]) else s[f"{metric}_std"] for s in pts]
@@ -228,7 +229,8 @@ def print_summary(summary: list[dict]) -> None:
 
     for s in summary:
         print(f"{s['sweep']:<9}{s['count']:>5}  {s['estimator']:<14}{s['successes']:>3}/{s['plans']:<2}  "
-              f"{ms(s, 'length_m', 17, 3)}  {ms(s, 'unacceptable_degree', 17, 4)}  {ms(s, 'interaction_degree', 15, 3)}  "
+              f"{ms(s, 'length_m', 17, 3)}  {ms(s, 'unacceptable_degree', 17, 4)}  "
+              f"{ms(s, 'interaction_degree', 15, 3)}  "
               f"{ms(s, 'min_distance_m', 15, 3)}  {ms(s, 'cost_ratio', 15, 3)}  {s['grid_length_m_mean']:>7.3f}  "
               f"{s['grid_unacceptable_degree_mean']:>7.4f}")
 
@@ -254,7 +256,8 @@ def main() -> None:
         write_figures(summary, small, large, out)
         print_summary(summary)
         return
-    jobs = [(sw, nm, nf, est, seed) for sw, nm, nf in sweep_points() for est in ESTIMATORS for seed in range(args.seeds)]
+    jobs = [(sw, nm, nf, est, seed) for sw, nm, nf in sweep_points() for est in ESTIMATORS
+            for seed in range(args.seeds)]
     print(f"{len(jobs)} plans on {args.workers} worker(s)", flush=True)
     t0 = time.perf_counter()
     rows = []

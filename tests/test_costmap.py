@@ -8,8 +8,7 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.costmap import (INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, Grid, merge_static, social_cost_map,
-                               to_ros_costmap)
+from torchprox.costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, Grid, merge_static, social_cost_map, to_ros_costmap
 from torchprox.scenarios import builtin_scenario
 
 
@@ -24,9 +23,9 @@ def test_grid_points_are_cell_centres():
     assert Grid.from_size((0, 0), (10.0, 8.0), 0.05).shape == (160, 200)
 
 
-@pytest.mark.parametrize("kw", [dict(origin=(0, float("nan")), shape=(2, 2), resolution=0.1),
-                                dict(origin=(0, 0), shape=(0, 2), resolution=0.1),
-                                dict(origin=(0, 0), shape=(2, 2), resolution=-0.1)])
+@pytest.mark.parametrize("kw", [{"origin": (0, float("nan")), "shape": (2, 2), "resolution": 0.1},
+                                {"origin": (0, 0), "shape": (0, 2), "resolution": 0.1},
+                                {"origin": (0, 0), "shape": (2, 2), "resolution": -0.1}])
 def test_bad_grid(kw):
     with pytest.raises(tp.InvalidInputError):
         Grid(**kw)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -11,9 +12,20 @@ import torch
 import torchprox as tp
 from torchprox.errors import InvalidInputError
 from torchprox.metrics import (
-    INTERACTION_THRESHOLD, PERSON_RADIUS, PRIVATE_THRESHOLD, ROBOT_RADIUS, evaluate_path, interaction_degree,
-    min_centre_distance, normalised_distance, path_length_difference, reward, social_map_error, threshold_radius,
-    unacceptable_degree, zone_fraction,
+    INTERACTION_THRESHOLD,
+    PERSON_RADIUS,
+    PRIVATE_THRESHOLD,
+    ROBOT_RADIUS,
+    evaluate_path,
+    interaction_degree,
+    min_centre_distance,
+    normalised_distance,
+    path_length_difference,
+    reward,
+    social_map_error,
+    threshold_radius,
+    unacceptable_degree,
+    zone_fraction,
 )
 
 
@@ -32,7 +44,7 @@ ROBOT = (-6.0, 0.0)  # 6 m away: "Far" perception range
 def _spreads(model, people, robot=ROBOT):
     with torch.no_grad():
         t = model.person_terms(torch.as_tensor(people), torch.as_tensor(robot, dtype=torch.float64))
-        return t["sigma_s"][0].item(), t["sigma_front"][0].item(), model.sigma_f0.item()
+        return t.sigma_s[0].item(), t.sigma_front[0].item(), model.sigma_f0.item()
 
 
 def _lateral_pass(d: float, half: float = 5.0) -> np.ndarray:
@@ -67,7 +79,8 @@ def test_normalised_distance_matches_model(truth):
     np.testing.assert_allclose((amp * np.exp(-r**2 / 2)).sum(1), ref.detach().numpy(), rtol=1e-10, atol=1e-300)
     # one person at a time too (the per-person cost f_i)
     for i in range(4):
-        fi = truth(torch.as_tensor(people[i:i + 1]), torch.as_tensor(pts), torch.tensor([0.5, 0.5], dtype=torch.float64))
+        fi = truth(torch.as_tensor(people[i:i + 1]), torch.as_tensor(pts),
+                   torch.tensor([0.5, 0.5], dtype=torch.float64))
         np.testing.assert_allclose(amp * np.exp(-r[:, i] ** 2 / 2), fi.detach().numpy(), rtol=1e-10)
 
 
@@ -111,7 +124,7 @@ def test_ud_grows_with_depth_and_length(truth):
     people = _person()
     sigma_s, *_ = _spreads(truth, people)
     uds = [unacceptable_degree(_lateral_pass(k * sigma_s), people, ROBOT, truth) for k in (1.8, 1.2, 0.6, 0.0)]
-    assert all(b > a for a, b in zip(uds, uds[1:]))
+    assert all(b > a for a, b in itertools.pairwise(uds))
     # a path that walks along inside the private area for longer
     inside = 0.5 * sigma_s
     short = np.array([[-0.1, inside], [0.1, inside]])
@@ -139,7 +152,7 @@ def test_exact_min_matches_dense_sampling(truth):
     path = rng.uniform(-1, 5, (6, 2))
     m = evaluate_path(path, people, (0.0, 0.0), truth)
     t = np.linspace(0, 1, 20001)[:, None]
-    dense = np.concatenate([a + t * (b - a) for a, b in zip(path[:-1], path[1:])])
+    dense = np.concatenate([a + t * (b - a) for a, b in itertools.pairwise(path)])
     r = normalised_distance(dense, people, (0.0, 0.0), truth).min(0)
     assert (m.min_normalised_distances <= r + 1e-12).all()
     np.testing.assert_allclose(m.min_normalised_distances, r, atol=1e-3)

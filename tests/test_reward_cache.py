@@ -199,7 +199,7 @@ CHANGES = {
                                               _shifted_head(RobotModel.head_floor_position)),
     # approach poses
     "approach radius": lambda mp: mp.setattr(tasks, "APPROACH_RADIUS", 2.4),
-    "front cone": lambda mp: mp.setattr(tasks, "_FRONT_CONE", math.radians(60.0)),
+    "front cone": lambda mp: mp.setattr(tasks, "FRONT_CONE", math.radians(60.0)),
     "fallback threshold": lambda mp: mp.setattr(tasks, "PRIVATE_THRESHOLD", math.exp(-2.5)),
     # ID / UD
     "private threshold": lambda mp: mp.setitem(metrics.evaluate_path.__kwdefaults__, "private_threshold", 0.2),
@@ -240,7 +240,7 @@ def test_changing_any_argument_changes_the_fingerprint(kwargs):
 
 def test_trrt_settings_are_in_the_fingerprint(monkeypatch):
     before = _fingerprint(planner="trrt")
-    monkeypatch.setattr(trrt, "_MAX_HALF_WIDTH", 3)
+    monkeypatch.setattr(trrt, "MAX_HALF_WIDTH", 3)
     assert _fingerprint(planner="trrt") != before
     assert FeedbackReward(SCENARIO, planner="trrt").config()["trrt"]["config"]["cost_weight"] == 4.0
 

@@ -17,7 +17,13 @@ from hypothesis import strategies as st
 
 from torchprox.errors import InvalidInputError, TorchproxError
 from torchprox.robot import (
-    DEFAULT_FACE_HEIGHT, Footprint, RobotModel, default_urdf_path, head_chain, load_chain, read_urdf,
+    DEFAULT_FACE_HEIGHT,
+    Footprint,
+    RobotModel,
+    default_urdf_path,
+    head_chain,
+    load_chain,
+    read_urdf,
 )
 
 # Pepper's full URDF (from its ROS description package) is not shipped: point
@@ -344,3 +350,15 @@ def test_shipped_robot_matches_pepper(robot64, pepper64):
     # Pepper's collisions are meshes: no footprint from them.
     with pytest.raises(InvalidInputError, match="mesh collision geometry"):
         pepper64.footprint()
+
+
+def test_start_head_position_is_the_head_floor_point_at_the_start(robot64):
+    from torchprox.scenarios import builtin_scenario
+
+    for name in ("demo", "learning", "approach-1"):
+        s = builtin_scenario(name)
+        head = robot64.start_head_position(s)
+        assert head.shape == (2,) and head.dtype == F64
+        assert torch.equal(head, robot64.head_floor_position(torch.tensor([*s.start, s.yaw], dtype=F64)))
+        back = torch.tensor([math.cos(s.yaw), math.sin(s.yaw)], dtype=F64) * HEAD_XYZ[0]
+        torch.testing.assert_close(head, torch.tensor(s.start, dtype=F64) + back, atol=1e-6, rtol=0)  # 3.8 cm behind

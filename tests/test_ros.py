@@ -15,16 +15,23 @@ import torch
 import yaml
 
 import torchprox as tp
-from torchprox.cli import main
 from torchprox.costmap import social_cost_map, to_ros_costmap
-from torchprox.planning.tasks import _head
-from torchprox.robot import RobotModel
 from torchprox.errors import OutputExistsError
-from torchprox.ros import (MAX_SOCIAL_COST, export_ros, nav2_costs_from_pgm, obstacle_image, read_pgm, ros_cost_image,
-                           ros_export_names, write_pgm)
+from torchprox.robot import RobotModel
+from torchprox.ros import (
+    MAX_SOCIAL_COST,
+    export_ros,
+    nav2_costs_from_pgm,
+    obstacle_image,
+    read_pgm,
+    ros_cost_image,
+    ros_export_names,
+    write_pgm,
+)
 from torchprox.scenarios import Scenario, builtin_scenario, load_scenario
+from trainers.cli import main
 
-WRITTEN = range(0, MAX_SOCIAL_COST + 1)  # the social costs an export writes, and 254 for obstacles
+WRITTEN = range(MAX_SOCIAL_COST + 1)  # the social costs an export writes, and 254 for obstacles
 
 
 @pytest.mark.parametrize("inscribed", [99, None])  # Nav2 with and without inscribed_obstacle_cost_value
@@ -48,7 +55,7 @@ def test_ros_image_is_the_capped_costmap_flipped_to_image_rows():
     model = tp.SocialModel.from_preset("thesis-initial")
     img = ros_cost_image(model, scenario)
     robot = RobotModel(dtype=torch.float64)
-    head = _head(robot, scenario.start, scenario.yaw)
+    head = robot.start_head_position(scenario)
     cost = social_cost_map(model, scenario.people.float(), head.float(), scenario.grid())
     ref = to_ros_costmap(cost.double(), max_cost=float(model.amplitude.detach()),
                          occupancy=torch.from_numpy(scenario.occupancy())).numpy()
@@ -136,7 +143,7 @@ empty = m.occupancy(np.zeros((0, 7)), np.array([1.0, 1.0]))
 assert "torch" not in sys.modules, "the node pulled in torch"
 np.save("occ.npy", occ); print(json.dumps([m.width, m.height, int(empty.max())]))
 """
-    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     width, height, empty_max = json.loads(res.stdout)
     scenario = load_scenario("learning")

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import torchprox as tp
+from torchprox.social import PersonTerms
 
 
 def reference_cost(people: np.ndarray, points: np.ndarray, sigma_s: np.ndarray, sigma_f0: float, f_f: float, a: float):
@@ -93,7 +94,7 @@ def test_batched_leading_shapes_and_valid_mask():
 
 
 def test_tiled_evaluation_matches_untiled(monkeypatch):
-    import torchprox.social as social
+    from torchprox import social
 
     gen = torch.Generator().manual_seed(3)
     model = tp.SocialModel(dtype=torch.float64)
@@ -124,8 +125,8 @@ def test_bad_arguments_are_named(people, points, robot, match):
         tp.SocialModel()(people, points, robot)
 
 
-@pytest.mark.parametrize("kw", [dict(sigma_f0=0.0), dict(sigma_f0=-1.0), dict(f_f=-0.1), dict(amplitude=0.0),
-                                dict(amplitude=float("nan"))])
+@pytest.mark.parametrize("kw", [{"sigma_f0": 0.0}, {"sigma_f0": -1.0}, {"f_f": -0.1}, {"amplitude": 0.0},
+                                {"amplitude": float("nan")}])
 def test_bad_parameters(kw):
     with pytest.raises(ValueError):
         tp.SocialModel(**kw)
@@ -154,7 +155,7 @@ def test_gradcheck_wrt_model_parameters():
     assert names == ["parametrizations.sigma_f0.original", "parametrizations.f_f.original",
                      "parametrizations.amplitude.original"]
     params = tuple(dict(model.named_parameters())[n].detach().clone().requires_grad_() for n in names)
-    f = lambda *ps: functional_call(model, dict(zip(names, ps)), (people, points, torch.zeros(2, dtype=torch.float64)))  # noqa: E731
+    f = lambda *ps: functional_call(model, dict(zip(names, ps)), (people, points, torch.zeros(2, dtype=torch.float64)))
     assert torch.autograd.gradcheck(f, params)
 
 
@@ -224,3 +225,46 @@ def test_leading_dims_that_do_not_broadcast_are_named():
         model(torch.rand(2, 3, 7), torch.rand(4, 2), torch.zeros(2), valid=torch.ones(5, 3, dtype=torch.bool))
     with pytest.raises(tp.InvalidInputError, match="sigma_f0 must be"):
         tp.SocialModel(sigma_f0=-1.0)
+
+
+def test_person_terms_is_a_typed_record():
+    gen = torch.Generator().manual_seed(3)
+    model = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    people, robot = random_people(4, gen), torch.tensor([0.5, 0.2], dtype=torch.float64)
+    t = model.person_terms(people, robot)
+    assert isinstance(t, PersonTerms) and t._fields == ("x", "y", "cos", "sin", "k_back", "k_front", "k_lat",
+                                                          "sigma_s", "sigma_front")
+    assert all(v.shape == (4,) for v in t)
+    dist = torch.linalg.vector_norm(people[:, :2] - robot, dim=-1)
+    assert torch.equal(t.sigma_s, model.fis(people[:, 5], dist, people[:, 6]))
+    torch.testing.assert_close(t.k_lat, 0.5 / t.sigma_s**2, rtol=0, atol=0)
+    assert torch.equal(t.x, people[:, 0]) and torch.equal(t.cos, torch.cos(people[:, 4]))
+    assert t[7] is t.sigma_s and t._fields[7] == "sigma_s"  # a NamedTuple: fields by name and by position
+
+
+def test_spread_along_is_the_spread_in_that_direction():
+    model = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    man = torch.tensor([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]], dtype=torch.float64)
+    t = model.person_terms(man, torch.tensor([5.0, 0.0], dtype=torch.float64))
+    assert t.spread_along(0.0).item() == pytest.approx(t.sigma_front.item(), rel=1e-15)
+    assert t.spread_along(math.pi / 2).item() == pytest.approx(t.sigma_s.item(), rel=1e-12)
+    # a point at 2 s(phi) along phi lies on B_p: the person's own cost there is exp(-2) A
+    phi = torch.tensor([-1.0, -0.3, 0.4, 1.2], dtype=torch.float64)
+    d = 2 * t.spread_along(phi)
+    pts = torch.stack([d * torch.cos(phi), d * torch.sin(phi)], -1)
+    torch.testing.assert_close(model(man, pts, torch.tensor([5.0, 0.0], dtype=torch.float64)),
+                               torch.full((4,), math.exp(-2.0), dtype=torch.float64), rtol=1e-12, atol=0)
+    assert torch.equal(t.spread_along(phi[1]), t.spread_along(phi[1:2]))
+    with pytest.raises(tp.InvalidInputError, match="bearing must be a finite number"):
+        t.spread_along(float("nan"))
+
+
+def test_check_people_gives_the_models_dtype_and_refuses_bad_people():
+    model = tp.SocialModel(dtype=torch.float64)
+    t = random_people(3, torch.Generator().manual_seed(0), torch.float32)
+    checked = model.check_people(tp.People.from_tensor(t))
+    assert checked.dtype == torch.float64 and torch.equal(checked, t.double())
+    with pytest.raises(tp.InvalidInputError, match=r"people must have shape \(\.\.\., N, 7\)"):
+        model.check_people(torch.zeros(7))
+    with pytest.raises(tp.InvalidInputError, match="gender"):
+        model.check_people(torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.5]]))

@@ -10,14 +10,22 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.cli import main
 from torchprox.metrics import normalised_distance
-from torchprox.planning import cost_at
-from torchprox.planning import TRRTConfig
-from torchprox.planning.tasks import (APPROACH_RADIUS, FAILURE_KINDS, GOAL_IN_COLLISION, ITERATION_BUDGET_EXHAUSTED,
-                                      NO_COLLISION_FREE_PATH, NO_FREE_APPROACH_POSE, NO_PATH_UNDER_C_MAX,
-                                      START_IN_COLLISION, plan_scenario)
+from torchprox.planning import TRRTConfig, cost_at
+from torchprox.planning.tasks import (
+    APPROACH_RADIUS,
+    FAILURE_KINDS,
+    FRONT_CONE,
+    GOAL_IN_COLLISION,
+    ITERATION_BUDGET_EXHAUSTED,
+    NO_COLLISION_FREE_PATH,
+    NO_FREE_APPROACH_POSE,
+    NO_PATH_UNDER_C_MAX,
+    START_IN_COLLISION,
+    plan_scenario,
+)
 from torchprox.scenarios import BUILTIN_SCENARIOS, Scenario, builtin_scenario
+from trainers.cli import main
 
 
 def _no_constant(name):
@@ -87,6 +95,11 @@ def test_approach_poses_lie_between_the_estimated_boundaries():
         i = leg["person"]
         r = normalised_distance(np.array([leg["goal"]]), s.people[i:i + 1], np.array(leg["start"]), model)
         assert r[0, 0] == pytest.approx(APPROACH_RADIUS, abs=1e-6)
+        # in the person's front cone: their heading and the pose's bearing within FRONT_CONE
+        x, y, _, _, heading = s.people[i, :5].tolist()
+        bearing = math.atan2(leg["goal"][1] - y, leg["goal"][0] - x) - heading
+        assert abs(math.remainder(bearing, 2 * math.pi)) <= FRONT_CONE + 1e-9
+    assert FRONT_CONE == pytest.approx(math.radians(75.0))
 
 
 def test_plans_avoid_obstacles_and_are_seeded():

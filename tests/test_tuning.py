@@ -10,8 +10,22 @@ import torch
 
 import torchprox as tp
 from torchprox.scenarios import visit_group
-from torchprox.tuning import (ACTIONS, GRID_VALUES, N_ACTIONS, N_STATES, STAY, FeedbackReward, fis_gap, greedy_rollout, grid_steps,
-                              means_of, set_relationship_means, state_of, step)
+from torchprox.tuning import (
+    ACTIONS,
+    GRID_VALUES,
+    N_ACTIONS,
+    N_STATES,
+    STAY,
+    FeedbackReward,
+    check_state,
+    fis_gap,
+    greedy_rollout,
+    grid_steps,
+    means_of,
+    set_relationship_means,
+    state_of,
+    step,
+)
 
 
 def test_state_grid_round_trips_and_counts():
@@ -45,9 +59,12 @@ def test_off_grid_means_are_refused(bad):
 
 
 def test_bad_states_and_actions_are_refused():
-    for bad in (-1, 1331, 1.0, True):
-        with pytest.raises(tp.InvalidInputError, match="state"):
+    for bad in (-1, 1331, 1.0, True, None):
+        with pytest.raises(tp.InvalidInputError, match=r"state must be an int in \[0, 1331\)"):
             means_of(bad)
+        with pytest.raises(tp.InvalidInputError, match="state"):
+            check_state(bad)
+    assert check_state(np.int64(1330)) == 1330 and type(check_state(np.int16(7))) is int
     with pytest.raises(tp.InvalidInputError, match="action"):
         step(0, 27)
 

@@ -27,6 +27,7 @@ from .social import (
     PRIVATE_THRESHOLD,
     TABLE_3_1,
     People,
+    PersonTerms,
     SocialFIS,
     SocialModel,
     private_boundary,
@@ -37,7 +38,7 @@ __version__ = "0.1.0"
 __all__ = [
     "D_MAX", "FileFormatError", "GaussianMF", "Grid", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL",
     "Interrupted", "InvalidInputError", "MamdaniFIS", "MembershipFunction", "ModelFormatError", "OutputExistsError",
-    "PEOPLE_COLUMNS", "PRESETS", "PRIVATE_THRESHOLD", "People", "Rule", "SigmoidMF", "SocialFIS", "SocialModel",
+    "PEOPLE_COLUMNS", "PRESETS", "PRIVATE_THRESHOLD", "People", "PersonTerms", "Rule", "SigmoidMF", "SocialFIS", "SocialModel",
     "TABLE_3_1", "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid", "export_model",
     "load_model", "merge_static", "private_boundary", "read_json", "social_cost_map", "to_ros_costmap",
 ]

@@ -54,9 +54,9 @@ import torch
 
 from ._io import read_json
 from .errors import FileFormatError, InvalidInputError, TorchproxError
-from .validate import brief, finite_real
 from .scenarios import Scenario
 from .social import SocialModel
+from .validate import brief, check_instance, check_number, finite_real
 
 __all__ = ["ANSWERS", "MAX_NAME_LENGTH", "MAX_PARTICIPANTS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord",
            "Participant", "answer", "approach_scenario", "head_distance", "load_participants", "participants_document",
@@ -101,13 +101,8 @@ class Participant:
             raise InvalidInputError(f"Participant.name must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
                                     f"letters, digits, '-' or '_', got {brief(self.name)}")
         for field in ("gender", "relationship", "b_p", "b_i"):
-            v = getattr(self, field)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidInputError(f"Participant {self.name!r}: {field} must be a finite number, got {brief(v)}")
-        for field in ("gender", "relationship"):
-            if not 0.0 <= getattr(self, field) <= 1.0:
-                raise InvalidInputError(f"Participant {self.name!r}: {field} must lie in [0, 1], "
-                                        f"got {getattr(self, field)!r}")
+            check_number(f"Participant {self.name!r}: {field}", getattr(self, field),
+                         **({"lo": 0.0, "hi": 1.0} if field in ("gender", "relationship") else {}))
         if not 0.0 < self.b_p < self.b_i:
             raise InvalidInputError(f"Participant {self.name!r}: need 0 < B_p < B_i (m), got B_p={self.b_p!r}, "
                                     f"B_i={self.b_i!r}")
@@ -223,8 +218,7 @@ def answer(participant: Participant, distance: float) -> str:
 
 def approach_scenario(participant: Participant) -> Scenario:
     """The study's scenario for one participant (module docstring's geometry); task ``approach``."""
-    if not isinstance(participant, Participant):
-        raise InvalidInputError(f"participant must be a Participant, got {type(participant).__name__}")
+    check_instance("participant", participant, Participant)
     facing_robot = math.atan2(_START[1] - _PERSON_XY[1], _START[0] - _PERSON_XY[0])
     heading = math.remainder(facing_robot + _TURN, 2 * math.pi)
     people = torch.tensor([[*_PERSON_XY, 0.0, 0.0, heading, participant.gender, participant.relationship]],
@@ -242,7 +236,7 @@ def stop_pose(model: SocialModel, participant: Participant, robot=None) -> tuple
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     scenario = approach_scenario(participant)
     merged = planning_map(scenario, model, robot=robot)
-    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    head = robot.start_head_position(scenario)
     goal = approach_pose(model, scenario, 0, head, merged, scenario.start)
     if goal is None:  # a lone person in an empty room always has a free pose
         raise InvalidInputError(f"no free approach pose next to {participant.name!r}")
@@ -301,12 +295,9 @@ class ApproachFeedback:
     def __init__(self, participant: Participant, *, base: SocialModel | None = None, robot=None) -> None:
         from .robot import RobotModel
 
-        if not isinstance(participant, Participant):
-            raise InvalidInputError(f"participant must be a Participant, got {type(participant).__name__}")
-        self.participant = participant
-        self.base = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if base is None else base
-        if not isinstance(self.base, SocialModel):
-            raise InvalidInputError(f"base must be a SocialModel, got {type(self.base).__name__}")
+        self.participant = check_instance("participant", participant, Participant)
+        self.base = check_instance("base", SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+                                   if base is None else base, SocialModel)
         self.robot = RobotModel(dtype=torch.float64) if robot is None else robot
         self._records: dict[int, ApproachRecord] = {}
 
@@ -319,9 +310,9 @@ class ApproachFeedback:
         return len(self._records)
 
     def __call__(self, state) -> ApproachRecord:
-        from .tuning import _index, means_of
+        from .tuning import check_state, means_of
 
-        s = _index(state)
+        s = check_state(state)
         rec = self._records.get(s)
         if rec is None:
             rec = self._records[s] = self.evaluate(means_of(s))

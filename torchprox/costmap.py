@@ -15,13 +15,21 @@ from dataclasses import dataclass
 
 import torch
 
-from .validate import as_float_tensor, check_finite, check_range
 from .errors import InvalidInputError
 from .social import SocialModel, grid_gaussian_sum
+from .validate import as_float_tensor, check_finite, check_instance, check_number, check_range
 
 __all__ = [
-    "FREE_SPACE", "Grid", "INSCRIBED_OBSTACLE", "LETHAL_OBSTACLE", "MAX_GRID_CELLS", "MAX_NON_OBSTACLE", "grid_cells",
-    "merge_static", "social_cost_map", "to_ros_costmap",
+    "FREE_SPACE",
+    "INSCRIBED_OBSTACLE",
+    "LETHAL_OBSTACLE",
+    "MAX_GRID_CELLS",
+    "MAX_NON_OBSTACLE",
+    "Grid",
+    "grid_cells",
+    "merge_static",
+    "social_cost_map",
+    "to_ros_costmap",
 ]
 
 #: ``costmap_2d`` values: 0 free .. 252 highest non-obstacle cost, 253 inscribed, 254 lethal;
@@ -74,16 +82,14 @@ class Grid:
         if h * w > MAX_GRID_CELLS:
             raise InvalidInputError(f"a {h} x {w} grid has {h * w:.1e} cells, more than the {MAX_GRID_CELLS:,}-cell "
                                     "limit (torchprox.costmap.MAX_GRID_CELLS)")
-        if not (math.isfinite(self.resolution) and self.resolution > 0):
-            raise InvalidInputError(f"resolution must be a positive number of metres, got {self.resolution!r}")
+        check_number("resolution", self.resolution, lo=0.0, lo_open=True, what="a positive number of metres")
 
     @classmethod
     def from_size(cls, origin: tuple[float, float], size: tuple[float, float], resolution: float) -> Grid:
         """Grid covering ``size = (width_m, height_m)`` from ``origin`` (cells rounded up)."""
         if not all(math.isfinite(s) and s > 0 for s in size):
             raise InvalidInputError(f"size must be two positive widths (m), got {size!r}")
-        if not (math.isfinite(resolution) and resolution > 0):
-            raise InvalidInputError(f"resolution must be a positive number of metres, got {resolution!r}")
+        check_number("resolution", resolution, lo=0.0, lo_open=True, what="a positive number of metres")
         cells = grid_cells(size, resolution)
         if cells > MAX_GRID_CELLS:
             raise InvalidInputError(f"a {size[0]:g} m x {size[1]:g} m grid at resolution {resolution:g} m has "
@@ -124,13 +130,14 @@ def social_cost_map(
     cutoff: float | None = None,
     compiled: bool = False,
 ) -> torch.Tensor:
-    """The social cost (eq. 3.1) at every cell centre of ``grid``.
+    """The social cost ``F`` (eq. 3.1) at every cell centre of ``grid``.
 
     Args:
         model: a :class:`SocialModel`, or a sequence of them (parameter sets) stacked on a new
             leading dimension.
         people: (..., N, 7) people tensor (see :class:`SocialModel`); leading dims are scenes.
-        robot: (..., 2) robot floor position per scene (m), for the perception range.
+        robot: (..., 2) floor point (x, y) m of the robot's head frame per scene, from which the
+            perception range is measured (SPEC decision 14).
         grid: the :class:`Grid`.
         valid: optional (..., N) bool mask of real people (scenes padded to the same N).
         cutoff: optional cost below which a cell is set to 0 (like ROS' proxemic layer cutoff).
@@ -139,7 +146,23 @@ def social_cost_map(
             default evaluates ``model(people, cell_centres, robot)`` in cache-sized tiles.
 
     Returns:
-        (..., H, W) costs, or (P, ..., H, W) for P parameter sets.
+        (..., H, W) costs (dimensionless, ``A`` at a lone person's centre), or (P, ..., H, W)
+        for P parameter sets.
+
+    Raises:
+        InvalidInputError: ``model`` is neither a :class:`SocialModel` nor a non-empty sequence of
+            them, ``grid`` is not a :class:`Grid`, ``cutoff`` is negative or not finite, or
+            the model refuses ``people``, ``robot`` or ``valid``.
+
+    Examples:
+        >>> import torch
+        >>> from torchprox.social import SocialModel
+        >>> model = SocialModel.from_preset("thesis-initial")
+        >>> person = torch.tensor([[2.0, 1.5, 0.0, 0.0, 0.0, 0.0, 1.0]])  # x, y, vx, vy, heading, gender, rel.
+        >>> grid = Grid((0.0, 0.0), (30, 40), 0.1)  # 4 m x 3 m at 0.1 m
+        >>> cost = social_cost_map(model, person, torch.tensor([0.0, 1.5]), grid)
+        >>> tuple(cost.shape), round(cost.max().item(), 3)  # (H, W); the cells nearest the centre
+        ((30, 40), 0.99)
     """
     if not isinstance(model, SocialModel):
         models = list(model)
@@ -147,11 +170,9 @@ def social_cost_map(
             raise InvalidInputError("model must be a SocialModel or a non-empty sequence of SocialModel")
         return torch.stack([social_cost_map(m, people, robot, grid, valid=valid, cutoff=cutoff, compiled=compiled)
                             for m in models])
-    if not isinstance(grid, Grid):
-        raise InvalidInputError(f"grid must be a Grid, got {type(grid).__name__}")
-    if cutoff is not None and (isinstance(cutoff, bool) or not isinstance(cutoff, (int, float))
-                               or not (math.isfinite(cutoff) and cutoff >= 0)):
-        raise InvalidInputError(f"cutoff must be a non-negative cost, got {cutoff!r}")
+    check_instance("grid", grid, Grid)
+    if cutoff is not None:
+        check_number("cutoff", cutoff, lo=0.0, what="a non-negative cost")
     if compiled:
         xs, ys = grid.axes(model.dtype, model.device)
         terms = model.person_terms(people, robot)
@@ -225,9 +246,7 @@ def to_ros_costmap(
         occupancy: optional static map as in :func:`merge_static`.
         inscribed: optional (..., H, W) bool mask.
     """
-    if isinstance(max_cost, bool) or not isinstance(max_cost, (int, float)) or not (
-            math.isfinite(max_cost) and max_cost > 0):
-        raise InvalidInputError(f"max_cost must be a positive finite number, got {max_cost!r}")
+    check_number("max_cost", max_cost, lo=0.0, lo_open=True, what="a positive finite number")
     if not isinstance(cost, torch.Tensor) or not cost.is_floating_point():
         raise InvalidInputError("cost must be a floating-point tensor")
     if bool(torch.isnan(cost).any()):

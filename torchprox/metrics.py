@@ -29,15 +29,28 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .validate import as_array, as_number, as_path, as_point
-from .planning.objective import midpoint_samples
 from .errors import InvalidInputError
-from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, SocialModel, validate_people
+from .planning.objective import midpoint_samples
+from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, PersonTerms, SocialModel, validate_people
+from .validate import as_array, as_number, as_path, as_point, check_instance
 
 __all__ = [
-    "DEFAULT_STEP", "INTERACTION_THRESHOLD", "PERSON_RADIUS", "PRIVATE_THRESHOLD", "PathMetrics", "REWARD_EPS",
-    "ROBOT_RADIUS", "evaluate_path", "interaction_degree", "min_centre_distance", "normalised_distance",
-    "path_length_difference", "reward", "social_map_error", "threshold_radius", "unacceptable_degree",
+    "DEFAULT_STEP",
+    "INTERACTION_THRESHOLD",
+    "PERSON_RADIUS",
+    "PRIVATE_THRESHOLD",
+    "REWARD_EPS",
+    "ROBOT_RADIUS",
+    "PathMetrics",
+    "evaluate_path",
+    "interaction_degree",
+    "min_centre_distance",
+    "normalised_distance",
+    "path_length_difference",
+    "reward",
+    "social_map_error",
+    "threshold_radius",
+    "unacceptable_degree",
     "zone_fraction",
 ]
 
@@ -145,37 +158,35 @@ def _radii(n: int, private_threshold, interaction_threshold) -> tuple[np.ndarray
 
 
 def _model(true_model) -> SocialModel:
-    if not isinstance(true_model, SocialModel):
-        raise InvalidInputError(f"true_model must be a torchprox.SocialModel, got {type(true_model).__name__}")
-    return true_model
+    return check_instance("true_model", true_model, SocialModel, what="a torchprox.SocialModel")
 
 
 # ----------------------------------------------------------------------------------------------
 # geometry
 
 
-def _terms(people: torch.Tensor, robot_start: np.ndarray, model: SocialModel) -> dict[str, np.ndarray]:
-    """Per-person (N,) terms of the true model in float64 numpy (perception range from
-    ``robot_start``, decision 14)."""
+def _terms(people: torch.Tensor, robot_start: np.ndarray, model: SocialModel) -> PersonTerms:
+    """Per-person (N,) terms of the true model (perception range from ``robot_start``, decision
+    14): a :class:`~torchprox.social.PersonTerms` whose fields are float64 numpy arrays."""
     with torch.no_grad():
         t = model.person_terms(people, torch.as_tensor(robot_start, dtype=torch.float64))
-    return {k: v.detach().cpu().double().numpy() for k, v in t.items()}
+    return PersonTerms(*(v.detach().cpu().double().numpy() for v in t))
 
 
-def _frame(points: np.ndarray, t: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def _frame(points: np.ndarray, t: PersonTerms) -> tuple[np.ndarray, np.ndarray]:
     """Front and side offsets (..., N) of points (..., 2) in each person's frame (eqs. 3.3-3.4)."""
-    dx = points[..., None, 0] - t["x"]
-    dy = points[..., None, 1] - t["y"]
-    return dx * t["cos"] + dy * t["sin"], dy * t["cos"] - dx * t["sin"]
+    dx = points[..., None, 0] - t.x
+    dy = points[..., None, 1] - t.y
+    return dx * t.cos + dy * t.sin, dy * t.cos - dx * t.sin
 
 
-def _r2(front: np.ndarray, side: np.ndarray, t: dict[str, np.ndarray]) -> np.ndarray:
+def _r2(front: np.ndarray, side: np.ndarray, t: PersonTerms) -> np.ndarray:
     """``r_i^2 = 2 (beta_fr + beta_la)``, with the model's front/back choice (front > 0)."""
-    k_f = np.where(front > 0, t["k_front"], t["k_back"])
-    return 2.0 * (k_f * front * front + t["k_lat"] * side * side)
+    k_f = np.where(front > 0, t.k_front, t.k_back)
+    return 2.0 * (k_f * front * front + t.k_lat * side * side)
 
 
-def _min_r2_on_segments(p: np.ndarray, t: dict[str, np.ndarray]) -> np.ndarray:
+def _min_r2_on_segments(p: np.ndarray, t: PersonTerms) -> np.ndarray:
     """(N,) exact ``min_s r_i(s)^2`` over the polyline ``p``.
 
     On a segment ``a + u d`` (u in [0, 1]) the squared normalised distance is a quadratic in
@@ -192,9 +203,9 @@ def _min_r2_on_segments(p: np.ndarray, t: dict[str, np.ndarray]) -> np.ndarray:
     cands = [np.zeros_like(fa), np.ones_like(fa)]
     with np.errstate(divide="ignore", invalid="ignore"):
         cands.append(np.where(fd != 0, -fa / np.where(fd != 0, fd, 1.0), 0.0))  # crosses the lateral axis
-        for k in (t["k_front"], t["k_back"]):
-            alpha = k * fd * fd + t["k_lat"] * sd * sd
-            beta = k * fa * fd + t["k_lat"] * sa * sd
+        for k in (t.k_front, t.k_back):
+            alpha = k * fd * fd + t.k_lat * sd * sd
+            beta = k * fa * fd + t.k_lat * sa * sd
             cands.append(np.where(alpha > 0, -beta / np.where(alpha > 0, alpha, 1.0), 0.0))
     u = np.clip(np.stack(cands), 0.0, 1.0)  # (5, S, N)
     r2 = _r2(fa + u * fd, sa + u * sd, t)

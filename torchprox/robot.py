@@ -8,7 +8,8 @@ and the planners need from the robot:
   inscribed and circumscribed radii that planners inflate obstacles by;
 * :meth:`RobotModel.head_pose` / :meth:`RobotModel.head_floor_position`: the world pose of the
   head frame from the base pose and the head joint angles (forward kinematics, differentiable);
-  the floor point under the head is the ``robot`` argument of :class:`~torchprox.SocialModel`;
+  the floor point under the head is the ``robot`` argument of :class:`~torchprox.SocialModel`,
+  and :meth:`RobotModel.start_head_position` that point at a scenario's start;
 * :meth:`RobotModel.gaze_angles` / :meth:`RobotModel.distance_to`: the head angles that look at
   a person's face, and the perception range ``r_d`` from the head's floor point.
 
@@ -35,8 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from .validate import as_float_tensor, check_finite, check_last_dim, check_range
 from .errors import InvalidInputError, TorchproxError
+from .validate import as_float_tensor, check_finite, check_last_dim, check_range
 
 if TYPE_CHECKING:  # pragma: no cover
     from pytorch_kinematics.chain import Chain, SerialChain
@@ -462,6 +463,24 @@ class RobotModel:
         argument of :class:`~torchprox.SocialModel` (SPEC decision 14). For Pepper-like heads it
         does not depend on the head angles (the origin is on both head axes)."""
         return self.head_pose(base_pose, head_angles)[..., :2, 3]
+
+    def start_head_position(self, scenario) -> torch.Tensor:
+        """The floor point under the head frame with the base at a scenario's start (SPEC decision
+        14): where the perception range of the scenario's first map is measured from.
+
+        Args:
+            scenario: a :class:`~torchprox.scenarios.Scenario` (or anything with ``start``, a
+                pair (x m, y m), and ``yaw``, rad).
+
+        Returns:
+            (2,) floor point (x, y) m of the head frame with the base at ``scenario.start``
+            facing ``scenario.yaw``, zero head angles: :meth:`head_floor_position` of the base pose
+            ``[x, y, yaw]`` built in float64, in this model's dtype and device.
+
+        Raises:
+            InvalidInputError: a non-finite start or yaw.
+        """
+        return self.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
 
     def distance_to(self, base_pose, target_xy) -> torch.Tensor:
         """Floor distance (...,) m from the head's floor point (zero head angles) to

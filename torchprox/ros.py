@@ -62,6 +62,7 @@ from .costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, social_cost_map, to_ro
 from .errors import InvalidInputError, OutputExistsError
 from .scenarios import Scenario
 from .social import SocialModel
+from .validate import check_bool, check_instance
 
 __all__ = ["FREE_THRESH", "MAP_MODE", "MAX_SOCIAL_COST", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros",
            "map_yaml", "nav2_costs_from_pgm", "nav2_layer_params", "obstacle_image", "read_pgm", "ros_cost_image",
@@ -78,19 +79,21 @@ MAX_SOCIAL_COST = 250
 SOCIAL_MAP_TOPIC = "/torchprox/social_map"
 
 
+def _check_model(model) -> SocialModel:
+    """``model``, which must be a :class:`SocialModel` (the ros export needs the people's costs)."""
+    return check_instance("model", model, SocialModel, what="a SocialModel (the ros export needs one)")
+
+
 def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.ndarray:
     """(H, W) uint8 image, row 0 at the top: the scenario's social costs seen from its start
     (perception range from the head frame's floor point, SPEC decision 14) in ``costmap_2d``
     values capped at :data:`MAX_SOCIAL_COST`, its obstacles lethal (254)."""
-    from .planning.tasks import _head
     from .robot import RobotModel
 
-    if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"the ros export needs a SocialModel, got {type(model).__name__}")
-    if not isinstance(scenario, Scenario):
-        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    _check_model(model)
+    check_instance("scenario", scenario, Scenario)
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    head = _head(robot, scenario.start, scenario.yaw)
+    head = robot.start_head_position(scenario)
     with torch.no_grad():
         cost = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), scenario.grid())
     ros = to_ros_costmap(cost.double().cpu(), max_cost=float(model.amplitude.detach()),
@@ -101,8 +104,7 @@ def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.
 
 def obstacle_image(scenario: Scenario) -> np.ndarray:
     """(H, W) uint8 image, row 0 at the top: the scenario's obstacles lethal (254), the rest free (0)."""
-    if not isinstance(scenario, Scenario):
-        raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    check_instance("scenario", scenario, Scenario)
     occ = scenario.occupancy()
     return np.ascontiguousarray(np.where(occ, LETHAL_OBSTACLE, 0).astype(np.uint8)[::-1])
 
@@ -112,10 +114,9 @@ def write_pgm(path: str | os.PathLike, image: np.ndarray) -> Path:
     img = np.asarray(image)
     if img.ndim != 2 or img.dtype != np.uint8 or img.size == 0:
         raise InvalidInputError(f"image must be a non-empty (H, W) uint8 array, got {img.dtype} {img.shape}")
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii"))
-            fh.write(img.tobytes())
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii"))
+        fh.write(img.tobytes())
     return Path(path)
 
 
@@ -193,8 +194,7 @@ def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml
     resolved here). A relative path is opened by map_server and the node relative to their
     working directory, not to this file's folder (module docstring, Paths): :func:`export_ros`
     writes bare file names, or names under its ``map_dir``."""
-    if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"the ros export needs a SocialModel, got {type(model).__name__}")
+    _check_model(model)
     amplitude = float(model.amplitude.detach())
     q = json.dumps  # a YAML-safe quoted string
     return f"""# Nav2 parameters: torchprox social costs as a costmap layer (docs/deploy.md)
@@ -277,8 +277,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
             map_dir = os.fspath(map_dir)
         if not isinstance(map_dir, str) or not map_dir.strip() or any(ch in map_dir for ch in "\n\r\0"):
             raise InvalidInputError(f"map_dir must be a non-empty folder path (on the robot), got {map_dir!r}")
-    if not isinstance(overwrite, (bool, np.bool_)):
-        raise InvalidInputError(f"overwrite must be a bool, got {overwrite!r}")
+    check_bool("overwrite", overwrite)
     out = Path(out)
     if not overwrite:
         for name in names:

@@ -9,16 +9,16 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import torch
 from torch import nn
 from torch.nn.utils import parametrize
 
-from .validate import as_float_tensor, check_finite, check_last_dim, check_range, tracing
 from .errors import InvalidInputError
 from .fis import MamdaniFIS, Rule, Variable
 from .membership import GaussianMF, MembershipFunction, Positive, SigmoidMF, mf_from_spec, value
+from .validate import as_float_tensor, check_finite, check_instance, check_last_dim, check_number, check_range, tracing
 
 __all__ = [
     "D_MAX",
@@ -28,10 +28,11 @@ __all__ = [
     "PEOPLE_COLUMNS",
     "PRESETS",
     "PRIVATE_THRESHOLD",
+    "TABLE_3_1",
     "People",
+    "PersonTerms",
     "SocialFIS",
     "SocialModel",
-    "TABLE_3_1",
     "private_boundary",
 ]
 
@@ -145,7 +146,7 @@ class SocialFIS(MamdaniFIS):
     cast to the module's) -> lateral spread (m), broadcast shape.
     """
 
-    TERM_NAMES = {
+    TERM_NAMES: ClassVar[dict[str, tuple[str, ...]]] = {
         "gender": ("M", "Fe"),
         "distance": ("Near", "Far"),
         "relationship": ("Fam", "Acq", "Str"),
@@ -223,7 +224,7 @@ class SocialFIS(MamdaniFIS):
             spread=out, resolution=int(spec["resolution"]), default=float(spec["default"]), **kwargs,
         )
 
-    def forward(self, gender, distance, relationship) -> torch.Tensor:  # noqa: D102 (class doc)
+    def forward(self, gender, distance, relationship) -> torch.Tensor:
         return super().forward(gender, distance, relationship)
 
     @property
@@ -301,6 +302,67 @@ def validate_people(people: torch.Tensor) -> None:
     check_range("people[..., 6] (relationship)", people[..., 6], 0.0, 1.0)
 
 
+class PersonTerms(NamedTuple):
+    """Per-person quantities of the cost (eqs. 3.2-3.6, 3.11), as :meth:`SocialModel.person_terms`
+    returns them: every field has the people's shape ``(..., N)``.
+
+    ``k_*`` are the exponent coefficients ``1 / (2 sigma^2)`` (1/m^2): person i's own cost at a
+    point ``front`` m ahead of them along their heading and ``side`` m to their left is
+    ``A exp(-(k_f front^2 + k_lat side^2))`` with ``k_f = k_front`` where ``front > 0``, else
+    ``k_back`` (eqs. 3.2-3.4, SPEC decision 3).
+
+    A NamedTuple, so that ``torch.compile`` and the ONNX export trace through it; fields are read
+    by name (``terms.sigma_s``) and replaced with ``terms._replace(sigma_s=..., k_lat=...)``.
+
+    Attributes:
+        x: (..., N) person's position x_i, m (world frame).
+        y: (..., N) person's position y_i, m.
+        cos: (..., N) ``cos(theta_i)`` of the heading theta_i (eq. 3.3), dimensionless.
+        sin: (..., N) ``sin(theta_i)``, dimensionless.
+        k_back: (..., N) ``1 / (2 sigma_f0^2)`` behind the person (eq. 3.6, decision 3), 1/m^2.
+        k_front: (..., N) ``1 / (2 sigma_f^2)`` in front, ``sigma_f = sigma_f0 (1 + f_f v_i)``
+            (eqs. 3.5-3.6), 1/m^2.
+        k_lat: (..., N) ``1 / (2 sigma_s^2)`` laterally (eqs. 3.4, 3.11), 1/m^2.
+        sigma_s: (..., N) lateral spread ``sigma_s`` from the FIS (eq. 3.11, decision 14), m.
+        sigma_front: (..., N) frontal spread in front of the person ``sigma_f`` (eq. 3.6), m.
+    """
+
+    x: torch.Tensor
+    y: torch.Tensor
+    cos: torch.Tensor
+    sin: torch.Tensor
+    k_back: torch.Tensor
+    k_front: torch.Tensor
+    k_lat: torch.Tensor
+    sigma_s: torch.Tensor
+    sigma_front: torch.Tensor
+
+    def spread_along(self, bearing) -> torch.Tensor:
+        """The spread in front of each person along ``bearing`` (eqs. 3.3-3.4):
+        ``s(phi) = (cos^2 phi / sigma_front^2 + sin^2 phi / sigma_s^2)^(-1/2)``.
+
+        A point ``d`` m from person i along bearing ``phi`` lies at normalised distance
+        ``d / s(phi)`` (``sigma_front`` applies: meant for bearings in front, ``|phi| <= pi/2``).
+
+        Args:
+            bearing: ``phi``, rad, relative to each person's heading: a tensor broadcastable to
+                (..., N), or one real number for everyone (then ``cos^2`` and ``sin^2`` are taken in
+                Python floats).
+
+        Returns:
+            (..., N) tensor (broadcast shape), metres; differentiable in the spreads.
+
+        Raises:
+            InvalidInputError: ``bearing`` is neither a tensor nor a finite real number.
+        """
+        if isinstance(bearing, torch.Tensor):
+            c2, s2 = torch.cos(bearing) ** 2, torch.sin(bearing) ** 2
+        else:
+            phi = check_number("bearing", bearing)
+            c2, s2 = math.cos(phi) ** 2, math.sin(phi) ** 2
+        return (c2 / self.sigma_front**2 + s2 / self.sigma_s**2).rsqrt()
+
+
 class SocialModel(nn.Module):
     """Social cost of a group of people at query points (eqs. 3.1-3.6, 3.11).
 
@@ -315,15 +377,31 @@ class SocialModel(nn.Module):
 
     Args:
         fis: the :class:`SocialFIS` (held as ``self.fis``); ``thesis-initial`` when None.
-        sigma_f0: rear/standing frontal spread in m (> 0; default 0.45, private boundary 0.9 m).
+        sigma_f0: rear/standing frontal spread in m (> 0.001; default 0.45, private boundary 0.9 m).
         f_f: speed normalisation factor in s/m (>= 0; default 0.8).
-        amplitude: ``A``, the cost at a lone person's centre (> 0; default 1).
+        amplitude: ``A``, the cost at a lone person's centre (> 1e-6; default 1).
         dtype, device: of the module (default: those of ``fis``).
 
-    Call: ``model(people, points, robot)``; ``people`` (..., N, 7) ``[x m, y m, vx m/s, vy m/s,
-    heading rad, gender 0..1, relationship 0..1]`` (or :class:`People`), ``points`` (..., M, 2) m,
-    ``robot`` (..., 2) m, the floor position of the robot's head frame; leading dims broadcast.
-    Returns the cost (..., M). ``valid`` (..., N) bool optionally masks padded people.
+    Raises:
+        InvalidInputError: ``fis`` is not a :class:`SocialFIS`, or a number is out of range.
+
+    Call: ``model(people, points, robot, valid=None)`` (:meth:`forward`): ``people`` (..., N, 7)
+    ``[x m, y m, vx m/s, vy m/s, heading rad, gender 0..1, relationship 0..1]`` (or
+    :class:`People`), ``points`` (..., M, 2) m, ``robot`` (..., 2) m, the floor position of the
+    robot's head frame; leading dims broadcast. Returns the cost (..., M), dimensionless.
+    ``valid`` (..., N) bool optionally masks padded people.
+
+    Examples:
+        >>> import torch
+        >>> model = SocialModel.from_preset("thesis-initial")
+        >>> man = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])  # at the origin, male stranger
+        >>> robot = torch.tensor([5.0, 0.0])  # 5 m away: "Far"
+        >>> terms = model.person_terms(man, robot)
+        >>> round(terms.sigma_s.item(), 3)  # lateral spread sigma_s (m), the PA set
+        0.994
+        >>> cost = model(man, torch.tensor([[0.0, 0.0], [0.0, 2 * terms.sigma_s.item()]]), robot)
+        >>> [round(c, 4) for c in cost.tolist()]  # A at the centre, exp(-2) A at B_p to the side
+        [1.0, 0.1353]
     """
 
     def __init__(
@@ -337,21 +415,17 @@ class SocialModel(nn.Module):
         device: torch.device | str | None = None,
     ) -> None:
         super().__init__()
-        self.fis = SocialFIS() if fis is None else fis
-        if not isinstance(self.fis, SocialFIS):
-            raise InvalidInputError(f"fis must be a SocialFIS, got {type(self.fis).__name__}")
+        self.fis = check_instance("fis", SocialFIS() if fis is None else fis, SocialFIS)
         target = {"dtype": dtype or self.fis.dtype, "device": device or self.fis.device}
-        for name, v, lo, strict in (("sigma_f0", sigma_f0, 1e-3, True), ("f_f", f_f, 0.0, False),
-                                    ("amplitude", amplitude, 1e-6, True)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
-                    v <= lo if strict else v < lo):
-                raise InvalidInputError(f"{name} must be a finite number {'>' if strict else '>='} {lo}, got {v!r}")
+        sigma_f0 = check_number("sigma_f0", sigma_f0, lo=1e-3, lo_open=True)
+        f_f = check_number("f_f", f_f, lo=0.0)
+        amplitude = check_number("amplitude", amplitude, lo=1e-6, lo_open=True)
         f64 = torch.float64  # built in float64, cast once to the target dtype below
-        self.sigma_f0 = nn.Parameter(torch.tensor(float(sigma_f0), dtype=f64))
+        self.sigma_f0 = nn.Parameter(torch.tensor(sigma_f0, dtype=f64))
         parametrize.register_parametrization(self, "sigma_f0", Positive(1e-3))
-        self.f_f = nn.Parameter(torch.tensor(float(f_f), dtype=f64))
+        self.f_f = nn.Parameter(torch.tensor(f_f, dtype=f64))
         parametrize.register_parametrization(self, "f_f", NonNegative())
-        self.amplitude = nn.Parameter(torch.tensor(float(amplitude), dtype=f64))
+        self.amplitude = nn.Parameter(torch.tensor(amplitude, dtype=f64))
         parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
         self.to(**target)
 
@@ -359,8 +433,20 @@ class SocialModel(nn.Module):
     def from_preset(
         cls, name: str, *, resolution: int = 1000, method: str = "sorted", dtype=None, device=None, **kwargs: Any
     ) -> SocialModel:
-        """``"thesis-initial"`` or ``"thesis-truth"``: the same model but for the relationship
-        means (SPEC decision 7); other kwargs (sigma_f0, f_f, amplitude) go to ``__init__``."""
+        """A model with the :class:`SocialFIS` of a preset (SPEC decision 7, thesis §4.3.1).
+
+        Args:
+            name: ``"thesis-initial"`` or ``"thesis-truth"``: the same model but for the
+                relationship means.
+            resolution, method, dtype, device: go to :class:`SocialFIS`.
+            **kwargs: ``sigma_f0``, ``f_f``, ``amplitude``, for ``__init__``.
+
+        Returns:
+            The :class:`SocialModel`, in the FIS's dtype and device.
+
+        Raises:
+            InvalidInputError: an unknown preset, or a bad argument.
+        """
         fis = SocialFIS.from_preset(name, resolution=resolution, method=method, dtype=dtype, device=device)
         return cls(fis, **kwargs)
 
@@ -377,10 +463,43 @@ class SocialModel(nn.Module):
         return {"fis": self.fis.spec(), "sigma_f0": value(self.sigma_f0), "f_f": value(self.f_f),
                 "amplitude": value(self.amplitude)}
 
-    def person_terms(self, people, robot) -> dict[str, torch.Tensor]:
-        """Per-person quantities (each (..., N)) that the cost needs: position, heading cosine and
-        sine, ``1/(2 sigma^2)`` behind, in front and laterally, and the lateral spread itself."""
-        people = self._people(people)
+    def check_people(self, people) -> torch.Tensor:
+        """``people`` as a checked tensor of the model's dtype and device (:func:`validate_people`).
+
+        Args:
+            people: (..., N, 7) ``[x m, y m, vx m/s, vy m/s, heading rad, gender 0..1,
+                relationship 0..1]`` (:data:`PEOPLE_COLUMNS`), any float tensor or nested
+                sequence, or a :class:`People`.
+
+        Returns:
+            (..., N, 7) tensor in the model's dtype, on its device.
+
+        Raises:
+            InvalidInputError: not a float tensor of shape (..., N, 7), a NaN or infinite value,
+                or gender or relationship outside [0, 1].
+        """
+        if isinstance(people, People):
+            people = people.tensor()
+        people = as_float_tensor("people", people, self.dtype, self.device)
+        validate_people(people)
+        return people
+
+    def person_terms(self, people, robot) -> PersonTerms:
+        """Per-person quantities that the cost needs (eqs. 3.3-3.6, 3.11).
+
+        Args:
+            people: (..., N, 7) people (:meth:`check_people`).
+            robot: (..., 2) floor point (x, y) m of the robot's head frame, from which each
+                person's perception range ``r_d`` is measured (SPEC decision 14).
+
+        Returns:
+            :class:`PersonTerms`, every field (..., N): position, heading cosine and sine,
+            ``1/(2 sigma^2)`` behind, in front and laterally, and the lateral and frontal spreads.
+
+        Raises:
+            InvalidInputError: bad ``people`` or ``robot``, or leading dims that do not broadcast.
+        """
+        people = self.check_people(people)
         robot = as_float_tensor("robot", robot, self.dtype, self.device)
         check_last_dim("robot", robot, 2, "x m, y m")
         check_finite("robot", robot)
@@ -390,20 +509,34 @@ class SocialModel(nn.Module):
         dist = torch.linalg.vector_norm(people[..., 0:2] - robot[..., None, :], dim=-1)  # decision 14
         sigma_s = self.fis(people[..., 5], dist, people[..., 6])
         sigma_front = self.sigma_f0 * (1.0 + self.f_f * speed)  # eq. 3.6, decision 3
-        return {
-            "x": px, "y": py, "cos": torch.cos(people[..., 4]), "sin": torch.sin(people[..., 4]),
-            "k_back": 0.5 / self.sigma_f0**2 * torch.ones_like(px), "k_front": 0.5 / sigma_front**2,
-            "k_lat": 0.5 / sigma_s**2, "sigma_s": sigma_s, "sigma_front": sigma_front,
-        }
+        return PersonTerms(
+            x=px, y=py, cos=torch.cos(people[..., 4]), sin=torch.sin(people[..., 4]),
+            k_back=0.5 / self.sigma_f0**2 * torch.ones_like(px), k_front=0.5 / sigma_front**2,
+            k_lat=0.5 / sigma_s**2, sigma_s=sigma_s, sigma_front=sigma_front,
+        )
 
     def forward(self, people, points, robot, valid: torch.Tensor | None = None) -> torch.Tensor:
+        """The cost ``F = sum_i f_i`` (eqs. 3.1-3.2) at ``points``.
+
+        Args:
+            people: (..., N, 7) people (:meth:`check_people`).
+            points: (..., M, 2) query points (x, y), m.
+            robot: (..., 2) floor point of the robot's head frame, m (perception range, decision 14).
+            valid: optional (..., N) bool; False marks a padded person, who costs nothing.
+
+        Returns:
+            (..., M) cost, dimensionless (``A`` at a lone person's centre).
+
+        Raises:
+            InvalidInputError: a bad argument, or leading dims that do not broadcast.
+        """
         terms = self.person_terms(people, robot)
         points = as_float_tensor("points", points, self.dtype, self.device)
         if points.dim() < 2:
             raise InvalidInputError(f"points must have shape (..., M, 2), got {tuple(points.shape)}")
         check_last_dim("points", points, 2, "x m, y m")
         check_finite("points", points)
-        _check_leading("people", terms["x"].shape[:-1], "points", points.shape[:-2])
+        _check_leading("people", terms.x.shape[:-1], "points", points.shape[:-2])
         amp = self.amplitudes(terms, valid)
         n = amp.shape[-1]
         m = points.shape[-2]
@@ -413,9 +546,21 @@ class SocialModel(nn.Module):
         # Tiles of points keep the (..., m, N) temporaries cache-resident (experiments/bench_costmap.py).
         return torch.cat([_gaussian_sum(p, terms, amp) for p in points.split(chunk, dim=-2)], -1)
 
-    def amplitudes(self, terms: dict[str, torch.Tensor], valid: torch.Tensor | None = None) -> torch.Tensor:
-        """(..., N) per-person amplitude: ``A``, or 0 where ``valid`` (bool (..., N)) is False."""
-        amp = self.amplitude * torch.ones_like(terms["x"])
+    def amplitudes(self, terms: PersonTerms, valid: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-person amplitude ``A_i`` of eq. 3.2.
+
+        Args:
+            terms: the :class:`PersonTerms` of the people, (..., N).
+            valid: optional (..., N) bool mask of real people.
+
+        Returns:
+            (..., N): ``A``, or 0 where ``valid`` is False.
+
+        Raises:
+            InvalidInputError: ``valid`` is not a bool tensor (..., N), or its leading dims do not
+                broadcast with the people's.
+        """
+        amp = self.amplitude * torch.ones_like(terms.x)
         if valid is None:
             return amp
         if not isinstance(valid, torch.Tensor) or valid.dtype != torch.bool or valid.shape[-1:] != amp.shape[-1:]:
@@ -423,13 +568,6 @@ class SocialModel(nn.Module):
                                     f"{getattr(valid, 'dtype', type(valid))} {tuple(getattr(valid, 'shape', ()))}")
         _check_leading("people", amp.shape[:-1], "valid", valid.shape[:-1])
         return amp * valid.to(device=amp.device, dtype=amp.dtype)
-
-    def _people(self, people) -> torch.Tensor:
-        if isinstance(people, People):
-            people = people.tensor()
-        people = as_float_tensor("people", people, self.dtype, self.device)
-        validate_people(people)
-        return people
 
 
 _CHUNK_ELEMENTS = 1 << 16
@@ -440,27 +578,35 @@ def _check_leading(name_a: str, a: torch.Size, name_b: str, b: torch.Size) -> No
     try:
         torch.broadcast_shapes(a, b)
     except RuntimeError:
-        raise InvalidInputError(f"leading dims of {name_a} {tuple(a)} and {name_b} {tuple(b)} do not broadcast") from None
+        raise InvalidInputError(f"leading dims of {name_a} {tuple(a)} and {name_b} {tuple(b)} "
+                                "do not broadcast") from None
 
 
-def grid_gaussian_sum(
-    xs: torch.Tensor, ys: torch.Tensor, t: dict[str, torch.Tensor], amp: torch.Tensor
-) -> torch.Tensor:
-    """The same sum on a grid of columns ``xs`` (W,) and rows ``ys`` (H,) -> (..., H, W).
+def grid_gaussian_sum(xs: torch.Tensor, ys: torch.Tensor, t: PersonTerms, amp: torch.Tensor) -> torch.Tensor:
+    """The cost ``sum_i amp_i exp(-(beta_fr + beta_la))`` (eqs. 3.1-3.4) on a grid.
 
     On a grid, ``d cos(theta - theta_i)`` is a column term plus a row term (and so is the
     lateral offset), so no per-cell offsets are formed. Eagerly this materialises (..., N, H, W)
     temporaries; under ``torch.compile`` it fuses into one pass, the fastest route
     (``social_cost_map(..., compiled=True)``).
+
+    Args:
+        xs: (W,) the columns' x, m.
+        ys: (H,) the rows' y, m.
+        t: the people's :class:`PersonTerms`, (..., N).
+        amp: (..., N) amplitudes (:meth:`SocialModel.amplitudes`).
+
+    Returns:
+        (..., H, W) cost, dimensionless.
     """
-    c, s = t["cos"][..., :, None], t["sin"][..., :, None]
-    dx = xs - t["x"][..., :, None]  # (..., N, W)
-    dy = ys - t["y"][..., :, None]  # (..., N, H)
+    c, s = t.cos[..., :, None], t.sin[..., :, None]
+    dx = xs - t.x[..., :, None]  # (..., N, W)
+    dy = ys - t.y[..., :, None]  # (..., N, H)
     front = (dy * s)[..., :, :, None] + (dx * c)[..., :, None, :]  # (..., N, H, W)
     side = (dy * c)[..., :, :, None] - (dx * s)[..., :, None, :]
     # exp(-x) as exp2(-x log2 e), the log2 e folded into the per-person coefficients: one multiply
     # fewer per cell-person, about 12 % faster compiled (experiments/bench_costmap.py)
-    k_front, k_back, k_lat = (_LOG2E * t[k][..., :, None, None] for k in ("k_front", "k_back", "k_lat"))
+    k_front, k_back, k_lat = (_LOG2E * k[..., :, None, None] for k in (t.k_front, t.k_back, t.k_lat))
     k_f = torch.where(front > 0, k_front, k_back)
     e = torch.exp2(-(k_f * front * front + k_lat * side * side))
     return (amp[..., :, None, None] * e).sum(-3)
@@ -469,13 +615,13 @@ def grid_gaussian_sum(
 _LOG2E = 1.4426950408889634
 
 
-def _gaussian_sum(points: torch.Tensor, t: dict[str, torch.Tensor], amp: torch.Tensor) -> torch.Tensor:
+def _gaussian_sum(points: torch.Tensor, t: PersonTerms, amp: torch.Tensor) -> torch.Tensor:
     """sum_i amp_i exp(-(beta_fr + beta_la)) for points (..., m, 2) -> (..., m)."""
-    dx = points[..., :, None, 0] - t["x"][..., None, :]  # (..., m, N)
-    dy = points[..., :, None, 1] - t["y"][..., None, :]
-    c, s = t["cos"][..., None, :], t["sin"][..., None, :]
+    dx = points[..., :, None, 0] - t.x[..., None, :]  # (..., m, N)
+    dy = points[..., :, None, 1] - t.y[..., None, :]
+    c, s = t.cos[..., None, :], t.sin[..., None, :]
     front = dx * c + dy * s  # d cos(theta - theta_i)
     side = dy * c - dx * s  # d sin(theta - theta_i)
-    k_f = torch.where(front > 0, t["k_front"][..., None, :], t["k_back"][..., None, :])
-    e = torch.exp(-(k_f * front.square() + t["k_lat"][..., None, :] * side.square()))
+    k_f = torch.where(front > 0, t.k_front[..., None, :], t.k_back[..., None, :])
+    e = torch.exp(-(k_f * front.square() + t.k_lat[..., None, :] * side.square()))
     return torch.matmul(e, amp[..., :, None]).squeeze(-1)

@@ -59,11 +59,13 @@ from .export import model_from_document, model_to_document
 from .metrics import REWARD_EPS, reward, social_map_error
 from .planning.objective import DEFAULT_COST_WEIGHT
 from .scenarios import Scenario, builtin_scenario
-from .social import SocialModel
+from .social import PersonTerms, SocialModel
+from .validate import check_choice, check_instance, check_int, check_number, finite_real
 
 __all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
-           "RewardRecord", "approach_errors", "default_cache_dir", "feedback_surrogate", "fis_gap", "greedy_rollout",
-           "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of", "step"]
+           "RewardRecord", "approach_errors", "check_state", "default_cache_dir", "feedback_surrogate", "fis_gap",
+           "greedy_rollout", "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of",
+           "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
 RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
@@ -83,10 +85,19 @@ _RECORD_FIELDS = ("means", "reward", "interaction_degree", "unacceptable_degree"
                   "success")
 
 
-def _index(state) -> int:
-    if isinstance(state, (bool, np.bool_)) or not isinstance(state, (int, np.integer)) or not 0 <= state < N_STATES:
-        raise InvalidInputError(f"state must be an int in [0, {N_STATES}), got {state!r}")
-    return int(state)
+def check_state(state) -> int:
+    """A grid state index, checked (module docstring, State grid).
+
+    Args:
+        state: a Python or numpy int in ``[0, N_STATES)`` (a bool is refused).
+
+    Returns:
+        The index as a Python int.
+
+    Raises:
+        InvalidInputError: ``state`` is not such an int.
+    """
+    return check_int("state", state, at_least=0, at_most=N_STATES - 1, what=f"an int in [0, {N_STATES})")
 
 
 def state_of(means) -> int:
@@ -104,22 +115,21 @@ def state_of(means) -> int:
 
 def means_of(state) -> np.ndarray:
     """(3,) float64 means ``(mu_Fam, mu_Acq, mu_Str)`` of a state index."""
-    s = _index(state)
+    s = check_state(state)
     return GRID_VALUES[[s // 121, s // 11 % 11, s % 11]].copy()
 
 
 def grid_steps(a, b) -> int:
     """Chebyshev distance between two states in grid steps: the fewest actions from one to the
     other (each action moves every mean by at most one step)."""
-    return int(round(float(np.abs(means_of(a) - means_of(b)).max()) * 10))
+    return round(float(np.abs(means_of(a) - means_of(b)).max()) * 10)
 
 
 def step(state, action) -> int:
     """The state after ``action`` (decision 13: a mean pushed past 0 or 1 stays at the bound)."""
-    s = _index(state)
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < N_ACTIONS:
-        raise InvalidInputError(f"action must be an int in [0, {N_ACTIONS}), got {action!r}")
-    i = np.array([s // 121, s // 11 % 11, s % 11]) + ACTIONS[int(action)]
+    s = check_state(state)
+    a = check_int("action", action, at_least=0, at_most=N_ACTIONS - 1, what=f"an int in [0, {N_ACTIONS})")
+    i = np.array([s // 121, s // 11 % 11, s % 11]) + ACTIONS[a]
     i = np.clip(i, 0, 10)
     return int(i[0] * 121 + i[1] * 11 + i[2])
 
@@ -127,8 +137,7 @@ def step(state, action) -> int:
 def set_relationship_means(model: SocialModel, means) -> SocialModel:
     """A copy of ``model`` whose relationship means (Fam, Acq, Str) are ``means`` (any reals;
     the grid is the RL learners' business); everything else is kept."""
-    if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
+    check_instance("model", model, SocialModel)
     m = np.asarray(means, dtype=np.float64)
     if m.shape != (3,) or not np.isfinite(m).all():
         raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
@@ -140,34 +149,41 @@ def set_relationship_means(model: SocialModel, means) -> SocialModel:
 
 
 def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> torch.Tensor:
-    """(N,) ``r_i - 2.5``: how far, in person ``i``'s own true spreads, the robot stops from where
-    it should, when it approaches to the estimated normalised distance
+    """How far, in each person's own true spreads, the robot stops from where it should.
+
+    The robot approaches to the estimated normalised distance
     :data:`~torchprox.planning.tasks.APPROACH_RADIUS` (2.5, between ``B_p`` at 2 and ``B_i`` at 3)
-    along a fixed bearing. Differentiable in ``model``'s parameters (docs/learning.md §6).
+    along a fixed bearing ``phi_i``: the robot's as seen from person ``i`` relative to their
+    heading, clipped to the front cone :data:`~torchprox.planning.tasks.FRONT_CONE` (+-75
+    degrees) in which approach poses are chosen. With ``s(phi)`` the spread along that bearing
+    (eqs. 3.3-3.4, :meth:`~torchprox.social.PersonTerms.spread_along`), the estimated pose lies
+    at ``d_i = 2.5 s(phi_i; est)`` and the truth measures it at ``r_i = d_i / s(phi_i; true)``.
 
-    The bearing ``phi_i`` is the robot's (``robot``, (2,) m, the viewpoint that also gives the
-    perception range) as seen from person ``i`` relative to their heading, clipped to the front
-    cone of +-75 degrees in which approach poses are chosen.
-    With ``s(phi; sigma_f, sigma_s) = (cos^2 phi / sigma_f^2 + sin^2 phi / sigma_s^2)^(-1/2)``,
-    the spread along that bearing (eqs. 3.3-3.4), the estimated pose lies at
-    ``d_i = 2.5 s(phi_i; est)`` and the truth measures it at ``r_i = d_i / s(phi_i; true)``."""
-    from .planning.tasks import APPROACH_RADIUS, _FRONT_CONE
+    Args:
+        model: the robot's estimate; the result is differentiable in its parameters
+            (docs/learning.md §6).
+        truth: the people's true model (evaluated without gradients).
+        people: (N, 7) people (:meth:`~torchprox.social.SocialModel.check_people`).
+        robot: (2,) m, the viewpoint: it gives the bearings and the perception range.
 
-    people = model._people(people)
+    Returns:
+        (N,) ``r_i - 2.5`` (normalised distance, dimensionless), in ``model``'s dtype.
+
+    Raises:
+        InvalidInputError: bad ``people`` or ``robot``.
+    """
+    from .planning.tasks import APPROACH_RADIUS, FRONT_CONE
+
+    people = model.check_people(people)
     robot = torch.as_tensor(robot, dtype=model.dtype, device=model.device)
     est = model.person_terms(people, robot)
     with torch.no_grad():
         tru = truth.person_terms(people.to(truth.dtype), robot.to(truth.dtype))
         bearing = torch.atan2(robot[1] - people[:, 1], robot[0] - people[:, 0]) - people[:, 4]
         phi = torch.remainder(bearing + math.pi, 2 * math.pi) - math.pi
-        phi = phi.clamp(-_FRONT_CONE, _FRONT_CONE)  # within the cone: the front spread applies
-    c2, s2 = torch.cos(phi) ** 2, torch.sin(phi) ** 2
-
-    def along(t: dict[str, torch.Tensor]) -> torch.Tensor:
-        return (c2 / t["sigma_front"] ** 2 + s2 / t["sigma_s"] ** 2).rsqrt()
-
-    d = APPROACH_RADIUS * along(est)
-    return d / along({k: v.to(d.dtype) for k, v in tru.items()}) - APPROACH_RADIUS
+        phi = phi.clamp(-FRONT_CONE, FRONT_CONE)  # within the cone: the front spread applies
+    d = APPROACH_RADIUS * est.spread_along(phi)
+    return d / PersonTerms(*(v.to(d.dtype) for v in tru)).spread_along(phi) - APPROACH_RADIUS
 
 
 def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, max_distance: float = 8.0,
@@ -178,16 +194,12 @@ def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, m
     relationship in [0, 1], from a generator seeded with ``seed`` (the same inputs on every
     call). The inputs are drawn in float64; each FIS evaluates them in its own dtype, and the
     difference is taken in float64, without gradients. 0 when the two FIS agree everywhere."""
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise InvalidInputError(f"samples must be an int >= 1, got {samples!r}")
-    if isinstance(max_distance, bool) or not (isinstance(max_distance, (int, float)) and 0 < max_distance < math.inf):
-        raise InvalidInputError(f"max_distance must be a finite number > 0, got {max_distance!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
-        raise InvalidInputError(f"seed must be an int in [0, 2**63), got {seed!r}")
-    for label, m in (("model", model), ("truth", truth)):
-        if not isinstance(m, SocialModel):
-            raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
-    g = torch.Generator().manual_seed(int(seed))
+    samples = check_int("samples", samples, at_least=1)
+    max_distance = check_number("max_distance", max_distance, lo=0.0, lo_open=True)
+    seed = check_int("seed", seed, at_least=0, at_most=2**63 - 1, what="an int in [0, 2**63)")
+    check_instance("model", model, SocialModel)
+    check_instance("truth", truth, SocialModel)
+    g = torch.Generator().manual_seed(seed)
     gender, distance, relation = (torch.rand(samples, generator=g, dtype=torch.float64) for _ in range(3))
     with torch.no_grad():
         a = model.fis(gender, max_distance * distance, relation).to(torch.float64)
@@ -272,22 +284,18 @@ class FeedbackReward:
                  base: SocialModel | None = None, planner: str = "grid", seed: int = 0, k1: float = 1.0,
                  k2: float = 1.0, k3: float = 1.0, eps: float = REWARD_EPS,
                  cost_weight: float = DEFAULT_COST_WEIGHT, cache_dir: str | os.PathLike | None = None) -> None:
-        self.scenario = builtin_scenario("learning") if scenario is None else scenario
-        if not isinstance(self.scenario, Scenario):
-            raise InvalidInputError(f"scenario must be a Scenario, got {type(self.scenario).__name__}")
+        self.scenario = check_instance("scenario", builtin_scenario("learning") if scenario is None else scenario,
+                                       Scenario)
         if self.scenario.task == "cross":
             raise InvalidInputError("the tuning reward needs a 'visit' or 'approach' scenario (people to approach)")
         self.truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
         self.base = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if base is None else base
-        for label, m in (("truth", self.truth), ("base", self.base)):
-            if not isinstance(m, SocialModel):
-                raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
-        if planner not in ("grid", "trrt"):
-            raise InvalidInputError(f"planner must be 'grid' or 'trrt', got {planner!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InvalidInputError(f"seed must be a non-negative int, got {seed!r}")
+        check_instance("truth", self.truth, SocialModel)
+        check_instance("base", self.base, SocialModel)
+        check_choice("planner", planner, ("grid", "trrt"))
+        seed = check_int("seed", seed, at_least=0)
         reward(1.0, 0.0, 0.0, k1=k1, k2=k2, k3=k3, eps=eps)  # checks the weights, naming a bad one
-        self.planner, self.seed = planner, int(seed)
+        self.planner, self.seed = planner, seed
         self.weights = {"k1": float(k1), "k2": float(k2), "k3": float(k3), "eps": float(eps)}
         self.cost_weight = float(cost_weight)
         self._urdf, self.robot = _default_robot()
@@ -330,8 +338,7 @@ class FeedbackReward:
         The numeric literals inside the planner and the metrics (the approach candidates' 0.05
         cost limit and their count, the objective's quarter-cell sub-segments, the inflation
         tolerance) are not parameters: the library's version stands for them."""
-        from . import __version__
-        from . import costmap, metrics
+        from . import __version__, costmap, metrics
         from .planning import grid_planner, tasks, trrt
 
         base = model_to_document(self.base)
@@ -344,7 +351,7 @@ class FeedbackReward:
         trrt_cfg = None
         if self.planner == "trrt":
             trrt_cfg = {"config": {k: _plain(v) for k, v in asdict(self._trrt_config()).items()},
-                        "max_half_width": trrt._MAX_HALF_WIDTH}
+                        "max_half_width": trrt.MAX_HALF_WIDTH}
         connectivity = _kw_default(tasks.plan_grid, "connectivity")
         moves = grid_planner.CONNECTIVITIES.get(connectivity)
         fp = self.robot.footprint()
@@ -357,7 +364,7 @@ class FeedbackReward:
         return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "torchprox": __version__,
                 "scenario": self.scenario.to_dict(), "truth": model_to_document(self.truth), "base": base,
                 "robot": robot,
-                "approach": {"radius": float(tasks.APPROACH_RADIUS), "front_cone": float(tasks._FRONT_CONE),
+                "approach": {"radius": float(tasks.APPROACH_RADIUS), "front_cone": float(tasks.FRONT_CONE),
                              "fallback_threshold": float(tasks.PRIVATE_THRESHOLD)},
                 "grid": {"connectivity": _plain(connectivity),
                          "moves": None if moves is None else [list(m) for m in moves]},
@@ -433,10 +440,10 @@ class FeedbackReward:
 
     def known(self, state) -> bool:
         """Whether ``state``'s reward is already memoised."""
-        return _index(state) in self._records
+        return check_state(state) in self._records
 
     def __call__(self, state) -> RewardRecord:
-        s = _index(state)
+        s = check_state(state)
         rec = self._records.get(s)
         if rec is None:
             rec = self._records[s] = self.evaluate(means_of(s), seed=self.seed * N_STATES + s)
@@ -451,8 +458,7 @@ class FeedbackReward:
         model whose other parameters were learned too, such as the gradient trainer's)."""
         from .planning.tasks import plan_scenario
 
-        if not isinstance(model, SocialModel):
-            raise InvalidInputError(f"model must be a SocialModel, got {type(model).__name__}")
+        check_instance("model", model, SocialModel)
         means = model.fis.relationship_means.detach().cpu().double().numpy()
         out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
                             cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config())
@@ -480,12 +486,10 @@ class FeedbackReward:
         processes (one torch thread each), saving the cache every ``save_every`` new records
         (so an interrupted sweep resumes where it stopped). ``progress(done, total)`` is called
         as records arrive."""
-        todo = [s for s in (range(N_STATES) if states is None else (_index(s) for s in states))
+        todo = [s for s in (range(N_STATES) if states is None else (check_state(s) for s in states))
                 if s not in self._records]
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
-        if isinstance(save_every, bool) or not isinstance(save_every, int) or save_every < 1:
-            raise InvalidInputError(f"save_every must be an int >= 1, got {save_every!r}")
+        workers = check_int("workers", workers, at_least=1)
+        save_every = check_int("save_every", save_every, at_least=1)
         try:
             self._precompute(todo, workers, save_every, progress)
         finally:  # an interrupted sweep keeps what it computed
@@ -576,17 +580,6 @@ def _show(v: Any) -> str:
     return r if len(r) <= 60 else r[:57] + "..."
 
 
-def _number(v: Any) -> float | None:
-    """``v`` as a float if it is a finite JSON number (not a bool), else None."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        return None
-    try:
-        f = float(v)
-    except OverflowError:  # an integer too large for a float
-        return None
-    return f if math.isfinite(f) else None
-
-
 _STATE_KEY = re.compile(r"0|[1-9][0-9]{0,3}")
 _DELETE_HINT = "; delete the file to recompute it"
 
@@ -660,7 +653,7 @@ def _cache_records(doc: Any, source: str, fingerprint: str) -> dict[int, RewardR
         means = rec["means"]
         if not isinstance(means, list) or len(means) != 3:
             raise bad(f"{where}.means", f"must be three numbers (Fam, Acq, Str), got {_show(means)}")
-        m = tuple(_number(v) for v in means)
+        m = tuple(finite_real(v) for v in means)
         want = means_of(s)
         if any(v is None or not 0.0 <= v <= 1.0 for v in m) or np.abs(np.asarray(m) - want).max() > 1e-9:
             raise bad(f"{where}.means", f"must be state {s}'s means {want.tolist()}, got {_show(means)}")
@@ -675,7 +668,7 @@ def _cache_records(doc: Any, source: str, fingerprint: str) -> dict[int, RewardR
                     raise bad(f"{where}.{f}", "is null (a failed plan) but success is true")
                 vals[f] = math.inf
                 continue
-            x = _number(v)
+            x = finite_real(v)
             if x is None or (f != "dl" and x < 0):
                 what = "a finite number" if f == "dl" else "a finite number >= 0"
                 raise bad(f"{where}.{f}", f"must be {what}{' or null' if f in ('unacceptable_degree', 'dl') else ''}"
@@ -738,7 +731,7 @@ def greedy_rollout(q_values: np.ndarray, start: int, *, max_steps: int = 50) -> 
     q = np.asarray(q_values, dtype=np.float64)
     if q.shape != (N_STATES, N_ACTIONS):
         raise InvalidInputError(f"q_values must have shape ({N_STATES}, {N_ACTIONS}), got {q.shape}")
-    states = [_index(start)]
+    states = [check_state(start)]
     for _ in range(max_steps):
         row = q[states[-1]]
         a = int(np.argmax(row))
