@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results/default
 
-.PHONY: setup run test test-slow bench bench-deps system-deps clean
+.PHONY: setup run test test-slow lint bench bench-deps system-deps clean
 
 setup: $(STAMP)
 
@@ -44,6 +44,21 @@ $(VENV)/.ray: $(STAMP)
 test-slow: $(VENV)/.ray system-deps
 	$(BIN)/python -m pytest -q -m slow
 
+# the linters are pinned in the optional lint extra (ruff's default rule set moves between releases)
+$(VENV)/.lint: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,lint]'
+	touch $@
+
+# ruff (settings in pyproject's [tool.ruff]) over all the Python, then mypy ([tool.mypy]) over the
+# two packages; both run, so one report shows everything, and lint fails if either found anything
+lint: $(VENV)/.lint
+	@rc=0; \
+	echo "$(BIN)/ruff check torchprox trainers experiments tests"; \
+	$(BIN)/ruff check torchprox trainers experiments tests || rc=1; \
+	echo "$(BIN)/mypy torchprox trainers"; \
+	$(BIN)/mypy torchprox trainers || rc=1; \
+	exit $$rc
+
 # OMPL (Debian's libompl-dev) for the planning benchmark's C++ T-RRT peer; best effort: the
 # benchmark prints why it skips OMPL where it cannot be installed.
 bench-deps:
@@ -59,4 +74,4 @@ bench: $(STAMP) bench-deps
 	$(BIN)/python experiments/bench_planning.py
 
 clean:
-	rm -rf $(VENV) results runs .pytest_cache
+	rm -rf $(VENV) results runs .pytest_cache .mypy_cache .ruff_cache

@@ -67,7 +67,7 @@ def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
     path = tmp_path / "m.json"
     tp.export_model(tp.SocialFIS(), path)
     before = path.read_bytes()
-    import torchprox.export as export
+    from torchprox import export
 
     def boom(*_a, **_k):
         raise RuntimeError("disk full")

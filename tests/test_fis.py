@@ -25,7 +25,7 @@ def test_rules_are_table_3_1():
 
 def test_presets_differ_only_in_relationship_means():
     a, b = tp.SocialFIS.from_preset("thesis-initial").spec(), tp.SocialFIS.from_preset("thesis-truth").spec()
-    means = lambda s: [t["mean"] for t in s["inputs"][2]["terms"].values()]  # noqa: E731
+    means = lambda s: [t["mean"] for t in s["inputs"][2]["terms"].values()]
     np.testing.assert_allclose(means(a), [0.0, 0.5, 1.0], atol=1e-7)
     np.testing.assert_allclose(means(b), [0.1, 0.3, 0.8], atol=1e-7)
     a["inputs"][2]["terms"], b["inputs"][2]["terms"] = None, None
@@ -101,7 +101,8 @@ def test_blocked_evaluation_matches_one_block(monkeypatch):
     import torchprox.fis as fis_mod
 
     fis = tp.SocialFIS.from_preset("thesis-truth", dtype=torch.float64)
-    g, d, r = torch.rand(3000, dtype=torch.float64), torch.rand(3000, dtype=torch.float64) * 8, torch.rand(3000, dtype=torch.float64)
+    f64 = torch.float64
+    g, d, r = torch.rand(3000, dtype=f64), torch.rand(3000, dtype=f64) * 8, torch.rand(3000, dtype=f64)
     whole = fis(g, d, r)
     monkeypatch.setattr(fis_mod, "_CHUNK", 256)
     torch.testing.assert_close(fis(g, d, r), whole, atol=1e-13, rtol=0)
@@ -223,7 +224,8 @@ def test_gradcheck_every_mf_parameter(method):
     fis = tp.SocialFIS.from_preset("thesis-initial", dtype=torch.float64, method=method, resolution=60)
     gen = torch.Generator().manual_seed(7)
     # distances near the Near/Far border so that the distance MFs have non-vanishing gradients
-    inputs = (torch.rand(6, generator=gen, dtype=torch.float64), 2.95 + 0.1 * torch.rand(6, generator=gen, dtype=torch.float64),
+    inputs = (torch.rand(6, generator=gen, dtype=torch.float64),
+              2.95 + 0.1 * torch.rand(6, generator=gen, dtype=torch.float64),
               torch.rand(6, generator=gen, dtype=torch.float64))
     f, params, names = _fis_function(fis, inputs)
     assert len(names) == 2 * 2 + 2 * 2 + 3 * 2 + 4 * 2  # every MF parameter is learnable

@@ -11,7 +11,6 @@ from torch.func import functional_call
 import torchprox as tp
 from torchprox.membership import mf_from_spec
 
-
 X = np.linspace(-1.0, 6.0, 701)
 
 
@@ -45,7 +44,8 @@ def test_sigmoid_direction_is_fixed():
     assert mf.slope.detach() < 0, "a falling set must stay falling whatever the learner does"
 
 
-@pytest.mark.parametrize("bad", [dict(mean=0.5, sd=0.0), dict(mean=0.5, sd=-1.0), dict(mean=float("nan"), sd=0.1)])
+@pytest.mark.parametrize("bad", [{"mean": 0.5, "sd": 0.0}, {"mean": 0.5, "sd": -1.0},
+                                 {"mean": float("nan"), "sd": 0.1}])
 def test_gaussian_rejects_bad_parameters(bad):
     with pytest.raises(ValueError):
         tp.GaussianMF(**bad)

@@ -11,18 +11,18 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from matplotlib.text import Text  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+import torch
+from matplotlib.text import Text
 
-import torchprox as tp  # noqa: E402
-from torchprox import plotting as P  # noqa: E402
-from torchprox.errors import InvalidInputError  # noqa: E402
-from torchprox.planning.tasks import PlanOutcome  # noqa: E402
-from torchprox.scenarios import builtin_scenario  # noqa: E402
-from torchprox.tuning import set_relationship_means  # noqa: E402
+import torchprox as tp
+from torchprox import plotting as P
+from torchprox.errors import InvalidInputError
+from torchprox.planning.tasks import PlanOutcome
+from torchprox.scenarios import builtin_scenario
+from torchprox.tuning import set_relationship_means
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -134,7 +134,7 @@ def test_learning_maps_three_panels_labelled_with_people_robot_and_one_legend(mo
 
 
 def test_learning_maps_draw_obstacles_and_goal_and_omit_missing_models(models, tmp_path):
-    ini, lea, tru = models
+    _, lea, tru = models
     s = dataclasses.replace(builtin_scenario("demo"), obstacles=(((4.0, 0.0), (4.3, 3.0)),))
     fig = P.plot_learning_maps(s, None, lea, tru)
     check_readable(fig)
@@ -247,7 +247,7 @@ def test_model_memberships_tell_initial_learned_and_true_apart(models, tmp_path)
 
 
 def test_model_memberships_accept_fis_and_omit_none(models):
-    ini, lea, tru = models
+    _, lea, tru = models
     fig = P.plot_model_memberships(None, lea.fis, tru.fis, labels=("a", "mine", "truth"))
     check_readable(fig)
     assert set(_role_styles(fig.axes[2])) == {"learned", "truth"}

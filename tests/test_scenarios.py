@@ -8,8 +8,16 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.scenarios import (BUILTIN_SCENARIOS, Scenario, builtin_scenario, cross_room, load_scenario,
-                                 random_scenario, save_scenario, visit_group)
+from torchprox.scenarios import (
+    BUILTIN_SCENARIOS,
+    Scenario,
+    builtin_scenario,
+    cross_room,
+    load_scenario,
+    random_scenario,
+    save_scenario,
+    visit_group,
+)
 
 
 @pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))

@@ -57,9 +57,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def _umask() -> int:
     """The process umask: read from /proc on Linux (setting it to read it back is racy with
     other threads creating files), else set and restored."""
-    with contextlib.suppress(OSError, ValueError, StopIteration):
-        with open("/proc/self/status", encoding="ascii") as fh:
-            return int(next(line for line in fh if line.startswith("Umask:")).split()[1], 8)
+    with contextlib.suppress(OSError, ValueError, StopIteration), open("/proc/self/status", encoding="ascii") as fh:
+        return int(next(line for line in fh if line.startswith("Umask:")).split()[1], 8)
     mask = os.umask(0o022)
     os.umask(mask)
     return mask

@@ -22,8 +22,8 @@ from ._io import atomic_write_text, atomic_write_with, read_json
 from .errors import FileFormatError, InvalidInputError, ModelFormatError, TorchproxError
 from .fis import MAX_RESOLUTION, MamdaniFIS
 from .membership import MF_KINDS, check_mf_spec
-from .validate import brief, finite_real
 from .social import D_MAX, SocialFIS, SocialModel
+from .validate import brief, finite_real
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "model_from_document",
            "model_to_document", "to_fcl", "to_fll", "to_skfuzzy"]
@@ -46,6 +46,17 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
         ModelFormatError: unknown suffix, or ``.onnx`` asked of a bare ``SocialFIS``.
         InvalidInputError: ``model`` is neither a SocialFIS nor a SocialModel, or one of its
             parameters is NaN or infinite (the file could not be read back).
+
+    Examples:
+        >>> import json, tempfile
+        >>> from pathlib import Path
+        >>> from torchprox import SocialModel, export_model
+        >>> model = SocialModel.from_preset("thesis-initial")
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     path = export_model(model, Path(folder) / "model.json")
+        ...     doc = json.loads(path.read_text())
+        >>> path.name, doc["format"], doc["class"], doc["dtype"]
+        ('model.json', 'torchprox.model', 'SocialModel', 'float32')
     """
     if not isinstance(model, (SocialFIS, SocialModel)):
         raise InvalidInputError(f"model must be a SocialFIS or SocialModel, got {type(model).__name__}")
@@ -71,7 +82,7 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
 # --------------------------------------------------------------------------- JSON
 
 
-def _to_document(model: nn.Module) -> dict[str, Any]:
+def _to_document(model: SocialFIS | SocialModel) -> dict[str, Any]:
     dtype = {v: k for k, v in _DTYPES.items()}.get(model.fis.dtype if isinstance(model, SocialModel) else model.dtype)
     if dtype is None:
         raise ModelFormatError("only float32 and float64 models can be exported")
@@ -100,6 +111,18 @@ def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
             model; the message names the file and the field (e.g.
             ``model.json: spec.fis.inputs[1].terms: must be an object of term name -> parameters``).
         InvalidInputError: ``path`` is not a path.
+
+    Examples:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from torchprox import SocialModel, export_model, load_model
+        >>> model = SocialModel.from_preset("thesis-initial")
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     back = load_model(export_model(model, Path(folder) / "model.json"))
+        >>> isinstance(back, SocialModel), back.spec() == model.spec()  # bit-exact
+        (True, True)
+        >>> round(back.spec()["sigma_f0"], 2)  # the rear/standing spread sigma_f0 (m)
+        0.45
     """
     try:
         path = Path(os.fspath(path))
@@ -170,9 +193,9 @@ def model_from_document(doc: Any, source: str = "document") -> SocialFIS | Socia
     except (TorchproxError, ValueError, TypeError, KeyError, RuntimeError, OverflowError) as exc:  # checked above
         raise ModelFormatError(f"{src}: {fis_path}: does not build a SocialFIS: {exc}") from None
     _same_structure(src, fis_path, fis_spec, fis.spec())
-    model: nn.Module = fis
+    model: SocialFIS | SocialModel = fis
     if cls == "SocialModel":
-        values = {name: _number(src, f"spec.{name}", spec[name], lo=lo, strict=strict)
+        values: dict[str, Any] = {name: _number(src, f"spec.{name}", spec[name], lo=lo, strict=strict)
                   for name, lo, strict in _SOCIAL_MODEL_FIELDS}
         try:
             model = SocialModel(fis, **values)
@@ -449,7 +472,7 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
 
     antecedents = []
     for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
-        a = ctrl.Antecedent(np.linspace(lo, hi, max(2, int(round((hi - lo) / input_step)) + 1)), name)
+        a = ctrl.Antecedent(np.linspace(lo, hi, max(2, round((hi - lo) / input_step) + 1)), name)
         for term, s in var["terms"].items():
             a[term] = mf(a.universe, s)
         antecedents.append(a)

@@ -25,14 +25,14 @@ from __future__ import annotations
 import functools
 import weakref
 from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import torch
 from torch import nn
 
-from .validate import as_float_tensor, broadcast, check_range, tracing
 from .errors import InvalidInputError
 from .membership import MembershipFunction
+from .validate import as_float_tensor, broadcast, check_range, tracing
 
 __all__ = ["MAX_RESOLUTION", "MamdaniFIS", "Rule", "Variable", "discrete_centroid", "midpoint_grid"]
 
@@ -93,7 +93,7 @@ def discrete_centroid(
     return _Centroid(sets, grid, default, method)(levels)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _subsets(k: int) -> tuple[tuple[int, ...], ...]:
     """Non-empty subsets of range(k), each listed after the subset without its last member."""
     order = sorted(range(1, 1 << k), key=lambda b: (b.bit_count(), b))
@@ -210,7 +210,7 @@ class MamdaniFIS(nn.Module):
                 raise InvalidInputError(f"rule {r} must name one term per input {self.input_names}")
             row = []
             for var, term in zip(self.input_names, r.antecedents):
-                terms = list(self.inputs[var])
+                terms = list(self._terms(var))
                 if term not in terms:
                     raise InvalidInputError(f"rule {r}: {var!r} has no term {term!r} (terms: {terms})")
                 row.append(terms.index(term))
@@ -223,6 +223,10 @@ class MamdaniFIS(nn.Module):
             [i for i, r in enumerate(self.rules) if r.consequent == t] for t in self.outputs
         )
 
+    def _terms(self, name: str) -> nn.ModuleDict:
+        """Term name -> MF of input ``name`` (indexing an nn.ModuleDict is typed as a plain Module)."""
+        return cast(nn.ModuleDict, self.inputs[name])
+
     @property
     def dtype(self) -> torch.dtype:
         return next(self.parameters()).dtype
@@ -234,6 +238,7 @@ class MamdaniFIS(nn.Module):
     def grid(self) -> torch.Tensor:
         """(J,) output-universe sample points."""
         o = self.output_variable
+        assert o.hi is not None  # the output range is bounded (checked in __init__)
         return midpoint_grid(o.lo, o.hi, self.resolution, self.dtype, self.device)
 
     def output_sets(self, grid: torch.Tensor | None = None) -> torch.Tensor:
@@ -243,22 +248,21 @@ class MamdaniFIS(nn.Module):
 
     def memberships(self, *xs: torch.Tensor) -> list[torch.Tensor]:
         """Per input, the (..., T_v) memberships of its terms (after validation and casting)."""
-        xs = self._prepare(xs)
-        return [torch.stack([mf(x) for mf in self.inputs[n].values()], -1) for n, x in zip(self.input_names, xs)]
+        return [torch.stack([mf(x) for mf in self._terms(n).values()], -1)
+                for n, x in zip(self.input_names, self._prepare(xs))]
 
     def firing_strengths(self, *xs: torch.Tensor) -> torch.Tensor:
         """(..., R) rule firing strengths: min of antecedent memberships (eq. 2.3)."""
-        xs = self._prepare(xs)
-        return torch.stack(self._rule_strengths(xs), -1)
+        return torch.stack(self._rule_strengths(self._prepare(xs)), -1)
 
     def levels(self, strengths: torch.Tensor) -> torch.Tensor:
         """(..., K) clip level of each output set: max over the rules that conclude it."""
         return self._clip_levels(list(strengths.unbind(-1)))
 
     def forward(self, *xs: torch.Tensor) -> torch.Tensor:
-        xs = self._prepare(xs)
-        shape = xs[0].shape
-        flat = [x.reshape(-1) for x in xs]
+        prepared = self._prepare(xs)
+        shape = prepared[0].shape
+        flat = [x.reshape(-1) for x in prepared]
         grid = self.grid()
         sets = self.output_sets(grid)
         if self.method == "compiled" and not tracing():
@@ -279,7 +283,7 @@ class MamdaniFIS(nn.Module):
         return self._clip_levels(self._rule_strengths(xs))
 
     def _rule_strengths(self, xs) -> list[torch.Tensor]:
-        mus = [[mf(x) for mf in self.inputs[n].values()] for n, x in zip(self.input_names, xs)]
+        mus = [[mf(x) for mf in self._terms(n).values()] for n, x in zip(self.input_names, xs)]
         strengths = []
         for row in self._antecedent_rows:
             w = mus[0][row[0]]
@@ -333,7 +337,7 @@ class MamdaniFIS(nn.Module):
                     "name": v.name,
                     "range": [v.lo, v.hi],
                     "unit": v.unit,
-                    "terms": {t: mf.spec() for t, mf in self.inputs[v.name].items()},
+                    "terms": {t: cast(MembershipFunction, mf).spec() for t, mf in self._terms(v.name).items()},
                 }
                 for v in self.input_variables
             ],
@@ -341,7 +345,7 @@ class MamdaniFIS(nn.Module):
                 "name": o.name,
                 "range": [o.lo, o.hi],
                 "unit": o.unit,
-                "terms": {t: mf.spec() for t, mf in self.outputs.items()},
+                "terms": {t: cast(MembershipFunction, mf).spec() for t, mf in self.outputs.items()},
             },
             "rules": [{"if": list(r.antecedents), "then": r.consequent} for r in self.rules],
             "resolution": self.resolution,

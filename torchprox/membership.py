@@ -14,11 +14,8 @@ dtype. Parameters are 0-d tensors; ``spec()`` gives plain floats for export and
 from __future__ import annotations
 
 import math
-import numbers
-import reprlib
 from typing import Any
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -102,6 +99,7 @@ class SigmoidMF(MembershipFunction):
     """
 
     kind = "sigmoid"
+    sign: torch.Tensor  # a buffer: +1 rising, -1 falling
 
     def __init__(self, center: float, slope: float, *, min_steepness: float = MIN_STEEPNESS, dtype=None,
                  device=None) -> None:

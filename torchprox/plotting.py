@@ -16,6 +16,7 @@ matplotlib is imported lazily with the non-interactive Agg backend; figures are 
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -80,10 +81,10 @@ def _heading_proxy():
 def _legend(target, handles=None, **kwargs):
     """``target.legend`` (an Axes or a Figure) with the heading-arrow handler and readable fonts;
     ``handles`` default to the labelled artists of ``target`` (the first Axes' for a Figure)."""
-    from matplotlib.figure import FigureBase
+    from matplotlib.figure import Figure, SubFigure
 
     if handles is None:
-        ax = target.axes[0] if isinstance(target, FigureBase) else target
+        ax = target.axes[0] if isinstance(target, (Figure, SubFigure)) else target
         handles = ax.get_legend_handles_labels()[0]
     kwargs.setdefault("fontsize", _LEGEND_FONT)
     return target.legend(handles=handles, handler_map=_arrow_handler(), **kwargs)
@@ -157,7 +158,7 @@ _MF_PANELS = (
     ("lateral_spread", "(d) output: lateral spread (NPA, FPA, SA, PA)", r"lateral spread $\sigma_s$ (m)"),
 )
 #: line style of each role: ``color=None`` means the term's colour.
-_MF_STYLES = {
+_MF_STYLES: dict[str, dict[str, Any]] = {
     "truth": {"ls": "-", "lw": 7.0, "alpha": 0.33, "color": None, "zorder": 1},
     "learned": {"ls": "-", "lw": 2.0, "alpha": 1.0, "color": None, "zorder": 3},
     "initial": {"ls": (0, (4, 4)), "lw": 1.4, "alpha": 1.0, "color": "0.3", "zorder": 4},
@@ -225,6 +226,7 @@ def _mf_figure(entries: Sequence[tuple[SocialFIS, str, str]], title: str):
 def _mf_universe(fis: SocialFIS, var: str):
     if var == "lateral_spread":
         o = fis.output_variable
+        assert o.hi is not None  # the output range is bounded
         return torch.linspace(o.lo, o.hi, 600, dtype=fis.dtype), fis.outputs
     hi = {"gender": 1.0, "distance": 6.0, "relationship": 1.0}[var]
     return torch.linspace(0.0, hi, 600, dtype=fis.dtype), fis.inputs[var]
@@ -236,10 +238,11 @@ def plot_memberships(fis: SocialFIS, *, compare: SocialFIS | None = None, labels
     ``fis`` is drawn solid in the terms' colours; ``compare`` (e.g. the ``thesis-truth`` FIS) as a
     thick light line underneath, so that it shows where the two coincide. ``labels`` name the
     two in the legend. :func:`plot_model_memberships` draws initial, learned and true together."""
-    fis, compare = _as_fis(fis), _as_fis(compare)
-    if fis is None:
+    model, other = _as_fis(fis), _as_fis(compare)
+    if model is None:
         raise InvalidInputError("plot_memberships needs a SocialFIS")
-    entries = ([(compare, "truth", str(labels[1]))] if compare is not None else []) + [(fis, "learned", str(labels[0]))]
+    entries = [(other, "truth", str(labels[1]))] if other is not None else []
+    entries.append((model, "learned", str(labels[0])))
     return _mf_figure(entries, "Membership functions (thesis Fig. 3.5)")
 
 
@@ -447,7 +450,7 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
         sparse = len(pts) < len(history)
         every = ""
         if sparse and len(pts) > 1:
-            steps = sorted({round(b - a) for a, b in zip(xs, xs[1:])})
+            steps = sorted({round(b - a) for a, b in itertools.pairwise(xs)})
             regular = len(steps) == 1 and steps[0] > 0
             every = f" (every {steps[0]:g} iterations)" if regular else f" ({len(pts)} iterations)"
         ax.plot(xs, ys, "-", lw=1.5, color="tab:blue", marker="o" if len(pts) <= 60 else None, ms=3.5,

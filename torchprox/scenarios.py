@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,12 +33,12 @@ import torch
 from ._io import atomic_write_text, read_json
 from .costmap import MAX_GRID_CELLS, Grid, grid_cells
 from .errors import FileFormatError, InvalidInputError, TorchproxError
-from .validate import brief, finite_real
 from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
+from .validate import brief, finite_real
 
-__all__ = ["BUILTIN_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MIN_CLEARANCE", "Scenario",
-           "TASKS", "builtin_scenario", "cross_room", "load_scenario", "random_scenario", "save_scenario",
+__all__ = ["BUILTIN_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MIN_CLEARANCE", "TASKS",
+           "Scenario", "builtin_scenario", "cross_room", "load_scenario", "random_scenario", "save_scenario",
            "visit_group"]
 
 FORMAT = "torchprox.scenario"
@@ -186,7 +186,8 @@ class Scenario:
         return {
             "format": FORMAT, "version": VERSION, "name": self.name, "description": self.description,
             "task": self.task, "room": {"width": self.room[0], "height": self.room[1], "resolution": self.resolution},
-            "robot": {"start": list(self.start), "yaw": self.yaw, "goal": None if self.goal is None else list(self.goal)},
+            "robot": {"start": list(self.start), "yaw": self.yaw,
+                      "goal": None if self.goal is None else list(self.goal)},
             "people": people,
             "obstacles": [{"min": list(a), "max": list(b)} for a, b in self.obstacles],
         }
@@ -342,7 +343,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     return Scenario.from_dict(doc, str(path))
 
 
-def _people(rows: list[tuple[float, ...]]) -> torch.Tensor:
+def _people(rows: Sequence[Sequence[float]]) -> torch.Tensor:
     return torch.tensor(rows, dtype=torch.float64).reshape(-1, 7)
 
 

@@ -83,8 +83,20 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
     """``value`` as a float: a real number (a bool or NaN is refused), finite unless ``finite`` is
     False, and within ``lo``/``hi`` (open ends with ``lo_open``/``hi_open``; either may be None).
 
-    ``what`` replaces the generated description in the message (for units: ``"a finite number
-    of metres > 0"``). Returns the value as a float.
+    Args:
+        name: what the message calls the value (an argument or ``Class.field``).
+        value: the value to check.
+        lo, hi: the bounds, or None for none.
+        lo_open, hi_open: whether each bound is excluded.
+        finite: refuse infinities too.
+        what: replaces the generated description in the message (for units: ``"a finite number
+            of metres > 0"``).
+
+    Returns:
+        The value as a float.
+
+    Raises:
+        InvalidInputError: the value is not such a number.
     """
     kind = "a finite number" if finite else "a number"
     desc = what or kind + _bounds(lo, hi, lo_open, hi_open)
@@ -99,7 +111,15 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
 def check_int(name: str, value: Any, *, at_least: int | None = None, at_most: int | None = None,
               what: str | None = None) -> int:
     """``value`` as an int: a Python or numpy integer (a bool or a float is refused) in
-    ``[at_least, at_most]`` (either may be None). Returns it as a Python int."""
+    ``[at_least, at_most]`` (either may be None).
+
+    Returns:
+        The value as a Python int.
+
+    Raises:
+        InvalidInputError: the value is not such an int (``what`` replaces the generated
+            description in the message).
+    """
     desc = what or "an int" + _bounds(at_least, at_most, False, False)
     if not is_int(value) or (at_least is not None and value < at_least) or (at_most is not None and value > at_most):
         raise _fail(name, desc, value)
@@ -151,6 +171,10 @@ class FieldChecks:
     def __init__(self, obj: Any) -> None:
         self.obj, self.prefix = obj, type(obj).__name__ + "."
 
+    def fail(self, field: str, what: str) -> InvalidInputError:
+        """The error for ``obj.field`` failing a check the helpers do not express (raise it)."""
+        return _fail(self.prefix + field, what, getattr(self.obj, field))
+
     def number(self, field: str, **bounds: Any) -> float:
         """:func:`check_number` on ``obj.field``."""
         return check_number(self.prefix + field, getattr(self.obj, field), **bounds)
@@ -183,6 +207,10 @@ def as_float_tensor(name: str, value, dtype: torch.dtype, device: torch.device) 
 
     Integer, bool and complex tensors are refused: a social factor given as an int is almost
     always a units or encoding mistake.
+
+    Raises:
+        InvalidInputError: ``value`` is a tensor that is not floating-point, or is neither a number
+            nor convertible to a tensor (the message names ``name``).
     """
     if isinstance(value, torch.Tensor):
         if not (value.is_floating_point()):

@@ -12,9 +12,15 @@ atomically, so nothing is left half-written), which the command reports as
 from __future__ import annotations
 
 import signal
+from collections.abc import Callable
 from contextlib import contextmanager
+from types import FrameType
+from typing import Any
 
 __all__ = ["Stop", "interrupts_raise", "raise_stop", "signal_name", "signals_to_flag"]
+
+# what signal.signal takes and returns: a function, SIG_DFL/SIG_IGN, or None (set outside Python)
+_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 
 def signal_name(signum: int) -> str:
@@ -41,7 +47,7 @@ def raise_stop(signum: int, _frame=None) -> None:
 
 
 @contextmanager
-def _installed(handler, old: dict[int, object]):
+def _installed(handler: _Handler, old: dict[int, _Handler]):
     """Install ``handler`` for SIGINT and SIGTERM on the main thread, recording in ``old`` each
     handler it replaces as it goes (so that a signal meanwhile, and the handler itself, find every
     one to put back), and restore them on exit. Does nothing off the main thread."""
@@ -51,8 +57,8 @@ def _installed(handler, old: dict[int, object]):
         yield
         return
     try:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            old[s] = signal.signal(s, handler)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
         yield
     finally:
         for s, h in old.items():
@@ -75,7 +81,7 @@ def signals_to_flag(flag: dict[str, int]):
     checkpoints and stops after the current iteration. The previous handlers come back on that
     first signal and on exit, so a second signal stops at once (Ctrl-C twice). (Signals can only
     be handled on the main thread: elsewhere the run has no handler.)"""
-    old: dict[int, object] = {}
+    old: dict[int, _Handler] = {}
 
     def handler(signum, _frame):
         flag["signal"] = signum

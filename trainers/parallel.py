@@ -35,7 +35,7 @@ import contextlib
 import os
 import signal
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from torchprox.errors import Interrupted, InvalidInputError
 
@@ -57,10 +57,13 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
         runtime_env: Ray's ``runtime_env`` for ``ray.init`` (with ``ray`` only).
         progress: called as ``progress(done, total)`` each time a job finishes (local runs).
 
-    Returns the results in the order of ``jobs``.
+    Returns:
+        The results, in the order of ``jobs``.
 
     Raises:
         Interrupted: SIGINT or SIGTERM arrived (module docstring).
+        InvalidInputError: ``workers`` is not an int >= 1, ``runtime_env`` is given without
+            ``ray``, or ``ray`` is not an address, answers nowhere or needs the missing ray package.
     """
     jobs = list(jobs)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -129,7 +132,10 @@ def _check_reachable(address: str, timeout: float = 10.0) -> None:
 
 # ---------------------------------------------------------------------- the local pool
 
-_STOP = None  # the pool's stop event, in each worker
+if TYPE_CHECKING:
+    from multiprocessing.synchronize import Event
+
+_STOP: Event | None = None  # the pool's stop event, in each worker
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -153,7 +159,7 @@ def _run_one(fn, job):
 
     try:
         with interrupts_raise():  # a signal stops this job (a learn run checkpoints first)
-            if _STOP.is_set():  # checked with the handler in place: the caller sets it before signalling
+            if _STOP is not None and _STOP.is_set():  # checked with the handler in place: set before signalling
                 return _Skipped()
             return fn(job)
     except Interrupted as exc:
@@ -196,13 +202,17 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
     failure: BaseException | None = None
     stopping = killed = False
 
+    def signal_workers(sig: signal.Signals) -> None:
+        for child in mp.active_children():
+            if child.pid is not None:  # None only before it starts
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(child.pid, sig)
+
     def stop_workers() -> None:
         # the jobs not yet started see the event and return at once (no Future.cancel(): after a
         # kill, concurrent.futures' manager thread dies on a cancelled future with a traceback)
         stop.set()
-        for child in mp.active_children():
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(child.pid, signal.SIGINT)
+        signal_workers(signal.SIGINT)
 
     try:
         pending = set(futures)
@@ -212,9 +222,7 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
                 stop_workers()
             if len(arrived) > 1:  # a second signal: stop now, and wait for nothing more
                 killed = True
-                for child in mp.active_children():
-                    with contextlib.suppress(ProcessLookupError):
-                        os.kill(child.pid, signal.SIGKILL)
+                signal_workers(signal.SIGKILL)
                 for f in pending:
                     results[futures[f]] = _Skipped()
                 break
@@ -225,7 +233,7 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
                     results[i] = f.result()
                 except BrokenProcessPool:
                     results[i] = _Skipped()
-                except Exception as exc:  # a job failed: stop the others cleanly, then report it
+                except Exception as exc:  # noqa: BLE001 - a job failed: stop the others cleanly, then report it
                     results[i] = _Skipped()
                     if failure is None:
                         failure = exc
