@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import statistics
 
-TRUE_MEANS = (0.1, 0.3, 0.8)
+from torchprox.social import PRESETS
+
+TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
 
 
 def full_reward(scenario: str, cache_dir: str):

@@ -21,6 +21,11 @@ import argparse
 import statistics
 from pathlib import Path
 
+from trainers import LEARNERS
+
+#: The study's learners: the (deterministic) gradient learner first, then the seeded RL ones.
+RL = tuple(k for k in LEARNERS if k != "gradient")
+
 
 def _one(job: tuple[str, int, int]) -> dict:
     import torch
@@ -29,7 +34,7 @@ def _one(job: tuple[str, int, int]) -> dict:
     from trainers.approach import run_approach_study
 
     out, seed, trials = job
-    return run_approach_study(out, learners=("gradient", "q", "r", "dqn", "ac"), trials=trials, seed=seed,
+    return run_approach_study(out, learners=("gradient", *RL), trials=trials, seed=seed,
                               overwrite=True)
 
 
@@ -67,7 +72,7 @@ def main() -> None:
     docs = run_jobs(_one, [(str(args.out / f"seed-{k}"), k, args.trials) for k in range(args.seeds)],
                     workers=args.workers, ray=args.ray)
     print(f"{args.trials} trials, seeds 0-{args.seeds - 1}; trials to settle (trial 0: the initial model)")
-    for k in ("q", "r", "dqn", "ac"):
+    for k in RL:
         per_seed = {p["name"]: [d["participants"][i]["learners"][k]["settled_trial"] for d in docs]
                     for i, p in enumerate(docs[0]["participants"])}
         print(f"  {k} per seed: " + "; ".join(f"{n} {v}" for n, v in per_seed.items()))
@@ -80,7 +85,7 @@ def main() -> None:
             raise SystemExit("the gradient learner is not deterministic across seeds")
         g = grad[0]
         cells = []
-        for k in ("q", "r", "dqn", "ac"):
+        for k in RL:
             settled = [d["participants"][i]["learners"][k]["settled_trial"] for d in docs]
             done = [s for s in settled if s is not None]
             med = f"{statistics.median(done):g}" if done else "never"

@@ -33,10 +33,10 @@ SETTINGS = [
 
 def _run(job: tuple[str, str, str, dict, int, int]) -> tuple[str, str, float, int, float, float]:
     reward = full_reward(job[0], job[1])
-    from trainers.deep import ACConfig, DeepLearner, DQNConfig
+    from trainers import LEARNERS
 
     scenario, _, kind, options, seed, iterations = job
-    learner = DeepLearner(reward, (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options))
+    learner = LEARNERS[kind](reward, LEARNERS[kind].Config(seed=seed, **options))
     t0 = time.perf_counter()
     while learner.iteration < iterations:
         learner.step()

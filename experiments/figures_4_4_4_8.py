@@ -25,9 +25,8 @@ from torchprox.costmap import social_cost_map
 from torchprox.plotting import plot_memberships, save_figure
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
+from trainers import LEARNERS
 from trainers.run import read_checkpoint
-
-LEARNERS = ("q", "r", "dqn", "ac", "gradient")
 
 
 def main() -> None:

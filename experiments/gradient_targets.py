@@ -23,9 +23,10 @@ import torch
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import FeedbackReward, fis_gap
-from trainers.gradient import GradientConfig, GradientTrainer
+from torchprox.social import PRESETS
+from trainers.gradient import GradientConfig, GradientLearner
 
-TRUE = torch.tensor([0.1, 0.3, 0.8], dtype=torch.float64)
+TRUE = torch.tensor(PRESETS["thesis-truth"]["relationship_means"], dtype=torch.float64)
 
 
 def main() -> None:
@@ -46,7 +47,7 @@ def main() -> None:
     for params in ("means", "all"):
         rows = []
         for seed in range(args.seeds):
-            t = GradientTrainer(init, truth, s, GradientConfig(parameters=params, seed=seed))
+            t = GradientLearner(FeedbackReward(s, truth=truth, base=init), GradientConfig(parameters=params, seed=seed))
             t0 = time.perf_counter()
             while not t.done:
                 t.step()

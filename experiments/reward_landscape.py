@@ -28,10 +28,11 @@ import numpy as np
 
 from torchprox import atomic_write_text
 from torchprox.scenarios import load_scenario
+from torchprox.social import PRESETS
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, grid_steps, means_of, state_of
 
-TRUE_MEANS = (0.1, 0.3, 0.8)
-INITIAL_MEANS = (0.0, 0.5, 1.0)
+TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
+INITIAL_MEANS = PRESETS["thesis-initial"]["relationship_means"]
 
 
 def main() -> None:

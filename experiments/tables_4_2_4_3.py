@@ -29,9 +29,8 @@ from torchprox.planning.tasks import plan_scenario
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import FeedbackReward, means_of, set_relationship_means
-from trainers.env import TuningEnv
-from trainers.gradient import GradientTrainer
-from trainers.tabular import TabularConfig, TabularLearner
+from trainers.gradient import GradientLearner
+from trainers.tabular import QLearner
 
 #: Thesis Table 4.2 (people: ID initial, ID after, UD initial, UD after) and Table 4.3 (facing
 #: into / out of the centre, 4 people; the "out" row repeats Table 4.2's 3-person row, SPEC 15).
@@ -47,13 +46,13 @@ THESIS = {
 def learn(s, init: SocialModel, truth: SocialModel, args) -> tuple[SocialModel, list[float], int]:
     """The model learned on scenario ``s`` by ``args.trainer``, its means and its iterations."""
     if args.trainer == "gradient":
-        trainer = GradientTrainer(init, truth, s)
+        trainer = GradientLearner(FeedbackReward(s, truth=truth, base=init))
         while not trainer.done:
             trainer.step()
         return trainer.model, trainer.means(), trainer.iteration
     reward = FeedbackReward(s, truth=truth, base=init, cache_dir=args.cache_dir)
     reward.precompute(workers=args.workers)
-    learner = TabularLearner(TuningEnv(reward), TabularConfig(seed=0))
+    learner = QLearner(reward)
     for _ in range(args.iterations):
         learner.step()
     means = means_of(learner.final_state()).tolist()

@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 
+from torchprox.social import PRESETS
 from torchprox.tuning import FeedbackReward, grid_steps, means_of, state_of
-from trainers.env import TuningEnv
 from trainers.tabular import TabularConfig, TabularLearner
 
-TRUTH = state_of((0.1, 0.3, 0.8))
+TRUTH = state_of(PRESETS["thesis-truth"]["relationship_means"])
 
 
 def main() -> None:
@@ -36,12 +36,12 @@ def main() -> None:
     for algorithm in ("q", "r"):
         for exploration in ("epsilon", "boltzmann"):
             for seed in range(args.seeds):
-                learner = TabularLearner(TuningEnv(reward),
-                                         TabularConfig(algorithm=algorithm, exploration=exploration, seed=seed))
+                learner = TabularLearner(reward, TabularConfig(algorithm=algorithm, exploration=exploration, seed=seed))
                 t0 = time.perf_counter()
                 first = None
                 for i in range(args.iterations):
-                    if learner.step()["state"] == TRUTH and first is None:
+                    learner.step()
+                    if learner.walk_state == TRUTH and first is None:
                         first = i + 1
                 final = learner.final_state()
                 off = grid_steps(final, TRUTH)

@@ -29,12 +29,11 @@ from _sweep import cell, common_args, full_reward, outcome, run_sweep  # experim
 
 def _run(job: tuple[str, str, dict, int, int, str]) -> tuple[str, str, float, int, float]:
     reward = full_reward(job[0], job[1])
-    from trainers.env import TuningEnv
     from trainers.tabular import TabularConfig, TabularLearner
 
     scenario, _, setting, seed, iterations, transform = job
     cfg = TabularConfig(seed=seed, reward_transform=transform, **setting)
-    learner = TabularLearner(TuningEnv(reward, reward_transform=cfg.reward_transform), cfg)
+    learner = TabularLearner(reward, cfg)
     for _ in range(iterations):
         learner.step()
     return (scenario, repr(setting), *outcome(reward, learner.env.start, learner.final_state()),

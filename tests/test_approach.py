@@ -10,12 +10,21 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.approach import (PARTICIPANTS, ApproachFeedback, Participant, answer, load_participants,
-                                participants_document, settled_trial, stop_pose, stopping_distance)
-from torchprox.cli import main
+from torchprox.approach import (
+    PARTICIPANTS,
+    ApproachFeedback,
+    Participant,
+    answer,
+    load_participants,
+    participants_document,
+    settled_trial,
+    stop_pose,
+    stopping_distance,
+)
 from torchprox.robot import RobotModel
 from torchprox.tuning import set_relationship_means, state_of
-from trainers.approach import approach_deep, approach_gradient, approach_tabular, run_approach_study, settle_table
+from trainers.approach import approach_run, run_approach_study, settle_table
+from trainers.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -113,10 +122,10 @@ TABULAR_SETTLES = {  # participant: (Q per seed, R per seed); None: not settled 
 
 def test_gradient_learner_settles_for_everyone_as_documented(robot):
     """The documented initial stops; the gradient learner settles for all five people at the
-    documented trial, with the documented final stop, and never leaves the band. After a "comfortable" answer it does not
-    move, so a 15-trial run settles where the documented 100-trial one does."""
+    documented trial, with the documented final stop, and never leaves the band. After a "comfortable" answer it
+    does not move, so a 15-trial run settles where the documented 100-trial one does."""
     for p in PARTICIPANTS:
-        run = approach_gradient(p, trials=15, robot=robot)
+        run = approach_run(p, "gradient", trials=15, robot=robot)
         trial, final = GRADIENT_SETTLES[p.name]
         assert run.distances[0] == pytest.approx(INITIAL_STOPS[p.name], abs=0.005), p.name
         assert run.settled_trial == trial, p.name
@@ -132,7 +141,7 @@ def test_gradient_learner_settles_for_everyone_as_documented(robot):
 
 def test_q_learning_settles_for_person_1_as_documented(robot):
     p = PARTICIPANTS[0]
-    run = approach_tabular(p, "q", trials=100, seed=0, robot=robot)
+    run = approach_run(p, "q", trials=100, seed=0, robot=robot)
     assert run.settled_trial == TABULAR_SETTLES[p.name][0][0] == 20
 
 
@@ -141,22 +150,24 @@ def test_r_learning_stays_at_a_comfortable_stop(robot):
     comfortable stop, (0.3, 0.6, 1), drew it into a +1/-1 loop with (0.2, 0.7, 1) whose values
     rose above STAY's untried 0, so it never tried staying. The study starts rho at the largest
     reward, 1, and R-learning settles at trial 52 there and stays."""
-    from trainers.approach import _INITIAL_MEANS
-    from trainers.env import TuningEnv
-    from trainers.tabular import TabularConfig, TabularLearner
     from torchprox.tuning import STAY
+    from trainers.tabular import RLearner, TabularConfig
 
     p = PARTICIPANTS[1]
     feedback = ApproachFeedback(p, robot=robot)
-    learner = TabularLearner(TuningEnv(feedback, start=_INITIAL_MEANS, reward_transform="raw"),
-                             TabularConfig(algorithm="r", epsilon=0.0, episode_length=None, reward_transform="raw",
-                                           seed=0))  # rho_init = 0, the default
-    states = [learner.state] + [int(learner.step()["state"]) for _ in range(99)]
+    learner = RLearner(feedback, TabularConfig(algorithm="r", epsilon=0.0, episode_length=None, reward_transform="raw",
+                                               seed=0))  # rho_init = 0, the default
+
+    def walk() -> int:
+        learner.step()
+        return learner.walk_state
+
+    states = [learner.state] + [walk() for _ in range(99)]
     comfortable, close = state_of((0.3, 0.6, 1.0)), state_of((0.2, 0.7, 1.0))
     assert states[5:] == [close, comfortable] * 47 + [close]
     assert learner.visits[comfortable, STAY] == 0 and learner.q[comfortable].max() > learner.q[comfortable, STAY] == 0
     assert settled_trial([feedback(s).distance for s in states], p.b_p, p.b_i) is None
-    run = approach_tabular(p, "r", trials=100, seed=0, robot=robot)
+    run = approach_run(p, "r", trials=100, seed=0, robot=robot)
     assert run.settled_trial == TABULAR_SETTLES[p.name][1][0] == 52
     assert all(m == run.means[-1] for m in run.means[run.settled_trial:])  # it stayed: STAY, trial after trial
 
@@ -167,32 +178,32 @@ def test_tabular_learners_settle_as_the_table_says(robot, algorithm):
     """The per-seed Q and R rows of docs/approach.md (100 trials, seeds 0-4; 0.5-1.5 min each)."""
     k = ("q", "r").index(algorithm)
     for p in PARTICIPANTS:
-        got = tuple(approach_tabular(p, algorithm, trials=100, seed=s, robot=robot).settled_trial for s in range(5))
+        got = tuple(approach_run(p, algorithm, trials=100, seed=s, robot=robot).settled_trial for s in range(5))
         assert got == TABULAR_SETTLES[p.name][k], p.name
 
 
 def test_tabular_learner_is_deterministic_and_consistent(robot):
     p = PARTICIPANTS[0]
-    a = approach_tabular(p, "q", trials=40, seed=3, robot=robot)
-    b = approach_tabular(p, "q", trials=40, seed=3, robot=robot)
+    a = approach_run(p, "q", trials=40, seed=3, robot=robot)
+    b = approach_run(p, "q", trials=40, seed=3, robot=robot)
     assert a.distances == b.distances and len(a.distances) == 40
     assert a.distances[0] == pytest.approx(stopping_distance(tp.SocialModel.from_preset("thesis-initial",
                                                                                         dtype=torch.float64), p, robot))
     assert a.settled_trial == settled_trial(a.distances, p.b_p, p.b_i)
     with pytest.raises(ValueError, match="trials"):
-        approach_tabular(p, "q", trials=0)
+        approach_run(p, "q", trials=0)
 
 
 @pytest.mark.parametrize("kind", ["dqn", "ac"])
 def test_deep_learners_update_after_every_answer(robot, kind):
     p = PARTICIPANTS[2]
-    a = approach_deep(p, kind, trials=12, seed=1, robot=robot)
-    b = approach_deep(p, kind, trials=12, seed=1, robot=robot)
+    a = approach_run(p, kind, trials=12, seed=1, robot=robot)
+    b = approach_run(p, kind, trials=12, seed=1, robot=robot)
     assert a.distances == b.distances and len(a.distances) == 12  # seeded: the same run twice
     assert len({round(d, 6) for d in a.distances}) > 1  # the approaches change from answer to answer
     assert a.settled_trial == settled_trial(a.distances, p.b_p, p.b_i)
-    with pytest.raises(ValueError, match="kind"):
-        approach_deep(p, "q", trials=2)
+    with pytest.raises(ValueError, match="learner must be one of"):
+        approach_run(p, "ppo", trials=2)
 
 
 def test_learn_refuses_online_batches(tmp_path):

@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from torchprox.cli import build_parser, main
+from torchprox.ros import read_pgm
+from trainers.cli import build_parser, main
 
 
 def test_every_subcommand_has_help(capsys):
@@ -22,7 +23,7 @@ def test_every_subcommand_has_help(capsys):
 
 
 def test_console_script_help():
-    res = subprocess.run([sys.executable, "-m", "torchprox.cli", "--help"], capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "trainers.cli", "--help"], capture_output=True, text=True)
     assert res.returncode == 0 and "render" in res.stdout
 
 
@@ -35,9 +36,8 @@ def test_render_writes_everything(tmp_path, capsys):
     for n in names:
         assert f"wrote {tmp_path / n}" in out
         assert (tmp_path / n).stat().st_size > 0
-    pgm = (tmp_path / "cost_map_ros.pgm").read_text().split()
-    assert pgm[:4] == ["P2", "200", "160", "255"]
-    assert max(int(v) for v in pgm[4:]) <= 252
+    pgm = read_pgm(tmp_path / "cost_map_ros.pgm")  # written by torchprox.ros.write_pgm
+    assert pgm.shape == (160, 200) and pgm.max() <= 252
 
 
 def test_bad_arguments_exit_with_a_message(capsys):

@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_import_torchprox_loads_neither_torchrl_nor_trainers():
-    code = ("import sys, torchprox, torchprox.cli, torchprox.export, torchprox.costmap, torchprox.plotting; "
+    code = ("import sys, torchprox, torchprox.export, torchprox.costmap, torchprox.plotting, torchprox.ros; "
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torchrl', 'tensordict', 'trainers', "
             "'experiments')); print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -19,8 +19,8 @@ def test_import_torchprox_loads_neither_torchrl_nor_trainers():
 
 
 def test_cli_help_loads_no_torchrl():
-    code = ("import sys; from torchprox.cli import build_parser; build_parser().format_help(); "
-            "sys.exit(1 if 'torchrl' in sys.modules or 'trainers' in sys.modules else 0)")
+    code = ("import sys; from trainers.cli import build_parser; build_parser().format_help(); "
+            "sys.exit(1 if 'torchrl' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
@@ -36,8 +36,6 @@ def _imports(path: Path) -> set[str]:
 
 def test_torchprox_source_never_imports_upward():
     for path in (ROOT / "torchprox").rglob("*.py"):
-        if path.name == "cli.py":
-            continue  # the CLI imports trainers inside the commands that need it (checked above)
         assert not _imports(path) & {"trainers", "experiments", "torchrl", "tensordict"}, path
 
 

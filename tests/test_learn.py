@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.cli import main
+from trainers.cli import main
 from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
 
 DATA = Path(__file__).parent / "data"
@@ -107,7 +107,7 @@ def test_resume_and_overwrite_are_checked(tmp_path, cache):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "torchprox.cli", "learn", "--trainer", "q", "--iterations", "100000",
+    cmd = [sys.executable, "-m", "trainers.cli", "learn", "--trainer", "q", "--iterations", "100000",
            "--checkpoint-every", "100", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})

@@ -22,8 +22,9 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.cli import build_parser, main
+from trainers.cli import build_parser, main
 from trainers import run as run_mod
+from trainers.learner import LEARNERS, build_learner
 from trainers.run import OUTPUTS, LearnConfig, learn, read_checkpoint
 
 DATA = Path(__file__).parent / "data"
@@ -141,7 +142,7 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
     from trainers.approach import run_approach_study
 
     people = tp.approach.PARTICIPANTS[:2]
-    _signal_during(monkeypatch, ap, "approach_gradient", signal.SIGINT, after=1)
+    _signal_during(monkeypatch, ap, "approach_run", signal.SIGINT, after=1)
     with pytest.raises(tp.Interrupted, match="1 of 2 learner runs are kept") as exc:
         run_approach_study(tmp_path / "a", participants=people, trials=4, figures=False)
     assert exc.value.signum == signal.SIGINT and not (tmp_path / "a" / "approach.json").exists()
@@ -175,7 +176,7 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
 
 def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     out = tmp_path / "cmp"
-    cmd = [sys.executable, "-m", "torchprox.cli", "compare", "--trainers", "q", "--seeds", "2", "--iterations",
+    cmd = [sys.executable, "-m", "trainers.cli", "compare", "--trainers", "q", "--seeds", "2", "--iterations",
            "2000", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -339,7 +340,8 @@ def _fuzz_checkpoints(tmp_path, run: Path, examples: int) -> None:
         path.write_bytes(data)
         try:
             read_checkpoint(path)
-            run_mod._load_checkpoint(path.parent, config, run_mod._build_learner(config, _REWARD, _BASE))
+            run_mod._load_checkpoint(path.parent, config, build_learner(config.trainer, _REWARD, seed=config.seed,
+                                                                          options=config.options))
         except tp.TorchproxError as exc:
             assert str(path) in str(exc)
 
@@ -418,15 +420,14 @@ def test_every_trainer_runs_on_every_scenario_it_accepts(name, tmp_path):
     scenario = tp.scenarios.builtin_scenario(name)
     base = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     reward = tp.tuning.FeedbackReward(scenario, base=base)  # one in-memory memo for the five trainers
-    for trainer in run_mod.TRAINERS:
-        config = LearnConfig(trainer=trainer, scenario=name, iterations=2, out=str(tmp_path / trainer),
-                             options=_TINY[trainer])
-        learner = run_mod._build_learner(config, reward, base)
+    for trainer in LEARNERS:
+        learner = build_learner(trainer, reward, options=_TINY[trainer])
+        planned = learner.planned(learner.config, 2)
         history = []
-        while not learner.done(learner.planned(2)):
+        while not (learner.done or learner.iteration >= planned):
             history.append({"iteration": learner.iteration + 1, **learner.step()})
-        assert all(h["iteration"] <= learner.planned(2) for h in history)
-        model = learner.final_model()
+        assert all(h["iteration"] <= planned for h in history)
+        model = learner.model
         assert isinstance(model, tp.SocialModel)
         assert reward.social_map_error(model) >= 0
         plt.close(plot_learning_curves(history))
@@ -434,7 +435,7 @@ def test_every_trainer_runs_on_every_scenario_it_accepts(name, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("trainer", ["q", "r", "dqn", "ac", "gradient"])
+@pytest.mark.parametrize("trainer", list(LEARNERS))
 @pytest.mark.parametrize("name", _accepted_scenarios())
 def test_every_trainer_and_scenario_through_the_command(trainer, name, tmp_path, capsys):
     """The whole `torchprox learn` for every pair, 2 iterations (dqn, ac: one 2-step episode)."""

@@ -12,7 +12,7 @@ import torchprox as tp
 from torchprox.scenarios import visit_group
 from torchprox.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, RewardRecord, means_of, state_of, step
 from trainers.env import TuningEnv, transition_table
-from trainers.tabular import TabularConfig, TabularLearner
+from trainers.tabular import QLearner, TabularConfig, TabularLearner
 
 TARGET = np.array([0.1, 0.3, 0.8])
 
@@ -68,8 +68,9 @@ def test_env_raw_rewards_episodes_and_bad_input(peaked):
     assert roll["next", "truncated"].squeeze(-1).nonzero().flatten().tolist() == [3, 7]
     with pytest.raises(tp.InvalidInputError, match="reward_transform"):
         TuningEnv(peaked, reward_transform="clip")
-    with pytest.raises(tp.InvalidInputError, match="reward_transform 'log1p' differs"):
-        TabularLearner(TuningEnv(peaked, reward_transform="log1p"), TabularConfig())
+    with pytest.raises(tp.InvalidInputError, match="QLearner runs algorithm 'q'"):
+        QLearner(peaked, TabularConfig(algorithm="r"))
+    assert QLearner(peaked, TabularConfig(reward_transform="log1p")).env.reward_transform == "log1p"
     free = FeedbackReward(visit_group(2), k1=0.0)  # no bound to divide by
     with pytest.raises(tp.InvalidInputError, match="'bound' reward scale needs a positive"):
         TuningEnv(free)
@@ -93,7 +94,7 @@ def test_tabular_learners_find_a_known_optimum(peaked, cfg):
     exploration for Q, which learns off-policy; R-learning also with Boltzmann selection; and
     the defaults). With ε = 1 the table starts at 0: an optimistic start would leave untried
     pairs above every learned value, and the greedy rollout would follow them."""
-    learner = TabularLearner(TuningEnv(peaked, reward_transform=cfg.reward_transform), cfg)
+    learner = TabularLearner(peaked, cfg)
     for _ in range(10000):
         learner.step()
     np.testing.assert_allclose(means_of(learner.final_state()), TARGET, atol=1e-9)
@@ -102,21 +103,21 @@ def test_tabular_learners_find_a_known_optimum(peaked, cfg):
 
 
 def test_q_update_by_hand(peaked):
-    learner = TabularLearner(TuningEnv(peaked), TabularConfig(alpha=0.5, gamma=0.9, epsilon=0.0, q_init=0.0, seed=0))
+    learner = TabularLearner(peaked, TabularConfig(alpha=0.5, gamma=0.9, epsilon=0.0, q_init=0.0, seed=0))
     s = learner.state
     learner.q[s, 26] = 1.0  # make action 26 the greedy one
     s2 = step(s, 26)
     learner.q[s2, 3] = 2.0
     out = learner.step()
     r = peaked(s2).reward / peaked.bound
-    assert out["state"] == s2 and out["reward"] == pytest.approx(r)
+    assert learner.walk_state == s2 and out["reward/env"] == pytest.approx(r)
     assert learner.q[s, 26] == pytest.approx(1.0 + 0.5 * (r + 0.9 * 2.0 - 1.0))
 
 
 def test_r_update_by_hand(peaked):
     """Algorithm 5 with decision 12: Q moves by alpha * delta, rho by beta * delta only when the
     action was greedy in s."""
-    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", alpha=0.5, beta=0.25, epsilon=0.0,
+    learner = TabularLearner(peaked, TabularConfig(algorithm="r", alpha=0.5, beta=0.25, epsilon=0.0,
                                                               q_init=0.0, seed=0))
     s0 = learner.state
     learner.q[s0, 26] = 1.0  # the greedy action
@@ -129,7 +130,7 @@ def test_r_update_by_hand(peaked):
     assert learner.q[s0, 26] == pytest.approx(1.0 + 0.5 * delta)
     assert learner.rho == pytest.approx(0.5 + 0.25 * delta)
     # an exploratory action leaves rho alone
-    explorer = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", epsilon=1.0, beta=0.25, seed=0))
+    explorer = TabularLearner(peaked, TabularConfig(algorithm="r", epsilon=1.0, beta=0.25, seed=0))
     s0 = explorer.state
     explorer.q[s0, :] = -1.0
     explorer.q[s0, STAY] = 5.0  # STAY is the only greedy action
@@ -148,31 +149,31 @@ def test_r_update_by_hand(peaked):
 def test_rho_init(peaked):
     """rho starts at rho_init (default 0, as before the field existed); a checkpoint without the
     field is one written with rho starting at 0."""
-    assert TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).rho == 0.0
-    learner = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", rho_init=1.0, epsilon=0.0, seed=0))
+    assert TabularLearner(peaked, TabularConfig(algorithm="r")).rho == 0.0
+    learner = TabularLearner(peaked, TabularConfig(algorithm="r", rho_init=1.0, epsilon=0.0, seed=0))
     assert learner.rho == 1.0
     s0 = learner.state
     out = learner.step()  # greedy (epsilon = 0), so rho moves by beta * delta from 1
-    assert out["td_error"] == pytest.approx(out["reward"] - 1.0)  # the table was flat at 0
-    assert learner.rho == pytest.approx(1.0 + 0.01 * out["td_error"])
+    assert out["loss/td_error"] == pytest.approx(out["reward/env"] - 1.0)  # the table was flat at 0
+    assert learner.rho == out["loss/rho"] == pytest.approx(1.0 + 0.01 * out["loss/td_error"])
     assert learner.visits[s0].sum() == 1
-    sd = TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).state_dict()
+    sd = TabularLearner(peaked, TabularConfig(algorithm="r")).state_dict()
     del sd["config"]["rho_init"]
-    TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r")).load_state_dict(sd)
+    TabularLearner(peaked, TabularConfig(algorithm="r")).load_state_dict(sd)
     with pytest.raises(tp.InvalidInputError, match="another TabularConfig"):
-        TabularLearner(TuningEnv(peaked), TabularConfig(algorithm="r", rho_init=1.0)).load_state_dict(sd)
+        TabularLearner(peaked, TabularConfig(algorithm="r", rho_init=1.0)).load_state_dict(sd)
 
 
 def test_resume_is_exact(peaked):
     cfg = TabularConfig(algorithm="r", exploration="boltzmann", seed=5)
-    whole = TabularLearner(TuningEnv(peaked), cfg)
+    whole = TabularLearner(peaked, cfg)
     for _ in range(300):
         whole.step()
-    first = TabularLearner(TuningEnv(peaked), cfg)
+    first = TabularLearner(peaked, cfg)
     for _ in range(120):
         first.step()
     sd = first.state_dict()
-    resumed = TabularLearner(TuningEnv(peaked), cfg)
+    resumed = TabularLearner(peaked, cfg)
     resumed.load_state_dict(sd)
     for _ in range(180):
         resumed.step()
@@ -180,7 +181,7 @@ def test_resume_is_exact(peaked):
     np.testing.assert_array_equal(resumed.visits, whole.visits)
     assert resumed.rho == whole.rho and resumed.state == whole.state and resumed.iteration == 300
     with pytest.raises(tp.InvalidInputError, match="another TabularConfig"):
-        TabularLearner(TuningEnv(peaked), TabularConfig(seed=6)).load_state_dict(sd)
+        TabularLearner(peaked, TabularConfig(seed=6)).load_state_dict(sd)
 
 
 @pytest.mark.parametrize("field,value", [("algorithm", "sarsa"), ("alpha", 0.0), ("gamma", 1.0), ("epsilon", 1.5),

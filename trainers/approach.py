@@ -50,7 +50,6 @@ Each learner's model of each person is the one it used for its last approach.
 from __future__ import annotations
 
 import json
-import logging
 import math
 import time
 from dataclasses import dataclass
@@ -60,11 +59,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchprox._io import atomic_write_text
+from torchprox import atomic_write_text
 from torchprox.approach import (
     ANSWERS,
     PARTICIPANTS,
     ApproachFeedback,
+    ApproachRecord,
     Participant,
     answer,
     approach_scenario,
@@ -76,14 +76,12 @@ from torchprox.errors import InvalidInputError
 from torchprox.export import export_model
 from torchprox.planning.tasks import APPROACH_RADIUS
 from torchprox.social import SocialModel
-from torchprox.tuning import RELATIONSHIP_TERMS, means_of, set_relationship_means
+from torchprox.social import PRESETS
+from torchprox.tuning import RELATIONSHIP_TERMS, set_relationship_means
+from torchprox.validate import check_choice, check_int
 
-__all__ = ["APPROACH_LEARNERS", "ApproachRun", "approach_deep", "approach_gradient", "approach_tabular", "run_approach_study",
-           "settle_table"]
+__all__ = ["ApproachGradient", "ApproachRun", "approach_run", "run_approach_study", "settle_table"]
 
-#: Learners of the approach study (module docstring).
-APPROACH_LEARNERS = ("gradient", "q", "r", "dqn", "ac")
-_INITIAL_MEANS = (0.0, 0.5, 1.0)
 _ETA0, _ETA_MAX, _GROW, _SHRINK, _MAX_MOVE = 0.2, 0.5, 1.2, 0.5, 0.25
 
 
@@ -92,7 +90,7 @@ class ApproachRun:
     """One learner on one participant.
 
     Attributes:
-        learner: one of :data:`APPROACH_LEARNERS`.
+        learner: a name of :data:`~trainers.learner.LEARNERS`.
         distances: stopping distance (m) of every trial; ``distances[0]`` is the initial model's.
         answers: the participant's answer to each.
         means: (trials, 3) the relationship means of each trial's model.
@@ -118,141 +116,144 @@ def _base() -> SocialModel:
     return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
 
 
-def _distance_gradient(model: SocialModel, participant: Participant, robot, pose) -> np.ndarray:
+class ApproachGradient:
+    """The ``gradient`` learner of the study (module docstring) on one participant's
+    :class:`~torchprox.approach.ApproachFeedback`: signed, Rprop-sized steps of the relationship
+    means along the gradient of the stop distance. One :meth:`step` is one approach, its answer
+    and the update after it.
+
+    Args:
+        feedback: the participant's feedback (its ``base``, ``participant`` and ``robot``).
+    """
+
+    grid_state = None  # the means move continuously
+    walk_state = None
+    exploration_rate = None
+    done = False
+    batch = 1
+
+    def __init__(self, feedback: ApproachFeedback) -> None:
+        self.feedback = feedback
+        self.theta = np.array(PRESETS["thesis-initial"]["relationship_means"], dtype=np.float64)
+        self.eta, self.last = _ETA0, 0
+        # the best stop so far under the current answer: (means, stop m, the step taken from there)
+        self.anchor: tuple[np.ndarray, float, np.ndarray] | None = None
+        self.iteration = 0
+        self._made: tuple[SocialModel, tuple[float, float, float], ApproachRecord] | None = None
+
+    @property
+    def model(self) -> SocialModel:
+        """The base model with the current means (the model of the next approach)."""
+        return self._approach()[0]
+
+    def approach(self) -> ApproachRecord:
+        """The approach the current model makes: its means, stop distance (m) and the answer."""
+        return self._approach()[2]
+
+    def _approach(self) -> tuple[SocialModel, tuple[float, float, float], ApproachRecord]:
+        if self._made is None:
+            model = set_relationship_means(self.feedback.base, self.theta)
+            pose = stop_pose(model, self.feedback.participant, self.feedback.robot)
+            d = head_distance(pose, self.feedback.robot)
+            a = answer(self.feedback.participant, d)
+            self._made = model, pose, ApproachRecord(means=tuple(self.theta.tolist()), distance=d, answer=a,
+                                                     reward=1.0 if a == "comfortable" else -1.0)
+        return self._made
+
+    def step(self) -> dict[str, float]:
+        """Approach with the current model, hear the answer, and update the means."""
+        model, pose, rec = self._approach()
+        self._made = None
+        self.iteration += 1
+        sign = {"too far": 1, "too close": -1, "comfortable": 0}[rec.answer]
+        d = rec.distance
+        theta, anchor = self.theta, self.anchor
+        if sign == 0:
+            self.last, self.anchor = 0, None
+        elif sign == self.last and anchor is not None and sign * (d - anchor[1]) >= 0:
+            # the last step did not move the stop the way asked (the linear step overshot):
+            # back to where it started, half as far along the same direction
+            move = 0.5 * anchor[2]
+            self.eta *= _SHRINK
+            self.anchor = (anchor[0], anchor[1], move)
+            self.theta = np.clip(anchor[0] + move, 0.0, 1.0)
+        else:
+            if self.last:
+                self.eta = min(self.eta * _GROW, _ETA_MAX) if sign == self.last else self.eta * _SHRINK
+            self.last = sign
+            g = _distance_gradient(model, self.feedback, pose)
+            # projected gradient: a mean at a bound that the step would push past it cannot move,
+            # so leave it out of the step (else the normalised step is spent on it and nothing moves)
+            ahead = -sign * g
+            g = np.where(((theta <= 0.0) & (ahead < 0)) | ((theta >= 1.0) & (ahead > 0)), 0.0, g)
+            norm2 = float(g @ g)
+            if norm2 >= 1e-12:  # else the means no longer move the stop: nothing to step along
+                move = np.clip(-sign * self.eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
+                self.anchor = (theta.copy(), d, move)
+                self.theta = np.clip(theta + move, 0.0, 1.0)
+        return {"distance/m": d, "reward/env": rec.reward}
+
+    def state_dict(self) -> dict[str, Any]:
+        """The means, the step size and the search's memory (plain data and numpy arrays)."""
+        return {"theta": self.theta.copy(), "eta": self.eta, "last": self.last, "iteration": self.iteration,
+                "anchor": None if self.anchor is None else [self.anchor[0].copy(), self.anchor[1],
+                                                             self.anchor[2].copy()]}
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output."""
+        self.theta = np.array(sd["theta"], dtype=np.float64)
+        self.eta, self.last, self.iteration = float(sd["eta"]), int(sd["last"]), int(sd["iteration"])
+        a = sd["anchor"]
+        self.anchor = None if a is None else (np.array(a[0], dtype=np.float64), float(a[1]),
+                                              np.array(a[2], dtype=np.float64))
+        self._made = None
+
+
+def _distance_gradient(model: SocialModel, feedback: ApproachFeedback, pose) -> np.ndarray:
     """``dd/dtheta``: the gradient in the means of the pose-level stop distance ``2.5 s(phi)``
     along the bearing of ``pose`` (:func:`torchprox.approach.stop_pose`; module docstring)."""
-    scenario = approach_scenario(participant)
+    scenario = approach_scenario(feedback.participant)
     x, y, _ = pose
     people = scenario.people.to(torch.float64)
-    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    head = feedback.robot.start_head_position(scenario)
     params = [model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
     terms = model.person_terms(people, head.detach())
     phi = math.atan2(y - float(people[0, 1]), x - float(people[0, 0])) - float(people[0, 4])
-    c2, s2 = math.cos(phi) ** 2, math.sin(phi) ** 2
-    d = APPROACH_RADIUS * (c2 / terms["sigma_front"][0] ** 2 + s2 / terms["sigma_s"][0] ** 2).rsqrt()
+    d = APPROACH_RADIUS * terms.spread_along(phi)[0]
     grads = torch.autograd.grad(d, params, allow_unused=True)
     return np.array([0.0 if v is None else float(v) for v in grads])
 
 
-def approach_gradient(participant: Participant, *, trials: int = 30, robot=None) -> ApproachRun:
-    """The ``gradient`` learner (module docstring) on one participant for ``trials`` approaches."""
-    from torchprox.robot import RobotModel
+def approach_run(participant: Participant, learner: str = "gradient", *, trials: int = 100, seed: int = 0,
+                 robot=None) -> ApproachRun:
+    """Learner ``learner`` (a name of :data:`~trainers.learner.LEARNERS`) on one participant for
+    ``trials`` approaches (module docstring): the learner's ``online`` form, one approach per step.
+    The first approach is the initial model's; each learner's model of the person is the one of its
+    last approach."""
+    from .learner import LEARNERS
+    from .run import quiet_torchrl
 
-    _check_trials(trials)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    t0 = time.perf_counter()
-    theta = np.array(_INITIAL_MEANS, dtype=np.float64)
-    eta, last = _ETA0, 0
-    # the best stop so far under the current answer: (means, stop m, the step taken from there)
-    anchor: tuple[np.ndarray, float, np.ndarray] | None = None
-    distances, answers, means = [], [], []
-    base = _base()
-    for _ in range(trials):
-        model = set_relationship_means(base, theta)
-        pose = stop_pose(model, participant, robot)
-        d = head_distance(pose, robot)
-        a = answer(participant, d)
-        distances.append(d)
-        answers.append(a)
-        means.append(theta.tolist())
-        sign = {"too far": 1, "too close": -1, "comfortable": 0}[a]
-        if sign == 0:
-            last, anchor = 0, None
-            continue
-        if sign == last and anchor is not None and sign * (d - anchor[1]) >= 0:
-            # the last step did not move the stop the way asked (the linear step overshot):
-            # back to where it started, half as far along the same direction
-            move = 0.5 * anchor[2]
-            eta *= _SHRINK
-            anchor = (anchor[0], anchor[1], move)
-            theta = np.clip(anchor[0] + move, 0.0, 1.0)
-            continue
-        if last:
-            eta = min(eta * _GROW, _ETA_MAX) if sign == last else eta * _SHRINK
-        last = sign
-        g = _distance_gradient(model, participant, robot, pose)
-        # projected gradient: a mean at a bound that the step would push past it cannot move, so
-        # leave it out of the step (else the normalised step is spent on it and nothing moves)
-        ahead = -sign * g
-        g = np.where(((theta <= 0.0) & (ahead < 0)) | ((theta >= 1.0) & (ahead > 0)), 0.0, g)
-        norm2 = float(g @ g)
-        if norm2 < 1e-12:  # the means no longer move the stop: nothing to step along
-            continue
-        move = np.clip(-sign * eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
-        anchor = (theta.copy(), d, move)
-        theta = np.clip(theta + move, 0.0, 1.0)
-    return ApproachRun("gradient", distances, answers, means,
-                       settled_trial(distances, participant.b_p, participant.b_i), model,
-                       time.perf_counter() - t0)
-
-
-def approach_tabular(participant: Participant, algorithm: str = "q", *, trials: int = 30, seed: int = 0,
-                     robot=None) -> ApproachRun:
-    """Tabular Q- (``"q"``) or R-learning (``"r"``) on one participant (module docstring)."""
-    from .env import TuningEnv
-    from .tabular import TabularConfig, TabularLearner
-
-    _check_trials(trials)
-    if algorithm not in ("q", "r"):
-        raise InvalidInputError(f"algorithm must be 'q' or 'r', got {algorithm!r}")
+    check_int("trials", trials, at_least=1)
+    check_choice("learner", learner, tuple(LEARNERS))
+    quiet_torchrl()  # not one "Initialized LazyTensorStorage" line per participant
     t0 = time.perf_counter()
     feedback = ApproachFeedback(participant, base=_base(), robot=robot)
-    # rho from the largest reward (R-learning; Q ignores it): tried moves start below the untried ones
-    config = TabularConfig(algorithm=algorithm, epsilon=0.0, episode_length=None, reward_transform="raw",
-                           rho_init=feedback.bound, seed=seed)
-    learner = TabularLearner(TuningEnv(feedback, start=_INITIAL_MEANS, reward_transform="raw"), config)
-    states = [learner.state]
-    while len(states) < trials:
-        states.append(int(learner.step()["state"]))
-    return _grid_run(algorithm, feedback, states, t0)
+    agent = LEARNERS[learner].online(feedback, trials=trials, seed=seed)
 
+    def made() -> ApproachRecord:  # a grid walker's approach is its walk's state; others say theirs
+        return feedback(agent.walk_state) if agent.walk_state is not None else agent.approach()
 
-def approach_deep(participant: Participant, kind: str = "dqn", *, trials: int = 30, seed: int = 0,
-                  robot=None) -> ApproachRun:
-    """DQN (``"dqn"``) or actor-critic (``"ac"``) of ``trainers.deep`` on one participant
-    (module docstring): one long episode, one frame per batch, an update after every answer."""
-    from .deep import ACConfig, DeepLearner, DQNConfig
-
-    _check_trials(trials)
-    if kind not in ("dqn", "ac"):
-        raise InvalidInputError(f"kind must be 'dqn' or 'ac', got {kind!r}")
-    t0 = time.perf_counter()
-    feedback = ApproachFeedback(participant, base=_base(), robot=robot)
-    online = dict(episode_length=trials, frames_per_batch=1, reward_transform="raw", seed=seed, inputs="onehot")
-    config = (DQNConfig(eps_init=0.5, eps_end=0.0, eps_steps=max(trials // 2, 1), init_frames=8, batch_size=32,
-                        updates_per_batch=1, target_tau=0.05, **online) if kind == "dqn"
-              else ACConfig(hidden=(), exploration="policy", updates_per_batch=1, **online))
-    torchrl_log = logging.getLogger("torchrl")
-    level = torchrl_log.level
-    torchrl_log.setLevel(logging.WARNING)  # not one "Initialized LazyTensorStorage" line per participant
-    try:
-        learner = DeepLearner(feedback, config)
-        states = [learner.start]
-        while len(states) < trials:
-            learner.step()
-            states.append(int(learner.last_batch["next", "state"].reshape(-1)[-1]))
-    finally:
-        torchrl_log.setLevel(level)
-    return _grid_run(kind, feedback, states, t0)
-
-
-def _grid_run(learner: str, feedback: ApproachFeedback, states: list[int], t0: float) -> ApproachRun:
-    """The :class:`ApproachRun` of an RL learner that approached with the grid ``states`` in turn
-    (the answers are the memoised ones of ``feedback``); its model is the last state's."""
-    records = [feedback(s) for s in states]
+    records = [made()]
+    while len(records) < trials:
+        agent.step()
+        records.append(made())
     distances = [r.distance for r in records]
-    p = feedback.participant
     return ApproachRun(learner, distances, [r.answer for r in records], [list(r.means) for r in records],
-                       settled_trial(distances, p.b_p, p.b_i), set_relationship_means(feedback.base, means_of(states[-1])),
-                       time.perf_counter() - t0)
+                       settled_trial(distances, participant.b_p, participant.b_i),
+                       set_relationship_means(feedback.base, records[-1].means), time.perf_counter() - t0)
 
 
-def _check_trials(trials: int) -> None:
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise InvalidInputError(f"trials must be an int >= 1, got {trials!r}")
-
-
-def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=("gradient",), trials: int = 30,
+def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=("gradient",), trials: int = 100,
                        seed: int = 0, figures: bool = True, overwrite: bool = False, resume: bool = False,
                        progress: bool = False) -> dict[str, Any]:
     """Run ``learners`` on every participant and write, in ``out``:
@@ -285,18 +286,19 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
 
     from .interrupts import Stop, interrupts_raise, signal_name
 
+    from .learner import LEARNERS
+
     out = Path(out)
     learners = tuple(learners)
-    if not learners or any(k not in APPROACH_LEARNERS for k in learners) or len(set(learners)) != len(learners):
-        raise InvalidInputError(f"learners must be distinct names from {APPROACH_LEARNERS}, got {list(learners)}")
+    if not learners or any(k not in LEARNERS for k in learners) or len(set(learners)) != len(learners):
+        raise InvalidInputError(f"learners must be distinct names from {tuple(LEARNERS)}, got {list(learners)}")
     participants = tuple(participants)
     if not participants or not all(isinstance(p, Participant) for p in participants):
         raise InvalidInputError("participants must be a non-empty sequence of torchprox.approach.Participant")
     if len({p.name for p in participants}) != len(participants):
         raise InvalidInputError(f"participant names must be unique, got {[p.name for p in participants]}")
-    _check_trials(trials)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InvalidInputError(f"seed must be an int >= 0, got {seed!r}")
+    check_int("trials", trials, at_least=1)
+    check_int("seed", seed, at_least=0)
     if overwrite and resume:
         raise InvalidInputError("resume and overwrite exclude each other")
     held = [n for n in ("approach.json", "partial", "models") if (out / n).exists()]
@@ -355,12 +357,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
                 current = f"{k} on {p.name}"
                 partial = partial_path(p, k)
                 if (p.name, k) not in done:
-                    if k == "gradient":
-                        run = approach_gradient(p, trials=trials, robot=robot)
-                    elif k in ("q", "r"):
-                        run = approach_tabular(p, k, trials=trials, seed=seed, robot=robot)
-                    else:
-                        run = approach_deep(p, k, trials=trials, seed=seed, robot=robot)
+                    run = approach_run(p, k, trials=trials, seed=seed, robot=robot)
                     export_model(run.model, out / "models" / k / f"{p.name}.json")
                     done[(p.name, k)] = run.to_json()
                     atomic_write_text(partial, json.dumps({"participant": p.to_dict(), "trials": trials, "seed": seed,

@@ -1,7 +1,12 @@
-"""The ``torchprox`` command-line program.
+"""The ``torchprox`` command-line program (``torchprox = trainers.cli:main``).
 
-Commands that need the learners import ``trainers`` inside themselves, so ``import torchprox``
-(and ``torchprox --help``) never loads TorchRL.
+It sits above both layers: the model and planning commands (``render``, ``plan``, ``scenarios``,
+``export``) use :mod:`torchprox`, the learning ones (``learn``, ``compare``, ``approach``) use
+:mod:`trainers`. Defaults and help of the learning commands are read from their config dataclasses
+and function signatures (:class:`~trainers.run.LearnConfig`, :mod:`trainers.config`,
+:func:`~trainers.compare.compare`, :func:`~trainers.approach.run_approach_study`) and the learner
+names from :data:`trainers.LEARNERS`, so they cannot drift. Nothing here imports TorchRL until a
+command needs it, so ``torchprox --help`` stays quick.
 """
 
 from __future__ import annotations
@@ -11,14 +16,14 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import InvalidInputError
+from torchprox.errors import InvalidInputError
 
 __all__ = ["main"]
 
 
 def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
     """No command replaces an existing output without ``--overwrite``: refuse before any work."""
-    from .errors import OutputExistsError
+    from torchprox.errors import OutputExistsError
 
     present = [n for n in names if (out / n).exists()]
     if present and not overwrite:
@@ -40,14 +45,24 @@ def _int_at_least(low: int):
     return parse
 
 
+def _defaults(fn) -> dict[str, object]:
+    """The keyword defaults of ``fn`` (the one source of a command's defaults)."""
+    import inspect
+
+    return {k: v.default for k, v in inspect.signature(fn).parameters.items()
+            if v.default is not inspect.Parameter.empty}
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
     import torch
 
-    from .costmap import social_cost_map, to_ros_costmap
-    from .export import export_model
-    from .plotting import plot_cost_map, plot_memberships, plot_personal_space_panels, save_figure
-    from .scenarios import builtin_scenario
-    from .social import PRIVATE_THRESHOLD, SocialModel
+    from torchprox.costmap import social_cost_map, to_ros_costmap
+    from torchprox.export import export_model
+    from torchprox.plotting import plot_cost_map, plot_memberships, plot_personal_space_panels, save_figure
+    from torchprox.ros import write_pgm
+    from torchprox.scenarios import builtin_scenario
+    from torchprox.social import PRIVATE_THRESHOLD, SocialModel
 
     out = Path(args.out)
     _refuse_existing(out, ["cost_map.png", "memberships.png", "personal_space.png", "cost_map_ros.pgm",
@@ -69,12 +84,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         save_figure(plot_personal_space_panels(model), out / "personal_space.png"),
     ]
     ros = to_ros_costmap(cost, max_cost=float(model.amplitude.detach()))
-    from ._io import atomic_write_text
-
     h, w = grid.shape
     # PGM rows run top-down: flip so that the image matches map_server's convention
-    pgm = f"P2\n{w} {h}\n255\n" + "\n".join(" ".join(str(int(v)) for v in row) for row in ros.flip(0).tolist()) + "\n"
-    written.append(atomic_write_text(out / "cost_map_ros.pgm", pgm))
+    written.append(write_pgm(out / "cost_map_ros.pgm", ros.flip(0).numpy().astype(np.uint8)))
     for suffix in (".json", ".fll", ".fcl", ".onnx"):
         written.append(export_model(model, out / f"model{suffix}"))
     print(f"demo scenario: {len(people)} people, grid {h}x{w} at {grid.resolution} m, "
@@ -90,13 +102,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
     import torch
 
-    from ._io import atomic_write_text
-    from .export import load_model
-    from .planning.tasks import plan_scenario
-    from .plotting import plot_plan, save_figure
-    from .robot import RobotModel
-    from .scenarios import load_scenario
-    from .social import SocialModel
+    from torchprox import atomic_write_text
+    from torchprox.export import load_model
+    from torchprox.planning.tasks import plan_scenario
+    from torchprox.plotting import plot_plan, save_figure
+    from torchprox.robot import RobotModel
+    from torchprox.scenarios import load_scenario
+    from torchprox.social import SocialModel
 
     out = Path(args.out)
     _refuse_existing(out, ["plan.json", "plan.png"], args.overwrite)
@@ -111,7 +123,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     robot = RobotModel(dtype=torch.float64)
     outcome = plan_scenario(scenario, model, truth=truth, seed=args.seed, robot=robot)
-    head = robot.head_floor_position(torch.tensor([*scenario.start, scenario.yaw], dtype=torch.float64))
+    head = robot.start_head_position(scenario)
     doc = outcome.to_json(scenario.start, scenario.goal)
     doc["model"] = args.model or "thesis-initial"
     written = [atomic_write_text(out / "plan.json", json.dumps(doc, indent=1) + "\n"),
@@ -131,7 +143,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from .scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
+    from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
 
     if args.export:
         _refuse_existing(Path(args.export), [f"{name}.json" for name in BUILTIN_SCENARIOS], args.overwrite)
@@ -144,20 +156,12 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
-def _quiet_torchrl() -> None:
-    """torchrl logs colour-coded INFO lines (its replay buffer's storage) to the terminal: keep
-    its warnings and errors only (``trainers.run.quiet_torchrl``)."""
-    from trainers.run import quiet_torchrl
-
-    quiet_torchrl()
-
-
 def _cmd_learn(args: argparse.Namespace) -> int:
     import json
 
-    from trainers.run import LearnConfig, learn
+    from .run import LearnConfig, learn, quiet_torchrl
 
-    _quiet_torchrl()
+    quiet_torchrl()
     options = {}
     for item in args.set or []:
         key, sep, value = item.partition("=")
@@ -190,7 +194,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {ran} iterations{note}, "
           f"learning time {summary['learning_time']} iterations, {summary['wall_seconds']:.1f} s"
           + ("" if summary["exploration_rate"] is None else f", exploration rate {summary['exploration_rate']:.4f}"))
-    print(f"{'':<36} {'before':>22} {'after':>22}   (truth: means (0.100, 0.300, 0.800))")
+    print(f"{'':<36} {'before':>22} {'after':>22}   (truth: means {fmt(summary['means_true'])})")
     for name, before, after in rows:
         print(f"{name:<36} {fmt(before):>22} {fmt(after):>22}")
     if summary.get("reward_cache"):
@@ -202,9 +206,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from trainers.compare import compare
+    from .compare import compare
+    from .run import quiet_torchrl
 
-    _quiet_torchrl()
+    quiet_torchrl()
     result = compare(trainers=[t for t in args.trainers.split(",") if t], seeds=args.seeds,
                      iterations=args.iterations, scenario=args.scenario, out=args.out, workers=args.workers,
                      cache_dir=args.cache_dir, overwrite=args.overwrite, resume=args.resume, ray=args.ray,
@@ -222,8 +227,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _load_any_model(spec: str):
     """A model file (``.json``, any :func:`torchprox.load_model` reads) or a preset name."""
-    from .export import load_model
-    from .social import PRESETS, SocialModel
+    from torchprox.export import load_model
+    from torchprox.social import PRESETS, SocialModel
 
     if spec in PRESETS and not Path(spec).exists():
         return SocialModel.from_preset(spec), spec
@@ -231,16 +236,16 @@ def _load_any_model(spec: str):
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .export import export_model
+    from torchprox.export import export_model
 
     model, stem = _load_any_model(args.model)
     out = Path(args.out)
     if args.map_dir is not None and args.format != "ros":
         raise InvalidInputError("--map-dir applies to --format ros only")
     if args.format == "ros":
-        from .ros import export_ros
-        from .scenarios import load_scenario
-        from .social import SocialModel
+        from torchprox.ros import export_ros
+        from torchprox.scenarios import load_scenario
+        from torchprox.social import SocialModel
 
         if not isinstance(model, SocialModel):
             raise InvalidInputError(f"--format ros needs a SocialModel (people's costs), and {args.model!r} holds a "
@@ -260,11 +265,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_approach(args: argparse.Namespace) -> int:
-    from trainers.approach import run_approach_study, settle_table
+    from torchprox.approach import PARTICIPANTS, load_participants
 
-    from .approach import PARTICIPANTS, load_participants
+    from .approach import run_approach_study, settle_table
+    from .run import quiet_torchrl
 
-    _quiet_torchrl()
+    quiet_torchrl()
     participants = PARTICIPANTS if args.participants is None else load_participants(args.participants)
     t0 = time.perf_counter()
     doc = run_approach_study(args.out, participants=participants, learners=args.trainer, trials=args.trials,
@@ -280,8 +286,16 @@ def _cmd_approach(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-    from .social import PRESETS
+    import dataclasses
+
+    from torchprox import __version__
+    from torchprox.social import PRESETS
+
+    from .approach import run_approach_study
+    from .compare import compare
+    from .config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
+    from .learner import LEARNERS, config_class
+    from .run import LearnConfig
 
     parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
                                      "for human-aware navigation.")
@@ -316,49 +330,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier plan.json and plan.png in DIR")
     p.set_defaults(func=_cmd_plan)
+    learners = list(LEARNERS)
+    learn_defaults = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
+    learn_docs = field_docs(LearnConfig)
+    configs = {}  # config class -> the learners that take it
+    for name in learners:
+        configs.setdefault(config_class(name).__name__, []).append(name)
     p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
                        description="Tune the robot's model (thesis-initial) toward the people's hidden one "
-                       "(thesis-truth) with one trainer: tabular Q-learning (q), R-learning (r), DQN (dqn) or actor-critic (ac) "
-                       "on TorchRL, or gradient descent "
-                       "on the differentiable feedback surrogate (gradient; stops by itself at convergence). Writes "
-                       "TensorBoard events, summary.json, the learned model (.json, .fll, .fcl, .onnx), figures and "
-                       "a checkpoint to DIR; Ctrl-C or SIGTERM writes the checkpoint and exits (--resume continues; "
-                       "summary.json is written last, so a folder without it is an incomplete run). "
-                       "docs/learning.md describes every output.")
-    p.add_argument("--trainer", required=True, choices=["q", "r", "dqn", "ac", "gradient"], help="the learner")
-    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="a visit or approach scenario "
-                   "(default: %(default)s, the default learning scenario)")
-    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations (environment steps, or "
-                   "the gradient trainer's optimiser steps) in total, across resumes (default: 5000 for q, r, dqn "
-                   "and ac; the gradient trainer's at most 100). dqn and ac step in whole episodes (30 steps by "
-                   "default) and round N up: 100 runs 120")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="the trainer's seed (default: %(default)s)")
-    p.add_argument("--out", default="runs/learn", metavar="DIR", help="output folder (default: %(default)s)")
+                       "(thesis-truth) with one learner: tabular Q-learning (q), R-learning (r), DQN (dqn) or "
+                       "actor-critic (ac) on TorchRL, or gradient descent on the differentiable feedback surrogate "
+                       "(gradient; stops by itself at convergence). Writes TensorBoard events, summary.json, the "
+                       "learned model (.json, .fll, .fcl, .onnx), figures and a checkpoint to DIR; Ctrl-C or SIGTERM "
+                       "writes the checkpoint and exits (--resume continues; summary.json is written last, so a "
+                       "folder without it is an incomplete run). docs/learning.md describes every output.")
+    p.add_argument("--trainer", required=True, choices=learners, help="the learner (trainers.LEARNERS)")
+    p.add_argument("--scenario", default=learn_defaults["scenario"], metavar="NAME|FILE",
+                   help=learn_docs["scenario"] + " (default: %(default)s)")
+    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help=learn_docs["iterations"] + " The default: "
+                   f"{DEFAULT_ITERATIONS} for the RL learners, at most max_iterations "
+                   f"({GradientConfig().max_iterations}) for gradient; in episodes of {DQNConfig().episode_length}, 100 asked "
+                   f"run {-(-100 // DQNConfig().episode_length) * DQNConfig().episode_length}.")
+    p.add_argument("--seed", type=_int_at_least(0), default=learn_defaults["seed"], help=learn_docs["seed"]
+                   + " (default: %(default)s)")
+    p.add_argument("--out", default=learn_defaults["out"], metavar="DIR", help=learn_docs["out"]
+                   + " (default: %(default)s)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--resume", action="store_true", help="continue (or finish) the run in DIR from its "
-                       "checkpoint; ends exactly where an uninterrupted run would")
-    group.add_argument("--overwrite", action="store_true", help="start afresh in a DIR that holds a run (deletes "
-                       "that run's files: checkpoint, TensorBoard events, summary, models, figures)")
-    p.add_argument("--checkpoint-every", type=_int_at_least(1), default=500, metavar="N", help="iterations "
-                   "between checkpoints (default: %(default)s)")
-    p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: $TORCHPROX_CACHE, else "
-                   "~/.cache/torchprox)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a trainer setting (a field of "
-                   "TabularConfig for q and r, DQNConfig, ACConfig or GradientConfig; an unknown key lists the "
-                   "valid ones), e.g. --set epsilon=0.1 --set exploration=boltzmann; repeatable")
+    group.add_argument("--resume", action="store_true", help=learn_docs["resume"] + " It ends exactly where an "
+                       "uninterrupted run would.")
+    group.add_argument("--overwrite", action="store_true", help=learn_docs["overwrite"])
+    p.add_argument("--checkpoint-every", type=_int_at_least(1), default=learn_defaults["checkpoint_every"],
+                   metavar="N", help=learn_docs["checkpoint_every"] + " (default: %(default)s)")
+    p.add_argument("--cache-dir", metavar="DIR", help=learn_docs["cache_dir"])
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting: a field of "
+                   + "; ".join(f"{cls} for {', '.join(names)}" for cls, names in configs.items())
+                   + " (trainers.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "
+                   "--set exploration=boltzmann; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
+    cmp = _defaults(compare)
     p = sub.add_parser("compare", help="run every learner over several seeds and write Table 4.1",
                        description="Fill the shared reward cache, run `learn` for each trainer and seed in parallel "
                        "processes (one torch thread each; each run in OUT/TRAINER-seedK/), and write "
                        "OUT/table_4_1.{csv,md} beside the thesis' Table 4.1.")
-    p.add_argument("--trainers", default="q,r,dqn,ac,gradient", help="comma-separated (default: %(default)s)")
-    p.add_argument("--seeds", type=_int_at_least(1), default=5, help="seeds 0..N-1 (default: %(default)s)")
+    p.add_argument("--trainers", default=",".join(cmp["trainers"]), help="comma-separated (default: %(default)s)")
+    p.add_argument("--seeds", type=_int_at_least(1), default=cmp["seeds"], help="seeds 0..N-1 (default: "
+                   "%(default)s)")
     p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations per run (default: each "
                    "trainer's; dqn and ac round up to whole episodes)")
-    p.add_argument("--scenario", default="learning", metavar="NAME|FILE", help="(default: %(default)s)")
-    p.add_argument("--out", default="results/compare", metavar="DIR", help="(default: %(default)s)")
-    p.add_argument("--workers", type=_int_at_least(1), default=2, help="processes (default: %(default)s)")
+    p.add_argument("--scenario", default=cmp["scenario"], metavar="NAME|FILE", help="(default: %(default)s)")
+    p.add_argument("--out", default=cmp["out"], metavar="DIR", help="(default: %(default)s)")
+    p.add_argument("--workers", type=_int_at_least(1), default=cmp["workers"], help="processes (default: "
+                   "%(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help="reward cache folder (default: as `learn`)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="start afresh: every run of an earlier comparison "
@@ -370,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
                    "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
     p.set_defaults(func=_cmd_compare)
+    study = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
                        "each participant, hears 'too close', 'comfortable' or 'too far', updates its model of that "
@@ -377,13 +401,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
                    '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.approach)')
-    p.add_argument("--trainer", nargs="+", default=["gradient"], choices=["gradient", "q", "r", "dqn", "ac"],
+    p.add_argument("--trainer", nargs="+", default=list(study["learners"]), choices=learners,
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")
-    p.add_argument("--trials", type=_int_at_least(1), default=100, help="approaches per participant, the first "
-                   "with the initial model (default: %(default)s)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the q, r, dqn and ac learners "
-                   "(default: %(default)s)")
+    p.add_argument("--trials", type=_int_at_least(1), default=study["trials"], help="approaches per participant, "
+                   "the first with the initial model (default: %(default)s)")
+    p.add_argument("--seed", type=_int_at_least(0), default=study["seed"], help="seed of the q, r, dqn and ac "
+                   "learners (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="start afresh: an earlier study in DIR is deleted")
@@ -425,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     args = build_parser().parse_args(argv)
-    from .errors import Interrupted, TorchproxError
+    from torchprox.errors import Interrupted, TorchproxError
 
     old = None
     if threading.current_thread() is threading.main_thread():  # SIGTERM stops as Ctrl-C does

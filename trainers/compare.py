@@ -47,9 +47,13 @@ from torchprox.errors import InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
 
+from torchprox.social import PRESETS
+from torchprox.validate import check_int
+
 from .interrupts import Stop, interrupts_raise, signal_name
+from .learner import LEARNERS
 from .parallel import run_jobs
-from .run import OUTPUTS, TRAINERS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
+from .run import OUTPUTS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
 
 __all__ = ["THESIS_TABLE_4_1", "compare"]
 
@@ -61,7 +65,7 @@ THESIS_TABLE_4_1 = {
     "ac": (2581, 1.3968, 4.497, 43.05),
     "dqn": (1840, 1.7872, 4.755, 29.56),
 }
-_TRUE_MEANS = (0.1, 0.3, 0.8)
+_TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
 
 
 #: What :func:`compare` writes into ``out`` itself (beside the run folders).
@@ -112,7 +116,7 @@ def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
     return f"{statistics.mean(vals):.{digits}f} ± {sd:.{digits}f}"
 
 
-def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
+def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
             out: str = "results/compare", workers: int = 2, cache_dir: str | None = None,
             overwrite: bool = False, resume: bool = False, ray: str | None = None,
             progress: bool = False) -> dict[str, Any]:
@@ -129,13 +133,11 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
         Interrupted: SIGINT or SIGTERM arrived; ``resume=True`` continues.
     """
     trainers = tuple(trainers)
-    bad = [t for t in trainers if t not in TRAINERS]
+    bad = [t for t in trainers if t not in LEARNERS]
     if bad or not trainers:
-        raise InvalidInputError(f"trainers must be among {TRAINERS}, got {list(trainers)}")
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-        raise InvalidInputError(f"seeds must be an int >= 1, got {seeds!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+        raise InvalidInputError(f"trainers must be among {tuple(LEARNERS)}, got {list(trainers)}")
+    check_int("seeds", seeds, at_least=1)
+    check_int("workers", workers, at_least=1)
     if overwrite and resume:
         raise InvalidInputError("resume and overwrite exclude each other")
 
@@ -166,7 +168,7 @@ def compare(*, trainers=TRAINERS, seeds: int = 5, iterations: int | None = None,
     t0 = time.perf_counter()
     reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
     cold = N_STATES - len(reward)
-    rl = [t for t in trainers if t != "gradient"]
+    rl = [t for t in trainers if LEARNERS[t].uses_reward_cache]
     # each RL iteration plans at most two states it has not seen (the step's and the greedy end's)
     bound = sum(seeds * (2 * planned_iterations(t, iterations) + 2) for t in rl)
     fill = bool(rl) and cold > 0 and bound >= cold

@@ -40,9 +40,9 @@ an uninterrupted one (tested).
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import asdict
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -51,164 +51,14 @@ from torch import nn
 
 from torchprox.approach import ApproachFeedback
 from torchprox.errors import InvalidInputError
-from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout
+from torchprox.social import SocialModel
+from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
+from torchprox.validate import check_instance
 
-from ._config import NUMBER, check_fields
-from .env import _MEANS, REWARD_TRANSFORMS, TuningEnv
+from .config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
+from .env import STATE_MEANS, TuningEnv
 
-__all__ = ["ACConfig", "BoltzmannModule", "DQNConfig", "DeepLearner"]
-
-
-#: Checks of the fields DQNConfig and ACConfig share (:func:`trainers._config.check_fields` specs).
-_SHARED_CHECKS = [
-    ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
-    ("hidden", tuple, lambda v: all(isinstance(h, int) and h > 0 for h in v), "positive ints"),
-    ("inputs", str, lambda v: v in ("means", "onehot"), "'means' or 'onehot'"),
-    ("eps_init", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-    ("eps_end", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-    ("eps_steps", int, lambda v: v >= 1, "an int >= 1"),
-    ("episode_length", int, lambda v: v >= 1, "an int >= 1"),
-    ("frames_per_batch", (int, type(None)), lambda v: v is None or v >= 1, "None or an int >= 1"),
-    ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
-    ("seed", int, lambda v: v >= 0, "an int >= 0"),
-]
-
-
-@dataclass(frozen=True)
-class DQNConfig:
-    """Settings of the DQN learner (Algorithm 7).
-
-    Attributes:
-        lr: Adam's learning rate (> 0). Default 1e-3.
-        gamma: discount in [0, 1). Default 0.9.
-        hidden: hidden layer widths of the Q-network. Default (64, 64).
-        inputs: ``"onehot"`` (default; the state as a one-hot vector of 1,331, so the network
-            can hold a spike at one state) or ``"means"`` (the three means; a smooth function of
-            them misses the learning scenario's one-state spike: docs/learning.md §8).
-        exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
-        eps_init, eps_end, eps_steps: ε annealed linearly over ``eps_steps`` frames. Defaults 1.0,
-            0.05, 3000.
-        temperature: Boltzmann temperature (> 0). Default 0.5.
-        buffer_size: replay capacity in frames. Default 10,000.
-        batch_size: replay sample size. Default 64.
-        init_frames: frames collected before the first update. Default 300.
-        updates_per_batch: gradient steps per collected episode. Default 30 (one per frame).
-        target_tau: the soft target update's weight of the online network (in (0, 1]). Default 0.01.
-        episode_length: steps per episode, from the start state. Default 30.
-        frames_per_batch: frames collected between updates; None (default): one whole episode,
-            ``episode_length``. Fewer lets updates come within an episode: the approach study
-            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
-            answer updates the learner before the next approach. ``torchprox learn`` keeps the
-            default, under which a checkpoint falls between episodes and resumes exactly.
-        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`).
-        seed: torch's seed. Default 0.
-    """
-
-    lr: float = 1e-3
-    gamma: float = 0.9
-    hidden: tuple[int, ...] = (64, 64)
-    inputs: str = "onehot"
-    exploration: str = "epsilon"
-    eps_init: float = 1.0
-    eps_end: float = 0.05
-    eps_steps: int = 3000
-    temperature: float = 0.5
-    buffer_size: int = 10_000
-    batch_size: int = 64
-    init_frames: int = 300
-    updates_per_batch: int = 30
-    target_tau: float = 0.01
-    episode_length: int = 30
-    frames_per_batch: int | None = None
-    reward_transform: str = "bound"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(self.hidden))
-        check_fields(self, [
-            ("lr", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("exploration", str, lambda v: v in ("epsilon", "boltzmann"), "'epsilon' or 'boltzmann'"),
-            ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("buffer_size", int, lambda v: v >= 1, "an int >= 1"),
-            ("batch_size", int, lambda v: v >= 1, "an int >= 1"),
-            ("init_frames", int, lambda v: v >= 0, "an int >= 0"),
-            ("updates_per_batch", int, lambda v: v >= 0, "an int >= 0"),
-            ("target_tau", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
-            *_SHARED_CHECKS,
-        ])
-
-    @property
-    def batch_frames(self) -> int:
-        """Frames per collected batch: ``frames_per_batch``, else one episode."""
-        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
-
-
-@dataclass(frozen=True)
-class ACConfig:
-    """Settings of the actor-critic learner (Algorithm 6).
-
-    Attributes:
-        lr_actor: ``alpha_theta``, the actor's learning rate (> 0). Default 3e-3.
-        lr_critic: ``alpha_w``, the critic's learning rate (> 0). Default 1e-2.
-        gamma: discount in [0, 1). Default 0.9.
-        hidden: hidden layer widths of both networks. Default (64, 64).
-        inputs: ``"means"`` (default) or ``"onehot"``.
-        entropy_coeff: weight of the entropy bonus (>= 0; keeps the policy exploring). Default 0.01.
-        exploration: ``"policy"`` (default): actions are sampled from the actor, which explores by
-            its own spread and the entropy bonus; ``"epsilon"``: Algorithm 6's line 1, "choose
-            a_t from pi using behaviour policy (e.g. ε-greedy)": an
-            :class:`~torchrl.modules.EGreedyModule` replaces the sampled action by a uniform one
-            with probability ε, annealed as DQN's. As in the thesis the update takes the taken
-            action's ``log pi`` without an importance weight, so it is biased while ε is large.
-        eps_init, eps_end, eps_steps: the ε schedule with ``exploration="epsilon"``. Defaults
-            1.0, 0.05, 3000.
-        updates_per_batch: the collected episode is cut into this many consecutive pieces, each
-            one update in time order, its TD(0) errors taken with the critic as it then is. With
-            ``episode_length`` pieces (one transition each) there is an update per step, as in
-            Algorithm 6, but the episode was collected before any of them, so it only comes close
-            to Algorithm 6's online updates; with 1, one update per episode. Must divide the
-            frames per batch (``frames_per_batch``, else ``episode_length``). Default 1.
-        episode_length: steps per episode, from the start state. Default 30.
-        frames_per_batch: frames collected between updates, as :class:`DQNConfig`'s. Default None
-            (one episode).
-        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`).
-        seed: torch's seed. Default 0.
-    """
-
-    lr_actor: float = 3e-3
-    lr_critic: float = 1e-2
-    gamma: float = 0.9
-    hidden: tuple[int, ...] = (64, 64)
-    inputs: str = "means"
-    entropy_coeff: float = 0.01
-    exploration: str = "policy"
-    eps_init: float = 1.0
-    eps_end: float = 0.05
-    eps_steps: int = 3000
-    updates_per_batch: int = 1
-    episode_length: int = 30
-    frames_per_batch: int | None = None
-    reward_transform: str = "bound"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(self.hidden))
-        check_fields(self, [
-            ("lr_actor", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("lr_critic", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("entropy_coeff", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
-            ("exploration", str, lambda v: v in ("policy", "epsilon"), "'policy' or 'epsilon'"),
-            *_SHARED_CHECKS,  # the batch size is checked before updates_per_batch divides it
-            ("updates_per_batch", int, lambda v: v >= 1 and self.batch_frames % v == 0,
-             f"an int >= 1 that divides the frames per batch ({self.batch_frames})"),
-        ])
-
-    @property
-    def batch_frames(self) -> int:
-        """Frames per collected batch: ``frames_per_batch``, else one episode."""
-        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
+__all__ = ["ACConfig", "ACLearner", "BoltzmannModule", "DQNConfig", "DQNLearner", "DeepLearner"]
 
 
 class BoltzmannModule(TensorDictModule):
@@ -234,7 +84,7 @@ class _Encode(nn.Module):
     def __init__(self, inputs: str):
         super().__init__()
         self.inputs = inputs
-        self.register_buffer("means", _MEANS.clone(), persistent=False)
+        self.register_buffer("means", STATE_MEANS.clone(), persistent=False)
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         if self.inputs == "onehot":
@@ -247,26 +97,32 @@ class _Encode(nn.Module):
 
 
 class DeepLearner:
-    """DQN or actor-critic on a :class:`~torchrl.envs.TransformedEnv` of the tuning env (module docstring).
+    """DQN or actor-critic on a :class:`~torchrl.envs.TransformedEnv` of the tuning env (module
+    docstring), as the config's type says; a :class:`~trainers.learner.Learner`.
 
     Args:
-        reward: the :class:`~torchprox.tuning.FeedbackReward` (shared memo), or a participant's
+        problem: the :class:`~torchprox.tuning.FeedbackReward` (shared memo), or a participant's
             :class:`~torchprox.approach.ApproachFeedback` (the approach study).
-        config: a :class:`DQNConfig` or an :class:`ACConfig`.
+        config: a :class:`~trainers.config.DQNConfig` or an :class:`~trainers.config.ACConfig`.
 
     :attr:`last_batch` is the batch the latest :meth:`step` collected (a TensorDict of its
     transitions, ``("next", "state")`` among them).
     """
 
-    def __init__(self, reward: FeedbackReward | ApproachFeedback, config: DQNConfig | ACConfig):
+    Config: ClassVar[type] = DQNConfig
+    uses_reward_cache: ClassVar[bool] = True
+
+    def __init__(self, problem: FeedbackReward | ApproachFeedback, config: DQNConfig | ACConfig):
         from torchrl.envs import StepCounter, TransformedEnv
 
-        if not isinstance(config, (DQNConfig, ACConfig)):
-            raise InvalidInputError(f"config must be a DQNConfig or ACConfig, got {type(config).__name__}")
+        check_instance("config", config, (DQNConfig, ACConfig))
+        if type(self) is not DeepLearner and not isinstance(config, self.Config):
+            raise InvalidInputError(f"{type(self).__name__} takes a {self.Config.__name__}, got {type(config).__name__}")
         self.config = config
+        self.problem = problem
         self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
         torch.manual_seed(config.seed)
-        self.env = TransformedEnv(TuningEnv(reward, reward_transform=config.reward_transform),
+        self.env = TransformedEnv(TuningEnv(problem, reward_transform=config.reward_transform),
                                   StepCounter(config.episode_length))
         self.start = self.env.base_env.start
         self.encode = TensorDictModule(_Encode(config.inputs), in_keys=["state"], out_keys=["net_in"])
@@ -279,6 +135,53 @@ class DeepLearner:
             self._build_ac(width)
         self._collector = None
         self.last_batch = None
+
+    @classmethod
+    def configure(cls, seed: int, options: Mapping[str, Any]) -> DQNConfig | ACConfig:
+        """``Config(seed=seed, **options)``; ``frames_per_batch`` is refused: a run collects whole
+        episodes, so that a checkpoint falls between them and resumes exactly."""
+        if "frames_per_batch" in options:
+            raise InvalidInputError("frames_per_batch is for online learning (the approach study): torchprox learn "
+                                    "collects whole episodes, so that a checkpoint falls between them and resumes exactly")
+        return cls.Config(seed=seed, **options)
+
+    @classmethod
+    def default_iterations(cls, config: DQNConfig | ACConfig) -> int:
+        """5,000 (the thesis' runs), before rounding up to whole batches."""
+        return DEFAULT_ITERATIONS
+
+    @classmethod
+    def planned(cls, config: DQNConfig | ACConfig, iterations: int | None) -> int:
+        """``iterations`` (default :meth:`default_iterations`) rounded up to whole batches."""
+        n = iterations or cls.default_iterations(config)
+        return -(-n // config.batch_frames) * config.batch_frames
+
+    @property
+    def done(self) -> bool:
+        """Never: a run takes the iterations it is given."""
+        return False
+
+    @property
+    def batch(self) -> int:
+        """Iterations per :meth:`step`: the frames of one collected batch."""
+        return self.config.batch_frames
+
+    @property
+    def grid_state(self) -> int:
+        """:meth:`final_state`: the learner's answer is a grid state."""
+        return self.final_state()
+
+    @property
+    def walk_state(self) -> int:
+        """The state the last collected frame moved to (the start before the first step)."""
+        if self.last_batch is None:
+            return int(self.start)
+        return int(self.last_batch["next", "state"].reshape(-1)[-1])
+
+    @property
+    def model(self) -> SocialModel:
+        """The problem's base model with the means of :meth:`final_state` (the learner's answer)."""
+        return set_relationship_means(self.problem.base, means_of(self.final_state()))
 
     # ------------------------------------------------------------------ construction
     def _build_dqn(self, width: int) -> None:
@@ -438,3 +341,37 @@ class DeepLearner:
         self._collector = None
         self._collect_iter()
         torch.set_rng_state(sd["rng"])
+
+
+class DQNLearner(DeepLearner):
+    """DQN (Algorithm 7): :class:`DeepLearner` with a :class:`~trainers.config.DQNConfig`."""
+
+    Config = DQNConfig
+
+    @classmethod
+    def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> DQNLearner:
+        """DQN set to learn online from one participant (``trainers.approach``): one episode as
+        long as the run, one frame per batch (every answer updates it before the next approach),
+        one-hot states, the raw +1/-1 reward, one replay update per answer once 8 are stored
+        (batches of 32), ε from 0.5 to 0 over the first half of the trials, ``tau = 0.05``."""
+        return cls(feedback, DQNConfig(eps_init=0.5, eps_end=0.0, eps_steps=max(trials // 2, 1), init_frames=8,
+                                       batch_size=32, updates_per_batch=1, target_tau=0.05,
+                                       **_online(trials, seed)))
+
+
+class ACLearner(DeepLearner):
+    """Actor-critic (Algorithm 6): :class:`DeepLearner` with an :class:`~trainers.config.ACConfig`."""
+
+    Config = ACConfig
+
+    @classmethod
+    def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> ACLearner:
+        """Actor-critic set to learn online from one participant: as :meth:`DQNLearner.online`'s
+        episode, with a softmax policy and a critic that are tables (one-hot input, no hidden
+        layer: the best setting of ``experiments/deep_sweep.py``), one A2C update per answer,
+        actions sampled from the policy."""
+        return cls(feedback, ACConfig(hidden=(), exploration="policy", updates_per_batch=1, **_online(trials, seed)))
+
+
+def _online(trials: int, seed: int) -> dict[str, Any]:
+    return dict(episode_length=trials, frames_per_batch=1, reward_transform="raw", seed=seed, inputs="onehot")

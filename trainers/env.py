@@ -10,7 +10,7 @@ memoised per state and shared by every environment, learner and seed that uses t
 The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done`` and
 ``terminated`` are always False; wrap the env in :class:`torchrl.envs.StepCounter` to cut it
 into episodes. ``reset`` puts the means back to the start state (default ``thesis-initial``'s
-(0, 0.5, 1)).
+(0, 0.5, 1), :data:`INITIAL_MEANS`).
 
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
     R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
@@ -45,12 +45,15 @@ from torchrl.envs import EnvBase
 
 from torchprox.approach import ApproachFeedback
 from torchprox.errors import InvalidInputError
+from torchprox.social import PRESETS
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
 
-__all__ = ["REWARD_TRANSFORMS", "TuningEnv", "transition_table"]
+from .config import REWARD_TRANSFORMS
 
-REWARD_TRANSFORMS = ("bound", "log1p", "raw")
-INITIAL_MEANS = (0.0, 0.5, 1.0)
+__all__ = ["INITIAL_MEANS", "REWARD_TRANSFORMS", "STATE_MEANS", "TuningEnv", "transition_table"]
+
+#: The start state's relationship means (Fam, Acq, Str): ``thesis-initial``'s.
+INITIAL_MEANS = tuple(PRESETS["thesis-initial"]["relationship_means"])
 
 
 def transition_table() -> torch.Tensor:
@@ -58,7 +61,8 @@ def transition_table() -> torch.Tensor:
     return torch.tensor([[step(s, a) for a in range(N_ACTIONS)] for s in range(N_STATES)], dtype=torch.int64)
 
 
-_MEANS = torch.tensor(np.stack([means_of(s) for s in range(N_STATES)]), dtype=torch.float32)
+#: (1331, 3) float32: the relationship means of every state (the networks' ``"means"`` input).
+STATE_MEANS = torch.tensor(np.stack([means_of(s) for s in range(N_STATES)]), dtype=torch.float32)
 
 
 class TuningEnv(EnvBase):
@@ -67,7 +71,7 @@ class TuningEnv(EnvBase):
     Args:
         reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
             participant's :class:`~torchprox.approach.ApproachFeedback` (the approach study, §5.2).
-        start: start state index, or means on the grid (default (0, 0.5, 1)).
+        start: start state index, or means on the grid (default (0, 0.5, 1), :data:`INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).
@@ -117,8 +121,10 @@ class TuningEnv(EnvBase):
             shaped = raw
         return shaped.to(torch.float32), raw
 
-    def _observe(self, states: torch.Tensor, raw: torch.Tensor) -> TensorDict:
-        return TensorDict({"state": states.to(self.device), "observation": _MEANS[states].to(self.device),
+    def observe(self, states: torch.Tensor, raw: torch.Tensor) -> TensorDict:
+        """The observation of ``states`` (int64, the env's batch shape) with raw rewards ``raw``:
+        ``"state"``, ``"observation"`` (the means) and ``"raw_reward"``."""
+        return TensorDict({"state": states.to(self.device), "observation": STATE_MEANS[states].to(self.device),
                            "raw_reward": raw[..., None].to(self.device)}, batch_size=self.batch_size,
                           device=self.device)
 
@@ -128,7 +134,7 @@ class TuningEnv(EnvBase):
             keep = ~tensordict["_reset"].reshape(self.batch_size).cpu()
             states = torch.where(keep, tensordict["state"].reshape(self.batch_size).cpu(), states)
         _, raw = self.rewards(states)
-        out = self._observe(states, raw)
+        out = self.observe(states, raw)
         out.set("done", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
         return out
@@ -140,7 +146,7 @@ class TuningEnv(EnvBase):
             raise InvalidInputError(f"action must lie in [0, {N_ACTIONS}), got {action.tolist()}")
         nxt = self._next[states, action]
         shaped, raw = self.rewards(nxt)
-        out = self._observe(nxt, raw)
+        out = self.observe(nxt, raw)
         out.set("reward", shaped[..., None].to(self.device))
         out.set("done", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))

@@ -15,79 +15,46 @@ grid, decision 13). The run stops by itself when the surrogate falls to ``tolera
 from __future__ import annotations
 
 import copy
-import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import asdict
+from typing import Any, ClassVar
 
 import torch
 
+from torchprox.approach import ApproachFeedback
 from torchprox.errors import InvalidInputError
-from torchprox.scenarios import Scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import RELATIONSHIP_TERMS, feedback_surrogate
+from torchprox.tuning import RELATIONSHIP_TERMS, FeedbackReward, feedback_surrogate
+from torchprox.validate import check_instance
 
-from ._config import NUMBER, check_fields
+from .config import PARAMETER_SETS, GradientConfig
 
-__all__ = ["PARAMETER_SETS", "GradientConfig", "GradientTrainer"]
-
-PARAMETER_SETS = ("means", "all")
-
-
-@dataclass(frozen=True)
-class GradientConfig:
-    """Settings of :class:`GradientTrainer` (one source of defaults).
-
-    Attributes:
-        lr: Adam's learning rate (> 0). Default 0.01: a mean moves by about 0.01 per step, so 100
-            steps can cross the whole [0, 1] range.
-        max_iterations: the most optimiser steps (int >= 1). Default 100.
-        tolerance: stop once the surrogate is at most this (>= 0; in squared spreads). Default
-            1e-5: every approach pose within about 0.003 spreads of 2.5.
-        parameters: ``"means"`` (default; the three relationship means, the RL learners' state)
-            or ``"all"`` (every parameter of the FIS).
-        seed: seeds torch's generator (the problem itself is deterministic). Default 0.
-    """
-
-    lr: float = 0.01
-    max_iterations: int = 100
-    tolerance: float = 1e-5
-    parameters: str = "means"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        check_fields(self, [
-            ("lr", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("tolerance", NUMBER, lambda v: 0 <= v < math.inf, "a finite number >= 0"),
-            ("max_iterations", int, lambda v: v >= 1, "an int >= 1"),
-            ("seed", int, lambda v: v >= 0, "an int >= 0"),
-            ("parameters", str, lambda v: v in PARAMETER_SETS, f"one of {PARAMETER_SETS}"),
-        ])
+__all__ = ["PARAMETER_SETS", "GradientConfig", "GradientLearner"]
 
 
-class GradientTrainer:
-    """Gradient descent on the feedback surrogate (module docstring).
+class GradientLearner:
+    """Gradient descent on the feedback surrogate (module docstring); a :class:`~trainers.learner.Learner`.
 
     Args:
-        model: the robot's initial :class:`~torchprox.social.SocialModel` (copied; float64 is
-            advised).
-        truth: the people's hidden model (the simulated feedback).
-        scenario: where the people are met.
-        config: a :class:`GradientConfig`.
+        problem: the :class:`~torchprox.tuning.FeedbackReward` whose ``base`` model (copied) is
+            tuned on its ``scenario`` against its ``truth`` (the simulated people's hidden model).
+        config: a :class:`~trainers.config.GradientConfig`.
     """
 
-    def __init__(self, model: SocialModel, truth: SocialModel, scenario: Scenario,
-                 config: GradientConfig | None = None) -> None:
-        for label, m in (("model", model), ("truth", truth)):
-            if not isinstance(m, SocialModel):
-                raise InvalidInputError(f"{label} must be a SocialModel, got {type(m).__name__}")
-        if not isinstance(scenario, Scenario):
-            raise InvalidInputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    Config: ClassVar[type] = GradientConfig
+    uses_reward_cache: ClassVar[bool] = False
+    grid_state = None  # the means move continuously
+    walk_state = None
+    exploration_rate = None
+    batch = 1
+
+    def __init__(self, problem: FeedbackReward, config: GradientConfig | None = None) -> None:
+        check_instance("problem", problem, FeedbackReward, "a torchprox.tuning.FeedbackReward")
         self.config = GradientConfig() if config is None else config
-        if not isinstance(self.config, GradientConfig):
-            raise InvalidInputError(f"config must be a GradientConfig, got {type(self.config).__name__}")
+        check_instance("config", self.config, GradientConfig)
         torch.manual_seed(self.config.seed)
-        self.model = copy.deepcopy(model)
-        self.truth, self.scenario = truth, scenario
+        self.model = copy.deepcopy(problem.base)
+        self.truth, self.scenario = problem.truth, problem.scenario
         self._means = [self.model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
         params = self._means if self.config.parameters == "means" else list(self.model.fis.parameters())
         for p in self.model.parameters():
@@ -97,6 +64,29 @@ class GradientTrainer:
         self.optimizer = torch.optim.Adam(params, lr=self.config.lr)
         self.iteration = 0
         self.loss = float(self._surrogate().detach())
+
+    @classmethod
+    def configure(cls, seed: int, options: Mapping[str, Any]) -> GradientConfig:
+        """``GradientConfig(seed=seed, **options)``."""
+        return GradientConfig(seed=seed, **options)
+
+    @classmethod
+    def default_iterations(cls, config: GradientConfig) -> int:
+        """``max_iterations`` (it may stop earlier, at convergence)."""
+        return config.max_iterations
+
+    @classmethod
+    def planned(cls, config: GradientConfig, iterations: int | None) -> int:
+        """At most ``iterations`` and ``max_iterations`` (fewer at convergence)."""
+        return min(iterations or config.max_iterations, config.max_iterations)
+
+    @classmethod
+    def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int):
+        """The gradient learner of the approach study, on one participant's answers
+        (:class:`trainers.approach.ApproachGradient`)."""
+        from .approach import ApproachGradient
+
+        return ApproachGradient(feedback)
 
     def _surrogate(self) -> torch.Tensor:
         return feedback_surrogate(self.model, self.truth, self.scenario)
@@ -122,7 +112,7 @@ class GradientTrainer:
         self.iteration += 1
         before = float(loss.detach())
         self.loss = float(self._surrogate().detach())
-        return {"loss": before, "grad_norm": grad_norm}
+        return {"loss/surrogate": before, "loss/grad_norm": grad_norm}
 
     def means(self) -> tuple[float, float, float]:
         """The current relationship means (Fam, Acq, Str)."""

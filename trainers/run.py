@@ -54,14 +54,15 @@ from torchprox import atomic_path, atomic_write_text, export_model, read_json
 from torchprox.errors import FileFormatError, Interrupted, InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, means_of, set_relationship_means, state_of
+from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, state_of
+from torchprox.validate import check_choice
 
 from .interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
+from .learner import LEARNERS, build_learner
 
-__all__ = ["OUTPUTS", "SUMMARY_KEYS", "TRAINERS", "Interrupted", "LearnConfig", "learn", "learning_time",
+__all__ = ["OUTPUTS", "SUMMARY_KEYS", "Interrupted", "LearnConfig", "learn", "learning_time",
            "json_safe", "planned_iterations", "quiet_torchrl", "read_checkpoint", "read_summary"]
 
-TRAINERS = ("q", "r", "dqn", "ac", "gradient")
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
                 "reward_initial", "reward_final", "exploration_rate", "interaction_degree_initial",
                 "interaction_degree_final", "unacceptable_degree_initial", "unacceptable_degree_final", "wall_seconds",
@@ -80,21 +81,23 @@ class LearnConfig:
     """One learning run (``torchprox learn``'s options).
 
     Attributes:
-        trainer: one of :data:`TRAINERS`.
-        scenario: built-in name or scenario file (default ``learning``, the default learning scenario).
-        iterations: iterations in total, across resumes (None: the trainer's default; the
-            gradient trainer may stop earlier, at convergence; dqn and ac round it up to whole
+        trainer: a name of :data:`~trainers.learner.LEARNERS`.
+        scenario: a built-in scenario's name or a scenario file (a visit or approach task).
+        iterations: iterations in total, across resumes; None: the learner's default (the
+            gradient learner may stop earlier, at convergence; dqn and ac round up to whole
             episodes).
-        seed: the trainer's seed.
-        out: output folder.
+        seed: the learner's seed.
+        out: the output folder.
         resume: continue the run in ``out`` from its checkpoint (an error without one).
-        overwrite: start afresh in an ``out`` that holds a run: the files of :data:`OUTPUTS` are
-            deleted first (otherwise that is an error, so that no run is lost by accident).
+        overwrite: start afresh in an ``out`` that holds a run: that run's files (:data:`OUTPUTS`:
+            checkpoint, TensorBoard events, summary, models, figures) are deleted first; without
+            it that is an error, so that no run is lost by accident.
         checkpoint_every: iterations between checkpoints (>= 1).
-        cache_dir: the reward cache's folder (default :func:`torchprox.tuning.default_cache_dir`;
-            used by q, r, dqn and ac, which must be able to write there).
-        options: trainer settings (fields of ``TabularConfig``, ``DQNConfig``, ``ACConfig`` or
-            ``GradientConfig``).
+        cache_dir: the reward cache's folder (None: :func:`torchprox.tuning.default_cache_dir`,
+            ``$TORCHPROX_CACHE`` else ``~/.cache/torchprox``); the RL learners must be able to
+            write there.
+        options: the learner's settings: fields of its ``Config`` (:mod:`trainers.config`;
+            :func:`~trainers.learner.settable_fields`).
     """
 
     trainer: str = "gradient"
@@ -111,8 +114,7 @@ class LearnConfig:
     def __post_init__(self) -> None:
         if self.resume and self.overwrite:
             raise InvalidInputError("resume and overwrite exclude each other")
-        if self.trainer not in TRAINERS:
-            raise InvalidInputError(f"trainer must be one of {TRAINERS}, got {self.trainer!r}")
+        check_choice("trainer", self.trainer, tuple(LEARNERS))
         for name, low in (("seed", 0), ("checkpoint_every", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -167,134 +169,27 @@ def _mf_scalars(model: SocialModel) -> dict[str, float]:
     return out
 
 
-class _Tabular:
-    """Adapter: a tabular learner behind the run loop's interface."""
-
-    default_iterations = 5000
-    uses_cache = True
-    batch = 1
-
-    def __init__(self, algorithm: str, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
-        from .env import TuningEnv
-        from .tabular import TabularConfig, TabularLearner
-
-        self.reward, self.base = reward, base
-        config = TabularConfig(algorithm=algorithm, seed=seed, **options)
-        self.learner = TabularLearner(TuningEnv(reward, reward_transform=config.reward_transform), config)
-        self.config = asdict(self.learner.config)
-
-    def done(self, iterations: int) -> bool:
-        return self.learner.iteration >= iterations
-
-    def planned(self, iterations: int) -> int:
-        """The iterations a run asked for ``iterations`` takes (whole batches)."""
-        return -(-iterations // self.batch) * self.batch
-
-    def step(self) -> dict[str, float]:
-        out = self.learner.step()
-        rec = self.reward(out["state"])
-        # the learner's current answer is its greedy rollout's end (SPEC's final value): its curve
-        # is the one the learning time is read from; "visited" is where the exploring walk stands
-        greedy = self.reward(self.learner.final_state())
-        return {"reward/R": greedy.reward, "reward/env": out["reward"], "reward/visited": rec.reward,
-                "social_map_error/E": greedy.social_map_error, "social_map_error/visited": rec.social_map_error,
-                "ID/value": greedy.interaction_degree, "UD/value": greedy.unacceptable_degree, "dL/m": greedy.dl,
-                "loss/td_error": out["td_error"], "exploration/rate": self.learner.exploration_rate,
-                **({"loss/rho": out["rho"]} if self.learner.config.algorithm == "r" else {})}
-
-    def current_model(self) -> SocialModel:
-        return set_relationship_means(self.base, means_of(self.learner.state))
-
-    def final_model(self) -> SocialModel:
-        return set_relationship_means(self.base, means_of(self.learner.final_state()))
-
-    def exploration_rate(self) -> float | None:
-        return self.learner.exploration_rate
-
-    @property
-    def iteration(self) -> int:
-        return self.learner.iteration
-
-    def state_dict(self) -> dict[str, Any]:
-        return self.learner.state_dict()
-
-    def load_state_dict(self, sd: dict[str, Any]) -> None:
-        self.learner.load_state_dict(sd)
-
-
-class _Deep(_Tabular):
-    """Adapter: DQN or actor-critic (:mod:`trainers.deep`) behind the run loop's interface."""
-
-    def __init__(self, kind: str, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
-        from .deep import ACConfig, DeepLearner, DQNConfig
-
-        self.reward, self.base = reward, base
-        if "frames_per_batch" in options:
-            raise InvalidInputError("frames_per_batch is for online learning (the approach study): torchprox learn "
-                                    "collects whole episodes, so that a checkpoint falls between them and resumes exactly")
-        cfg = (DQNConfig if kind == "dqn" else ACConfig)(seed=seed, **options)
-        self.learner = DeepLearner(reward, cfg)
-        self.config = asdict(cfg)
-        self.batch = cfg.batch_frames  # one step() collects a whole episode
-
-    def step(self) -> dict[str, float]:
-        out = self.learner.step()
-        greedy = self.reward(self.learner.final_state())
-        return {"reward/R": greedy.reward, "social_map_error/E": greedy.social_map_error,
-                "ID/value": greedy.interaction_degree, "UD/value": greedy.unacceptable_degree, "dL/m": greedy.dl, **out}
-
-    def current_model(self) -> SocialModel:
-        return self.final_model()
-
-
-class _Gradient:
-    """Adapter: the gradient trainer behind the run loop's interface."""
-
-    def __init__(self, reward: FeedbackReward, base: SocialModel, options: dict[str, Any], seed: int):
-        from .gradient import GradientConfig, GradientTrainer
-
-        self.reward = reward
-        self.uses_cache, self.batch = False, 1
-        self.trainer = GradientTrainer(base, reward.truth, reward.scenario, GradientConfig(seed=seed, **options))
-        self.config = asdict(self.trainer.config)
-        # --iterations caps the run; the trainer's own limit (max_iterations, 100) caps it too
-        self.default_iterations = self.trainer.config.max_iterations
-
-    def done(self, iterations: int) -> bool:
-        return self.trainer.done or self.trainer.iteration >= iterations
-
-    def planned(self, iterations: int) -> int:
-        """At most ``iterations``; fewer at convergence."""
-        return iterations
-
-    def step(self) -> dict[str, float]:
-        out = self.trainer.step()
-        scalars = {"loss/surrogate": out["loss"], "loss/grad_norm": out["grad_norm"],
-                   "social_map_error/E": self.reward.social_map_error(self.trainer.model)}
-        if self.trainer.iteration % 10 == 0 or self.trainer.done:  # a full task plan: every 10 steps
-            rec = self.reward.evaluate_model(self.trainer.model)
-            scalars.update({"reward/R": rec.reward, "ID/value": rec.interaction_degree,
-                            "UD/value": rec.unacceptable_degree, "dL/m": rec.dl})
-        return scalars
-
-    def current_model(self) -> SocialModel:
-        return self.trainer.model
-
-    def final_model(self) -> SocialModel:
-        return self.trainer.model
-
-    def exploration_rate(self) -> float | None:
-        return None
-
-    @property
-    def iteration(self) -> int:
-        return self.trainer.iteration
-
-    def state_dict(self) -> dict[str, Any]:
-        return self.trainer.state_dict()
-
-    def load_state_dict(self, sd: dict[str, Any]) -> None:
-        self.trainer.load_state_dict(sd)
+def _measures(reward: FeedbackReward, learner) -> dict[str, float]:
+    """The task's measures of the learner's current model (the experimenter's view: they use the
+    people's hidden model): from the reward memo when the model is a grid state (every
+    iteration), else the social-map error every iteration and a full task plan every 10
+    iterations and at the end; and the ``*/visited`` reward of where an exploring walk stands."""
+    out: dict[str, float] = {}
+    walk = learner.walk_state
+    if walk is not None:
+        rec = reward(walk)
+        out.update({"reward/visited": rec.reward, "social_map_error/visited": rec.social_map_error})
+    state = learner.grid_state
+    if state is not None:
+        rec = reward(state)
+    else:
+        out["social_map_error/E"] = reward.social_map_error(learner.model)
+        if learner.iteration % 10 and not learner.done:
+            return out
+        rec = reward.evaluate_model(learner.model)
+    out.update({"reward/R": rec.reward, "social_map_error/E": rec.social_map_error, "ID/value": rec.interaction_degree,
+                "UD/value": rec.unacceptable_degree, "dL/m": rec.dl})
+    return out
 
 
 def quiet_torchrl() -> None:
@@ -309,47 +204,19 @@ def quiet_torchrl() -> None:
         handler.setLevel(os.environ["RL_LOGGING_LEVEL"])
 
 
-def _config_class(trainer: str):
-    """The dataclass whose fields ``options`` may set for ``trainer``."""
-    if trainer == "gradient":
-        from .gradient import GradientConfig
-        return GradientConfig
-    if trainer in ("dqn", "ac"):
-        from .deep import ACConfig, DQNConfig
-        return DQNConfig if trainer == "dqn" else ACConfig
-    from .tabular import TabularConfig
-    return TabularConfig
-
-
 def planned_iterations(trainer: str, iterations: int | None = None, options: dict[str, Any] | None = None) -> int:
     """How many iterations a run of ``trainer`` asked for ``iterations`` (None: the default) takes
-    at most: dqn and ac round up to whole batches (episodes of ``episode_length`` steps, 30 by
-    default); the gradient trainer stops at its ``max_iterations`` (100) or earlier, at
-    convergence."""
-    if trainer not in TRAINERS:
-        raise InvalidInputError(f"trainer must be one of {TRAINERS}, got {trainer!r}")
-    cfg = _config_class(trainer)(**(options or {}))
-    if trainer == "gradient":
-        return min(iterations or cfg.max_iterations, cfg.max_iterations)
-    n = iterations or 5000
-    batch = cfg.batch_frames if trainer in ("dqn", "ac") else 1
-    return -(-n // batch) * batch
+    at most (the learner's ``planned``): dqn and ac round up to whole batches (episodes of
+    ``episode_length`` steps, 30 by default); the gradient learner stops at its ``max_iterations``
+    (100) or earlier, at convergence."""
+    check_choice("trainer", trainer, tuple(LEARNERS))
+    cls = LEARNERS[trainer]
+    return cls.planned(cls.configure(0, options or {}), iterations)
 
 
-def _build_learner(config: LearnConfig, reward: FeedbackReward, base: SocialModel):
-    import dataclasses
-
-    cls = _config_class(config.trainer)
-    fields = [f.name for f in dataclasses.fields(cls) if f.name not in ("seed", "algorithm")]
-    unknown = sorted(set(config.options) - set(fields))
-    if unknown:
-        raise InvalidInputError(f"unknown setting{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for "
-                                f"--trainer {config.trainer} ({cls.__name__}); valid: {', '.join(fields)}")
-    if config.trainer == "gradient":
-        return _Gradient(reward, base, config.options, config.seed)
-    if config.trainer in ("dqn", "ac"):
-        return _Deep(config.trainer, reward, base, config.options, config.seed)
-    return _Tabular(config.trainer, reward, base, config.options, config.seed)
+def _finished(learner, iterations: int) -> bool:
+    """Whether a run of ``iterations`` is over: the learner stopped by itself or used them."""
+    return learner.done or learner.iteration >= iterations
 
 
 # ---------------------------------------------------------------------- checkpoints
@@ -391,7 +258,7 @@ def _decode(obj: Any) -> Any:
 
 def _save_checkpoint(out: Path, config: LearnConfig, learner, history: list[dict[str, float]], wall: float,
                      reward: FeedbackReward) -> None:
-    if learner.uses_cache:
+    if learner.uses_reward_cache:
         reward.save()  # keep the rewards evaluated so far for later runs of the same problem
     doc = {"format": _CHECKPOINT_FORMAT, "config": asdict(config) | {"resume": False, "overwrite": False},
            "learner": _encode(learner.state_dict()), "history": _encode(history), "wall_seconds": float(wall)}
@@ -626,13 +493,13 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     cache_dir = Path(default_cache_dir() if config.cache_dir is None else config.cache_dir)
-    uses_cache = config.trainer != "gradient"
+    uses_cache = LEARNERS[config.trainer].uses_reward_cache
     if uses_cache:
         _check_writable(cache_dir, "the reward cache folder (--cache-dir)")
     reward = FeedbackReward(scenario, truth=truth, base=base, cache_dir=cache_dir if uses_cache else None)
-    learner = _build_learner(config, reward, base)
-    asked = config.iterations or learner.default_iterations
-    iterations = learner.planned(asked)
+    learner = build_learner(config.trainer, reward, seed=config.seed, options=config.options)
+    asked = config.iterations or learner.default_iterations(learner.config)
+    iterations = learner.planned(learner.config, asked)
     _claim(out, config)
 
     history: list[dict[str, float]] = []
@@ -643,13 +510,13 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
         wall_before = float(doc["wall_seconds"])
         state["saved"] = learner.iteration
         done = read_summary(out / _SUMMARY, config)
-        if done is not None and learner.done(iterations) and done["iterations"] == learner.iteration:
+        if done is not None and _finished(learner, iterations) and done["iterations"] == learner.iteration:
             say(f"{out} holds a complete run of {learner.iteration} iterations: nothing to do")
             done["written"] = [str(out / n) for n in OUTPUTS if n != "tb" and (out / n).exists()]
             return done
         (out / _SUMMARY).unlink(missing_ok=True)  # training on: the folder is incomplete again until the end
     start_iteration = learner.iteration
-    resolved = {"learn": asdict(config), "trainer": learner.config, "iterations": iterations,
+    resolved = {"learn": asdict(config), "trainer": asdict(learner.config), "iterations": iterations,
                 "reward_cache": str(reward.cache_path) if uses_cache else None, "scenario": scenario.to_dict()}
     t0 = time.perf_counter()
     if not config.resume:  # from here on the folder is a valid run, resumable from iteration 0
@@ -688,16 +555,16 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
         known0 = len(reward)
         try:
             with signals_to_flag(flag):
-                while not learner.done(iterations):
+                while not _finished(learner, iterations):
                     before = learner.iteration
-                    scalars = learner.step()
+                    scalars = {**learner.step(), **_measures(reward, learner)}
                     it = learner.iteration
                     history.append({"iteration": it, **scalars})
                     for k, v in scalars.items():
                         if math.isfinite(v):
                             writer.add_scalar(k, v, it)
-                    if config.trainer == "gradient":
-                        for k, v in _mf_scalars(learner.current_model()).items():
+                    if learner.grid_state is None:  # the MFs move continuously: log them every step
+                        for k, v in _mf_scalars(learner.model).items():
                             writer.add_scalar(k, v, it)
                     if bar is not None:
                         bar.update(it - before)
@@ -726,7 +593,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
 
         state["phase"] = "the final evaluation"
         say("evaluating the learned model on the task ...")
-        final_model = learner.final_model()
+        final_model = learner.model
         final = reward.evaluate_model(final_model)
         for k, v in _mf_scalars(final_model).items():
             writer.add_scalar(k, v, learner.iteration)
@@ -739,19 +606,20 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
             "learning_time_unit": "iterations",
             "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
             "reward_initial": initial.reward, "reward_final": final.reward,
-            "exploration_rate": learner.exploration_rate(),
+            "exploration_rate": learner.exploration_rate,
             "interaction_degree_initial": initial.interaction_degree,
             "interaction_degree_final": final.interaction_degree,
             "unacceptable_degree_initial": initial.unacceptable_degree,
             "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
-            "means_initial": list(initial.means), "means_final": list(final.means), "means_true": [0.1, 0.3, 0.8],
+            "means_initial": list(initial.means), "means_final": list(final.means), 
+            "means_true": truth.fis.relationship_means.tolist(),
             "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
             "wall_seconds": wall, "reward_cache": str(reward.cache_path) if uses_cache else None,
         }
-        if config.trainer != "gradient":
+        if learner.grid_state is not None:
             summary["final_state"] = state_of(final.means)
         writer.add_hparams({"trainer": config.trainer, "seed": config.seed,
-                            **{k: v for k, v in learner.config.items() if isinstance(v, (int, float, str))}},
+                            **{k: v for k, v in asdict(learner.config).items() if isinstance(v, (int, float, str))}},
                            {"hparam/social_map_error_final": final.social_map_error,
                             "hparam/reward_final": final.reward}, run_name=".")
     finally:

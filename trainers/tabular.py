@@ -39,112 +39,104 @@ least once; the final value is :func:`torchprox.tuning.greedy_rollout` of ``Q`` 
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import asdict
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchprox.approach import ApproachFeedback
 from torchprox.errors import InvalidInputError
-from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout
+from torchprox.social import SocialModel
+from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
+from torchprox.validate import check_instance
 
-from ._config import NUMBER, check_fields
-from .env import REWARD_TRANSFORMS, TuningEnv
+from .config import DEFAULT_ITERATIONS, EXPLORATIONS, TabularConfig
+from .env import TuningEnv
 
-__all__ = ["EXPLORATIONS", "TabularConfig", "TabularLearner"]
-
-EXPLORATIONS = ("epsilon", "boltzmann")
-
-
-@dataclass(frozen=True)
-class TabularConfig:
-    """Settings of :class:`TabularLearner` (one source of defaults).
-
-    Attributes:
-        algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
-        alpha: learning rate ``alpha`` in (0, 1]. Default 1.0: rewards and transitions are
-            deterministic (the reward is memoised per state), where a full step loses nothing to
-            noise (docs/learning.md §5 gives the sweep behind the defaults).
-        gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
-        beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
-        rho_init: the average reward ``rho`` at the start (R-learning only; a finite number).
-            Default 0. The continuing approach study starts it at the largest reward, 1 (module
-            docstring: with ``epsilon = 0`` a start of 0 let a +1/-1 loop rise above the untried
-            actions, and the robot never tried staying at a comfortable stop).
-        exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
-        epsilon: probability of a random action in [0, 1]. Default 0.7.
-        temperature: Boltzmann temperature (> 0, reward units). Default 0.5.
-        q_init: initial value of every table entry. Default 0. A start of 1, the largest
-            one-step reward on the ``"bound"`` scale (Q itself can reach ``1 / (1 - gamma)``),
-            helps where a reward comes near the bound; where they all lie far below it, untried
-            pairs stay above every learned value and the greedy rollout follows them
-            (docs/learning.md §5).
-        episode_length: steps after which the means go back to the start state (int >= 1), or
-            None for one continuing trajectory. Default 30. The final value is a greedy rollout
-            *from the start* (SPEC), and one continuing trajectory leaves the start region for
-            good after a few steps, so its table entries there are barely learned (on a smooth
-            single-peak reward, 60,000 continuing steps still rolled out the wrong way).
-        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`); the env given to the learner must use it.
-        seed: the generator's seed (int >= 0). Default 0.
-    """
-
-    algorithm: str = "q"
-    alpha: float = 1.0
-    gamma: float = 0.9
-    beta: float = 0.01
-    rho_init: float = 0.0
-    exploration: str = "epsilon"
-    epsilon: float = 0.7
-    temperature: float = 0.5
-    q_init: float = 0.0
-    episode_length: int | None = 30
-    reward_transform: str = "bound"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        check_fields(self, [
-            ("reward_transform", str, lambda v: v in REWARD_TRANSFORMS, f"one of {REWARD_TRANSFORMS}"),
-            ("algorithm", str, lambda v: v in ("q", "r"), "'q' or 'r'"),
-            ("exploration", str, lambda v: v in EXPLORATIONS, f"one of {EXPLORATIONS}"),
-            ("alpha", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
-            ("gamma", NUMBER, lambda v: 0 <= v < 1, "in [0, 1)"),
-            ("beta", NUMBER, lambda v: 0 < v <= 1, "in (0, 1]"),
-            ("rho_init", NUMBER, math.isfinite, "a finite number"),
-            ("epsilon", NUMBER, lambda v: 0 <= v <= 1, "in [0, 1]"),
-            ("temperature", NUMBER, lambda v: 0 < v < math.inf, "a finite number > 0"),
-            ("q_init", NUMBER, math.isfinite, "a finite number"),
-            ("seed", int, lambda v: v >= 0, "an int >= 0"),
-            ("episode_length", (int, type(None)), lambda v: v is None or v >= 1, "None or an int >= 1"),
-        ])
+__all__ = ["EXPLORATIONS", "QLearner", "RLearner", "TabularConfig", "TabularLearner"]
 
 
 class TabularLearner:
-    """Q- or R-learning on a :class:`~trainers.env.TuningEnv` (module docstring).
+    """Q- or R-learning (module docstring), as ``config.algorithm`` says; a :class:`~trainers.learner.Learner`.
 
     Args:
-        env: a ``TuningEnv`` with ``batch_size=()``.
-        config: a :class:`TabularConfig`.
+        problem: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
+            participant's :class:`~torchprox.approach.ApproachFeedback`; the learner steps a
+            :class:`~trainers.env.TuningEnv` over it with the config's ``reward_transform``.
+        config: a :class:`~trainers.config.TabularConfig`.
     """
 
-    def __init__(self, env: TuningEnv, config: TabularConfig | None = None) -> None:
-        if not isinstance(env, TuningEnv) or tuple(env.batch_size) != ():
-            raise InvalidInputError("env must be a TuningEnv with batch_size=()")
-        self.env = env
-        self.config = TabularConfig() if config is None else config
-        if not isinstance(self.config, TabularConfig):
-            raise InvalidInputError(f"config must be a TabularConfig, got {type(self.config).__name__}")
-        if env.reward_transform != self.config.reward_transform:
-            raise InvalidInputError(f"the env's reward_transform {env.reward_transform!r} differs from the "
-                                    f"config's {self.config.reward_transform!r}")
+    Config: ClassVar[type] = TabularConfig
+    uses_reward_cache: ClassVar[bool] = True
+    #: The algorithm a subclass fixes (None: the config's).
+    algorithm: ClassVar[str | None] = None
+
+    def __init__(self, problem: FeedbackReward | ApproachFeedback, config: TabularConfig | None = None) -> None:
+        self.config = TabularConfig(algorithm=self.algorithm or "q") if config is None else config
+        check_instance("config", self.config, TabularConfig)
+        if self.algorithm is not None and self.config.algorithm != self.algorithm:
+            raise InvalidInputError(f"{type(self).__name__} runs algorithm {self.algorithm!r}, but the config "
+                                    f"says {self.config.algorithm!r}")
+        self.problem = problem
+        self.env = TuningEnv(problem, reward_transform=self.config.reward_transform)
         self.q = np.full((N_STATES, N_ACTIONS), float(self.config.q_init))
         self.visits = np.zeros((N_STATES, N_ACTIONS), dtype=np.int64)
         self.rho = float(self.config.rho_init)
         self.rng = np.random.default_rng(self.config.seed)
         self.iteration = 0
-        self._td = env.reset()
+        self._td = self.env.reset()
+
+    @classmethod
+    def configure(cls, seed: int, options: Mapping[str, Any]) -> TabularConfig:
+        """``TabularConfig(algorithm=<this class's>, seed=seed, **options)``."""
+        return TabularConfig(algorithm=cls.algorithm or "q", seed=seed, **options)
+
+    @classmethod
+    def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> TabularLearner:
+        """This learner set to learn online from one participant (``trainers.approach``): one
+        continuing walk (``episode_length=None``), no random approaches (``epsilon = 0``), the
+        raw +1/-1 reward, and R-learning's ``rho`` from the largest reward (Q-learning ignores it),
+        so that tried moves start below the untried ones."""
+        return cls(feedback, TabularConfig(algorithm=cls.algorithm or "q", epsilon=0.0, episode_length=None,
+                                           reward_transform="raw", rho_init=feedback.bound, seed=seed))
+
+    @classmethod
+    def default_iterations(cls, config: TabularConfig) -> int:
+        """5,000 (the thesis' runs)."""
+        return DEFAULT_ITERATIONS
+
+    @classmethod
+    def planned(cls, config: TabularConfig, iterations: int | None) -> int:
+        """``iterations`` (default :meth:`default_iterations`)."""
+        return iterations or cls.default_iterations(config)
+
+    @property
+    def done(self) -> bool:
+        """Never: a tabular run takes the iterations it is given."""
+        return False
+
+    @property
+    def batch(self) -> int:
+        """One iteration per :meth:`step`."""
+        return 1
+
+    @property
+    def grid_state(self) -> int:
+        """:meth:`final_state`: the learner's answer is a grid state."""
+        return self.final_state()
+
+    @property
+    def walk_state(self) -> int:
+        """:attr:`state`, where the exploring walk stands."""
+        return self.state
+
+    @property
+    def model(self) -> SocialModel:
+        """The problem's base model with the means of :meth:`final_state` (the learner's answer)."""
+        return set_relationship_means(self.problem.base, means_of(self.final_state()))
 
     @property
     def state(self) -> int:
@@ -168,7 +160,8 @@ class TabularLearner:
         return int(self.rng.choice(N_ACTIONS, p=p / p.sum()))
 
     def step(self) -> dict[str, float]:
-        """One iteration: select, step the env, update. Returns what the logs record."""
+        """One iteration: select, step the env, update. Returns the env's (transformed) reward,
+        the TD error, the exploration rate and, for R-learning, ``rho``."""
         c = self.config
         s = self.state
         a = self.select(s)
@@ -192,8 +185,8 @@ class TabularLearner:
         else:
             self._td = TensorDict({k: out[k] for k in ("state", "observation", "raw_reward", "done", "terminated")},
                                   batch_size=())
-        return {"reward": r, "raw_reward": float(out["raw_reward"]), "state": s2, "td_error": float(delta),
-                "rho": self.rho}
+        return {"reward/env": r, "loss/td_error": float(delta), "exploration/rate": self.exploration_rate,
+                **({"loss/rho": self.rho} if c.algorithm == "r" else {})}
 
     @property
     def exploration_rate(self) -> float:
@@ -224,7 +217,19 @@ class TabularLearner:
         self.iteration = int(sd["iteration"])
         s = int(sd["state"])
         _, raw = self.env.rewards(torch.tensor(s))
-        self._td = self.env._observe(torch.tensor(s), raw)
+        self._td = self.env.observe(torch.tensor(s), raw)
         self._td.set("done", torch.zeros(1, dtype=torch.bool))
         self._td.set("terminated", torch.zeros(1, dtype=torch.bool))
 
+
+
+class QLearner(TabularLearner):
+    """Tabular Q-learning (Algorithm 4): :class:`TabularLearner` with ``algorithm="q"``."""
+
+    algorithm = "q"
+
+
+class RLearner(TabularLearner):
+    """Tabular R-learning (Algorithm 5): :class:`TabularLearner` with ``algorithm="r"``."""
+
+    algorithm = "r"

@@ -1,0 +1,297 @@
+"""The learners' settings: one frozen dataclass per learner, the one source of their defaults.
+
+They live here, apart from the learners, so that reading them (``torchprox learn --help`` builds its
+help from their fields and docs) needs neither TorchRL nor the learners' modules. Every field is
+checked on construction with :class:`torchprox.validate.FieldChecks`: a bad value raises
+:class:`~torchprox.errors.InvalidInputError` naming ``Class.field``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from torchprox.validate import FieldChecks, check_instance, check_int
+
+__all__ = ["DEFAULT_ITERATIONS", "EXPLORATIONS", "PARAMETER_SETS", "REWARD_TRANSFORMS", "ACConfig", "DQNConfig", "GradientConfig",
+           "TabularConfig", "field_docs"]
+
+#: The tuning env's reward scales (:mod:`trainers.env`).
+REWARD_TRANSFORMS = ("bound", "log1p", "raw")
+#: The tabular learners' action selections.
+EXPLORATIONS = ("epsilon", "boltzmann")
+#: What the gradient learner tunes: the three relationship means, or every FIS parameter.
+PARAMETER_SETS = ("means", "all")
+#: The RL learners' iterations in a run that does not say (the thesis' 5,000).
+DEFAULT_ITERATIONS = 5000
+
+
+def _episode_checks(c: FieldChecks, cfg: Any) -> None:
+    """The fields DQNConfig and ACConfig share."""
+    c.number("gamma", lo=0, hi=1, hi_open=True)
+    check_instance(c.prefix + "hidden", cfg.hidden, tuple, "a tuple of positive ints")
+    for i, h in enumerate(cfg.hidden):
+        check_int(f"{c.prefix}hidden[{i}]", h, at_least=1)
+    c.choice("inputs", ("means", "onehot"))
+    c.number("eps_init", lo=0, hi=1)
+    c.number("eps_end", lo=0, hi=1)
+    c.int("eps_steps", at_least=1)
+    c.int("episode_length", at_least=1)
+    if cfg.frames_per_batch is not None:
+        c.int("frames_per_batch", at_least=1, what="None or an int >= 1")
+    c.choice("reward_transform", REWARD_TRANSFORMS)
+    c.int("seed", at_least=0)
+
+
+@dataclass(frozen=True)
+class TabularConfig:
+    """Settings of :class:`TabularLearner` (one source of defaults).
+
+    Attributes:
+        algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
+        alpha: learning rate ``alpha`` in (0, 1]. Default 1.0: rewards and transitions are
+            deterministic (the reward is memoised per state), where a full step loses nothing to
+            noise (docs/learning.md §5 gives the sweep behind the defaults).
+        gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
+        beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
+        rho_init: the average reward ``rho`` at the start (R-learning only; a finite number).
+            Default 0. The continuing approach study starts it at the largest reward, 1 (module
+            docstring: with ``epsilon = 0`` a start of 0 let a +1/-1 loop rise above the untried
+            actions, and the robot never tried staying at a comfortable stop).
+        exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
+        epsilon: probability of a random action in [0, 1]. Default 0.7.
+        temperature: Boltzmann temperature (> 0, reward units). Default 0.5.
+        q_init: initial value of every table entry. Default 0. A start of 1, the largest
+            one-step reward on the ``"bound"`` scale (Q itself can reach ``1 / (1 - gamma)``),
+            helps where a reward comes near the bound; where they all lie far below it, untried
+            pairs stay above every learned value and the greedy rollout follows them
+            (docs/learning.md §5).
+        episode_length: steps after which the means go back to the start state (int >= 1), or
+            None for one continuing trajectory. Default 30. The final value is a greedy rollout
+            *from the start* (SPEC), and one continuing trajectory leaves the start region for
+            good after a few steps, so its table entries there are barely learned (on a smooth
+            single-peak reward, 60,000 continuing steps still rolled out the wrong way).
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`); the env given to the learner must use it.
+        seed: the generator's seed (int >= 0). Default 0.
+    """
+
+    algorithm: str = "q"
+    alpha: float = 1.0
+    gamma: float = 0.9
+    beta: float = 0.01
+    rho_init: float = 0.0
+    exploration: str = "epsilon"
+    epsilon: float = 0.7
+    temperature: float = 0.5
+    q_init: float = 0.0
+    episode_length: int | None = 30
+    reward_transform: str = "bound"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        c = FieldChecks(self)
+        c.choice("reward_transform", REWARD_TRANSFORMS)
+        c.choice("algorithm", ("q", "r"))
+        c.choice("exploration", EXPLORATIONS)
+        c.number("alpha", lo=0, hi=1, lo_open=True)
+        c.number("gamma", lo=0, hi=1, hi_open=True)
+        c.number("beta", lo=0, hi=1, lo_open=True)
+        c.number("rho_init")
+        c.number("epsilon", lo=0, hi=1)
+        c.number("temperature", lo=0, lo_open=True)
+        c.number("q_init")
+        c.int("seed", at_least=0)
+        if self.episode_length is not None:
+            c.int("episode_length", at_least=1, what="None or an int >= 1")
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Settings of the DQN learner (Algorithm 7).
+
+    Attributes:
+        lr: Adam's learning rate (> 0). Default 1e-3.
+        gamma: discount in [0, 1). Default 0.9.
+        hidden: hidden layer widths of the Q-network. Default (64, 64).
+        inputs: ``"onehot"`` (default; the state as a one-hot vector of 1,331, so the network
+            can hold a spike at one state) or ``"means"`` (the three means; a smooth function of
+            them misses the learning scenario's one-state spike: docs/learning.md §8).
+        exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
+        eps_init, eps_end, eps_steps: ε annealed linearly over ``eps_steps`` frames. Defaults 1.0,
+            0.05, 3000.
+        temperature: Boltzmann temperature (> 0). Default 0.5.
+        buffer_size: replay capacity in frames. Default 10,000.
+        batch_size: replay sample size. Default 64.
+        init_frames: frames collected before the first update. Default 300.
+        updates_per_batch: gradient steps per collected episode. Default 30 (one per frame).
+        target_tau: the soft target update's weight of the online network (in (0, 1]). Default 0.01.
+        episode_length: steps per episode, from the start state. Default 30.
+        frames_per_batch: frames collected between updates; None (default): one whole episode,
+            ``episode_length``. Fewer lets updates come within an episode: the approach study
+            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
+            answer updates the learner before the next approach. ``torchprox learn`` keeps the
+            default, under which a checkpoint falls between episodes and resumes exactly.
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`).
+        seed: torch's seed. Default 0.
+    """
+
+    lr: float = 1e-3
+    gamma: float = 0.9
+    hidden: tuple[int, ...] = (64, 64)
+    inputs: str = "onehot"
+    exploration: str = "epsilon"
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 3000
+    temperature: float = 0.5
+    buffer_size: int = 10_000
+    batch_size: int = 64
+    init_frames: int = 300
+    updates_per_batch: int = 30
+    target_tau: float = 0.01
+    episode_length: int = 30
+    frames_per_batch: int | None = None
+    reward_transform: str = "bound"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden)
+        c = FieldChecks(self)
+        c.number("lr", lo=0, lo_open=True)
+        c.choice("exploration", ("epsilon", "boltzmann"))
+        c.number("temperature", lo=0, lo_open=True)
+        c.int("buffer_size", at_least=1)
+        c.int("batch_size", at_least=1)
+        c.int("init_frames", at_least=0)
+        c.int("updates_per_batch", at_least=0)
+        c.number("target_tau", lo=0, hi=1, lo_open=True)
+        _episode_checks(c, self)
+
+    @property
+    def batch_frames(self) -> int:
+        """Frames per collected batch: ``frames_per_batch``, else one episode."""
+        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
+
+
+@dataclass(frozen=True)
+class ACConfig:
+    """Settings of the actor-critic learner (Algorithm 6).
+
+    Attributes:
+        lr_actor: ``alpha_theta``, the actor's learning rate (> 0). Default 3e-3.
+        lr_critic: ``alpha_w``, the critic's learning rate (> 0). Default 1e-2.
+        gamma: discount in [0, 1). Default 0.9.
+        hidden: hidden layer widths of both networks. Default (64, 64).
+        inputs: ``"means"`` (default) or ``"onehot"``.
+        entropy_coeff: weight of the entropy bonus (>= 0; keeps the policy exploring). Default 0.01.
+        exploration: ``"policy"`` (default): actions are sampled from the actor, which explores by
+            its own spread and the entropy bonus; ``"epsilon"``: Algorithm 6's line 1, "choose
+            a_t from pi using behaviour policy (e.g. ε-greedy)": an
+            :class:`~torchrl.modules.EGreedyModule` replaces the sampled action by a uniform one
+            with probability ε, annealed as DQN's. As in the thesis the update takes the taken
+            action's ``log pi`` without an importance weight, so it is biased while ε is large.
+        eps_init, eps_end, eps_steps: the ε schedule with ``exploration="epsilon"``. Defaults
+            1.0, 0.05, 3000.
+        updates_per_batch: the collected episode is cut into this many consecutive pieces, each
+            one update in time order, its TD(0) errors taken with the critic as it then is. With
+            ``episode_length`` pieces (one transition each) there is an update per step, as in
+            Algorithm 6, but the episode was collected before any of them, so it only comes close
+            to Algorithm 6's online updates; with 1, one update per episode. Must divide the
+            frames per batch (``frames_per_batch``, else ``episode_length``). Default 1.
+        episode_length: steps per episode, from the start state. Default 30.
+        frames_per_batch: frames collected between updates, as :class:`DQNConfig`'s. Default None
+            (one episode).
+        reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
+            (:mod:`trainers.env`).
+        seed: torch's seed. Default 0.
+    """
+
+    lr_actor: float = 3e-3
+    lr_critic: float = 1e-2
+    gamma: float = 0.9
+    hidden: tuple[int, ...] = (64, 64)
+    inputs: str = "means"
+    entropy_coeff: float = 0.01
+    exploration: str = "policy"
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 3000
+    updates_per_batch: int = 1
+    episode_length: int = 30
+    frames_per_batch: int | None = None
+    reward_transform: str = "bound"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden)
+        c = FieldChecks(self)
+        c.number("lr_actor", lo=0, lo_open=True)
+        c.number("lr_critic", lo=0, lo_open=True)
+        c.number("entropy_coeff", lo=0)
+        c.choice("exploration", ("policy", "epsilon"))
+        _episode_checks(c, self)  # the batch size is checked before updates_per_batch divides it
+        n = c.int("updates_per_batch", at_least=1)
+        if self.batch_frames % n:
+            raise c.fail("updates_per_batch", f"an int >= 1 that divides the frames per batch ({self.batch_frames})")
+
+    @property
+    def batch_frames(self) -> int:
+        """Frames per collected batch: ``frames_per_batch``, else one episode."""
+        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
+
+
+@dataclass(frozen=True)
+class GradientConfig:
+    """Settings of :class:`GradientTrainer` (one source of defaults).
+
+    Attributes:
+        lr: Adam's learning rate (> 0). Default 0.01: a mean moves by about 0.01 per step, so 100
+            steps can cross the whole [0, 1] range.
+        max_iterations: the most optimiser steps (int >= 1). Default 100.
+        tolerance: stop once the surrogate is at most this (>= 0; in squared spreads). Default
+            1e-5: every approach pose within about 0.003 spreads of 2.5.
+        parameters: ``"means"`` (default; the three relationship means, the RL learners' state)
+            or ``"all"`` (every parameter of the FIS).
+        seed: seeds torch's generator (the problem itself is deterministic). Default 0.
+    """
+
+    lr: float = 0.01
+    max_iterations: int = 100
+    tolerance: float = 1e-5
+    parameters: str = "means"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        c = FieldChecks(self)
+        c.number("lr", lo=0, lo_open=True)
+        c.number("tolerance", lo=0)
+        c.int("max_iterations", at_least=1)
+        c.int("seed", at_least=0)
+        c.choice("parameters", PARAMETER_SETS)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """``{field: its description}`` from the ``Attributes:`` section of a config's docstring
+    (a field documented together with others, ``eps_init, eps_end, eps_steps: ...``, gets the
+    shared text); the one source of the CLI's help for ``--set``."""
+    doc = inspect.getdoc(cls) or ""
+    body = doc.split("Attributes:", 1)[1] if "Attributes:" in doc else ""
+    names = {f.name for f in dataclasses.fields(cls)}
+    out: dict[str, str] = {}
+    current: list[str] = []
+    for line in body.splitlines():
+        m = re.match(r"    (\w+(?:, \w+)*): (.*)", line)
+        if m and set(m.group(1).split(", ")) <= names:
+            current = m.group(1).split(", ")
+            for n in current:
+                out[n] = m.group(2).strip()
+        elif current and line.startswith("        "):
+            for n in current:
+                out[n] += " " + line.strip()
+    # plain text for a terminal: :func:`~a.b` -> b, ``x`` -> x
+    return {k: re.sub(r":\w+:`~?(?:[\w.]+\.)?([^`]+)`", r"\1", v).replace("``", "") for k, v in out.items()}

@@ -1,0 +1,179 @@
+"""The learner protocol and the registry of learners: :class:`Learner`, :data:`LEARNERS`.
+
+Every learner is a class built the same way, ``cls(problem, config)``: ``problem`` is what it learns
+from (the learning scenario's :class:`~torchprox.tuning.FeedbackReward`, or one participant's
+:class:`~torchprox.approach.ApproachFeedback` in the approach study) and ``config`` an instance of
+its ``Config`` dataclass (:mod:`trainers.config`). ``torchprox learn``, ``torchprox compare``,
+``torchprox approach``, the CLI's choices and the experiments all read :data:`LEARNERS`; adding a
+learner is one class and one entry there (docs/learning.md, "Adding a learner").
+
+:data:`LEARNERS` imports a learner's module only when the learner is looked up (``LEARNERS["q"]``),
+so that listing the names (``list(LEARNERS)``, ``torchprox --help``) loads no TorchRL;
+:func:`config_class` gives a learner's settings without importing it either.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterator, Mapping
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+from torchprox.errors import InvalidInputError
+from torchprox.social import SocialModel
+
+from .config import ACConfig, DQNConfig, GradientConfig, TabularConfig
+
+__all__ = ["FIXED_FIELDS", "LEARNERS", "Learner", "build_learner", "config_class", "settable_fields"]
+
+
+@runtime_checkable
+class Learner(Protocol):
+    """What every learner implements (one iteration is one reward evaluation or optimiser step, SPEC).
+
+    Class attributes:
+        Config: the settings dataclass, built as ``Config(seed=..., **options)`` by
+            :meth:`configure`.
+        uses_reward_cache: whether it evaluates the reward at grid states, which the run then
+            memoises on disk (the RL learners), or not (the gradient learner).
+
+    Attributes:
+        config: its ``Config``.
+        iteration: iterations taken so far.
+        done: whether it stopped by its own rule (convergence; always False for the RL learners).
+        batch: iterations per :meth:`step` (1, or an episode's frames for DQN and actor-critic).
+        model: its current answer, a :class:`~torchprox.social.SocialModel`: for the RL learners
+            the model at the end of their greedy rollout (SPEC's final value).
+        exploration_rate: the fraction of state-action pairs tried (eq. 4.16), or None.
+        grid_state: the state index (:mod:`torchprox.tuning`) of ``model`` when it lies on the
+            grid of relationship means, else None: the run then reads its reward from the memo.
+        walk_state: the state the learner's exploring walk stands on (the RL learners; its
+            reward is logged as ``*/visited``, and in the approach study it is the approach made),
+            else None.
+    """
+
+    Config: ClassVar[type]
+    uses_reward_cache: ClassVar[bool]
+    config: Any
+    iteration: int
+
+    @classmethod
+    def configure(cls, seed: int, options: Mapping[str, Any]) -> Any:
+        """The ``Config`` of a run with ``seed`` and the settings ``options`` (field -> value)."""
+        ...
+
+    @classmethod
+    def default_iterations(cls, config: Any) -> int:
+        """The iterations of a run that does not say how many."""
+        ...
+
+    @classmethod
+    def planned(cls, config: Any, iterations: int | None) -> int:
+        """The iterations a run asked for ``iterations`` (None: the learner's default) takes at most."""
+        ...
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def batch(self) -> int: ...
+
+    @property
+    def model(self) -> SocialModel: ...
+
+    @property
+    def exploration_rate(self) -> float | None: ...
+
+    @property
+    def grid_state(self) -> int | None: ...
+
+    @property
+    def walk_state(self) -> int | None: ...
+
+    def step(self) -> dict[str, float]:
+        """One step (``batch`` iterations); returns what it saw and did, under TensorBoard tags
+        (``loss/...``, ``exploration/...``, ``reward/env``)."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly (tensors, numpy arrays and plain data)."""
+        ...
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output (the config must match)."""
+        ...
+
+
+#: Fields of a learner's ``Config`` that a run sets itself (``seed``) or that the learner fixes
+#: (the tabular ``algorithm``): not settable with ``--set``.
+FIXED_FIELDS = ("seed", "algorithm")
+
+# name -> (the class, as "module:attribute", imported on first use; its Config)
+_ENTRIES: dict[str, tuple[str, type]] = {
+    "q": ("trainers.tabular:QLearner", TabularConfig),
+    "r": ("trainers.tabular:RLearner", TabularConfig),
+    "dqn": ("trainers.deep:DQNLearner", DQNConfig),
+    "ac": ("trainers.deep:ACLearner", ACConfig),
+    "gradient": ("trainers.gradient:GradientLearner", GradientConfig),
+}
+
+
+class _Registry(Mapping[str, type]):
+    """name -> learner class, importing a learner's module when it is first looked up."""
+
+    def __init__(self, entries: dict[str, tuple[str, type]]) -> None:
+        self._entries = entries
+
+    def __getitem__(self, name: str) -> type:
+        if name not in self._entries:
+            raise InvalidInputError(f"unknown learner {name!r}; known learners: {', '.join(self._entries)}")
+        module, attribute = self._entries[name][0].split(":")
+        return getattr(importlib.import_module(module), attribute)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def __repr__(self) -> str:
+        return f"LEARNERS({', '.join(self._entries)})"
+
+
+#: Every learner by name: ``q``, ``r`` (tabular Q- and R-learning, Algorithms 4-5), ``dqn``,
+#: ``ac`` (TorchRL's DQN and actor-critic, Algorithms 7, 6) and ``gradient`` (gradient descent
+#: through the differentiable model).
+LEARNERS: Mapping[str, type] = _Registry(_ENTRIES)
+
+
+def config_class(name: str) -> type:
+    """The ``Config`` dataclass of learner ``name`` (without importing the learner)."""
+    if name not in _ENTRIES:
+        raise InvalidInputError(f"unknown learner {name!r}; known learners: {', '.join(_ENTRIES)}")
+    return _ENTRIES[name][1]
+
+
+def settable_fields(name: str) -> list[str]:
+    """The ``Config`` fields of learner ``name`` that ``options`` (``--set``) may set."""
+    import dataclasses
+
+    return [f.name for f in dataclasses.fields(config_class(name)) if f.name not in FIXED_FIELDS]
+
+
+def build_learner(name: str, problem: Any, *, seed: int = 0, options: Mapping[str, Any] | None = None) -> Learner:
+    """Learner ``name`` on ``problem`` with ``seed`` and the settings ``options`` (field -> value).
+
+    Raises:
+        InvalidInputError: an unknown learner, an unknown setting (the message lists the valid
+            ones) or a bad value.
+    """
+    options = dict(options or {})
+    valid = settable_fields(name)
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise InvalidInputError(f"unknown setting{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for "
+                                f"--trainer {name} ({config_class(name).__name__}); valid: {', '.join(valid)}")
+    cls = LEARNERS[name]
+    return cls(problem, cls.configure(seed, options))
