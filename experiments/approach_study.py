@@ -31,7 +31,7 @@ def _one(job: tuple[str, int, int]) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from trainers.approach import run_approach_study
+    from trainers.approach_study import run_approach_study
 
     out, seed, trials = job
     return run_approach_study(out, learners=("gradient", *RL), trials=trials, seed=seed,
@@ -42,7 +42,7 @@ def _reach() -> None:
     import numpy as np
     import torch
 
-    from torchprox.approach import PARTICIPANTS, ApproachFeedback
+    from torchprox.participants import PARTICIPANTS, ApproachFeedback
     from torchprox.robot import RobotModel
     from torchprox.tuning import N_STATES
 

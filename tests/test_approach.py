@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.approach import (
+from torchprox.participants import (
     PARTICIPANTS,
     ApproachFeedback,
     Participant,
@@ -23,7 +23,7 @@ from torchprox.approach import (
 )
 from torchprox.robot import RobotModel
 from torchprox.tuning import set_relationship_means, state_of
-from trainers.approach import approach_run, run_approach_study, settle_table
+from trainers.approach_study import approach_run, run_approach_study, settle_table
 from trainers.cli import main
 
 

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import torchprox as tp
-from torchprox.approach import PARTICIPANTS, Participant, load_participants, participants_document
+from torchprox.participants import PARTICIPANTS, Participant, load_participants, participants_document
 from torchprox.scenarios import Scenario, builtin_scenario, load_scenario
 
 # ------------------------------------------------------------------ the mutation strategy

@@ -138,8 +138,8 @@ def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monk
 
 
 def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, monkeypatch):
-    from trainers import approach as ap
-    from trainers.approach import run_approach_study
+    from trainers import approach_study as ap
+    from trainers.approach_study import run_approach_study
 
     people = tp.approach.PARTICIPANTS[:2]
     _signal_during(monkeypatch, ap, "approach_run", signal.SIGINT, after=1)

@@ -9,7 +9,7 @@ This package depends on torchprox's public names only, never the reverse:
 * :mod:`trainers.tabular`: tabular Q-learning and R-learning (Algorithms 4, 5);
 * :mod:`trainers.deep`: DQN and actor-critic built from TorchRL (Algorithms 7, 6);
 * :mod:`trainers.gradient`: gradient descent on the differentiable feedback surrogate;
-* :mod:`trainers.approach`: the approach study (thesis §5.2), ``torchprox approach``;
+* :mod:`trainers.approach_study`: the approach study (thesis §5.2), ``torchprox approach``;
 * :mod:`trainers.run`: one learning run as ``torchprox learn`` runs it (TensorBoard,
   checkpoints, resume);
 * :mod:`trainers.compare`: every learner over seeds, ``torchprox compare`` (Table 4.1).

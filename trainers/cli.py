@@ -4,7 +4,7 @@ It sits above both layers: the model and planning commands (``render``, ``plan``
 ``export``) use :mod:`torchprox`, the learning ones (``learn``, ``compare``, ``approach``) use
 :mod:`trainers`. Defaults and help of the learning commands are read from their config dataclasses
 and function signatures (:class:`~trainers.run.LearnConfig`, :mod:`trainers.config`,
-:func:`~trainers.compare.compare`, :func:`~trainers.approach.run_approach_study`) and the learner
+:func:`~trainers.compare.compare`, :func:`~trainers.approach_study.run_approach_study`) and the learner
 names from :data:`trainers.LEARNERS`, so they cannot drift. Nothing here imports TorchRL until a
 command needs it, so ``torchprox --help`` stays quick.
 """
@@ -265,9 +265,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_approach(args: argparse.Namespace) -> int:
-    from torchprox.approach import PARTICIPANTS, load_participants
+    from torchprox.participants import PARTICIPANTS, load_participants
 
-    from .approach import run_approach_study, settle_table
+    from .approach_study import run_approach_study, settle_table
     from .run import quiet_torchrl
 
     quiet_torchrl()
@@ -291,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     from torchprox import __version__
     from torchprox.social import PRESETS
 
-    from .approach import run_approach_study
+    from .approach_study import run_approach_study
     from .compare import compare
     from .config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
     from .learner import LEARNERS, config_class
@@ -400,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "person and approaches again. Writes DIR/approach.json, DIR/NAME.png per participant and "
                        "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
-                   '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.approach)')
+                   '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.participants)')
     p.add_argument("--trainer", nargs="+", default=list(study["learners"]), choices=learners,
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")

@@ -132,7 +132,7 @@ class DQNConfig:
         episode_length: steps per episode, from the start state. Default 30.
         frames_per_batch: frames collected between updates; None (default): one whole episode,
             ``episode_length``. Fewer lets updates come within an episode: the approach study
-            (``trainers.approach``) collects 1 frame per batch from one long episode, so that every
+            (``trainers.approach_study``) collects 1 frame per batch from one long episode, so that every
             answer updates the learner before the next approach. ``torchprox learn`` keeps the
             default, under which a checkpoint falls between episodes and resumes exactly.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``

@@ -49,7 +49,7 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
-from torchprox.approach import ApproachFeedback
+from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
 from torchprox.social import SocialModel
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
@@ -102,7 +102,7 @@ class DeepLearner:
 
     Args:
         problem: the :class:`~torchprox.tuning.FeedbackReward` (shared memo), or a participant's
-            :class:`~torchprox.approach.ApproachFeedback` (the approach study).
+            :class:`~torchprox.participants.ApproachFeedback` (the approach study).
         config: a :class:`~trainers.config.DQNConfig` or an :class:`~trainers.config.ACConfig`.
 
     :attr:`last_batch` is the batch the latest :meth:`step` collected (a TensorDict of its
@@ -350,7 +350,7 @@ class DQNLearner(DeepLearner):
 
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> DQNLearner:
-        """DQN set to learn online from one participant (``trainers.approach``): one episode as
+        """DQN set to learn online from one participant (``trainers.approach_study``): one episode as
         long as the run, one frame per batch (every answer updates it before the next approach),
         one-hot states, the raw +1/-1 reward, one replay update per answer once 8 are stored
         (batches of 32), ε from 0.5 to 0 over the first half of the trials, ``tau = 0.05``."""

@@ -43,7 +43,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from torchprox.approach import ApproachFeedback
+from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
 from torchprox.social import PRESETS
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
@@ -70,7 +70,7 @@ class TuningEnv(EnvBase):
 
     Args:
         reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
-            participant's :class:`~torchprox.approach.ApproachFeedback` (the approach study, §5.2).
+            participant's :class:`~torchprox.participants.ApproachFeedback` (the approach study, §5.2).
         start: start state index, or means on the grid (default (0, 0.5, 1), :data:`INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
@@ -83,7 +83,7 @@ class TuningEnv(EnvBase):
                  batch_size=(), device=None) -> None:
         if not isinstance(reward, (FeedbackReward, ApproachFeedback)):
             raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward or a "
-                                    f"torchprox.approach.ApproachFeedback, got {type(reward).__name__}")
+                                    f"torchprox.participants.ApproachFeedback, got {type(reward).__name__}")
         if reward_transform not in REWARD_TRANSFORMS:
             raise InvalidInputError(f"reward_transform must be one of {REWARD_TRANSFORMS}, got {reward_transform!r}")
         batch_size = torch.Size(batch_size)

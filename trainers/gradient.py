@@ -21,7 +21,7 @@ from typing import Any, ClassVar
 
 import torch
 
-from torchprox.approach import ApproachFeedback
+from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
 from torchprox.social import SocialModel
 from torchprox.tuning import RELATIONSHIP_TERMS, FeedbackReward, feedback_surrogate
@@ -83,8 +83,8 @@ class GradientLearner:
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int):
         """The gradient learner of the approach study, on one participant's answers
-        (:class:`trainers.approach.ApproachGradient`)."""
-        from .approach import ApproachGradient
+        (:class:`trainers.approach_study.ApproachGradient`)."""
+        from .approach_study import ApproachGradient
 
         return ApproachGradient(feedback)
 

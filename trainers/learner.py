@@ -2,7 +2,7 @@
 
 Every learner is a class built the same way, ``cls(problem, config)``: ``problem`` is what it learns
 from (the learning scenario's :class:`~torchprox.tuning.FeedbackReward`, or one participant's
-:class:`~torchprox.approach.ApproachFeedback` in the approach study) and ``config`` an instance of
+:class:`~torchprox.participants.ApproachFeedback` in the approach study) and ``config`` an instance of
 its ``Config`` dataclass (:mod:`trainers.config`). ``torchprox learn``, ``torchprox compare``,
 ``torchprox approach``, the CLI's choices and the experiments all read :data:`LEARNERS`; adding a
 learner is one class and one entry there (docs/learning.md, "Adding a learner").

@@ -23,7 +23,7 @@ R-learning (Algorithm 5, eqs. 4.7-4.8; Schwartz 1993, decision 12)
     average reward: optimism for the average-reward task, as an optimistic ``q_init`` is for a
     discounted one) makes every ``r - rho <= 0`` at first, so that tried values fall below the
     untried ones until ``rho`` has come down to what the learner actually gets; the approach
-    study (``trainers.approach``) does this.
+    study (``trainers.approach_study``) does this.
 
 Action selection
     ``"epsilon"`` (the thesis): a uniformly random action with probability ``epsilon``, else a
@@ -47,7 +47,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from torchprox.approach import ApproachFeedback
+from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
 from torchprox.social import SocialModel
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
@@ -64,7 +64,7 @@ class TabularLearner:
 
     Args:
         problem: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
-            participant's :class:`~torchprox.approach.ApproachFeedback`; the learner steps a
+            participant's :class:`~torchprox.participants.ApproachFeedback`; the learner steps a
             :class:`~trainers.env.TuningEnv` over it with the config's ``reward_transform``.
         config: a :class:`~trainers.config.TabularConfig`.
     """
@@ -96,7 +96,7 @@ class TabularLearner:
 
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> TabularLearner:
-        """This learner set to learn online from one participant (``trainers.approach``): one
+        """This learner set to learn online from one participant (``trainers.approach_study``): one
         continuing walk (``episode_length=None``), no random approaches (``epsilon = 0``), the
         raw +1/-1 reward, and R-learning's ``rho`` from the largest reward (Q-learning ignores it),
         so that tried moves start below the untried ones."""

@@ -33,7 +33,7 @@ What the robot learns
     model (:func:`set_relationship_means`). "Too far" and "too close" name which boundary the
     estimate missed; in this model both estimated boundaries follow from the same spreads
     (normalised distances 2 and 3), so the answer sets the direction of a change of the same
-    parameters. The learners are in ``trainers.approach``.
+    parameters. The learners are in ``trainers.approach_study``.
 
 Settling (:func:`settled_trial`)
     ``distances[0]`` is the initial model's stop; the study has *settled* at the first trial
@@ -195,7 +195,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
     entries = doc["participants"]
     if not isinstance(entries, list) or not 0 < len(entries) <= MAX_PARTICIPANTS:
         raise FileFormatError(f"{p}: participants: must be a list of 1 to {MAX_PARTICIPANTS:,} participants "
-                              f"(torchprox.approach.MAX_PARTICIPANTS), got {brief(entries)}")
+                              f"(torchprox.participants.MAX_PARTICIPANTS), got {brief(entries)}")
     people = tuple(Participant.from_dict(d, source=f"{p}: participants[{i}]") for i, d in enumerate(entries))
     names = [q.name for q in people]
     if len(set(names)) != len(names):

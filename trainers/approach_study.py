@@ -1,4 +1,4 @@
-"""Learners of the approach study (thesis §5.2; :mod:`torchprox.approach`) and ``torchprox approach``.
+"""Learners of the approach study (thesis §5.2; :mod:`torchprox.participants`) and ``torchprox approach``.
 
 Every learner starts each participant from ``thesis-initial``'s relationship means (0, 0.5, 1),
 approaches, hears the answer, updates the means of its model of that person, and approaches
@@ -23,7 +23,7 @@ deterministic given the seed.
 
 ``q``, ``r``: tabular Q- and R-learning of ``trainers.tabular`` on the relationship-means grid
     The env is :class:`~trainers.env.TuningEnv` on the participant's
-    :class:`~torchprox.approach.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
+    :class:`~torchprox.participants.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
     ``reward_transform="raw"``), continuing (``episode_length=None``): every answer moves the
     next approach. ``epsilon = 0``: the robot does not try random distances on a person. An
     untried action (Q = 0) ranks above a tried one that drew a -1 unless the state it led to
@@ -60,7 +60,7 @@ import numpy as np
 import torch
 
 from torchprox import atomic_write_text
-from torchprox.approach import (
+from torchprox.participants import (
     ANSWERS,
     PARTICIPANTS,
     ApproachFeedback,
@@ -94,7 +94,7 @@ class ApproachRun:
         distances: stopping distance (m) of every trial; ``distances[0]`` is the initial model's.
         answers: the participant's answer to each.
         means: (trials, 3) the relationship means of each trial's model.
-        settled_trial: :func:`torchprox.approach.settled_trial`, or None.
+        settled_trial: :func:`torchprox.participants.settled_trial`, or None.
         model: the learner's model of the person (its last approach's).
         seconds: wall time.
     """
@@ -118,7 +118,7 @@ def _base() -> SocialModel:
 
 class ApproachGradient:
     """The ``gradient`` learner of the study (module docstring) on one participant's
-    :class:`~torchprox.approach.ApproachFeedback`: signed, Rprop-sized steps of the relationship
+    :class:`~torchprox.participants.ApproachFeedback`: signed, Rprop-sized steps of the relationship
     means along the gradient of the stop distance. One :meth:`step` is one approach, its answer
     and the update after it.
 
@@ -211,7 +211,7 @@ class ApproachGradient:
 
 def _distance_gradient(model: SocialModel, feedback: ApproachFeedback, pose) -> np.ndarray:
     """``dd/dtheta``: the gradient in the means of the pose-level stop distance ``2.5 s(phi)``
-    along the bearing of ``pose`` (:func:`torchprox.approach.stop_pose`; module docstring)."""
+    along the bearing of ``pose`` (:func:`torchprox.participants.stop_pose`; module docstring)."""
     scenario = approach_scenario(feedback.participant)
     x, y, _ = pose
     people = scenario.people.to(torch.float64)
@@ -294,7 +294,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         raise InvalidInputError(f"learners must be distinct names from {tuple(LEARNERS)}, got {list(learners)}")
     participants = tuple(participants)
     if not participants or not all(isinstance(p, Participant) for p in participants):
-        raise InvalidInputError("participants must be a non-empty sequence of torchprox.approach.Participant")
+        raise InvalidInputError("participants must be a non-empty sequence of torchprox.participants.Participant")
     if len({p.name for p in participants}) != len(participants):
         raise InvalidInputError(f"participant names must be unique, got {[p.name for p in participants]}")
     check_int("trials", trials, at_least=1)
