@@ -38,10 +38,9 @@ import time
 
 import numpy as np
 import torch
-
-import torchprox as tp
 from _timing import timed  # experiments/_timing.py (scripts run from anywhere: sys.path[0] is this folder)
 
+import torchprox as tp
 
 THREADS = 2
 RESOLUTION = 1000
@@ -86,9 +85,11 @@ def fmt_rate(r: float) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smaller batches and fewer repeats (~10-15 s)")
-    ap.add_argument("--batch", type=int, default=None, help="batch for sorted/compiled (default 1,000,000; quick 100,000)")
+    ap.add_argument("--batch", type=int, default=None,
+                    help="batch for sorted/compiled (default 1,000,000; quick 100,000)")
     ap.add_argument("--dense-batch", type=int, default=None, help="batch for dense (default 100,000; quick 20,000)")
     ap.add_argument("--fuzzylite-n", type=int, default=None, help="pyfuzzylite samples (default 20,000; quick 2,000)")
     ap.add_argument("--skfuzzy-n", type=int, default=None, help="scikit-fuzzy samples (default 200; quick 50)")
@@ -134,12 +135,12 @@ def main() -> None:
                 t0 = time.perf_counter()
                 fis(*xs)  # compiles (dynamic shapes) at the timed size
                 first = time.perf_counter() - t0
-                times, y = timed(lambda: fis(*xs), repeats)
+                times, y = timed(lambda fis=fis, xs=xs: fis(*xs), repeats)
                 compile_line = (f"compiled: first call {first:.2f} s (includes torch.compile); "
                                 f"compile cost ~ first - median = {first - statistics.median(times):.2f} s "
                                 "(inductor's on-disk cache can shorten later runs)")
             else:
-                times, y = timed(lambda: fis(*xs), rep_slow if method == "dense" else repeats)
+                times, y = timed(lambda fis=fis, xs=xs: fis(*xs), rep_slow if method == "dense" else repeats)
         outputs[method] = y
         modules[method] = fis
         best, med = rate(n, times)
@@ -164,7 +165,7 @@ def main() -> None:
     fl_rate = fl_rate_small = None
     for n in fl_sizes:
         xs_fl = [x[:n].double().numpy() for x in x_all]  # the same float32 values, as float64
-        times, y = timed(lambda: run_fuzzylite(xs_fl), rep_slow)
+        times, y = timed(lambda xs_fl=xs_fl: run_fuzzylite(xs_fl), rep_slow)
         best, med = rate(n, times)
         rows.append((f"pyfuzzylite {fl_version}", n, best, med))
         print(f"  timed pyfuzzylite        n={n:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))

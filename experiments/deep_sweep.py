@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import time
 
-from _sweep import cell, common_args, full_reward, outcome, run_sweep  # experiments/_sweep.py (sys.path[0] is this folder)
+# experiments/_sweep.py (sys.path[0] is this folder)
+from _sweep import cell, common_args, full_reward, outcome, run_sweep
 
 SETTINGS = [
     ("dqn", {"inputs": "means"}),

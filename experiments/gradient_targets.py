@@ -21,9 +21,8 @@ import time
 import torch
 
 from torchprox.scenarios import builtin_scenario
-from torchprox.social import SocialModel
+from torchprox.social import PRESETS, SocialModel
 from torchprox.tuning import FeedbackReward, fis_gap
-from torchprox.social import PRESETS
 from trainers.gradient import GradientConfig, GradientLearner
 
 TRUE = torch.tensor(PRESETS["thesis-truth"]["relationship_means"], dtype=torch.float64)
@@ -58,7 +57,7 @@ def main() -> None:
             gap = fis_gap(t.model, truth)
             rows.append((t.iteration, secs, ratio, dist, gap))
             print(f"{params:<10} {seed:>4} {t.iteration:>5} {secs:>7.2f} {ratio:>9.2e} "
-                  f"{str([round(v, 3) for v in means.tolist()]):<24} {dist:>7.3f} {gap:>9.4f} {gap / gap0:>8.3f}")
+                  f"{[round(v, 3) for v in means.tolist()]!s:<24} {dist:>7.3f} {gap:>9.4f} {gap / gap0:>8.3f}")
         med = [statistics.median(r[i] for r in rows) for i in range(5)]
         print(f"{params:<10} {'med':>4} {med[0]:>5.0f} {med[1]:>7.2f} {med[2]:>9.2e} {'':<24} {med[3]:>7.3f} "
               f"{med[4]:>9.4f} {med[4] / gap0:>8.3f}")

@@ -35,7 +35,8 @@ def main() -> None:
         all_ratios += ratios
         print(f"{name:<16} {len(ok):>4}/{len(outs):<3} {statistics.median(o.cost for o in ok):>9.3f} "
               f"{ok[0].optimal_cost:>8.3f} {statistics.median(ratios):>9.3f} {max(ratios):>9.3f} "
-              f"{sum(r <= 1.2 for r in ratios):>7}/{len(ratios):<3} {statistics.median(o.interaction_degree for o in ok):>6.2f} "
+              f"{sum(r <= 1.2 for r in ratios):>7}/{len(ratios):<3} "
+              f"{statistics.median(o.interaction_degree for o in ok):>6.2f} "
               f"{statistics.median(o.unacceptable_degree for o in ok):>7.3f} "
               f"{statistics.median(o.plan_seconds for o in outs):>7.2f}")
     within = sum(r <= 1.2 for r in all_ratios) / len(all_ratios)

@@ -57,19 +57,21 @@ def main() -> None:
     truth, initial = state_of(TRUE_MEANS), state_of(INITIAL_MEANS)
     best = int(np.argmax(rewards))
     order = np.argsort(-rewards, kind="stable")
-    print(f"\n{N_STATES} states in {time.perf_counter() - t0:.1f} s; failed plans: {sum(not r.success for r in records)}")
+    print(f"\n{N_STATES} states in {time.perf_counter() - t0:.1f} s; "
+          f"failed plans: {sum(not r.success for r in records)}")
     print(f"maximum R = {rewards[best]:.3f} at means {means_of(best).tolist()}, "
           f"{grid_steps(best, truth)} grid step(s) from the truth {list(TRUE_MEANS)}")
     print(f"R at the truth: {rewards[truth]:.3f} (rank {int(np.flatnonzero(order == truth)[0]) + 1}); "
           f"at the initial means {list(INITIAL_MEANS)}: {rewards[initial]:.3f}")
     neighbours = [s for s in range(N_STATES) if grid_steps(s, truth) == 1]
     nb = rewards[neighbours]
-    print(f"the truth's {len(neighbours)} neighbours: R from {nb.min():.3f} to {nb.max():.3f} (median {np.median(nb):.3f}); "
+    print(f"the truth's {len(neighbours)} neighbours: R from {nb.min():.3f} to {nb.max():.3f} "
+          f"(median {np.median(nb):.3f}); "
           f"all other states: median {np.median(np.delete(rewards, neighbours + [truth])):.3f}")
     print("top ten:  rank  means            R        ID      UD       dL m    map error")
     for rank, s in enumerate(order[:10], 1):
         r = records[s]
-        print(f"          {rank:>4}  {str(means_of(s).tolist()):<16} {r.reward:>8.3f} {r.interaction_degree:>7.3f} "
+        print(f"          {rank:>4}  {means_of(s).tolist()!s:<16} {r.reward:>8.3f} {r.interaction_degree:>7.3f} "
               f"{r.unacceptable_degree:>7.4f} {r.dl:>+8.4f} {r.social_map_error:>10.3e}")
     err = np.array([r.social_map_error for r in records])
     print(f"social-map error: minimum {err.min():.3e} at {means_of(int(np.argmin(err))).tolist()}; "

@@ -16,8 +16,8 @@ interaction degree ID and unacceptable degree UD before and after, beside the th
 from __future__ import annotations
 
 import argparse
-import io
 import csv
+import io
 import statistics
 import time
 from pathlib import Path

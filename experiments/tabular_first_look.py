@@ -15,7 +15,6 @@ import argparse
 import time
 from pathlib import Path
 
-
 from torchprox.social import PRESETS
 from torchprox.tuning import FeedbackReward, grid_steps, means_of, state_of
 from trainers.tabular import TabularConfig, TabularLearner
@@ -45,8 +44,8 @@ def main() -> None:
                         first = i + 1
                 final = learner.final_state()
                 off = grid_steps(final, TRUTH)
-                print(f"{algorithm:<5} {exploration:<10} {seed:>4}  {str(means_of(final).tolist()):<16} {off:>9} "
-                      f"{learner.exploration_rate:>8.3f} {str(first):>14} {time.perf_counter() - t0:>5.1f}")
+                print(f"{algorithm:<5} {exploration:<10} {seed:>4}  {means_of(final).tolist()!s:<16} {off:>9} "
+                      f"{learner.exploration_rate:>8.3f} {first!s:>14} {time.perf_counter() - t0:>5.1f}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ def test_every_subcommand_has_help(capsys):
 
 
 def test_console_script_help():
-    res = subprocess.run([sys.executable, "-m", "trainers.cli", "--help"], capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "trainers.cli", "--help"], capture_output=True, text=True, check=False)
     assert res.returncode == 0 and "render" in res.stdout
 
 

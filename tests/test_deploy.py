@@ -18,7 +18,7 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "deploy.md"
 
 def _example() -> str:
     text = DOC.read_text(encoding="utf-8")
-    match = re.search(r"<!-- example: onnx -->\n```python\n(.*?)```", text, re.S)
+    match = re.search(r"<!-- example: onnx -->\n```python\n(.*?)```", text, re.DOTALL)
     assert match, "docs/deploy.md lost its tested example"
     return match.group(1)
 
@@ -26,14 +26,14 @@ def _example() -> str:
 def test_deploy_example_needs_only_onnxruntime_and_numpy(tmp_path):
     tp.export_model(tp.SocialModel.from_preset("thesis-initial"), tmp_path / "deploy" / "model.onnx")
     code = _example()
-    imports = set(re.findall(r"^(?:import|from) (\w+)", code, re.M))
+    imports = set(re.findall(r"^(?:import|from) (\w+)", code, re.MULTILINE))
     assert imports == {"numpy", "onnxruntime"}
     probe = code + textwrap.dedent("""
         import sys
         assert "torch" not in sys.modules and "torchprox" not in sys.modules, "the example pulled in torch"
         np.save("cost.npy", cost); np.save("costmap.npy", costmap); np.save("occupancy.npy", occupancy)
     """)
-    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     assert "costmap_2d max" in res.stdout
     cost = np.load(tmp_path / "cost.npy")

@@ -14,14 +14,14 @@ def test_import_torchprox_loads_neither_torchrl_nor_trainers():
     code = ("import sys, torchprox, torchprox.export, torchprox.costmap, torchprox.plotting, torchprox.ros; "
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torchrl', 'tensordict', 'trainers', "
             "'experiments')); print(bad); sys.exit(1 if bad else 0)")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stdout + res.stderr
 
 
 def test_cli_help_loads_no_torchrl():
     code = ("import sys; from trainers.cli import build_parser; build_parser().format_help(); "
             "sys.exit(1 if 'torchrl' in sys.modules else 0)")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
 def _imports(path: Path) -> set[str]:

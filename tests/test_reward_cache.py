@@ -371,7 +371,7 @@ def _check_loader(cache, data: bytes) -> None:
         assert math.isfinite(rec.social_map_error) and isinstance(rec.success, bool)
 
 
-_FUZZ = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+_FUZZ = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}
 
 
 @settings(max_examples=500, **_FUZZ)

@@ -22,8 +22,8 @@ import pytest
 import torch
 
 import torchprox as tp
-from trainers.cli import build_parser, main
 from trainers import run as run_mod
+from trainers.cli import build_parser, main
 from trainers.learner import LEARNERS, build_learner
 from trainers.run import OUTPUTS, LearnConfig, learn, read_checkpoint
 
@@ -196,7 +196,7 @@ def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
 
     with pytest.raises(tp.OutputExistsError, match="--resume"):  # an incomplete comparison is not run over
         compare(trainers=["q"], seeds=2, iterations=2000, out=str(out), cache_dir=str(cache))
-    res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     runs = json.loads((out / "runs.json").read_text())
     whole = learn(LearnConfig(trainer="q", iterations=2000, seed=1, out=str(tmp_path / "whole"),

@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
 from torchprox.tuning import N_ACTIONS, N_STATES
 from trainers.deep import ACConfig, DeepLearner, DQNConfig
-
-from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +72,8 @@ def test_dqn_with_boltzmann_and_one_hot_inputs(peaked):
                                              (DQNConfig, "hidden", (0,)), (DQNConfig, "target_tau", 0.0),
                                              (ACConfig, "lr_actor", 0.0), (ACConfig, "inputs", "pixels"),
                                              (ACConfig, "episode_length", 0), (ACConfig, "exploration", "ucb"),
-                                             (ACConfig, "updates_per_batch", 7), (DQNConfig, "reward_transform", "sqrt")])
+                                             (ACConfig, "updates_per_batch", 7),
+                                             (DQNConfig, "reward_transform", "sqrt")])
 def test_bad_settings(cls, field, value):
     with pytest.raises(tp.InvalidInputError, match=f"{cls.__name__}.{field}"):
         cls(**{field: value})

@@ -36,9 +36,9 @@ from .social import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "D_MAX", "FileFormatError", "GaussianMF", "Grid", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL",
-    "Interrupted", "InvalidInputError", "MamdaniFIS", "MembershipFunction", "ModelFormatError", "OutputExistsError",
-    "PEOPLE_COLUMNS", "PRESETS", "PRIVATE_THRESHOLD", "People", "PersonTerms", "Rule", "SigmoidMF", "SocialFIS", "SocialModel",
-    "TABLE_3_1", "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid", "export_model",
-    "load_model", "merge_static", "private_boundary", "read_json", "social_cost_map", "to_ros_costmap",
+    "D_MAX", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "PEOPLE_COLUMNS", "PRESETS", "PRIVATE_THRESHOLD",
+    "TABLE_3_1", "FileFormatError", "GaussianMF", "Grid", "Interrupted", "InvalidInputError", "MamdaniFIS",
+    "MembershipFunction", "ModelFormatError", "OutputExistsError", "People", "PersonTerms", "Rule", "SigmoidMF",
+    "SocialFIS", "SocialModel", "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid",
+    "export_model", "load_model", "merge_static", "private_boundary", "read_json", "social_cost_map", "to_ros_costmap",
 ]

@@ -170,7 +170,8 @@ def _terms(people: torch.Tensor, robot_start: np.ndarray, model: SocialModel) ->
     14): a :class:`~torchprox.social.PersonTerms` whose fields are float64 numpy arrays."""
     with torch.no_grad():
         t = model.person_terms(people, torch.as_tensor(robot_start, dtype=torch.float64))
-    return PersonTerms(*(v.detach().cpu().double().numpy() for v in t))
+    # PersonTerms is annotated for tensors; this copy carries numpy arrays (docstring above)
+    return PersonTerms(*(v.detach().cpu().double().numpy() for v in t))  # type: ignore[arg-type]
 
 
 def _frame(points: np.ndarray, t: PersonTerms) -> tuple[np.ndarray, np.ndarray]:

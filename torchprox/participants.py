@@ -101,8 +101,8 @@ class Participant:
             raise InvalidInputError(f"Participant.name must be a non-empty string of at most {MAX_NAME_LENGTH} ASCII "
                                     f"letters, digits, '-' or '_', got {brief(self.name)}")
         for field in ("gender", "relationship", "b_p", "b_i"):
-            check_number(f"Participant {self.name!r}: {field}", getattr(self, field),
-                         **({"lo": 0.0, "hi": 1.0} if field in ("gender", "relationship") else {}))
+            lo, hi = (0.0, 1.0) if field in ("gender", "relationship") else (None, None)
+            check_number(f"Participant {self.name!r}: {field}", getattr(self, field), lo=lo, hi=hi)
         if not 0.0 < self.b_p < self.b_i:
             raise InvalidInputError(f"Participant {self.name!r}: need 0 < B_p < B_i (m), got B_p={self.b_p!r}, "
                                     f"B_i={self.b_i!r}")
@@ -328,8 +328,8 @@ class ApproachFeedback:
         """The approach with ``model`` as the robot's model of the participant (not memoised)."""
         d = stopping_distance(model, self.participant, self.robot)
         a = answer(self.participant, d)
-        means = model.fis.relationship_means.detach().cpu().double().numpy()
-        return ApproachRecord(means=tuple(float(v) for v in means), distance=d, answer=a,
+        fam, acq, st = (float(v) for v in model.fis.relationship_means.detach().cpu().double().numpy())
+        return ApproachRecord(means=(fam, acq, st), distance=d, answer=a,
                               reward=1.0 if a == "comfortable" else -1.0)
 
 

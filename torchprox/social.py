@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple, cast
 
 import torch
 from torch import nn
@@ -100,15 +100,15 @@ def _check_preset(name: str) -> dict[str, Any]:
 
 
 def _default_terms(relationship_means=(0.0, 0.5, 1.0), relationship_sd=0.15):
-    f64 = {"dtype": torch.float64}  # cast to the FIS dtype once, after construction
-    gender = {"M": SigmoidMF(0.5, -10.0, **f64), "Fe": SigmoidMF(0.5, 10.0, **f64)}
+    f64 = torch.float64  # cast to the FIS dtype once, after construction
+    gender = {"M": SigmoidMF(0.5, -10.0, dtype=f64), "Fe": SigmoidMF(0.5, 10.0, dtype=f64)}
     # SPEC decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.
-    distance = {"Near": SigmoidMF(3.0, -35.0, **f64), "Far": SigmoidMF(3.0, 35.0, **f64)}
+    distance = {"Near": SigmoidMF(3.0, -35.0, dtype=f64), "Far": SigmoidMF(3.0, 35.0, dtype=f64)}
     relationship = {
-        n: GaussianMF(m, relationship_sd, **f64) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
+        n: GaussianMF(m, relationship_sd, dtype=f64) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
     }
     spread = {
-        n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD, **f64) for n, b in _OUTPUT_BOUNDARIES.items()
+        n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD, dtype=f64) for n, b in _OUTPUT_BOUNDARIES.items()
     }
     return gender, distance, relationship, spread
 
@@ -182,12 +182,13 @@ class SocialFIS(MamdaniFIS):
                 if not isinstance(mf, MembershipFunction) or mf.kind != self.TERM_KINDS[var]:
                     raise InvalidInputError(f"{var} term {term!r} must be a {self.TERM_KINDS[var]} membership "
                                             f"function, got {type(mf).__name__}")
-                if mf.kind == "sigmoid" and float(mf.sign) != self.SIGMOID_SIGNS[term]:
+                # kind "sigmoid" (checked above) is the SigmoidMF interface: sign and slope
+                if mf.kind == "sigmoid" and float(cast(SigmoidMF, mf).sign) != self.SIGMOID_SIGNS[term]:
                     raise InvalidInputError(
                         f"{var} term {term!r} must be {_DIRECTION[self.SIGMOID_SIGNS[term]]} (slope sign "
-                        f"{self.SIGMOID_SIGNS[term]:+.0f}), got slope {float(mf.slope.detach()):.6g}")
-        if default is None:
-            default = value(given["lateral_spread"]["PA"].mean)
+                        f"{self.SIGMOID_SIGNS[term]:+.0f}), got slope {float(cast(SigmoidMF, mf).slope.detach()):.6g}")
+        if default is None:  # the output terms are Gaussian (TERM_KINDS, checked above)
+            default = value(cast(GaussianMF, given["lateral_spread"]["PA"]).mean)
         super().__init__(
             {
                 "gender": (Variable("gender", 0.0, 1.0, ""), given["gender"]),
@@ -216,21 +217,22 @@ class SocialFIS(MamdaniFIS):
         state); kwargs (method, dtype, device) go to ``__init__``. ``spec`` is trusted (only the
         constructor's checks apply): :func:`torchprox.export.model_from_document` checks a
         document field by field before it calls this."""
-        f64 = {"dtype": torch.float64}
-        terms = {v["name"]: {t: mf_from_spec(s, **f64) for t, s in v["terms"].items()} for v in spec["inputs"]}
-        out = {t: mf_from_spec(s, **f64) for t, s in spec["output"]["terms"].items()}
+        f64 = torch.float64
+        terms = {v["name"]: {t: mf_from_spec(s, dtype=f64) for t, s in v["terms"].items()} for v in spec["inputs"]}
+        out = {t: mf_from_spec(s, dtype=f64) for t, s in spec["output"]["terms"].items()}
         return cls(
             gender=terms["gender"], distance=terms["distance"], relationship=terms["relationship"],
             spread=out, resolution=int(spec["resolution"]), default=float(spec["default"]), **kwargs,
         )
 
-    def forward(self, gender, distance, relationship) -> torch.Tensor:
+    # The three named inputs narrow the base's ``*xs`` on purpose (the documented call).
+    def forward(self, gender, distance, relationship) -> torch.Tensor:  # type: ignore[override]
         return super().forward(gender, distance, relationship)
 
     @property
     def relationship_means(self) -> torch.Tensor:
         """(3,) the learnable Fam, Acq, Str means (the RL state of eq. 4.2)."""
-        return torch.stack([mf.mean for mf in self.inputs["relationship"].values()])
+        return torch.stack([cast(GaussianMF, mf).mean for mf in self._terms("relationship").values()])
 
 
 class NonNegative(nn.Module):
@@ -355,6 +357,8 @@ class PersonTerms(NamedTuple):
         Raises:
             InvalidInputError: ``bearing`` is neither a tensor nor a finite real number.
         """
+        c2: torch.Tensor | float
+        s2: torch.Tensor | float
         if isinstance(bearing, torch.Tensor):
             c2, s2 = torch.cos(bearing) ** 2, torch.sin(bearing) ** 2
         else:
@@ -416,7 +420,7 @@ class SocialModel(nn.Module):
     ) -> None:
         super().__init__()
         self.fis = check_instance("fis", SocialFIS() if fis is None else fis, SocialFIS)
-        target = {"dtype": dtype or self.fis.dtype, "device": device or self.fis.device}
+        target_dtype, target_device = dtype or self.fis.dtype, device or self.fis.device
         sigma_f0 = check_number("sigma_f0", sigma_f0, lo=1e-3, lo_open=True)
         f_f = check_number("f_f", f_f, lo=0.0)
         amplitude = check_number("amplitude", amplitude, lo=1e-6, lo_open=True)
@@ -427,7 +431,7 @@ class SocialModel(nn.Module):
         parametrize.register_parametrization(self, "f_f", NonNegative())
         self.amplitude = nn.Parameter(torch.tensor(amplitude, dtype=f64))
         parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
-        self.to(**target)
+        self.to(dtype=target_dtype, device=target_device)
 
     @classmethod
     def from_preset(

@@ -47,7 +47,7 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -463,7 +463,8 @@ class FeedbackReward:
         out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
                             cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config())
         r = reward(out.interaction_degree, out.unacceptable_degree, out.dl, **self.weights) if out.success else 0.0
-        return RewardRecord(means=tuple(float(v) for v in np.asarray(means, dtype=np.float64)), reward=float(r),
+        fam, acq, st = (float(v) for v in np.asarray(means, dtype=np.float64))  # the (3,) relationship means
+        return RewardRecord(means=(fam, acq, st), reward=float(r),
                             interaction_degree=float(out.interaction_degree),
                             unacceptable_degree=float(out.unacceptable_degree), dl=float(out.dl),
                             social_map_error=self.social_map_error(model), success=bool(out.success))
@@ -539,8 +540,11 @@ class FeedbackReward:
 
     @classmethod
     def _from_spec(cls, spec: dict[str, Any]) -> FeedbackReward:
-        return cls(Scenario.from_dict(spec["scenario"]), truth=model_from_document(spec["truth"]),
-                   base=model_from_document(spec["base"]), planner=spec["planner"], seed=spec["seed"],
+        scenario = Scenario.from_dict(spec["scenario"])
+        # _spec wrote both as SocialModel documents (and __init__ checks that they are)
+        truth = cast(SocialModel, model_from_document(spec["truth"]))
+        base = cast(SocialModel, model_from_document(spec["base"]))
+        return cls(scenario, truth=truth, base=base, planner=spec["planner"], seed=spec["seed"],
                    cost_weight=spec["cost_weight"], **spec["weights"])
 
 

@@ -27,7 +27,7 @@ from .errors import InvalidInputError
 
 __all__ = ["FieldChecks", "as_array", "as_float_tensor", "as_number", "as_path", "as_point", "brief", "broadcast",
            "check_bool", "check_choice", "check_finite", "check_instance", "check_int", "check_last_dim",
-           "check_number", "check_range", "finite_real", "is_int", "is_real", "tracing"]
+           "check_number", "check_range", "check_text", "finite_real", "is_int", "is_real", "tracing"]
 
 
 def finite_real(v: Any) -> float | None:
@@ -133,6 +133,13 @@ def check_bool(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def check_text(name: str, value: Any) -> str:
+    """``value``, which must be a non-empty string."""
+    if not isinstance(value, str) or not value:
+        raise _fail(name, "a non-empty string", value)
+    return value
+
+
 def check_choice(name: str, value: Any, choices: Iterable[Any]) -> Any:
     """``value``, which must be one of ``choices`` (compared with ``==``, bools never match numbers)."""
     options = tuple(choices)
@@ -186,6 +193,10 @@ class FieldChecks:
     def bool(self, field: str) -> bool:
         """:func:`check_bool` on ``obj.field``."""
         return check_bool(self.prefix + field, getattr(self.obj, field))
+
+    def text(self, field: str) -> str:
+        """:func:`check_text` on ``obj.field``."""
+        return check_text(self.prefix + field, getattr(self.obj, field))
 
     def choice(self, field: str, choices: Iterable[Any]) -> Any:
         """:func:`check_choice` on ``obj.field``."""

@@ -60,6 +60,8 @@ import numpy as np
 import torch
 
 from torchprox import atomic_write_text
+from torchprox.errors import InvalidInputError
+from torchprox.export import export_model
 from torchprox.participants import (
     ANSWERS,
     PARTICIPANTS,
@@ -72,11 +74,8 @@ from torchprox.participants import (
     settled_trial,
     stop_pose,
 )
-from torchprox.errors import InvalidInputError
-from torchprox.export import export_model
 from torchprox.planning.tasks import APPROACH_RADIUS
-from torchprox.social import SocialModel
-from torchprox.social import PRESETS
+from torchprox.social import PRESETS, SocialModel
 from torchprox.tuning import RELATIONSHIP_TERMS, set_relationship_means
 from torchprox.validate import check_choice, check_int
 
@@ -238,7 +237,7 @@ def approach_run(participant: Participant, learner: str = "gradient", *, trials:
     quiet_torchrl()  # not one "Initialized LazyTensorStorage" line per participant
     t0 = time.perf_counter()
     feedback = ApproachFeedback(participant, base=_base(), robot=robot)
-    agent = LEARNERS[learner].online(feedback, trials=trials, seed=seed)
+    agent: Any = LEARNERS[learner].online(feedback, trials=trials, seed=seed)  # with approach() if it walks no grid
 
     def made() -> ApproachRecord:  # a grid walker's approach is its walk's state; others say theirs
         return feedback(agent.walk_state) if agent.walk_state is not None else agent.approach()
@@ -285,7 +284,6 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     from torchprox.errors import FileFormatError, Interrupted, OutputExistsError
 
     from .interrupts import Stop, interrupts_raise, signal_name
-
     from .learner import LEARNERS
 
     out = Path(out)
@@ -331,6 +329,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         if not ok:
             raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers and means, the "
                                   "settled trial and the seconds; delete the file to rerun that learner")
+        assert isinstance(run, dict)  # checked above
         return run
 
     done: dict[tuple[str, str], dict[str, Any]] = {}

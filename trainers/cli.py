@@ -15,6 +15,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from torchprox.errors import InvalidInputError
 
@@ -45,7 +46,7 @@ def _int_at_least(low: int):
     return parse
 
 
-def _defaults(fn) -> dict[str, object]:
+def _defaults(fn) -> dict[str, Any]:
     """The keyword defaults of ``fn`` (the one source of a command's defaults)."""
     import inspect
 
@@ -333,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     learners = list(LEARNERS)
     learn_defaults = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
     learn_docs = field_docs(LearnConfig)
-    configs = {}  # config class -> the learners that take it
+    configs: dict[str, list[str]] = {}  # config class -> the learners that take it
     for name in learners:
         configs.setdefault(config_class(name).__name__, []).append(name)
     p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
@@ -347,10 +348,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trainer", required=True, choices=learners, help="the learner (trainers.LEARNERS)")
     p.add_argument("--scenario", default=learn_defaults["scenario"], metavar="NAME|FILE",
                    help=learn_docs["scenario"] + " (default: %(default)s)")
+    episode = DQNConfig().episode_length
     p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help=learn_docs["iterations"] + " The default: "
                    f"{DEFAULT_ITERATIONS} for the RL learners, at most max_iterations "
-                   f"({GradientConfig().max_iterations}) for gradient; in episodes of {DQNConfig().episode_length}, 100 asked "
-                   f"run {-(-100 // DQNConfig().episode_length) * DQNConfig().episode_length}.")
+                   f"({GradientConfig().max_iterations}) for gradient; in episodes of {episode}, 100 asked run "
+                   f"{-(-100 // episode) * episode}.")
     p.add_argument("--seed", type=_int_at_least(0), default=learn_defaults["seed"], help=learn_docs["seed"]
                    + " (default: %(default)s)")
     p.add_argument("--out", default=learn_defaults["out"], metavar="DIR", help=learn_docs["out"]
@@ -368,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set exploration=boltzmann; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
-    cmp = _defaults(compare)
+    cmp: dict[str, Any] = _defaults(compare)
     p = sub.add_parser("compare", help="run every learner over several seeds and write Table 4.1",
                        description="Fill the shared reward cache, run `learn` for each trainer and seed in parallel "
                        "processes (one torch thread each; each run in OUT/TRAINER-seedK/), and write "
@@ -393,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
                    "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
     p.set_defaults(func=_cmd_compare)
-    study = _defaults(run_approach_study)
+    study: dict[str, Any] = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
                        "each participant, hears 'too close', 'comfortable' or 'too far', updates its model of that "

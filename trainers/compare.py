@@ -45,9 +45,8 @@ from typing import Any
 from torchprox import atomic_write_text
 from torchprox.errors import InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
-from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
-
 from torchprox.social import PRESETS
+from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
 from torchprox.validate import check_int
 
 from .interrupts import Stop, interrupts_raise, signal_name
@@ -108,7 +107,7 @@ def _bar(progress: bool, total: int, desc: str, unit: str):
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
 
 
-def _fmt(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
+def _fmt(values: list[float | None], scale: float = 1.0, digits: int = 3) -> str:
     vals = [v * scale for v in values if v is not None]
     if not vals:
         return "n/a"
@@ -243,8 +242,9 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
                atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
                atomic_write_text(out_dir / "runs.json",
                                  json.dumps(json_safe(summaries), indent=1, allow_nan=False) + "\n")]
-    timing = {"fill_seconds": fill_seconds, "states_computed": computed, "states_missing_before": cold, "total_seconds": time.perf_counter() - t0,
-              "workers": workers, "ray": ray, "reward_cache": str(reward.cache_path)}
+    timing = {"fill_seconds": fill_seconds, "states_computed": computed, "states_missing_before": cold,
+              "total_seconds": time.perf_counter() - t0, "workers": workers, "ray": ray,
+              "reward_cache": str(reward.cache_path)}
     # compare.json last: its presence says the comparison is complete
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],

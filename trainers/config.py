@@ -16,8 +16,8 @@ from typing import Any
 
 from torchprox.validate import FieldChecks, check_instance, check_int
 
-__all__ = ["DEFAULT_ITERATIONS", "EXPLORATIONS", "PARAMETER_SETS", "REWARD_TRANSFORMS", "ACConfig", "DQNConfig", "GradientConfig",
-           "TabularConfig", "field_docs"]
+__all__ = ["DEFAULT_ITERATIONS", "EXPLORATIONS", "PARAMETER_SETS", "REWARD_TRANSFORMS", "ACConfig", "DQNConfig",
+           "GradientConfig", "TabularConfig", "field_docs"]
 
 #: The tuning env's reward scales (:mod:`trainers.env`).
 REWARD_TRANSFORMS = ("bound", "log1p", "raw")
@@ -27,6 +27,12 @@ EXPLORATIONS = ("epsilon", "boltzmann")
 PARAMETER_SETS = ("means", "all")
 #: The RL learners' iterations in a run that does not say (the thesis' 5,000).
 DEFAULT_ITERATIONS = 5000
+
+
+def _tuple_hidden(cfg: Any) -> None:
+    """A list of widths (as JSON and ``--set hidden=[64]`` give it) becomes the frozen tuple."""
+    if isinstance(cfg.hidden, list):
+        object.__setattr__(cfg, "hidden", tuple(cfg.hidden))
 
 
 def _episode_checks(c: FieldChecks, cfg: Any) -> None:
@@ -48,7 +54,7 @@ def _episode_checks(c: FieldChecks, cfg: Any) -> None:
 
 @dataclass(frozen=True)
 class TabularConfig:
-    """Settings of :class:`TabularLearner` (one source of defaults).
+    """Settings of :class:`~trainers.tabular.TabularLearner` (one source of defaults).
 
     Attributes:
         algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
@@ -160,7 +166,7 @@ class DQNConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden)
+        _tuple_hidden(self)
         c = FieldChecks(self)
         c.number("lr", lo=0, lo_open=True)
         c.choice("exploration", ("epsilon", "boltzmann"))
@@ -228,7 +234,7 @@ class ACConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden)
+        _tuple_hidden(self)
         c = FieldChecks(self)
         c.number("lr_actor", lo=0, lo_open=True)
         c.number("lr_critic", lo=0, lo_open=True)
@@ -247,7 +253,7 @@ class ACConfig:
 
 @dataclass(frozen=True)
 class GradientConfig:
-    """Settings of :class:`GradientTrainer` (one source of defaults).
+    """Settings of :class:`~trainers.gradient.GradientLearner` (one source of defaults).
 
     Attributes:
         lr: Adam's learning rate (> 0). Default 0.01: a mean moves by about 0.01 per step, so 100

@@ -49,8 +49,8 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
-from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
+from torchprox.participants import ApproachFeedback
 from torchprox.social import SocialModel
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance
@@ -80,6 +80,8 @@ class _Softmax(nn.Module):
 
 class _Encode(nn.Module):
     """State index -> network input: the means (3,) or a one-hot (1331,)."""
+
+    means: torch.Tensor
 
     def __init__(self, inputs: str):
         super().__init__()
@@ -117,7 +119,8 @@ class DeepLearner:
 
         check_instance("config", config, (DQNConfig, ACConfig))
         if type(self) is not DeepLearner and not isinstance(config, self.Config):
-            raise InvalidInputError(f"{type(self).__name__} takes a {self.Config.__name__}, got {type(config).__name__}")
+            raise InvalidInputError(f"{type(self).__name__} takes a {self.Config.__name__}, "
+                                    f"got {type(config).__name__}")
         self.config = config
         self.problem = problem
         self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
@@ -142,7 +145,8 @@ class DeepLearner:
         episodes, so that a checkpoint falls between them and resumes exactly."""
         if "frames_per_batch" in options:
             raise InvalidInputError("frames_per_batch is for online learning (the approach study): torchprox learn "
-                                    "collects whole episodes, so that a checkpoint falls between them and resumes exactly")
+                                    "collects whole episodes, so that a checkpoint falls between them and resumes "
+                                    "exactly")
         return cls.Config(seed=seed, **options)
 
     @classmethod
@@ -190,6 +194,7 @@ class DeepLearner:
         from torchrl.objectives import DQNLoss, SoftUpdate
 
         c = self.config
+        assert isinstance(c, DQNConfig)  # built only for a DQNConfig
         net = MLP(in_features=width, out_features=N_ACTIONS, num_cells=list(c.hidden))
         self.qnet = TensorDictSequential(self.encode, QValueActor(net, in_keys=["net_in"], spec=self.env.action_spec))
         if c.exploration == "epsilon":
@@ -210,6 +215,7 @@ class DeepLearner:
         from torchrl.objectives.value import TD0Estimator
 
         c = self.config
+        assert isinstance(c, ACConfig)  # built only for an ACConfig
         logits = TensorDictModule(MLP(in_features=width, out_features=N_ACTIONS, num_cells=list(c.hidden)),
                                   in_keys=["net_in"], out_keys=["logits"])
         self.actor = ProbabilisticActor(TensorDictSequential(self.encode, logits), in_keys=["logits"],
@@ -257,7 +263,7 @@ class DeepLearner:
         if self.config.exploration == "epsilon":  # anneal the EGreedyModule's epsilon
             self.explore.step(data.numel())
             out["exploration/epsilon"] = float(self.explore.eps)
-        if self.kind == "dqn":
+        if isinstance(self.config, DQNConfig):
             self.buffer.extend(data.reshape(-1))
             losses = []
             if len(self.buffer) >= self.config.init_frames:
@@ -271,7 +277,7 @@ class DeepLearner:
             if losses:
                 out["loss/dqn"] = float(np.mean(losses))
         else:
-            logs = {"loss/actor": [], "loss/critic": [], "loss/entropy": []}
+            logs: dict[str, list[float]] = {"loss/actor": [], "loss/critic": [], "loss/entropy": []}
             for piece in data.reshape(-1).chunk(self.config.updates_per_batch):
                 with torch.no_grad():
                     self.estimator(piece)  # advantage = TD(0) error, value_target = r + gamma V(s')
@@ -374,4 +380,5 @@ class ACLearner(DeepLearner):
 
 
 def _online(trials: int, seed: int) -> dict[str, Any]:
-    return dict(episode_length=trials, frames_per_batch=1, reward_transform="raw", seed=seed, inputs="onehot")
+    return {"episode_length": trials, "frames_per_batch": 1, "reward_transform": "raw", "seed": seed,
+            "inputs": "onehot"}

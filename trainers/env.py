@@ -43,10 +43,11 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
+from torchprox.participants import ApproachFeedback
 from torchprox.social import PRESETS
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
+from torchprox.validate import check_choice, check_instance, is_int
 
 from .config import REWARD_TRANSFORMS
 
@@ -79,19 +80,17 @@ class TuningEnv(EnvBase):
     The env is deterministic: :meth:`set_seed` has nothing to seed.
     """
 
-    def __init__(self, reward: FeedbackReward, *, start=INITIAL_MEANS, reward_transform: str = "bound",
-                 batch_size=(), device=None) -> None:
-        if not isinstance(reward, (FeedbackReward, ApproachFeedback)):
-            raise InvalidInputError(f"reward must be a torchprox.tuning.FeedbackReward or a "
-                                    f"torchprox.participants.ApproachFeedback, got {type(reward).__name__}")
-        if reward_transform not in REWARD_TRANSFORMS:
-            raise InvalidInputError(f"reward_transform must be one of {REWARD_TRANSFORMS}, got {reward_transform!r}")
+    def __init__(self, reward: FeedbackReward | ApproachFeedback, *, start=INITIAL_MEANS,
+                 reward_transform: str = "bound", batch_size=(), device=None) -> None:
+        check_instance("reward", reward, (FeedbackReward, ApproachFeedback),
+                       "a torchprox.tuning.FeedbackReward or a torchprox.participants.ApproachFeedback")
+        check_choice("reward_transform", reward_transform, REWARD_TRANSFORMS)
         batch_size = torch.Size(batch_size)
         if len(batch_size) > 1:
             raise InvalidInputError(f"batch_size must be () or (B,), got {tuple(batch_size)}")
         super().__init__(device=device, batch_size=batch_size)
         self.reward_fn = reward
-        self.start = int(start) if isinstance(start, (int, np.integer)) and not isinstance(start, bool) else state_of(start)
+        self.start = int(start) if is_int(start) else state_of(start)
         if not 0 <= self.start < N_STATES:
             raise InvalidInputError(f"start must be a state in [0, {N_STATES}), got {start!r}")
         if reward_transform == "bound" and not reward.bound > 0:
@@ -130,7 +129,7 @@ class TuningEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         states = torch.full(self.batch_size, self.start, dtype=torch.int64)
-        if tensordict is not None and "_reset" in tensordict.keys() and "state" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict and "state" in tensordict:
             keep = ~tensordict["_reset"].reshape(self.batch_size).cpu()
             states = torch.where(keep, tensordict["state"].reshape(self.batch_size).cpu(), states)
         _, raw = self.rewards(states)

@@ -21,9 +21,8 @@ from typing import Any, ClassVar
 
 import torch
 
-from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
-from torchprox.social import SocialModel
+from torchprox.participants import ApproachFeedback
 from torchprox.tuning import RELATIONSHIP_TERMS, FeedbackReward, feedback_surrogate
 from torchprox.validate import check_instance
 
@@ -101,7 +100,8 @@ class GradientLearner:
         self.optimizer.zero_grad(set_to_none=True)
         loss = self._surrogate()
         if not torch.isfinite(loss):
-            raise InvalidInputError(f"the feedback surrogate is not finite ({float(loss)}) at iteration {self.iteration}")
+            raise InvalidInputError(f"the feedback surrogate is not finite ({float(loss)}) at iteration "
+                                    f"{self.iteration}")
         loss.backward()
         grads = [p.grad for g in self.optimizer.param_groups for p in g["params"] if p.grad is not None]
         grad_norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads]))) if grads else 0.0
@@ -116,7 +116,8 @@ class GradientLearner:
 
     def means(self) -> tuple[float, float, float]:
         """The current relationship means (Fam, Acq, Str)."""
-        return tuple(float(v) for v in self.model.fis.relationship_means.detach())
+        fam, acq, stranger = (float(v) for v in self.model.fis.relationship_means.detach())
+        return fam, acq, stranger
 
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly: the model's raw parameters, Adam's state, the

@@ -56,9 +56,19 @@ class Learner(Protocol):
     config: Any
     iteration: int
 
+    def __init__(self, problem: Any, config: Any) -> None: ...
+
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> Any:
         """The ``Config`` of a run with ``seed`` and the settings ``options`` (field -> value)."""
+        ...
+
+    @classmethod
+    def online(cls, feedback: Any, *, trials: int, seed: int) -> Learner:
+        """This learner set to learn online from one participant's ``feedback``
+        (:class:`~torchprox.participants.ApproachFeedback`; the approach study): one step is one
+        approach. A learner whose :attr:`walk_state` is None has an ``approach()`` method giving
+        the :class:`~torchprox.participants.ApproachRecord` of the approach it makes next."""
         ...
 
     @classmethod
@@ -117,17 +127,18 @@ _ENTRIES: dict[str, tuple[str, type]] = {
 }
 
 
-class _Registry(Mapping[str, type]):
+class _Registry(Mapping[str, "type[Learner]"]):
     """name -> learner class, importing a learner's module when it is first looked up."""
 
     def __init__(self, entries: dict[str, tuple[str, type]]) -> None:
         self._entries = entries
 
-    def __getitem__(self, name: str) -> type:
+    def __getitem__(self, name: str) -> type[Learner]:
         if name not in self._entries:
             raise InvalidInputError(f"unknown learner {name!r}; known learners: {', '.join(self._entries)}")
         module, attribute = self._entries[name][0].split(":")
-        return getattr(importlib.import_module(module), attribute)
+        cls: type[Learner] = getattr(importlib.import_module(module), attribute)
+        return cls
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._entries)
@@ -145,7 +156,7 @@ class _Registry(Mapping[str, type]):
 #: Every learner by name: ``q``, ``r`` (tabular Q- and R-learning, Algorithms 4-5), ``dqn``,
 #: ``ac`` (TorchRL's DQN and actor-critic, Algorithms 7, 6) and ``gradient`` (gradient descent
 #: through the differentiable model).
-LEARNERS: Mapping[str, type] = _Registry(_ENTRIES)
+LEARNERS: Mapping[str, type[Learner]] = _Registry(_ENTRIES)
 
 
 def config_class(name: str) -> type:

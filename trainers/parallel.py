@@ -38,6 +38,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from torchprox.errors import Interrupted, InvalidInputError
+from torchprox.validate import check_int
 
 __all__ = ["run_jobs"]
 
@@ -66,8 +67,7 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
             ``ray``, or ``ray`` is not an address, answers nowhere or needs the missing ray package.
     """
     jobs = list(jobs)
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidInputError(f"workers must be an int >= 1, got {workers!r}")
+    check_int("workers", workers, at_least=1)
     if ray is None:
         if runtime_env is not None:
             raise InvalidInputError("runtime_env applies to Ray only (give ray=ADDRESS)")

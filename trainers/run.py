@@ -55,13 +55,24 @@ from torchprox.errors import FileFormatError, Interrupted, InvalidInputError, Ou
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, state_of
-from torchprox.validate import check_choice
+from torchprox.validate import FieldChecks, check_choice, check_instance
 
 from .interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
 from .learner import LEARNERS, build_learner
 
-__all__ = ["OUTPUTS", "SUMMARY_KEYS", "Interrupted", "LearnConfig", "learn", "learning_time",
-           "json_safe", "planned_iterations", "quiet_torchrl", "read_checkpoint", "read_summary"]
+__all__ = [
+    "OUTPUTS",
+    "SUMMARY_KEYS",
+    "Interrupted",
+    "LearnConfig",
+    "json_safe",
+    "learn",
+    "learning_time",
+    "planned_iterations",
+    "quiet_torchrl",
+    "read_checkpoint",
+    "read_summary",
+]
 
 SUMMARY_KEYS = ("trainer", "seed", "iterations", "learning_time", "social_map_error_initial", "social_map_error_final",
                 "reward_initial", "reward_final", "exploration_rate", "interaction_degree_initial",
@@ -114,22 +125,18 @@ class LearnConfig:
     def __post_init__(self) -> None:
         if self.resume and self.overwrite:
             raise InvalidInputError("resume and overwrite exclude each other")
-        check_choice("trainer", self.trainer, tuple(LEARNERS))
-        for name, low in (("seed", 0), ("checkpoint_every", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise InvalidInputError(f"{name} must be an int >= {low}, got {v!r}")
-        if self.iterations is not None and (isinstance(self.iterations, bool) or not isinstance(self.iterations, int)
-                                            or self.iterations < 1):
-            raise InvalidInputError(f"iterations must be an int >= 1 (or left out for the trainer's default), "
-                                    f"got {self.iterations!r}")
-        for name in ("scenario", "out"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise InvalidInputError(f"{name} must be a non-empty string, got {getattr(self, name)!r}")
-        if self.cache_dir is not None and (not isinstance(self.cache_dir, str) or not self.cache_dir):
-            raise InvalidInputError(f"cache_dir must be None or a non-empty string, got {self.cache_dir!r}")
+        c = FieldChecks(self)
+        c.choice("trainer", tuple(LEARNERS))
+        c.int("seed", at_least=0)
+        c.int("checkpoint_every", at_least=1)
+        if self.iterations is not None:
+            c.int("iterations", at_least=1, what="an int >= 1 (or left out for the learner's default)")
+        c.text("scenario")
+        c.text("out")
+        if self.cache_dir is not None:
+            c.text("cache_dir")
         if not isinstance(self.options, dict) or not all(isinstance(k, str) for k in self.options):
-            raise InvalidInputError(f"options must be a dict of setting name -> value, got {self.options!r}")
+            raise c.fail("options", "a dict of setting name -> value")
 
 
 def learning_time(curve, final: float | None = None, iterations=None) -> int:
@@ -290,7 +297,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         doc = torch.load(path, weights_only=True, map_location="cpu")
     except FileNotFoundError:
         raise FileFormatError(f"{path}: no such checkpoint") from None
-    except Exception as exc:  # torch raises many types for damaged or foreign files (pickle, zip, EOF, ...)
+    except Exception as exc:  # noqa: BLE001 (torch raises many types for damaged or foreign files: pickle, zip, EOF)
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
         reason = next((ln for ln in lines if "Unpickler error" in ln), lines[0] if lines else type(exc).__name__)
         raise FileFormatError(f"{path}: unreadable checkpoint (a damaged file, or one that holds more than "
@@ -352,7 +359,7 @@ def _load_checkpoint(out: Path, config: LearnConfig, learner) -> dict[str, Any]:
         learner.load_state_dict(doc["learner"])
     except InvalidInputError as exc:
         raise FileFormatError(f"{path}: field 'learner': {exc}") from None
-    except Exception as exc:  # a malformed state: any of KeyError, TypeError, ValueError, RuntimeError, ...
+    except Exception as exc:  # noqa: BLE001 (a malformed state: KeyError, TypeError, ValueError, RuntimeError, ...)
         raise FileFormatError(f"{path}: field 'learner': malformed learner state ({type(exc).__name__}: "
                               f"{str(exc)[:300]})") from None
     if learner.iteration != (doc["history"][-1]["iteration"] if doc["history"] else 0):
@@ -457,8 +464,7 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
             checkpoint, or a checkpoint of another configuration.
         FileFormatError: a damaged or foreign checkpoint or summary.
     """
-    if not isinstance(config, LearnConfig):
-        raise InvalidInputError(f"config must be a LearnConfig, got {type(config).__name__}")
+    check_instance("config", config, LearnConfig)
     state = {"phase": "set-up", "saved": None}
     try:
         with interrupts_raise():

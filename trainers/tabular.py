@@ -47,8 +47,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from torchprox.participants import ApproachFeedback
 from torchprox.errors import InvalidInputError
+from torchprox.participants import ApproachFeedback
 from torchprox.social import SocialModel
 from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance

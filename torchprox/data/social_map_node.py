@@ -147,7 +147,7 @@ def main() -> None:  # pragma: no cover - needs a ROS 2 installation
         def publish(self) -> None:
             try:
                 t = self.tf.lookup_transform(self.map_frame, self.head_frame, Time())
-            except Exception as exc:  # TF not ready yet
+            except Exception as exc:  # noqa: BLE001 (TF not ready yet: tf2_ros raises several lookup error types)
                 self.get_logger().warn(f"no {self.map_frame} -> {self.head_frame} transform: {exc}", once=True)
                 return
             robot = np.array([t.transform.translation.x, t.transform.translation.y], dtype=np.float32)

@@ -56,7 +56,7 @@ from ..social import PRIVATE_THRESHOLD, SocialModel
 from ..validate import check_choice, check_instance, check_int
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
-from .trrt import TRRTConfig, plan_trrt
+from .trrt import TRRTConfig, TRRTResult, plan_trrt
 
 __all__ = [
     "APPROACH_RADIUS",
@@ -315,7 +315,8 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     order = _visit_order(scenario, scenario.start)
     n_legs = 1 if scenario.task == "cross" else len(order)
     t0 = time.perf_counter()
-    paths, optimal, legs, waypoints = [], [], [], []
+    paths, optimal, waypoints = [], [], []
+    legs: list[dict[str, Any]] = []
     failures: list[tuple[str, str]] = []
     cost = optimal_cost = 0.0
     success = True
@@ -349,8 +350,8 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         ok = res is not None and bool(res.success)
         waypoints.append(goal)
         legs.append({"start": list(start), "goal": list(goal), "person": person, "success": ok,
-                     "cost": res.objective if ok else None, "optimal_cost": ref.objective,
-                     "iterations": res.iterations if res is not None and planner == "trrt" else None,
+                     "cost": res.objective if res is not None and ok else None, "optimal_cost": ref.objective,
+                     "iterations": res.iterations if planner == "trrt" and isinstance(res, TRRTResult) else None,
                      "seconds": res.seconds if res is not None else 0.0, "failure_kind": None, "failure_reason": None})
         if failure is not None:
             failures.append((failure[0], f"{failure[0]}: {where}: {failure[1]}"))
@@ -358,9 +359,9 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         success &= ok
         cost += res.objective if res is not None else math.inf
         optimal_cost += ref.objective
-        paths.append(res.path if ok else np.asarray([start, goal], dtype=np.float64))
+        paths.append(res.path if res is not None and ok else np.asarray([start, goal], dtype=np.float64))
         optimal.append(ref.path)
-        if ok and len(scenario.people):
+        if res is not None and ok and len(scenario.people):
             m = evaluate_path(res.path, scenario.people, head.detach().cpu().numpy(), truth)
             ids = np.maximum(ids, m.interaction_degrees)
             ud += m.unacceptable_degree
@@ -434,8 +435,8 @@ def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: str, con
     at most ``c_max``. Reads ``merged`` only: no random number, no effect on other legs."""
     from scipy import ndimage
 
-    (sr, sc, _), (gr, gc, _) = (cell_of(np.asarray(p, dtype=np.float64), grid) for p in (start, goal))
-    sr, sc, gr, gc = int(sr), int(sc), int(gr), int(gc)
+    (r0, c0, _), (r1, c1, _) = (cell_of(np.asarray(p, dtype=np.float64), grid) for p in (start, goal))
+    sr, sc, gr, gc = int(r0), int(c0), int(r1), int(c1)
     finite = np.isfinite(merged)
     labels, _ = ndimage.label(finite)
     if planner != "trrt" or labels[sr, sc] != labels[gr, gc]:
