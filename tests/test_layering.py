@@ -65,17 +65,28 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
+def _is_module(root: Path, dotted: str) -> bool:
+    path = root.joinpath(*dotted.split("."))
+    return path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()
+
+
 def private_imports(path: Path, root: Path = ROOT) -> list[str]:
     """Imports in ``path`` of another module's private name (``from m import _x``) or of a private
-    module of another package (``torchprox._io`` from ``trainers``)."""
+    module of another package (``torchprox._io`` from ``trainers``), and reads of a private name
+    through an imported module of the project (``tasks._FRONT_CONE``)."""
     own_package = _module_of(path, root).split(".")[0]
+    tree = ast.parse(path.read_text())
     bad = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    modules: dict[str, str] = {}  # local name -> the project module it is bound to
+    for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             module = _resolve(path, root, node)
             names = [a.name for a in node.names]
+            modules.update({a.asname or a.name: f"{module}.{a.name}" for a in node.names
+                            if _is_module(root, f"{module}.{a.name}")})
         elif isinstance(node, ast.Import):
             module, names = "", [a.name for a in node.names]
+            modules.update({a.asname: a.name for a in node.names if a.asname and _is_module(root, a.name)})
         else:
             continue
         for full in ([module] if module else []) + [f"{module}.{n}" if module else n for n in names]:
@@ -85,6 +96,10 @@ def private_imports(path: Path, root: Path = ROOT) -> list[str]:
             if hit is not None and (parts[0] != own_package or (hit == len(parts) - 1 and full != module)):
                 bad.append(f"{path.relative_to(root)}:{node.lineno} imports {full}")
                 break
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and _private(node.attr) and isinstance(node.value, ast.Name)
+                and node.value.id in modules):
+            bad.append(f"{path.relative_to(root)}:{node.lineno} reads {modules[node.value.id]}.{node.attr}")
     return sorted(set(bad))
 
 
@@ -98,9 +113,13 @@ def test_the_private_import_rule_catches_what_it_should(tmp_path):
     pkg = tmp_path / "trainers"
     pkg.mkdir()
     src = pkg / "probe.py"
+    (pkg / "env.py").write_text("_MEANS = 1\n")
+    (tmp_path / "torchprox" / "planning").mkdir(parents=True)
+    (tmp_path / "torchprox" / "planning" / "tasks.py").write_text("_FRONT_CONE = 1\n")
     src.write_text("from torchprox._io import atomic_write_text\nfrom .env import _MEANS\n"
-                   "from torchprox.planning.trrt import plan_trrt\nfrom ._config import check\nimport torchprox._io\n")
+                   "from torchprox.planning.trrt import plan_trrt\nfrom ._config import check\nimport torchprox._io\n"
+                   "from torchprox.planning import tasks\nx = tasks._FRONT_CONE + tasks.FRONT\nself._ok = 1\n")
     hits = private_imports(src, tmp_path)
-    assert len(hits) == 3 and all(h.split(" imports ")[1] in ("torchprox._io.atomic_write_text",
-                                                                "trainers.env._MEANS", "torchprox._io")
-                                  for h in hits), hits
+    assert [h.split(" ", 1)[1] for h in hits] == [
+        "imports torchprox._io", "imports trainers.env._MEANS", "imports torchprox._io",
+        "reads torchprox.planning.tasks._FRONT_CONE"], hits

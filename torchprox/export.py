@@ -23,7 +23,7 @@ from .errors import FileFormatError, InvalidInputError, ModelFormatError, Torchp
 from .fis import MAX_RESOLUTION, MamdaniFIS
 from .membership import MF_KINDS, check_mf_spec
 from .social import D_MAX, SocialFIS, SocialModel
-from .validate import brief, finite_real
+from .validate import brief, check_instance, check_number, finite_real
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "export_model", "load_model", "model_from_document",
            "model_to_document", "to_fcl", "to_fll", "to_skfuzzy"]
@@ -58,8 +58,7 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
         >>> path.name, doc["format"], doc["class"], doc["dtype"]
         ('model.json', 'torchprox.model', 'SocialModel', 'float32')
     """
-    if not isinstance(model, (SocialFIS, SocialModel)):
-        raise InvalidInputError(f"model must be a SocialFIS or SocialModel, got {type(model).__name__}")
+    check_instance("model", model, (SocialFIS, SocialModel))
     bad = [k for k, v in model.state_dict().items() if v.is_floating_point() and not bool(v.isfinite().all())]
     if bad:
         raise InvalidInputError(f"model has non-finite parameters ({', '.join(bad)}): nothing was exported")
@@ -455,12 +454,8 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
     import skfuzzy as fuzz
     from skfuzzy import control as ctrl
 
-    if not isinstance(fis, MamdaniFIS):
-        raise InvalidInputError(f"fis must be a MamdaniFIS (e.g. a SocialFIS), got {type(fis).__name__}")
-    if isinstance(input_step, (bool, np.bool_)) or not isinstance(input_step, (int, float, np.floating, np.integer)) \
-            or not 0 < float(input_step) < float("inf"):
-        raise InvalidInputError(f"input_step must be a finite number > 0, got {input_step!r}")
-    input_step = float(input_step)
+    check_instance("fis", fis, MamdaniFIS, "a MamdaniFIS (e.g. a SocialFIS)")
+    input_step = check_number("input_step", input_step, lo=0, lo_open=True)
     spec = fis.spec()
 
     def mf(x: np.ndarray, term: dict[str, Any]) -> np.ndarray:

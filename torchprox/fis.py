@@ -32,7 +32,7 @@ from torch import nn
 
 from .errors import InvalidInputError
 from .membership import MembershipFunction
-from .validate import as_float_tensor, broadcast, check_range, tracing
+from .validate import as_float_tensor, broadcast, check_int, check_range, tracing
 
 __all__ = ["MAX_RESOLUTION", "MamdaniFIS", "Rule", "Variable", "discrete_centroid", "midpoint_grid"]
 
@@ -185,8 +185,7 @@ class MamdaniFIS(nn.Module):
         method: str = "sorted",
     ) -> None:
         super().__init__()
-        if not isinstance(resolution, int) or isinstance(resolution, bool) or resolution < 2:
-            raise InvalidInputError(f"resolution must be an int >= 2, got {resolution!r}")
+        resolution = check_int("resolution", resolution, at_least=2)
         if resolution > MAX_RESOLUTION:
             raise InvalidInputError(f"resolution {resolution} is more than the {MAX_RESOLUTION:,}-sample limit "
                                     "(torchprox.fis.MAX_RESOLUTION)")

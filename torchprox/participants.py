@@ -206,9 +206,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
 
 def answer(participant: Participant, distance: float) -> str:
     """The participant's answer (one of :data:`ANSWERS`) to a stop ``distance`` m from them."""
-    d = float(distance)
-    if not math.isfinite(d) or d < 0:
-        raise InvalidInputError(f"distance must be a finite number >= 0 (m), got {distance!r}")
+    d = check_number("distance", distance, lo=0, what="a finite number >= 0 (m)")
     if d < participant.b_p:
         return "too close"
     if d > participant.b_i:

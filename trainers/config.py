@@ -29,6 +29,18 @@ PARAMETER_SETS = ("means", "all")
 DEFAULT_ITERATIONS = 5000
 
 
+class _Episodes:
+    """What DQNConfig and ACConfig share beyond their fields: the frames of a collected batch."""
+
+    episode_length: int
+    frames_per_batch: int | None
+
+    @property
+    def batch_frames(self) -> int:
+        """Frames per collected batch: ``frames_per_batch``, else one episode."""
+        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
+
+
 def _tuple_hidden(cfg: Any) -> None:
     """A list of widths (as JSON and ``--set hidden=[64]`` give it) becomes the frozen tuple."""
     if isinstance(cfg.hidden, list):
@@ -116,7 +128,7 @@ class TabularConfig:
 
 
 @dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(_Episodes):
     """Settings of the DQN learner (Algorithm 7).
 
     Attributes:
@@ -178,14 +190,9 @@ class DQNConfig:
         c.number("target_tau", lo=0, hi=1, lo_open=True)
         _episode_checks(c, self)
 
-    @property
-    def batch_frames(self) -> int:
-        """Frames per collected batch: ``frames_per_batch``, else one episode."""
-        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
-
 
 @dataclass(frozen=True)
-class ACConfig:
+class ACConfig(_Episodes):
     """Settings of the actor-critic learner (Algorithm 6).
 
     Attributes:
@@ -244,11 +251,6 @@ class ACConfig:
         n = c.int("updates_per_batch", at_least=1)
         if self.batch_frames % n:
             raise c.fail("updates_per_batch", f"an int >= 1 that divides the frames per batch ({self.batch_frames})")
-
-    @property
-    def batch_frames(self) -> int:
-        """Frames per collected batch: ``frames_per_batch``, else one episode."""
-        return self.episode_length if self.frames_per_batch is None else self.frames_per_batch
 
 
 @dataclass(frozen=True)
