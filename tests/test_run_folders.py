@@ -141,7 +141,7 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
     from trainers import approach_study as ap
     from trainers.approach_study import run_approach_study
 
-    people = tp.approach.PARTICIPANTS[:2]
+    people = tp.participants.PARTICIPANTS[:2]
     _signal_during(monkeypatch, ap, "approach_run", signal.SIGINT, after=1)
     with pytest.raises(tp.Interrupted, match="1 of 2 learner runs are kept") as exc:
         run_approach_study(tmp_path / "a", participants=people, trials=4, figures=False)

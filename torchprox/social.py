@@ -99,7 +99,8 @@ def _check_preset(name: str) -> dict[str, Any]:
     return PRESETS[name]
 
 
-def _default_terms(relationship_means=(0.0, 0.5, 1.0), relationship_sd=0.15):
+def _default_terms(relationship_means=PRESETS["thesis-initial"]["relationship_means"],
+                   relationship_sd=PRESETS["thesis-initial"]["relationship_sd"]):
     f64 = torch.float64  # cast to the FIS dtype once, after construction
     gender = {"M": SigmoidMF(0.5, -10.0, dtype=f64), "Fe": SigmoidMF(0.5, 10.0, dtype=f64)}
     # SPEC decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.

@@ -1,0 +1,65 @@
+"""The learner protocol and the registry (trainers/learner.py): every learner is built one way and
+answers the same questions; the registry's names need no TorchRL."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import pytest
+
+import torchprox as tp
+from trainers import LEARNERS, Learner
+from trainers.learner import FIXED_FIELDS, build_learner, config_class, settable_fields
+
+from test_trainers_tabular import Peaked  # a known-answer reward, no planning
+
+_TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
+         "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3}}
+
+
+def test_every_registered_learner_implements_the_protocol():
+    problem = Peaked()
+    assert list(LEARNERS) == ["q", "r", "dqn", "ac", "gradient"]
+    for name in LEARNERS:
+        cls = LEARNERS[name]
+        assert cls.Config is config_class(name), name
+        assert all(callable(getattr(cls, m)) for m in ("configure", "online", "default_iterations", "planned"))
+        assert set(settable_fields(name)) == {f.name for f in dataclasses.fields(cls.Config)} - set(FIXED_FIELDS)
+        learner = build_learner(name, problem, seed=1, options=_TINY[name])
+        assert isinstance(learner, Learner), name
+        assert learner.config.seed == 1 and learner.iteration == 0 and not learner.done
+        planned = cls.planned(learner.config, None)
+        assert planned >= 1 and planned == cls.planned(learner.config, cls.default_iterations(learner.config))
+        scalars = learner.step()
+        assert learner.iteration == learner.batch, name
+        assert scalars and all(isinstance(k, str) and "/" in k and isinstance(v, float) for k, v in scalars.items())
+        assert isinstance(learner.model, tp.SocialModel)
+        grid = learner.grid_state is not None
+        assert grid == cls.uses_reward_cache == (learner.walk_state is not None), name
+        assert (learner.exploration_rate is None) == (not grid)
+        # the state round-trips into a fresh learner of the same config, which then steps alike
+        twin = build_learner(name, problem, seed=1, options=_TINY[name])
+        twin.load_state_dict(learner.state_dict())
+        assert twin.iteration == learner.iteration
+        assert twin.step().keys() == learner.step().keys()
+
+
+def test_unknown_names_and_settings_are_refused_naming_the_valid_ones():
+    with pytest.raises(tp.InvalidInputError, match="unknown learner 'ppo'; known learners: q, r, dqn, ac, gradient"):
+        LEARNERS["ppo"]
+    with pytest.raises(tp.InvalidInputError, match="unknown learner"):
+        config_class("ppo")
+    with pytest.raises(tp.InvalidInputError, match=r"unknown setting epsilo for --trainer q \(TabularConfig\); "
+                                                   r"valid: alpha, gamma"):
+        build_learner("q", Peaked(), options={"epsilo": 0.1})
+    with pytest.raises(tp.InvalidInputError, match="QLearner runs algorithm 'q'"):
+        LEARNERS["q"](Peaked(), config_class("q")(algorithm="r"))
+
+
+def test_the_registry_names_and_configs_load_no_torchrl():
+    code = ("import sys; from trainers import LEARNERS; from trainers.learner import config_class; "
+            "names = list(LEARNERS); [config_class(n)() for n in names]; "
+            "sys.exit(1 if 'torchrl' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
