@@ -8,12 +8,11 @@ import subprocess
 import sys
 
 import pytest
+from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
 from trainers import LEARNERS, Learner
 from trainers.learner import FIXED_FIELDS, build_learner, config_class, settable_fields
-
-from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
          "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3}}

@@ -26,7 +26,7 @@ import torch
 from .errors import InvalidInputError
 
 __all__ = ["FieldChecks", "as_array", "as_float_tensor", "as_number", "as_path", "as_point", "brief", "broadcast",
-           "check_bool", "check_choice", "check_finite", "check_instance", "check_int", "check_last_dim",
+           "check_bool", "check_choice", "check_finite", "check_instance", "check_int", "check_last_dim", "check_names",
            "check_number", "check_range", "check_text", "finite_real", "is_int", "is_real", "tracing"]
 
 
@@ -146,6 +146,15 @@ def check_choice(name: str, value: Any, choices: Iterable[Any]) -> Any:
     if isinstance(value, bool) or not any(type(value) is type(c) and value == c for c in options):
         raise _fail(name, f"one of {options}", value)
     return value
+
+
+def check_names(name: str, values: Iterable[Any], choices: Iterable[Any]) -> tuple[Any, ...]:
+    """``values`` as a tuple: one or more distinct members of ``choices`` (a selection of
+    learners, say)."""
+    got, options = tuple(values), tuple(choices)
+    if not got or len(set(got)) != len(got) or any(v not in options for v in got):
+        raise _fail(name, f"one or more distinct names from {options}", list(got))
+    return got
 
 
 def check_instance(name: str, value: Any, kind: type | tuple[type, ...], what: str | None = None) -> Any:

@@ -77,7 +77,7 @@ from torchprox.participants import (
 from torchprox.planning.tasks import APPROACH_RADIUS
 from torchprox.social import PRESETS, SocialModel
 from torchprox.tuning import RELATIONSHIP_TERMS, set_relationship_means
-from torchprox.validate import check_choice, check_int
+from torchprox.validate import check_choice, check_int, check_names
 
 __all__ = ["ApproachGradient", "ApproachRun", "approach_run", "run_approach_study", "settle_table"]
 
@@ -287,9 +287,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     from .learner import LEARNERS
 
     out = Path(out)
-    learners = tuple(learners)
-    if not learners or any(k not in LEARNERS for k in learners) or len(set(learners)) != len(learners):
-        raise InvalidInputError(f"learners must be distinct names from {tuple(LEARNERS)}, got {list(learners)}")
+    learners = check_names("learners", learners, LEARNERS)
     participants = tuple(participants)
     if not participants or not all(isinstance(p, Participant) for p in participants):
         raise InvalidInputError("participants must be a non-empty sequence of torchprox.participants.Participant")

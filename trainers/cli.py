@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     import dataclasses
 
     from torchprox import __version__
-    from torchprox.social import PRESETS
+    from torchprox.social import PRESETS, SocialModel
 
     from .approach_study import run_approach_study
     from .compare import compare
@@ -309,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results/render", help="output folder (default: %(default)s)")
     p.add_argument("--preset", default="thesis-initial", choices=sorted(PRESETS), help="model preset "
                    "(default: %(default)s)")
-    p.add_argument("--resolution", type=_int_at_least(2), default=1000, help="centroid resolution: samples of the "
+    p.add_argument("--resolution", type=_int_at_least(2), default=_defaults(SocialModel.from_preset)["resolution"],
+                   help="centroid resolution: samples of the "
                    "output universe (default: %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier render in --out")
     p.set_defaults(func=_cmd_render)

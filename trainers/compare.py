@@ -47,7 +47,7 @@ from torchprox.errors import InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
 from torchprox.social import PRESETS
 from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
-from torchprox.validate import check_int
+from torchprox.validate import check_int, check_names
 
 from .interrupts import Stop, interrupts_raise, signal_name
 from .learner import LEARNERS
@@ -131,10 +131,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
             ``resume`` was given (checked before any work).
         Interrupted: SIGINT or SIGTERM arrived; ``resume=True`` continues.
     """
-    trainers = tuple(trainers)
-    bad = [t for t in trainers if t not in LEARNERS]
-    if bad or not trainers:
-        raise InvalidInputError(f"trainers must be among {tuple(LEARNERS)}, got {list(trainers)}")
+    trainers = check_names("trainers", trainers, LEARNERS)
     check_int("seeds", seeds, at_least=1)
     check_int("workers", workers, at_least=1)
     if overwrite and resume:
