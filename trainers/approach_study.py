@@ -229,23 +229,30 @@ def approach_run(participant: Participant, learner: str = "gradient", *, trials:
     ``trials`` approaches (module docstring): the learner's ``online`` form, one approach per step.
     The first approach is the initial model's; each learner's model of the person is the one of its
     last approach."""
+    import logging
+
     from .learner import LEARNERS
-    from .run import quiet_torchrl
 
     check_int("trials", trials, at_least=1)
     check_choice("learner", learner, tuple(LEARNERS))
-    quiet_torchrl()  # not one "Initialized LazyTensorStorage" line per participant
     t0 = time.perf_counter()
     feedback = ApproachFeedback(participant, base=_base(), robot=robot)
-    agent: Any = LEARNERS[learner].online(feedback, trials=trials, seed=seed)  # with approach() if it walks no grid
+    cls = LEARNERS[learner]  # imports TorchRL for the RL learners, which sets its logger's level
+    torchrl_log = logging.getLogger("torchrl")
+    level = torchrl_log.level
+    torchrl_log.setLevel(logging.WARNING)  # not one "Initialized LazyTensorStorage" line per participant
+    try:
+        agent: Any = cls.online(feedback, trials=trials, seed=seed)  # with approach() if it walks no grid
 
-    def made() -> ApproachRecord:  # a grid walker's approach is its walk's state; others say theirs
-        return feedback(agent.walk_state) if agent.walk_state is not None else agent.approach()
+        def made() -> ApproachRecord:  # a grid walker's approach is its walk's state; others say theirs
+            return feedback(agent.walk_state) if agent.walk_state is not None else agent.approach()
 
-    records = [made()]
-    while len(records) < trials:
-        agent.step()
-        records.append(made())
+        records = [made()]
+        while len(records) < trials:
+            agent.step()
+            records.append(made())
+    finally:
+        torchrl_log.setLevel(level)
     distances = [r.distance for r in records]
     return ApproachRun(learner, distances, [r.answer for r in records], [list(r.means) for r in records],
                        settled_trial(distances, participant.b_p, participant.b_i),
