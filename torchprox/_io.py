@@ -119,6 +119,8 @@ def read_json(path: str | os.PathLike, what: str = "file") -> Any:
             data = fh.read(MAX_JSON_BYTES + 1)
     except OSError as exc:
         raise FileFormatError(f"{p}: cannot read the {what}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # open() refuses a path with a NUL byte
+        raise FileFormatError(f"{p}: cannot read the {what}: {exc}") from None
     if len(data) > MAX_JSON_BYTES:
         raise FileFormatError(f"{p}: the {what} is larger than the {MAX_JSON_BYTES // 2**20} MiB limit")
     return parse_json(data, source=str(p))

@@ -53,7 +53,7 @@ import numpy as np
 import torch
 
 from ._io import read_json
-from .errors import FileFormatError, InvalidInputError, TorchproxError
+from .errors import FileFormatError, InvalidInputError
 from .scenarios import Scenario
 from .social import SocialModel
 from .validate import brief, check_instance, check_number, finite_real
@@ -184,12 +184,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
         raise FileFormatError(f"participants file {brief(path)}: not a readable path") from None
     if not exists:
         raise FileFormatError(f"{p}: participants file does not exist")
-    try:
-        doc = read_json(p, "participants file")
-    except TorchproxError:
-        raise
-    except ValueError as exc:  # open() refuses a path with a NUL byte
-        raise FileFormatError(f"{p}: cannot read the participants file: {exc}") from None
+    doc = read_json(p, "participants file")
     if not isinstance(doc, dict) or set(doc) != {"participants"}:
         raise FileFormatError(f"{p}: expected {{\"participants\": [ ... ]}} and no other key, got {brief(doc)}")
     entries = doc["participants"]

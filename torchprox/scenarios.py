@@ -32,7 +32,7 @@ import torch
 
 from ._io import atomic_write_text, read_json
 from .costmap import MAX_GRID_CELLS, Grid, grid_cells
-from .errors import FileFormatError, InvalidInputError, TorchproxError
+from .errors import FileFormatError, InvalidInputError
 from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
 from .validate import brief, finite_real
@@ -334,13 +334,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     if not exists:
         raise InvalidInputError(f"no built-in scenario or file named {brief(str(name_or_path))}; "
                                 f"built-ins: {', '.join(BUILTIN_SCENARIOS)}")
-    try:
-        doc = read_json(path, "scenario file")
-    except TorchproxError:
-        raise
-    except ValueError as exc:  # open() refuses a path with a NUL byte
-        raise FileFormatError(f"{path}: cannot read the scenario file: {exc}") from None
-    return Scenario.from_dict(doc, str(path))
+    return Scenario.from_dict(read_json(path, "scenario file"), str(path))
 
 
 def _people(rows: Sequence[Sequence[float]]) -> torch.Tensor:
