@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -100,6 +101,10 @@ def test_resume_and_overwrite_are_checked(tmp_path, cache):
         LearnConfig(resume=True, overwrite=True)
     with pytest.raises(tp.InvalidInputError, match="trainer must be"):
         LearnConfig(trainer="dqn-not-yet")
+    with pytest.raises(tp.InvalidInputError, match="LearnConfig.seed must be an int >= 0, got True"):
+        LearnConfig(seed=True)
+    numpy_ints = LearnConfig(seed=np.int64(2), iterations=np.int32(5))  # kept as Python ints: saved as plain data
+    assert (type(numpy_ints.seed), type(numpy_ints.iterations)) == (int, int)
     assert main(["learn", "--trainer", "q", "--out", str(tmp_path / "y"), "--cache-dir", str(cache),
                  "--set", "epsilon"]) == 2
 

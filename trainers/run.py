@@ -127,10 +127,12 @@ class LearnConfig:
             raise InvalidInputError("resume and overwrite exclude each other")
         c = FieldChecks(self)
         c.choice("trainer", tuple(LEARNERS))
-        c.int("seed", at_least=0)
-        c.int("checkpoint_every", at_least=1)
+        # numpy integers are taken, as Python ints: the config is saved as plain data
+        object.__setattr__(self, "seed", c.int("seed", at_least=0))
+        object.__setattr__(self, "checkpoint_every", c.int("checkpoint_every", at_least=1))
         if self.iterations is not None:
-            c.int("iterations", at_least=1, what="an int >= 1 (or left out for the learner's default)")
+            object.__setattr__(self, "iterations", c.int("iterations", at_least=1,
+                                                         what="an int >= 1 (or left out for the learner's default)"))
         c.text("scenario")
         c.text("out")
         if self.cache_dir is not None:
