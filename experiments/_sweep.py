@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import statistics
 
-from torchprox.social import PRESETS
-
-TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
+from torchprox.tuning import TRUE_MEANS
 
 
 def full_reward(scenario: str, cache_dir: str):

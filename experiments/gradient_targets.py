@@ -21,11 +21,11 @@ import time
 import torch
 
 from torchprox.scenarios import builtin_scenario
-from torchprox.social import PRESETS, SocialModel
-from torchprox.tuning import FeedbackReward, fis_gap
+from torchprox.social import SocialModel
+from torchprox.tuning import TRUE_MEANS, FeedbackReward, fis_gap
 from trainers.gradient import GradientConfig, GradientLearner
 
-TRUE = torch.tensor(PRESETS["thesis-truth"]["relationship_means"], dtype=torch.float64)
+TRUE = torch.tensor(TRUE_MEANS, dtype=torch.float64)
 
 
 def main() -> None:

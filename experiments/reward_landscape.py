@@ -28,11 +28,16 @@ import numpy as np
 
 from torchprox import atomic_write_text
 from torchprox.scenarios import load_scenario
-from torchprox.social import PRESETS
-from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, grid_steps, means_of, state_of
-
-TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
-INITIAL_MEANS = PRESETS["thesis-initial"]["relationship_means"]
+from torchprox.tuning import (
+    INITIAL_MEANS,
+    N_STATES,
+    TRUE_MEANS,
+    FeedbackReward,
+    default_cache_dir,
+    grid_steps,
+    means_of,
+    state_of,
+)
 
 
 def main() -> None:

@@ -15,11 +15,10 @@ import argparse
 import time
 from pathlib import Path
 
-from torchprox.social import PRESETS
-from torchprox.tuning import FeedbackReward, grid_steps, means_of, state_of
+from torchprox.tuning import TRUE_MEANS, FeedbackReward, grid_steps, means_of, state_of
 from trainers.tabular import TabularConfig, TabularLearner
 
-TRUTH = state_of(PRESETS["thesis-truth"]["relationship_means"])
+TRUTH = state_of(TRUE_MEANS)
 
 
 def main() -> None:

@@ -59,16 +59,21 @@ from .export import model_from_document, model_to_document
 from .metrics import REWARD_EPS, reward, social_map_error
 from .planning.objective import DEFAULT_COST_WEIGHT
 from .scenarios import Scenario, builtin_scenario
-from .social import PersonTerms, SocialModel
+from .social import PRESETS, PersonTerms, SocialModel
 from .validate import check_choice, check_instance, check_int, check_number, finite_real
 
-__all__ = ["ACTIONS", "GRID_VALUES", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY", "FeedbackReward",
+__all__ = ["ACTIONS", "GRID_VALUES", "INITIAL_MEANS", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY",
+           "TRUE_MEANS", "FeedbackReward",
            "RewardRecord", "approach_errors", "check_state", "default_cache_dir", "feedback_surrogate", "fis_gap",
            "greedy_rollout", "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
 RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
+#: The learners' start (Fam, Acq, Str): the robot's ``thesis-initial`` preset (SPEC decision 7).
+INITIAL_MEANS: tuple[float, ...] = tuple(PRESETS["thesis-initial"]["relationship_means"])
+#: The simulated people's hidden means: the ``thesis-truth`` preset (SPEC decision 7).
+TRUE_MEANS: tuple[float, ...] = tuple(PRESETS["thesis-truth"]["relationship_means"])
 #: The values each mean takes (decision 8).
 GRID_VALUES = np.round(np.arange(11) * 0.1, 10)
 N_STATES = 11**3

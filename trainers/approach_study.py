@@ -75,8 +75,8 @@ from torchprox.participants import (
     stop_pose,
 )
 from torchprox.planning.tasks import APPROACH_RADIUS
-from torchprox.social import PRESETS, SocialModel
-from torchprox.tuning import RELATIONSHIP_TERMS, set_relationship_means
+from torchprox.social import SocialModel
+from torchprox.tuning import INITIAL_MEANS, RELATIONSHIP_TERMS, set_relationship_means
 from torchprox.validate import check_choice, check_int, check_names
 
 __all__ = ["ApproachGradient", "ApproachRun", "approach_run", "run_approach_study", "settle_table"]
@@ -133,7 +133,7 @@ class ApproachGradient:
 
     def __init__(self, feedback: ApproachFeedback) -> None:
         self.feedback = feedback
-        self.theta = np.array(PRESETS["thesis-initial"]["relationship_means"], dtype=np.float64)
+        self.theta = np.array(INITIAL_MEANS, dtype=np.float64)
         self.eta, self.last = _ETA0, 0
         # the best stop so far under the current answer: (means, stop m, the step taken from there)
         self.anchor: tuple[np.ndarray, float, np.ndarray] | None = None
@@ -143,7 +143,7 @@ class ApproachGradient:
     @property
     def model(self) -> SocialModel:
         """The base model with the current means (the model of the next approach)."""
-        return self._approach()[0]
+        return set_relationship_means(self.feedback.base, self.theta)
 
     def approach(self) -> ApproachRecord:
         """The approach the current model makes: its means, stop distance (m) and the answer."""
@@ -151,7 +151,7 @@ class ApproachGradient:
 
     def _approach(self) -> tuple[SocialModel, tuple[float, float, float], ApproachRecord]:
         if self._made is None:
-            model = set_relationship_means(self.feedback.base, self.theta)
+            model = self.model
             pose = stop_pose(model, self.feedback.participant, self.feedback.robot)
             d = head_distance(pose, self.feedback.robot)
             a = answer(self.feedback.participant, d)

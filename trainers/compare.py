@@ -45,8 +45,7 @@ from typing import Any
 from torchprox import atomic_write_text
 from torchprox.errors import InvalidInputError, OutputExistsError
 from torchprox.scenarios import load_scenario
-from torchprox.social import PRESETS
-from torchprox.tuning import N_STATES, FeedbackReward, default_cache_dir, state_of
+from torchprox.tuning import N_STATES, TRUE_MEANS, FeedbackReward, default_cache_dir, state_of
 from torchprox.validate import check_int, check_names
 
 from .interrupts import Stop, interrupts_raise, signal_name
@@ -64,7 +63,6 @@ THESIS_TABLE_4_1 = {
     "ac": (2581, 1.3968, 4.497, 43.05),
     "dqn": (1840, 1.7872, 4.755, 29.56),
 }
-_TRUE_MEANS = PRESETS["thesis-truth"]["relationship_means"]
 
 
 #: What :func:`compare` writes into ``out`` itself (beside the run folders).
@@ -189,7 +187,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
         say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the runs need at most "
             f"{bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
     fill_seconds = time.perf_counter() - t0
-    truth_reward = reward(state_of(_TRUE_MEANS)).reward
+    truth_reward = reward(state_of(TRUE_MEANS)).reward
     reward.save()
     configs = []
     for (t, k), folder in folders.items():
@@ -212,7 +210,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
     for t in trainers:
         runs = [s for s in summaries if s["trainer"] == t]
         reward_error = [abs(s["reward_final"] - truth_reward) / abs(truth_reward) for s in runs]
-        dist = [max(abs(a - b) for a, b in zip(s["means_final"], _TRUE_MEANS)) for s in runs]
+        dist = [max(abs(a - b) for a, b in zip(s["means_final"], TRUE_MEANS)) for s in runs]
         rate = [None if s["exploration_rate"] is None else 100 * s["exploration_rate"] for s in runs]
         reduction = [100 * (1 - s["social_map_error_final"] / s["social_map_error_initial"]) for s in runs]
         gap = [s["fis_gap_final"] / s["fis_gap_initial"] for s in runs]

@@ -10,7 +10,7 @@ memoised per state and shared by every environment, learner and seed that uses t
 The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done`` and
 ``terminated`` are always False; wrap the env in :class:`torchrl.envs.StepCounter` to cut it
 into episodes. ``reset`` puts the means back to the start state (default ``thesis-initial``'s
-(0, 0.5, 1), :data:`INITIAL_MEANS`).
+(0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
 
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
     R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
@@ -45,16 +45,13 @@ from torchrl.envs import EnvBase
 
 from torchprox.errors import InvalidInputError
 from torchprox.participants import ApproachFeedback
-from torchprox.social import PRESETS
-from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
+from torchprox.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
 from torchprox.validate import check_choice, check_instance, is_int
 
 from .config import REWARD_TRANSFORMS
 
-__all__ = ["INITIAL_MEANS", "REWARD_TRANSFORMS", "STATE_MEANS", "TuningEnv", "transition_table"]
+__all__ = ["REWARD_TRANSFORMS", "STATE_MEANS", "TuningEnv", "transition_table"]
 
-#: The start state's relationship means (Fam, Acq, Str): ``thesis-initial``'s.
-INITIAL_MEANS = tuple(PRESETS["thesis-initial"]["relationship_means"])
 
 
 def transition_table() -> torch.Tensor:
@@ -72,7 +69,7 @@ class TuningEnv(EnvBase):
     Args:
         reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
             participant's :class:`~torchprox.participants.ApproachFeedback` (the approach study, §5.2).
-        start: start state index, or means on the grid (default (0, 0.5, 1), :data:`INITIAL_MEANS`).
+        start: start state index, or means on the grid (default (0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).

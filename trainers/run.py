@@ -561,6 +561,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
             bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it",
                        leave=False, file=sys.stderr)
         known0 = len(reward)
+        continuous = learner.grid_state is None  # a learner's kind: its MFs move off the grid, logged every step
         try:
             with signals_to_flag(flag):
                 while not _finished(learner, iterations):
@@ -571,7 +572,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
                     for k, v in scalars.items():
                         if math.isfinite(v):
                             writer.add_scalar(k, v, it)
-                    if learner.grid_state is None:  # the MFs move continuously: log them every step
+                    if continuous:
                         for k, v in _mf_scalars(learner.model).items():
                             writer.add_scalar(k, v, it)
                     if bar is not None:
