@@ -24,6 +24,18 @@ def full_reward(scenario: str, cache_dir: str):
     return reward
 
 
+def full_source(scenario: str, cache_dir: str):
+    """Noise-free simulated people on the scenario (the thesis' protocol), whose experimenter's
+    reward is :func:`full_reward`'s: what the learners are given (they never see the reward's
+    hidden model)."""
+    from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
+    from torchprox.scenarios import load_scenario
+
+    reward = full_reward(scenario, cache_dir)
+    return SimulatedFeedback(load_scenario(scenario), SimulatedPeople(reward.truth, noise=NOISE_FREE),
+                             base=reward.base, cache_dir=cache_dir)
+
+
 def outcome(reward, start: int, final: int) -> tuple[float, int]:
     """(final/initial social-map error, grid steps from the final state to the true means)."""
     from torchprox.tuning import grid_steps, state_of

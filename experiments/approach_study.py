@@ -24,7 +24,7 @@ from pathlib import Path
 from trainers import LEARNERS
 
 #: The study's learners: the (deterministic) gradient learner first, then the seeded RL ones.
-RL = tuple(k for k in LEARNERS if k != "gradient")
+RL = tuple(k for k in LEARNERS if LEARNERS[k].uses_reward_cache)
 
 
 def _one(job: tuple[str, int, int]) -> dict:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 
 # experiments/_sweep.py (sys.path[0] is this folder)
-from _sweep import cell, common_args, full_reward, outcome, run_sweep
+from _sweep import cell, common_args, full_source, outcome, run_sweep
 
 SETTINGS = [
     ("dqn", {"inputs": "means"}),
@@ -33,11 +33,12 @@ SETTINGS = [
 
 
 def _run(job: tuple[str, str, str, dict, int, int]) -> tuple[str, str, float, int, float, float]:
-    reward = full_reward(job[0], job[1])
+    source = full_source(job[0], job[1])
+    reward = source.experimenter  # the experimenter's measures; the learner gets the source
     from trainers import LEARNERS
 
     scenario, _, kind, options, seed, iterations = job
-    learner = LEARNERS[kind](reward, LEARNERS[kind].Config(seed=seed, **options))
+    learner = LEARNERS[kind](source, LEARNERS[kind].Config(seed=seed, **options))
     t0 = time.perf_counter()
     while learner.iteration < iterations:
         learner.step()

@@ -6,7 +6,7 @@
 * Fig. 4.4: the membership functions, ``thesis-truth`` against ``thesis-initial``.
 * Fig. 4.5: the learning scenario's social maps, true against initial.
 * Fig. 4.6: (a) social-map error and (b) reward of each learner against iterations (seed 0).
-  The curves come from the runs of ``torchprox compare`` (``--compare``, its ``<trainer>-seed0/``
+  The curves come from the runs of ``torchprox compare`` (``--compare``, its ``<learner>-free-seed0/``
   checkpoints), so run that first.
 * Figs. 4.7 and 4.8: ID and UD before and after learning against the number of people (3, 4, 5,
   facing into the group; 2 as well). The numbers come from ``experiments/tables_4_2_4_3.py``
@@ -60,7 +60,7 @@ def main() -> None:
     fig, (ax_e, ax_r) = plt.subplots(1, 2, figsize=(12, 4))
     found = 0
     for name in LEARNERS:
-        ckpt = args.compare / f"{name}-seed0" / "checkpoint.pt"
+        ckpt = args.compare / f"{name}-free-seed0" / "checkpoint.pt"  # the thesis protocol: noise-free people
         if not ckpt.exists():
             continue
         history = read_checkpoint(ckpt)["history"]
@@ -81,7 +81,7 @@ def main() -> None:
     if found:
         written.append(save_figure(fig, args.out / "fig_4_6_learning.png"))
     else:
-        print(f"Fig. 4.6 skipped: no <learner>-seed0/checkpoint.pt under {args.compare} (run torchprox compare)")
+        print(f"Fig. 4.6 skipped: no <learner>-free-seed0/checkpoint.pt under {args.compare} (run torchprox compare)")
 
     table = args.tables / "tables.csv"
     if table.exists():

@@ -4,10 +4,13 @@
         [--iterations 5000] [--workers 2] [--cache-dir results/reward_cache]
 
 For each group (``visit-2`` to ``visit-5`` facing into the group, and ``visit-4-outward``)
-the robot's model is learned on that group's people: by the gradient trainer (default; output in
-``results/tables_4_2_4_3``), or by tabular Q-learning with its defaults (``--trainer q``,
-``--iterations`` steps, seed 0, on the group's visit-task reward, whose cache is filled first in
-``--workers`` processes; output in ``results/tables_4_2_4_3_q``). Then the visit-everyone task is planned with
+the robot's model is learned on that group's people: by the gradient learner from their answers
+(default: 20 episodes, under the default noise of SPEC decision 17; output in
+``results/tables_4_2_4_3``), by the oracle that reads the hidden model (``--trainer oracle``, an
+upper bound), or by tabular Q-learning with its defaults (``--trainer q``, ``--iterations`` steps,
+seed 0, on the group's visit-task reward from noise-free people, the thesis' protocol, whose cache
+is filled first in ``--workers`` processes; output in ``results/tables_4_2_4_3_q``). Then the
+visit-everyone task is planned with
 T-RRT (the thesis' planner) on the initial and on the learned model, ``--seeds`` seeds each, and
 scored against the people's true model. Prints and writes (``tables.md``, ``tables.csv``) the mean
 interaction degree ID and unacceptable degree UD before and after, beside the thesis' numbers.
@@ -25,11 +28,13 @@ from pathlib import Path
 import torch
 
 from torchprox import atomic_write_text
+from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
 from torchprox.planning.tasks import plan_scenario
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import FeedbackReward, means_of, set_relationship_means
+from torchprox.tuning import means_of, set_relationship_means
 from trainers.gradient import GradientLearner
+from trainers.oracle import OracleLearner
 from trainers.tabular import QLearner
 
 #: Thesis Table 4.2 (people: ID initial, ID after, UD initial, UD after) and Table 4.3 (facing
@@ -45,14 +50,15 @@ THESIS = {
 
 def learn(s, init: SocialModel, truth: SocialModel, args) -> tuple[SocialModel, list[float], int]:
     """The model learned on scenario ``s`` by ``args.trainer``, its means and its iterations."""
-    if args.trainer == "gradient":
-        trainer = GradientLearner(FeedbackReward(s, truth=truth, base=init))
+    if args.trainer in ("gradient", "oracle"):
+        source = SimulatedFeedback(s, SimulatedPeople(truth), base=init)  # the default noise
+        trainer = GradientLearner(source) if args.trainer == "gradient" else OracleLearner(source)
         while not trainer.done:
             trainer.step()
         return trainer.model, trainer.means(), trainer.iteration
-    reward = FeedbackReward(s, truth=truth, base=init, cache_dir=args.cache_dir)
-    reward.precompute(workers=args.workers)
-    learner = QLearner(reward)
+    source = SimulatedFeedback(s, SimulatedPeople(truth, noise=NOISE_FREE), base=init, cache_dir=args.cache_dir)
+    source.experimenter.precompute(workers=args.workers)
+    learner = QLearner(source)
     for _ in range(args.iterations):
         learner.step()
     means = means_of(learner.final_state()).tolist()
@@ -63,7 +69,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--trainer", choices=("gradient", "q"), default="gradient")
+    ap.add_argument("--trainer", choices=("gradient", "oracle", "q"), default="gradient")
     ap.add_argument("--iterations", type=int, default=5000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--cache-dir", type=Path, default=Path("results/reward_cache"))

@@ -15,6 +15,7 @@ import argparse
 import time
 from pathlib import Path
 
+from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
 from torchprox.tuning import TRUE_MEANS, FeedbackReward, grid_steps, means_of, state_of
 from trainers.tabular import TabularConfig, TabularLearner
 
@@ -27,14 +28,17 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--cache-dir", type=Path, default=Path("tests/data"))
     args = ap.parse_args()
-    reward = FeedbackReward(cache_dir=args.cache_dir)
+    reward = FeedbackReward(cache_dir=args.cache_dir)  # the experimenter's; the learners get noise-free people
     print(f"reward cache {reward.cache_path}: {len(reward)} states known")
     print(f"{'learner':<5} {'selection':<10} {'seed':>4}  {'final means':<16} {'steps off':>9} {'explored':>8} "
           f"{'first on truth':>14} {'s':>5}")
     for algorithm in ("q", "r"):
         for exploration in ("epsilon", "boltzmann"):
             for seed in range(args.seeds):
-                learner = TabularLearner(reward, TabularConfig(algorithm=algorithm, exploration=exploration, seed=seed))
+                source = SimulatedFeedback(people=SimulatedPeople(reward.truth, noise=NOISE_FREE),
+                                           cache_dir=args.cache_dir)
+                learner = TabularLearner(source, TabularConfig(algorithm=algorithm, exploration=exploration,
+                                                               seed=seed))
                 t0 = time.perf_counter()
                 first = None
                 for i in range(args.iterations):

@@ -18,7 +18,7 @@ plateau along the stranger mean). The issue's target measure is the social-map e
 a run counts as reaching it when its final value's error is at most 20 % of the initial one.
 Prints, per setting and scenario: how many runs reach it, the median final/initial error, how many
 greedy rollouts end on the truth, and the median exploration rate. A setting chosen from it is
-chosen on these two problems; docs/learning.md §5 says so.
+chosen on these two problems; docs/learning.md §4.5 says so.
 """
 
 from __future__ import annotations
@@ -26,16 +26,17 @@ from __future__ import annotations
 import itertools
 
 # experiments/_sweep.py (sys.path[0] is this folder)
-from _sweep import cell, common_args, full_reward, outcome, run_sweep
+from _sweep import cell, common_args, full_source, outcome, run_sweep
 
 
 def _run(job: tuple[str, str, dict, int, int, str]) -> tuple[str, str, float, int, float]:
-    reward = full_reward(job[0], job[1])
+    source = full_source(job[0], job[1])
+    reward = source.experimenter  # the experimenter's measures; the learner gets the source
     from trainers.tabular import TabularConfig, TabularLearner
 
     scenario, _, setting, seed, iterations, transform = job
     cfg = TabularConfig(seed=seed, reward_transform=transform, **setting)
-    learner = TabularLearner(reward, cfg)
+    learner = TabularLearner(source, cfg)
     for _ in range(iterations):
         learner.step()
     return (scenario, repr(setting), *outcome(reward, learner.env.start, learner.final_state()),

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import torchprox as tp
+from torchprox.interactions import read_interactions
 from torchprox.participants import (
     PARTICIPANTS,
     ApproachFeedback,
@@ -227,6 +228,13 @@ def test_study_writes_json_figures_and_models(tmp_path):
             m = tp.load_model(tmp_path / "models" / k / f"{p['name']}.json")
             assert np.allclose(m.fis.relationship_means.detach().numpy(), p["learners"][k]["means"][-1])
     assert "| person-1 |" in settle_table(doc)
+    # every approach, as a feedback log: 2 learners x 2 participants x 12 trials, the answers said
+    log = read_interactions(tmp_path / "feedback.csv")
+    assert len(log) == 48 and [r.person for r in log[:12]] == ["person-1"] * 12
+    assert [r.answer.replace("_", " ") for r in log[:12]] == on_disk["participants"][0]["learners"]["gradient"][
+        "answers"]
+    heads = np.array([[r.head_x - r.x, r.head_y - r.y] for r in log[:12]])
+    assert np.allclose(np.linalg.norm(heads, axis=1), on_disk["participants"][0]["distances"])  # head distances
     with pytest.raises(ValueError, match="already holds an approach study"):
         run_approach_study(tmp_path, participants=PARTICIPANTS[:1], trials=2)
     with pytest.raises(ValueError, match="learners"):

@@ -15,8 +15,16 @@ import pytest
 import torch
 
 import torchprox as tp
+from torchprox.interactions import read_interactions
 from trainers.cli import main
 from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
+
+
+def _free(**kw) -> LearnConfig:
+    """A run with noise-free people (the thesis' protocol): the RL learners' rewards come from the
+    shared reward cache instead of an episode planned and scored per step."""
+    return LearnConfig(noise=0.0, flip=0.0, **kw)
+
 
 DATA = Path(__file__).parent / "data"
 
@@ -33,20 +41,23 @@ def test_learning_time_follows_spec():
         learning_time([1, 2], iterations=[0])
 
 
-def test_gradient_run_meets_its_targets_and_writes_everything(tmp_path, cache):
+def test_gradient_run_learns_from_answers_and_writes_everything(tmp_path, cache):
+    """A short `learn --trainer gradient` (6 episodes, 30 interactions, default noise): every output,
+    the interactions in feedback.csv, and the model moved toward the truth; the full default run's
+    targets (100 interactions) are measured by experiments/gradient_answers.py, not here."""
     out = tmp_path / "run"
-    t0 = time.perf_counter()
-    assert main(["learn", "--trainer", "gradient", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]) == 0
-    assert time.perf_counter() - t0 < 300  # a sanity bound only; figures are benchmarked, not tested
+    assert main(["learn", "--trainer", "gradient", "--iterations", "6", "--out", str(out), "--cache-dir", str(cache),
+                 "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert set(SUMMARY_KEYS) <= set(summary)
     assert summary["trainer"] == "gradient" and summary["exploration_rate"] is None
-    assert 1 <= summary["iterations"] <= 100  # stopped by itself
-    assert summary["social_map_error_final"] <= 0.05 * summary["social_map_error_initial"]
-    true = torch.tensor([0.1, 0.3, 0.8])
-    before = (torch.tensor(summary["means_initial"]) - true).abs().max()
-    after = (torch.tensor(summary["means_final"]) - true).abs().max()
-    assert after < before and after < 0.02
+    assert summary["iterations"] == 6 and summary["interactions"] == 30  # 5 people, one answer each per episode
+    assert summary["noise"] == {"boundary_sd": 0.1, "flip": 0.05} and not summary["reads_hidden_model"]
+    assert summary["fis_gap_final"] < 0.5 * summary["fis_gap_initial"]
+    assert summary["social_map_error_final"] < 0.5 * summary["social_map_error_initial"]
+    log = read_interactions(out / "feedback.csv")
+    assert len(log) == 30 and summary["too_close_answers"] == log.count("too_close")
+    assert {r.episode for r in log} == set(range(6)) and all(r.reward is None for r in log)
     model = tp.load_model(out / "model.json")
     assert isinstance(model, tp.SocialModel)
     torch.testing.assert_close(model.fis.relationship_means.double(), torch.tensor(summary["means_final"]).double())
@@ -57,21 +68,21 @@ def test_gradient_run_meets_its_targets_and_writes_everything(tmp_path, cache):
 
     events = EventAccumulator(str(out / "tb")).Reload()
     tags = set(events.Tags()["scalars"])
-    for tag in ("loss/surrogate", "social_map_error/E", "reward/R", "ID/value", "UD/value", "dL/m",
-                "mf/relationship/Fam/mean", "mf/gender/M/center", "mf/lateral_spread/PA/mean"):
+    for tag in ("loss/nll", "feedback/too_close", "feedback/interactions", "fis_gap/value", "social_map_error/E",
+                "reward/R", "ID/value", "UD/value", "dL/m", "mf/relationship/Fam/mean", "mf/gender/M/center",
+                "mf/lateral_spread/PA/mean"):
         assert tag in tags, tag
     assert "mf/plot" in events.Tags()["images"]
-    fam = [e.value for e in events.Scalars("mf/relationship/Fam/mean")]
-    assert fam[0] == 0.0 and abs(fam[-1] - 0.1) < 0.02
+    assert [e.value for e in events.Scalars("feedback/interactions")] == [5.0 * k for k in range(1, 7)]
 
 
 def test_resumed_run_ends_as_an_uninterrupted_one(tmp_path, cache):
-    whole = learn(LearnConfig(trainer="r", iterations=300, out=str(tmp_path / "whole"), cache_dir=str(cache),
+    whole = learn(_free(trainer="r", iterations=300, out=str(tmp_path / "whole"), cache_dir=str(cache),
                               options={"exploration": "boltzmann"}), progress=False)
-    part = LearnConfig(trainer="r", iterations=120, out=str(tmp_path / "part"), cache_dir=str(cache),
+    part = _free(trainer="r", iterations=120, out=str(tmp_path / "part"), cache_dir=str(cache),
                        checkpoint_every=50, options={"exploration": "boltzmann"})
     learn(part, progress=False)
-    resumed = learn(LearnConfig(trainer="r", iterations=300, out=str(tmp_path / "part"), cache_dir=str(cache),
+    resumed = learn(_free(trainer="r", iterations=300, out=str(tmp_path / "part"), cache_dir=str(cache),
                                 checkpoint_every=50, resume=True, options={"exploration": "boltzmann"}),
                     progress=False)
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time",
@@ -82,20 +93,37 @@ def test_resumed_run_ends_as_an_uninterrupted_one(tmp_path, cache):
     assert (a["q"] == b["q"]).all() and a["rho"] == b["rho"] and a["rng"] == b["rng"]
 
 
+def test_a_run_with_noisy_people_resumes_exactly(tmp_path, cache):
+    """Under the default noise every RL step is a new episode with the people: a resumed run
+    restores their generator and the log, and ends as the uninterrupted one, answer for answer."""
+    kw = {"trainer": "q", "scenario": "visit-2", "cache_dir": str(cache), "checkpoint_every": 3}
+    whole = learn(LearnConfig(iterations=8, out=str(tmp_path / "whole"), **kw), progress=False)
+    learn(LearnConfig(iterations=4, out=str(tmp_path / "part"), **kw), progress=False)
+    resumed = learn(LearnConfig(iterations=8, out=str(tmp_path / "part"), resume=True, **kw), progress=False)
+    assert resumed["interactions"] == whole["interactions"] == 16  # 8 episodes of 2 people
+    assert read_interactions(tmp_path / "part" / "feedback.csv") == read_interactions(tmp_path / "whole" /
+                                                                                      "feedback.csv")
+    a = read_checkpoint(tmp_path / "whole" / "checkpoint.pt")
+    b = read_checkpoint(tmp_path / "part" / "checkpoint.pt")
+    assert (a["learner"]["q"] == b["learner"]["q"]).all() and a["source"] == b["source"]
+    rewards = [r.reward for r in read_interactions(tmp_path / "whole" / "feedback.csv")]
+    assert len(set(rewards)) > 2  # noisy episodes: no two states' rewards fixed by the simulator
+
+
 def test_resume_and_overwrite_are_checked(tmp_path, cache):
     with pytest.raises(tp.InvalidInputError, match="no checkpoint"):
-        learn(LearnConfig(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache), resume=True),
+        learn(_free(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache), resume=True),
               progress=False)
-    learn(LearnConfig(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache)), progress=False)
+    learn(_free(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache)), progress=False)
     with pytest.raises(tp.InvalidInputError, match="already holds a run"):
-        learn(LearnConfig(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache)), progress=False)
+        learn(_free(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache)), progress=False)
     with pytest.raises(tp.InvalidInputError, match="another run configuration"):
-        learn(LearnConfig(trainer="q", iterations=9, seed=1, out=str(tmp_path), cache_dir=str(cache), resume=True),
+        learn(_free(trainer="q", iterations=9, seed=1, out=str(tmp_path), cache_dir=str(cache), resume=True),
               progress=False)
     with pytest.raises(tp.InvalidInputError, match="unknown setting lr for --trainer q"):
-        learn(LearnConfig(trainer="q", out=str(tmp_path / "x"), cache_dir=str(cache), options={"lr": 0.1}),
+        learn(_free(trainer="q", out=str(tmp_path / "x"), cache_dir=str(cache), options={"lr": 0.1}),
               progress=False)
-    learn(LearnConfig(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache), overwrite=True),
+    learn(_free(trainer="q", iterations=5, out=str(tmp_path), cache_dir=str(cache), overwrite=True),
           progress=False)
     with pytest.raises(tp.InvalidInputError, match="exclude"):
         LearnConfig(resume=True, overwrite=True)
@@ -105,14 +133,14 @@ def test_resume_and_overwrite_are_checked(tmp_path, cache):
         LearnConfig(seed=True)
     numpy_ints = LearnConfig(seed=np.int64(2), iterations=np.int32(5))  # kept as Python ints: saved as plain data
     assert (type(numpy_ints.seed), type(numpy_ints.iterations)) == (int, int)
-    assert main(["learn", "--trainer", "q", "--out", str(tmp_path / "y"), "--cache-dir", str(cache),
+    assert main(["learn", "--trainer", "q", "--noise-free", "--out", str(tmp_path / "y"), "--cache-dir", str(cache),
                  "--set", "epsilon"]) == 2
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "trainers.cli", "learn", "--trainer", "q", "--iterations", "100000",
+    cmd = [sys.executable, "-m", "trainers.cli", "learn", "--trainer", "q", "--noise-free", "--iterations", "100000",
            "--checkpoint-every", "100", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -132,10 +160,10 @@ def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     stopped = read_checkpoint(out / "checkpoint.pt")["learner"]["iteration"]
     assert 0 < stopped < 100000
     total = stopped + 150
-    assert main(["learn", "--trainer", "q", "--iterations", str(total), "--checkpoint-every", "100", "--out", str(out),
-                 "--cache-dir", str(cache), "--resume", "--no-progress"]) == 0
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "100",
+                 "--out", str(out), "--cache-dir", str(cache), "--resume", "--no-progress"]) == 0
     whole = tmp_path / "whole"
-    assert main(["learn", "--trainer", "q", "--iterations", str(total), "--checkpoint-every", "100",
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "100",
                  "--out", str(whole), "--cache-dir", str(cache), "--no-progress"]) == 0
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
@@ -146,51 +174,59 @@ def test_gradient_resume_with_more_iterations_and_contiguous_events(tmp_path, ca
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     part = tmp_path / "part"
-    learn(LearnConfig(trainer="gradient", iterations=5, out=str(part), cache_dir=str(cache)), progress=False)
-    resumed = learn(LearnConfig(trainer="gradient", iterations=10, out=str(part), cache_dir=str(cache), resume=True),
-                    progress=False)
-    whole = learn(LearnConfig(trainer="gradient", iterations=10, out=str(tmp_path / "whole"), cache_dir=str(cache)),
-                  progress=False)
-    assert resumed["iterations"] == whole["iterations"] == 10
+    opts = {"fit_steps": 20}
+    learn(LearnConfig(trainer="gradient", iterations=2, out=str(part), cache_dir=str(cache), options=opts),
+          progress=False)
+    resumed = learn(LearnConfig(trainer="gradient", iterations=4, out=str(part), cache_dir=str(cache), resume=True,
+                                options=opts), progress=False)
+    whole = learn(LearnConfig(trainer="gradient", iterations=4, out=str(tmp_path / "whole"), cache_dir=str(cache),
+                              options=opts), progress=False)
+    assert resumed["iterations"] == whole["iterations"] == 4
     assert resumed["means_final"] == whole["means_final"]
+    assert resumed["interactions"] == whole["interactions"] == 20  # in total, across the resume
+    # the same people said the same things: their noise resumed where it stopped
+    assert read_interactions(part / "feedback.csv") == read_interactions(tmp_path / "whole" / "feedback.csv")
     steps = [e.step for e in EventAccumulator(str(part / "tb")).Reload().Scalars("social_map_error/E")]
-    assert steps == list(range(1, 11))  # step 5, in the checkpoint, survives the resume's purge
+    assert steps == list(range(1, 5))  # step 2, in the checkpoint, survives the resume's purge
 
 
 def test_actor_critic_run_resumes_exactly(tmp_path, cache):
     opts = {"episode_length": 10, "hidden": [16]}
-    learn(LearnConfig(trainer="ac", iterations=20, out=str(tmp_path / "part"), cache_dir=str(cache), options=opts),
+    learn(_free(trainer="ac", iterations=20, out=str(tmp_path / "part"), cache_dir=str(cache), options=opts),
           progress=False)
-    resumed = learn(LearnConfig(trainer="ac", iterations=40, out=str(tmp_path / "part"), cache_dir=str(cache),
+    resumed = learn(_free(trainer="ac", iterations=40, out=str(tmp_path / "part"), cache_dir=str(cache),
                                 options=opts, resume=True), progress=False)
-    whole = learn(LearnConfig(trainer="ac", iterations=40, out=str(tmp_path / "whole"), cache_dir=str(cache),
+    whole = learn(_free(trainer="ac", iterations=40, out=str(tmp_path / "whole"), cache_dir=str(cache),
                               options=opts), progress=False)
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
         assert resumed[key] == whole[key], key
     assert resumed["iterations"] == 40 and resumed["exploration_rate"] > 0
 
 
-def test_compare_writes_table_4_1(tmp_path, cache):
+def test_compare_runs_every_learner_on_the_same_people(tmp_path, cache):
     out = tmp_path / "cmp"
-    assert main(["compare", "--trainers", "q,gradient", "--seeds", "2", "--iterations", "20", "--out", str(out),
-                 "--cache-dir", str(cache), "--workers", "2"]) == 0
-    md = (out / "table_4_1.md").read_text()
-    assert "| q | 2 |" in md and "| gradient | 2 |" in md and "2390" in md  # the thesis' Q-learning time
-    assert "map_error_reduction_pct_median" in md and "fis_gap_ratio_median" in md
+    assert main(["compare", "--trainers", "q,gradient,oracle", "--seeds", "1", "--interactions", "10", "--out",
+                 str(out), "--cache-dir", str(cache), "--workers", "2", "--no-progress"]) == 0
+    md = (out / "comparison.md").read_text()
+    assert "| gradient | default | 1 |" in md and "| q | free | 1 |" in md
+    assert "| oracle (reads the hidden model) | default |" in md  # labelled wherever it appears
     runs = json.loads((out / "runs.json").read_text())
-    assert sorted((r["trainer"], r["seed"]) for r in runs) == [("gradient", 0), ("gradient", 1), ("q", 0), ("q", 1)]
-    assert all((out / f"{r['trainer']}-seed{r['seed']}" / "summary.json").exists() for r in runs)
-    timing = json.loads((out / "compare.json").read_text())
-    assert timing["states_computed"] == 0 and 0 <= timing["fill_seconds"] <= timing["total_seconds"]
-    for r in runs:  # the gradient trainer brings its FIS closer to the truth everywhere, not only here
-        assert r["fis_gap_initial"] > 0.05
-        if r["trainer"] == "gradient":
-            assert r["fis_gap_final"] < 0.1 * r["fis_gap_initial"]
+    assert sorted((r["trainer"], r["noise_level"]) for r in runs) == sorted(
+        (t, z) for t in ("q", "gradient", "oracle") for z in ("free", "default"))
+    for r in runs:
+        assert (out / f"{r['trainer']}-{r['noise_level']}-seed0" / "feedback.csv").exists()
+        assert r["interactions"] == (0 if r["trainer"] == "oracle" else 10)  # 2 iterations or episodes of 5
+        assert r["gap_curve"][0] == [0, 1.0] and r["held_out_map_error"] > 0
+        assert r["fis_gap_ratio"] == pytest.approx(r["fis_gap_final"] / r["fis_gap_initial"])
+    thesis = (out / "table_4_1.md").read_text()
+    assert "thesis' own protocol" in thesis and "dL exactly 0" in thesis and "2390" in thesis
+    assert (out / "gap_curves.png").stat().st_size > 0 and (out / "tb" / "gradient-default").is_dir()
     assert main(["compare", "--trainers", "q,sarsa", "--out", str(out), "--cache-dir", str(cache)]) == 2
 
 
-@pytest.mark.parametrize("field,value", [("lr", 0.0), ("tolerance", float("nan")), ("max_iterations", 0),
-                                         ("seed", True), ("parameters", "some")])
+@pytest.mark.parametrize("field,value", [("lr", 0.0), ("probe_z", float("nan")), ("max_iterations", 0),
+                                         ("seed", True), ("parameters", "some"), ("lapse", 0.6),
+                                         ("probe_bearing", "front"), ("fit_steps", 0)])
 def test_bad_gradient_settings(field, value):
     from trainers.gradient import GradientConfig
 

@@ -15,14 +15,24 @@ from trainers import LEARNERS, Learner
 from trainers.learner import FIXED_FIELDS, build_learner, config_class, settable_fields
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
-         "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3}}
+         "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 5},
+         "oracle": {"max_iterations": 3}}
 
 
-def test_every_registered_learner_implements_the_protocol():
-    problem = Peaked()
-    assert list(LEARNERS) == ["q", "r", "dqn", "ac", "gradient"]
+@pytest.fixture(scope="module")
+def people():
+    """Live simulated people on two people (the gradient learner and the oracle ask them)."""
+    from torchprox.feedback import SimulatedFeedback, SimulatedPeople
+    from torchprox.scenarios import visit_group
+
+    return SimulatedFeedback(visit_group(2), SimulatedPeople(seed=3))
+
+
+def test_every_registered_learner_implements_the_protocol(people):
+    assert list(LEARNERS) == ["q", "r", "dqn", "ac", "gradient", "oracle"]
     for name in LEARNERS:
         cls = LEARNERS[name]
+        problem = Peaked() if cls.uses_reward_cache else people
         assert cls.Config is config_class(name), name
         assert all(callable(getattr(cls, m)) for m in ("configure", "online", "default_iterations", "planned"))
         assert set(settable_fields(name)) == {f.name for f in dataclasses.fields(cls.Config)} - set(FIXED_FIELDS)
@@ -46,7 +56,8 @@ def test_every_registered_learner_implements_the_protocol():
 
 
 def test_unknown_names_and_settings_are_refused_naming_the_valid_ones():
-    with pytest.raises(tp.InvalidInputError, match="unknown learner 'ppo'; known learners: q, r, dqn, ac, gradient"):
+    with pytest.raises(tp.InvalidInputError, match="unknown learner 'ppo'; known learners: q, r, dqn, ac, gradient, "
+                                                   "oracle"):
         LEARNERS["ppo"]
     with pytest.raises(tp.InvalidInputError, match="unknown learner"):
         config_class("ppo")

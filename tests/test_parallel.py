@@ -124,7 +124,8 @@ def test_compare_on_local_ray_equals_local_processes(tmp_path):
 
     cache = tmp_path / "cache"
     shutil.copytree(DATA, cache)
-    common = {"trainers": ("q", "dqn", "gradient"), "seeds": 2, "iterations": 60, "cache_dir": str(cache)}
+    common = {"trainers": ("q", "dqn", "gradient"), "seeds": 2, "interactions": 300, "noise": ("free",),
+              "cache_dir": str(cache)}
     local = compare(out=str(tmp_path / "local"), workers=2, **common)
     on_ray = compare(out=str(tmp_path / "ray"), ray="local", **common)
     assert _strip(local["runs"]) == _strip(on_ray["runs"])

@@ -22,10 +22,18 @@ import pytest
 import torch
 
 import torchprox as tp
+from torchprox.feedback import SimulatedFeedback, SimulatedPeople
 from trainers import run as run_mod
 from trainers.cli import build_parser, main
 from trainers.learner import LEARNERS, build_learner
 from trainers.run import OUTPUTS, LearnConfig, learn, read_checkpoint
+
+
+def _free(**kw) -> LearnConfig:
+    """A run with noise-free people (the thesis' protocol): the RL learners' rewards come from the
+    shared reward cache instead of an episode planned and scored per step."""
+    return LearnConfig(noise=0.0, flip=0.0, **kw)
+
 
 DATA = Path(__file__).parent / "data"
 
@@ -176,12 +184,12 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
 
 def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     out = tmp_path / "cmp"
-    cmd = [sys.executable, "-m", "trainers.cli", "compare", "--trainers", "q", "--seeds", "2", "--iterations",
-           "2000", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
+    cmd = [sys.executable, "-m", "trainers.cli", "compare", "--trainers", "q", "--seeds", "2", "--interactions",
+           "10000", "--noise", "free", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.time() + 180
-    while not all((out / f"q-seed{k}" / "config.json").exists() for k in range(2)):
+    while not all((out / f"q-free-seed{k}" / "config.json").exists() for k in range(2)):
         assert proc.poll() is None, proc.communicate()
         assert time.time() < deadline
         time.sleep(0.1)
@@ -195,11 +203,11 @@ def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     from trainers.compare import compare
 
     with pytest.raises(tp.OutputExistsError, match="--resume"):  # an incomplete comparison is not run over
-        compare(trainers=["q"], seeds=2, iterations=2000, out=str(out), cache_dir=str(cache))
+        compare(trainers=["q"], seeds=2, interactions=10000, noise=("free",), out=str(out), cache_dir=str(cache))
     res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     runs = json.loads((out / "runs.json").read_text())
-    whole = learn(LearnConfig(trainer="q", iterations=2000, seed=1, out=str(tmp_path / "whole"),
+    whole = learn(_free(trainer="q", iterations=2000, seed=1, out=str(tmp_path / "whole"),
                               cache_dir=str(cache)), progress=False)
     assert runs[1]["means_final"] == whole["means_final"] and runs[1]["learning_time"] == whole["learning_time"]
 
@@ -211,11 +219,11 @@ def test_a_failed_set_up_leaves_no_run_behind(tmp_path, capsys):
     out = tmp_path / "run"
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("x")
-    assert main(["learn", "--trainer", "q", "--iterations", "3", "--out", str(out), "--cache-dir", str(not_a_dir),
-                 "--no-progress"]) == 2
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", "3", "--out", str(out), "--cache-dir",
+                 str(not_a_dir), "--no-progress"]) == 2
     assert "cache" in capsys.readouterr().err
     assert not out.exists() or not any((out / n).exists() for n in OUTPUTS)
-    assert main(["learn", "--trainer", "q", "--iterations", "3", "--out", str(out), "--cache-dir",
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", "3", "--out", str(out), "--cache-dir",
                  str(tmp_path / "c2"), "--set", "nope=1", "--no-progress"]) == 2
     assert not out.exists() or not any((out / n).exists() for n in OUTPUTS)
 
@@ -261,7 +269,7 @@ def _valid_checkpoint(tmp_path, run: Path) -> bytes:
 
 
 def test_checkpoint_round_trips_numpy_state_with_weights_only(tmp_path, cache):
-    learn(LearnConfig(trainer="q", iterations=3, out=str(tmp_path), cache_dir=str(cache)), progress=False)
+    learn(_free(trainer="q", iterations=3, out=str(tmp_path), cache_dir=str(cache)), progress=False)
     doc = read_checkpoint(tmp_path / "checkpoint.pt")
     assert doc["learner"]["q"].shape == (1331, 27) and doc["learner"]["q"].dtype.name == "float64"
     torch.load(tmp_path / "checkpoint.pt", weights_only=True)  # plain data and tensors only
@@ -340,8 +348,8 @@ def _fuzz_checkpoints(tmp_path, run: Path, examples: int) -> None:
         path.write_bytes(data)
         try:
             read_checkpoint(path)
-            run_mod._load_checkpoint(path.parent, config, build_learner(config.trainer, _REWARD, seed=config.seed,
-                                                                          options=config.options))
+            run_mod._load_checkpoint(path.parent, config, build_learner(config.trainer, _SOURCE, seed=config.seed,
+                                                                          options=config.options), _SOURCE)
         except tp.TorchproxError as exc:
             assert str(path) in str(exc)
 
@@ -357,17 +365,17 @@ def _copy(obj):
 
 
 _BASE = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-_REWARD = tp.tuning.FeedbackReward(tp.scenarios.builtin_scenario("learning"),
-                                   truth=tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64), base=_BASE)
+_SOURCE = SimulatedFeedback(tp.scenarios.builtin_scenario("learning"), SimulatedPeople(), base=_BASE)
 
 
 # --------------------------------------------------------------------------- items 2, 5 and 7: every pair, honest words
 
 
-def test_gradient_on_approach_1_runs_and_says_why_it_stopped(tmp_path, capsys):
-    assert main(["learn", "--trainer", "gradient", "--scenario", "approach-1", "--out", str(tmp_path)]) == 0
+def test_the_oracle_on_approach_1_runs_and_says_why_it_stopped(tmp_path, capsys):
+    assert main(["learn", "--trainer", "oracle", "--scenario", "approach-1", "--out", str(tmp_path)]) == 0
     captured = capsys.readouterr()
     assert "0 iterations" in captured.out and "nothing to learn" in captured.err
+    assert "READS THE HIDDEN MODEL" in captured.out  # labelled wherever it appears
     assert "reward cache" not in captured.out  # a gradient run uses none
     assert (tmp_path / "curves.png").stat().st_size > 0
 
@@ -376,15 +384,15 @@ def test_words_name_the_option_and_the_unit(tmp_path, capsys, cache):
     with pytest.raises(SystemExit):
         main(["plan", "--scenario", "demo", "--seed", "-3", "--out", str(tmp_path)])
     assert "argument --seed" in capsys.readouterr().err
-    assert main(["learn", "--trainer", "q", "--out", str(tmp_path / "a"), "--cache-dir", str(cache),
+    assert main(["learn", "--trainer", "q", "--noise-free", "--out", str(tmp_path / "a"), "--cache-dir", str(cache),
                  "--set", "alpah=0.5"]) == 2
     err = capsys.readouterr().err
     assert "alpah" in err and "alpha" in err and "epsilon" in err  # the valid keys are listed
     with pytest.raises(tp.InvalidInputError) as exc:
         LearnConfig(iterations=0)
     assert "None" not in str(exc.value)
-    assert main(["learn", "--trainer", "dqn", "--iterations", "5", "--out", str(tmp_path / "d"), "--cache-dir",
-                 str(cache), "--set", "hidden=[8]"]) == 0
+    assert main(["learn", "--trainer", "dqn", "--noise-free", "--iterations", "5", "--out", str(tmp_path / "d"),
+                 "--cache-dir", str(cache), "--set", "hidden=[8]"]) == 0
     captured = capsys.readouterr()
     assert "30 iterations (5 asked, rounded up to whole episodes)" in captured.out
     assert "learning time" in captured.out and " iterations," in captured.out.split("learning time")[1]
@@ -405,7 +413,7 @@ def _accepted_scenarios() -> list[str]:
 
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8]}, "ac": {"episode_length": 2, "hidden": [8]},
-         "gradient": {}}
+         "gradient": {"fit_steps": 5}, "oracle": {}}
 
 
 @pytest.mark.parametrize("name", _accepted_scenarios())
@@ -419,9 +427,10 @@ def test_every_trainer_runs_on_every_scenario_it_accepts(name, tmp_path):
 
     scenario = tp.scenarios.builtin_scenario(name)
     base = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-    reward = tp.tuning.FeedbackReward(scenario, base=base)  # one in-memory memo for the five trainers
+    source = SimulatedFeedback(scenario, SimulatedPeople(), base=base)  # one in-memory memo for the trainers
+    reward = source.experimenter
     for trainer in LEARNERS:
-        learner = build_learner(trainer, reward, options=_TINY[trainer])
+        learner = build_learner(trainer, source, options=_TINY[trainer])
         planned = learner.planned(learner.config, 2)
         history = []
         while not (learner.done or learner.iteration >= planned):
@@ -478,23 +487,23 @@ def test_compare_fills_only_what_short_runs_need(tmp_path, monkeypatch, capsys):
         raise AssertionError("a 3-iteration comparison must not fill the 1,331 states")
 
     monkeypatch.setattr(tp.tuning.FeedbackReward, "precompute", no_fill)
-    result = compare(trainers=["q"], seeds=1, iterations=3, out=str(tmp_path / "cmp"), workers=1,
+    result = compare(trainers=["q"], seeds=1, interactions=15, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
                      cache_dir=str(tmp_path / "cache"), progress=True)
     assert result["timing"]["states_computed"] == 0
     assert "plans the states it reaches itself" in capsys.readouterr().err
     cache = json.loads(next((tmp_path / "cache").glob("reward-*.json")).read_text())
     assert 1 <= len(cache["records"]) <= 2 * 3 + 2 + 1  # the runs' states and the truth's
     with pytest.raises(tp.OutputExistsError, match="--resume"):
-        compare(trainers=["q"], seeds=1, iterations=3, out=str(tmp_path / "cmp"), workers=1,
+        compare(trainers=["q"], seeds=1, interactions=15, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
                 cache_dir=str(tmp_path / "cache"))
     with pytest.raises(tp.InvalidInputError, match="same comparison"):
-        compare(trainers=["q"], seeds=1, iterations=4, out=str(tmp_path / "cmp"), workers=1,
+        compare(trainers=["q"], seeds=1, interactions=20, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
                 cache_dir=str(tmp_path / "cache"), resume=True)
     stray = tmp_path / "cmp" / "ac-seed7"  # a run of an earlier, larger comparison
     stray.mkdir()
     (stray / "config.json").write_text("{}")
     (tmp_path / "cmp" / "notes.txt").write_text("mine")
-    compare(trainers=["q"], seeds=1, iterations=3, out=str(tmp_path / "cmp"), workers=1,
+    compare(trainers=["q"], seeds=1, interactions=15, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
             cache_dir=str(tmp_path / "cache"), overwrite=True)
     assert not stray.exists() and (tmp_path / "cmp" / "notes.txt").read_text() == "mine"
     tp.read_json(tmp_path / "cmp" / "runs.json")  # standard JSON: no Infinity

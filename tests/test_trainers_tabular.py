@@ -9,26 +9,36 @@ from torchrl.envs import StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 import torchprox as tp
+from torchprox.interactions import InteractionLog
 from torchprox.scenarios import visit_group
-from torchprox.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, RewardRecord, means_of, state_of, step
+from torchprox.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, means_of, state_of, step
 from trainers.env import TuningEnv, transition_table
 from trainers.tabular import QLearner, TabularConfig, TabularLearner
 
 TARGET = np.array([0.1, 0.3, 0.8])
 
 
-class Peaked(FeedbackReward):
-    """A known-answer reward, no planning: R = 10 at TARGET, 1 elsewhere."""
+class Peaked:
+    """A known-answer feedback source (torchprox.feedback.FeedbackSource), no planning and no
+    people: R = 10 at TARGET, 1 elsewhere; ``bound`` as eq. 4.4's on two people unless given."""
 
-    def __init__(self):
-        super().__init__(visit_group(2))
+    def __init__(self, bound: float = 2000.0):
+        self.scenario = visit_group(2)
+        self.base = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+        self.log = InteractionLog()
+        self._bound = bound
         self.calls = 0
 
-    def evaluate(self, means, *, seed=0):
+    @property
+    def bound(self) -> float:
+        return self._bound
+
+    def episode(self, stops):
+        raise AssertionError("the RL learners ask for rewards, not episodes")
+
+    def reward(self, state) -> float:
         self.calls += 1
-        m = np.asarray(means, dtype=np.float64)
-        r = 10.0 if np.allclose(m, TARGET) else 1.0
-        return RewardRecord(tuple(m.tolist()), r, 1.0, 0.0, 0.0, 0.0, True)
+        return 10.0 if np.allclose(means_of(state), TARGET) else 1.0
 
 
 @pytest.fixture(scope="module")
@@ -71,12 +81,14 @@ def test_env_raw_rewards_episodes_and_bad_input(peaked):
     with pytest.raises(tp.InvalidInputError, match="QLearner runs algorithm 'q'"):
         QLearner(peaked, TabularConfig(algorithm="r"))
     assert QLearner(peaked, TabularConfig(reward_transform="log1p")).env.reward_transform == "log1p"
-    free = FeedbackReward(visit_group(2), k1=0.0)  # no bound to divide by
+    free = Peaked(bound=0.0)  # no bound to divide by
     with pytest.raises(tp.InvalidInputError, match="'bound' reward scale needs a positive"):
         TuningEnv(free)
     assert TuningEnv(free, reward_transform="raw").reward_transform == "raw"
-    with pytest.raises(tp.InvalidInputError, match="FeedbackReward"):
+    with pytest.raises(tp.InvalidInputError, match="feedback source"):
         TuningEnv(lambda s: 0.0)
+    with pytest.raises(tp.InvalidInputError, match="holds the people's hidden model"):
+        TuningEnv(FeedbackReward(visit_group(2)))  # the thesis' reward object itself: it holds the truth
     with pytest.raises(tp.InvalidInputError, match="batch_size"):
         TuningEnv(peaked, batch_size=(2, 2))
     td["action"] = torch.tensor(27)
@@ -109,7 +121,7 @@ def test_q_update_by_hand(peaked):
     s2 = step(s, 26)
     learner.q[s2, 3] = 2.0
     out = learner.step()
-    r = peaked(s2).reward / peaked.bound
+    r = peaked.reward(s2) / peaked.bound
     assert learner.walk_state == s2 and out["reward/env"] == pytest.approx(r)
     assert learner.q[s, 26] == pytest.approx(1.0 + 0.5 * (r + 0.9 * 2.0 - 1.0))
 
@@ -125,7 +137,7 @@ def test_r_update_by_hand(peaked):
     learner.q[s1, 3] = 2.0
     learner.rho = 0.5
     learner.step()
-    r = peaked(s1).reward / peaked.bound
+    r = peaked.reward(s1) / peaked.bound
     delta = r - 0.5 + 2.0 - 1.0
     assert learner.q[s0, 26] == pytest.approx(1.0 + 0.5 * delta)
     assert learner.rho == pytest.approx(0.5 + 0.25 * delta)

@@ -221,7 +221,7 @@ def test_fis_gap_measures_the_whole_input_space():
     gap = fis_gap(init, truth)
     assert gap == fis_gap(init, truth)  # the same inputs on every call
     assert fis_gap(init, truth, seed=7) != gap  # another seed, other inputs
-    assert 0.05 < gap < 0.1  # docs/learning.md §6: 0.0763 m
+    assert 0.05 < gap < 0.1  # docs/learning.md §5: 0.0763 m
     # the gap is over random inputs, not one scenario: moving only the familiar mean changes it
     assert fis_gap(set_relationship_means(init, (0.1, 0.5, 1.0)), truth) < gap
     float32 = tp.SocialModel.from_preset("thesis-initial")

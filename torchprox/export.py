@@ -82,6 +82,9 @@ def export_model(model: SocialFIS | SocialModel, path: str | os.PathLike) -> Pat
 
 
 def _to_document(model: SocialFIS | SocialModel) -> dict[str, Any]:
+    if isinstance(model, SocialModel) and model.spread_scale is not None:
+        raise ModelFormatError("a model made by SocialModel.with_spread_scale (a simulated person's noisy trial) "
+                               "is not exported: export the model it was made from")
     dtype = {v: k for k, v in _DTYPES.items()}.get(model.fis.dtype if isinstance(model, SocialModel) else model.dtype)
     if dtype is None:
         raise ModelFormatError("only float32 and float64 models can be exported")

@@ -267,12 +267,14 @@ class ApproachRecord:
         distance: stopping distance (m, :func:`stopping_distance`).
         answer: one of :data:`ANSWERS`.
         reward: +1 for "comfortable", -1 otherwise (§5.2.2's positive and negative rewards).
+        pose: ``(x m, y m, yaw rad)`` of the robot's base at the stop (:func:`stop_pose`), or None.
     """
 
     means: tuple[float, float, float]
     distance: float
     answer: str
     reward: float
+    pose: tuple[float, float, float] | None = None
 
 
 class ApproachFeedback:
@@ -288,7 +290,9 @@ class ApproachFeedback:
     def __init__(self, participant: Participant, *, base: SocialModel | None = None, robot=None) -> None:
         from .robot import RobotModel
 
-        self.participant = check_instance("participant", participant, Participant)
+        self._participant = check_instance("participant", participant, Participant)
+        #: what the robot observes: the participant's position, heading, gender and relationship
+        self.scenario = approach_scenario(participant)
         self.base = check_instance("base", SocialModel.from_preset("thesis-initial", dtype=torch.float64)
                                    if base is None else base, SocialModel)
         self.robot = RobotModel(dtype=torch.float64) if robot is None else robot
@@ -319,11 +323,25 @@ class ApproachFeedback:
 
     def evaluate_model(self, model: SocialModel) -> ApproachRecord:
         """The approach with ``model`` as the robot's model of the participant (not memoised)."""
-        d = stopping_distance(model, self.participant, self.robot)
-        a = answer(self.participant, d)
+        return self.approach_with(model)[1]
+
+    def approach_with(self, model: SocialModel) -> tuple[tuple[float, float, float], ApproachRecord]:
+        """One approach with ``model``: the stop pose ``(x m, y m, yaw rad)``
+        (:func:`stop_pose`) and the :class:`ApproachRecord` of the participant's answer there.
+        What a learner may ask; the participant's boundaries stay hidden
+        (:meth:`hidden_participant` is the experimenter's)."""
+        pose = stop_pose(model, self._participant, self.robot)
+        d = head_distance(pose, self.robot)
+        a = answer(self._participant, d)
         fam, acq, st = (float(v) for v in model.fis.relationship_means.detach().cpu().double().numpy())
-        return ApproachRecord(means=(fam, acq, st), distance=d, answer=a,
-                              reward=1.0 if a == "comfortable" else -1.0)
+        return pose, ApproachRecord(means=(fam, acq, st), distance=d, answer=a,
+                                    reward=1.0 if a == "comfortable" else -1.0,
+                                    pose=(float(pose[0]), float(pose[1]), float(pose[2])))
+
+    def hidden_participant(self) -> Participant:
+        """The participant with their hidden boundaries: the experimenter's (to score a run), never
+        a learner's (SPEC decision 19)."""
+        return self._participant
 
 
 def settled_trial(distances, b_p: float, b_i: float) -> int | None:

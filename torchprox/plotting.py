@@ -407,8 +407,11 @@ LEARNING_CURVES: dict[str, tuple[str, str, bool]] = {
     "social_map_error/E": ("social-map error E (Fig. 4.6a)",
                            "E: mean squared cost difference\nto the truth (dimensionless)", True),
     "reward/R": ("reward R (eq. 4.4)", "R = ID / (UD + |dL| + eps)", False),
-    "loss/surrogate": ("surrogate loss (gradient trainer)",
+    "loss/surrogate": ("surrogate loss (oracle: reads the hidden model)",
                        "mean squared stop error\n(true spreads squared)", True),
+    "loss/nll": ("answers' negative log-likelihood (gradient learner)",
+                 "mean -log P(answer)\n(nats per answer)", False),
+    "fis_gap/value": ("FIS gap to the truth (whole input space)", "mean |sigma_s - sigma_s,true| (m)", True),
     "exploration/rate": ("exploration rate (eq. 4.16)", "fraction of state-action\npairs visited (0..1)", False),
 }
 

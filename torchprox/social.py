@@ -6,6 +6,7 @@ amplitude ``A`` at a lone person's centre.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -432,7 +433,38 @@ class SocialModel(nn.Module):
         parametrize.register_parametrization(self, "f_f", NonNegative())
         self.amplitude = nn.Parameter(torch.tensor(amplitude, dtype=f64))
         parametrize.register_parametrization(self, "amplitude", Positive(1e-6))
+        self.spread_scale: torch.Tensor | None = None
         self.to(dtype=target_dtype, device=target_device)
+
+    def with_spread_scale(self, scale) -> SocialModel:
+        """A copy of this model whose every spread of person i (``sigma_s``, ``sigma_f`` in front
+        and ``sigma_f0`` behind) is multiplied by ``scale[i]``: both boundaries ``B_p`` and ``B_i``
+        (fixed normalised distances, :func:`private_boundary`) move by the same factor.
+
+        The simulated people's trial-to-trial noise (docs/learning.md, "Simulated people"):
+        a person whose boundaries are 10 % wider today is this model with ``scale = 1.1``.
+
+        Args:
+            scale: (N,) positive factors, one per person of the ``people`` tensors the copy will
+                be called with (dimensionless); a scalar scales everyone.
+
+        Returns:
+            A new :class:`SocialModel` (the parameters copied); it is a simulation device, not a
+            model to ship: :func:`~torchprox.export.export_model` refuses it.
+
+        Raises:
+            InvalidInputError: a factor that is not a finite positive real, or a scale of more
+                than one dimension.
+        """
+        s = as_float_tensor("scale", scale, self.dtype, self.device)
+        if s.dim() > 1:
+            raise InvalidInputError(f"scale must be a number or an (N,) tensor, got shape {tuple(s.shape)}")
+        check_finite("scale", s)
+        if bool((s <= 0).any()):
+            raise InvalidInputError(f"scale must be positive, got {s.tolist()}")
+        out = copy.deepcopy(self)
+        out.spread_scale = s.detach().clone()
+        return out
 
     @classmethod
     def from_preset(
@@ -514,9 +546,15 @@ class SocialModel(nn.Module):
         dist = torch.linalg.vector_norm(people[..., 0:2] - robot[..., None, :], dim=-1)  # decision 14
         sigma_s = self.fis(people[..., 5], dist, people[..., 6])
         sigma_front = self.sigma_f0 * (1.0 + self.f_f * speed)  # eq. 3.6, decision 3
+        sigma_back = self.sigma_f0 * torch.ones_like(px)
+        if self.spread_scale is not None:  # with_spread_scale: a simulated person's noisy trial
+            if self.spread_scale.dim() and self.spread_scale.shape[0] != px.shape[-1]:
+                raise InvalidInputError(f"this model scales the spreads of {self.spread_scale.shape[0]} people "
+                                        f"(with_spread_scale), but was given {px.shape[-1]}")
+            sigma_s, sigma_front, sigma_back = (v * self.spread_scale for v in (sigma_s, sigma_front, sigma_back))
         return PersonTerms(
             x=px, y=py, cos=torch.cos(people[..., 4]), sin=torch.sin(people[..., 4]),
-            k_back=0.5 / self.sigma_f0**2 * torch.ones_like(px), k_front=0.5 / sigma_front**2,
+            k_back=0.5 / sigma_back**2, k_front=0.5 / sigma_front**2,
             k_lat=0.5 / sigma_s**2, sigma_s=sigma_s, sigma_front=sigma_front,
         )
 

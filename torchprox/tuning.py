@@ -166,7 +166,7 @@ def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> to
 
     Args:
         model: the robot's estimate; the result is differentiable in its parameters
-            (docs/learning.md §6).
+            (docs/learning.md §5, the oracle).
         truth: the people's true model (evaluated without gradients).
         people: (N, 7) people (:meth:`~torchprox.social.SocialModel.check_people`).
         robot: (2,) m, the viewpoint: it gives the bearings and the perception range.
@@ -215,9 +215,11 @@ def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, m
 def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
     """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, every person seen from the
     scenario's start (not from each leg's start, nor from the head frame's floor point, 3.8 cm
-    behind the base centre on the shipped robot): the gradient trainer's differentiable stand-in for eq. 4.4's
-    reward (docs/learning.md §6). Zero when the estimated spread along each bearing is the
-    true one; it is a model of the feedback, not the planned task itself."""
+    behind the base centre on the shipped robot): the oracle's differentiable stand-in for eq. 4.4's
+    reward (docs/learning.md §5). It READS THE HIDDEN MODEL: a signed, continuous error no person
+    can report, so only the oracle, a white-box upper bound, uses it. Zero when the estimated
+    spread along each bearing is the true one; it is a model of the feedback, not the planned task
+    itself."""
     robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)
     return approach_errors(model, truth, scenario.people.to(model.dtype), robot).pow(2).mean()
 
@@ -306,6 +308,7 @@ class FeedbackReward:
         self._urdf, self.robot = _default_robot()
         self.cache_dir = None if cache_dir is None else Path(os.fspath(cache_dir))
         self._records: dict[int, RewardRecord] = {}
+        self._plans: dict[int, tuple[Any, list[Any]]] = {}
         self._true_map: torch.Tensor | None = None
         self.fingerprint = self._fingerprint()
         if self.cache_dir is not None:
@@ -458,15 +461,35 @@ class FeedbackReward:
         """Plan the task with ``means`` set into the robot's model and score it (not memoised)."""
         return self.evaluate_model(set_relationship_means(self.base, means), seed=seed)
 
+    def plan(self, state):
+        """``(PlanOutcome, scored legs)`` of :func:`~torchprox.planning.tasks.plan_scenario_legs`
+        for a grid state, memoised in memory (also memoising the state's record): what a noisy
+        trial rescores (:func:`~torchprox.planning.tasks.score_plan`) without planning again."""
+        from .planning.tasks import plan_scenario_legs
+
+        s = check_state(state)
+        got = self._plans.get(s)
+        if got is None:
+            model = set_relationship_means(self.base, means_of(s))
+            got = self._plans[s] = plan_scenario_legs(self.scenario, model, truth=self.truth,
+                                                      seed=self.seed * N_STATES + s, planner=self.planner,
+                                                      cost_weight=self.cost_weight, robot=self.robot,
+                                                      config=self._trrt_config())
+            self._records.setdefault(s, self._record(model, got[0]))
+        return got
+
     def evaluate_model(self, model: SocialModel, *, seed: int = 0) -> RewardRecord:
         """Plan the task with ``model`` as the robot's model and score it (not memoised; for a
         model whose other parameters were learned too, such as the gradient trainer's)."""
         from .planning.tasks import plan_scenario
 
         check_instance("model", model, SocialModel)
-        means = model.fis.relationship_means.detach().cpu().double().numpy()
         out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
                             cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config())
+        return self._record(model, out)
+
+    def _record(self, model: SocialModel, out) -> RewardRecord:
+        means = model.fis.relationship_means.detach().cpu().double().numpy()
         r = reward(out.interaction_degree, out.unacceptable_degree, out.dl, **self.weights) if out.success else 0.0
         fam, acq, st = (float(v) for v in np.asarray(means, dtype=np.float64))  # the (3,) relationship means
         return RewardRecord(means=(fam, acq, st), reward=float(r),

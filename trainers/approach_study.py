@@ -62,17 +62,15 @@ import torch
 from torchprox import atomic_write_text
 from torchprox.errors import InvalidInputError
 from torchprox.export import export_model
+from torchprox.interactions import Interaction, InteractionLog, write_interactions
 from torchprox.participants import (
     ANSWERS,
     PARTICIPANTS,
     ApproachFeedback,
     ApproachRecord,
     Participant,
-    answer,
     approach_scenario,
-    head_distance,
     settled_trial,
-    stop_pose,
 )
 from torchprox.planning.tasks import APPROACH_RADIUS
 from torchprox.social import SocialModel
@@ -96,6 +94,7 @@ class ApproachRun:
         settled_trial: :func:`torchprox.participants.settled_trial`, or None.
         model: the learner's model of the person (its last approach's).
         seconds: wall time.
+        poses: (trials, 3) ``(x m, y m, yaw rad)`` of the robot's base at each stop.
     """
 
     learner: str
@@ -105,10 +104,11 @@ class ApproachRun:
     settled_trial: int | None
     model: SocialModel
     seconds: float
+    poses: list[list[float]]
 
     def to_json(self) -> dict[str, Any]:
         return {"distances": self.distances, "answers": self.answers, "means": self.means,
-                "settled_trial": self.settled_trial, "seconds": self.seconds}
+                "settled_trial": self.settled_trial, "seconds": self.seconds, "poses": self.poses}
 
 
 def _base() -> SocialModel:
@@ -152,11 +152,9 @@ class ApproachGradient:
     def _approach(self) -> tuple[SocialModel, tuple[float, float, float], ApproachRecord]:
         if self._made is None:
             model = self.model
-            pose = stop_pose(model, self.feedback.participant, self.feedback.robot)
-            d = head_distance(pose, self.feedback.robot)
-            a = answer(self.feedback.participant, d)
-            self._made = model, pose, ApproachRecord(means=tuple(self.theta.tolist()), distance=d, answer=a,
-                                                     reward=1.0 if a == "comfortable" else -1.0)
+            pose, rec = self.feedback.approach_with(model)
+            self._made = model, pose, ApproachRecord(means=tuple(self.theta.tolist()), distance=rec.distance,
+                                                     answer=rec.answer, reward=rec.reward, pose=rec.pose)
         return self._made
 
     def step(self) -> dict[str, float]:
@@ -211,7 +209,7 @@ class ApproachGradient:
 def _distance_gradient(model: SocialModel, feedback: ApproachFeedback, pose) -> np.ndarray:
     """``dd/dtheta``: the gradient in the means of the pose-level stop distance ``2.5 s(phi)``
     along the bearing of ``pose`` (:func:`torchprox.participants.stop_pose`; module docstring)."""
-    scenario = approach_scenario(feedback.participant)
+    scenario = feedback.scenario
     x, y, _ = pose
     people = scenario.people.to(torch.float64)
     head = feedback.robot.start_head_position(scenario)
@@ -256,7 +254,8 @@ def approach_run(participant: Participant, learner: str = "gradient", *, trials:
     distances = [r.distance for r in records]
     return ApproachRun(learner, distances, [r.answer for r in records], [list(r.means) for r in records],
                        settled_trial(distances, participant.b_p, participant.b_i),
-                       set_relationship_means(feedback.base, records[-1].means), time.perf_counter() - t0)
+                       set_relationship_means(feedback.base, records[-1].means), time.perf_counter() - t0,
+                       [list(r.pose) if r.pose is not None else [] for r in records])
 
 
 def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=("gradient",), trials: int = 100,
@@ -269,6 +268,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     * ``partial/<learner>/<name>.json``: each (learner, participant) run as it finishes, so that
       an interrupted study resumes where it stopped (``resume=True``);
     * ``<name>.png`` per participant (Figs. 5.11-5.15, every learner's distances);
+    * ``feedback.csv``: every approach as a feedback log (:func:`study_log`), to refit offline;
     * ``approach.json``, last (a folder without it is an incomplete study):
       ``{"learners", "trials", "seed", "participants": [...]}``, each participant with ``name``,
       ``gender``, ``relationship``, ``B_p``, ``B_i`` (m), the first learner's ``distances`` (m,
@@ -304,7 +304,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     check_int("seed", seed, at_least=0)
     if overwrite and resume:
         raise InvalidInputError("resume and overwrite exclude each other")
-    held = [n for n in ("approach.json", "partial", "models") if (out / n).exists()]
+    held = [n for n in ("approach.json", "partial", "models", "feedback.csv") if (out / n).exists()]
     if held and not (overwrite or resume):
         raise OutputExistsError(f"{out} already holds an approach study ({', '.join(held)}): pass --resume to "
                                 "complete it, --overwrite to start it afresh, or choose another --out")
@@ -330,10 +330,13 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
               and all(isinstance(m, list) and len(m) == 3 for m in run["means"])
               and (run.get("settled_trial") is None or (isinstance(run.get("settled_trial"), int)
                                                         and not isinstance(run["settled_trial"], bool)))
-              and isinstance(run.get("seconds"), numbers))
+              and isinstance(run.get("seconds"), numbers)
+              and isinstance(run.get("poses"), list) and len(run["poses"]) == trials
+              and all(isinstance(q, list) and len(q) == 3 and all(isinstance(v, numbers) and not isinstance(v, bool)
+                                                                  for v in q) for q in run["poses"]))
         if not ok:
-            raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers and means, the "
-                                  "settled trial and the seconds; delete the file to rerun that learner")
+            raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers, means and poses, "
+                                  "the settled trial and the seconds; delete the file to rerun that learner")
         assert isinstance(run, dict)  # checked above
         return run
 
@@ -382,6 +385,8 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
                     save_figure(plot_approach(p.name, p.b_p, p.b_i, {k: r["distances"] for k, r in runs.items()}),
                                 out / f"{p.name}.png")
             doc = {"learners": list(learners), "trials": trials, "seed": seed, "participants": rows}
+            current = "writing feedback.csv"
+            write_interactions(study_log(participants, learners, done, robot), out / "feedback.csv")
             atomic_write_text(out / "approach.json", json.dumps(doc, indent=1, allow_nan=False))
     except (Stop, KeyboardInterrupt) as exc:
         signum = getattr(exc, "signum", 2)
@@ -392,6 +397,30 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         if bar is not None:
             bar.close()
     return doc
+
+
+def study_log(participants, learners, runs: dict[tuple[str, str], dict[str, Any]], robot) -> InteractionLog:
+    """Every approach of a study as a feedback log (``feedback.csv``): learner by learner,
+    participant by participant, one episode per trial, the participant as the robot observes them
+    (:func:`~torchprox.participants.approach_scenario`), the stop and its head floor point, and
+    the answer (§5.2.2's words as the log's codes: ``too close`` is ``too_close``). The log does not
+    say which learner made an approach: any of them is an interaction with the person."""
+    log = InteractionLog()
+    episode = 0
+    for k in learners:
+        for p in participants:
+            run = runs[(p.name, k)]
+            person = [float(v) for v in approach_scenario(p).people[0].tolist()]
+            rows = []
+            for (x, y, yaw), a in zip(run["poses"], run["answers"]):
+                head = robot.head_floor_position(torch.tensor([x, y, yaw], dtype=torch.float64)).tolist()
+                px, py, vx, vy, heading, gender, rel = person
+                rows.append(Interaction(episode=episode, person=p.name, x=px, y=py, vx=vx, vy=vy, heading=heading,
+                                        gender=gender, relationship=rel, stop_x=x, stop_y=y, stop_yaw=yaw,
+                                        head_x=head[0], head_y=head[1], answer=a.replace(" ", "_")))
+                episode += 1
+            log.extend(rows)
+    return log
 
 
 def settle_table(doc: dict[str, Any]) -> str:

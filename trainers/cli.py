@@ -175,14 +175,16 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     config = LearnConfig(trainer=args.trainer, scenario=args.scenario, iterations=args.iterations, seed=args.seed,
                          out=args.out, resume=args.resume, overwrite=args.overwrite,
                          checkpoint_every=args.checkpoint_every,
-                         cache_dir=args.cache_dir, options=options)
+                         cache_dir=args.cache_dir, options=options, truth=args.truth,
+                         noise=0.0 if args.noise_free else args.noise, flip=0.0 if args.noise_free else args.flip)
     summary = learn(config, progress=not args.no_progress)
     rows = [("relationship means (Fam, Acq, Str)", summary["means_initial"], summary["means_final"]),
             ("social-map error", summary["social_map_error_initial"], summary["social_map_error_final"]),
             ("reward R (eq. 4.4)", summary["reward_initial"], summary["reward_final"]),
             ("interaction degree ID", summary["interaction_degree_initial"], summary["interaction_degree_final"]),
             ("unacceptable degree UD", summary["unacceptable_degree_initial"], summary["unacceptable_degree_final"]),
-            ("dL (m)", summary["dl_initial"], summary["dl_final"])]
+            ("dL (m)", summary["dl_initial"], summary["dl_final"]),
+            ("FIS gap (m, whole input space)", summary["fis_gap_initial"], summary["fis_gap_final"])]
 
     def fmt(v) -> str:
         if v is None:
@@ -195,7 +197,11 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {ran} iterations{note}, "
           f"learning time {summary['learning_time']} iterations, {summary['wall_seconds']:.1f} s"
           + ("" if summary["exploration_rate"] is None else f", exploration rate {summary['exploration_rate']:.4f}"))
-    print(f"{'':<36} {'before':>22} {'after':>22}   (truth: means {fmt(summary['means_true'])})")
+    print(f"{summary['interactions']} interactions with the simulated people, {summary['too_close_answers']} of them "
+          "answered too_close" + ("; this learner READS THE HIDDEN MODEL (an upper bound, impossible with real "
+                                  "people)" if summary.get("reads_hidden_model") else ""))
+    print(f"{'':<36} {'before':>22} {'after':>22}   (the experimenter's measures; truth: means "
+          f"{fmt(summary['means_true'])})")
     for name, before, after in rows:
         print(f"{name:<36} {fmt(before):>22} {fmt(after):>22}")
     if summary.get("reward_cache"):
@@ -212,13 +218,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     quiet_torchrl()
     result = compare(trainers=[t for t in args.trainers.split(",") if t], seeds=args.seeds,
-                     iterations=args.iterations, scenario=args.scenario, out=args.out, workers=args.workers,
+                     interactions=args.interactions, noise=tuple(z for z in args.noise.split(",") if z),
+                     scenario=args.scenario, truth=args.truth, out=args.out, workers=args.workers,
                      cache_dir=args.cache_dir, overwrite=args.overwrite, resume=args.resume, ray=args.ray,
                      progress=not args.no_progress)
     t = result["timing"]
-    print(f"R at the true means: {result['reward_truth']:.3f}")
     print(f"reward cache: {t['states_computed']} states computed in {t['fill_seconds']:.1f} s ({t['reward_cache']})")
+    print("The learners on the same simulated people (medians [min, max] over the seeds; measured with the hidden "
+          "model, which no learner but the oracle sees):")
     print(result["markdown"])
+    if result["thesis_rows"]:
+        print("Thesis Table 4.1 in its own protocol (noise-free people; R at the true means "
+              f"{result['reward_truth']:.1f}, the dL = 0 artefact): see table_4_1.md")
     where = f"on the Ray cluster at {args.ray}" if args.ray else f"with {t['workers']} workers"
     print(f"total wall time: {t['total_seconds']:.1f} s {where}")
     for p in result["written"]:
@@ -286,6 +297,49 @@ def _cmd_approach(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from .fit import fit_log
+
+    summary = fit_log(args.log, args.out, parameters=args.parameters, base=args.base, steps=args.steps,
+                      overwrite=args.overwrite, progress=not args.no_progress)
+
+    def means(v: list[float]) -> str:
+        return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
+
+    a = summary["answers"]
+    print(f"fit of {summary['parameters']} to {summary['interactions']} answers ({a['too_close']} too_close, "
+          f"{a['comfortable']} comfortable, {a['too_far']} too_far; {summary['episodes']} episodes) of "
+          f"{summary['log']}, from {summary['base']}: {summary['steps']} steps, {summary['wall_seconds']:.1f} s")
+    print(f"relationship means (Fam, Acq, Str) {means(summary['means_initial'])} -> {means(summary['means_final'])}"
+          f" (grid start {means(summary['means_start'])}: {'taken' if summary['start'] == 'search' else 'not better'})"
+          f"; mean NLL {summary['nll_initial']:.4f} -> {summary['nll_final']:.4f} nats per answer")
+    for p in summary["written"]:
+        print(f"wrote {p}")
+    print(f"TensorBoard: .venv/bin/tensorboard --logdir {Path(args.out) / 'tb'}")
+    return 0
+
+
+def _cmd_survey(args: argparse.Namespace) -> int:
+    from .survey import FEEDBACK, SURVEY, run_survey
+
+    defaults = _defaults(run_survey)
+    if args.noise_free and (args.noise != defaults["noise"] or args.flip != defaults["flip"]):
+        raise InvalidInputError("--noise-free excludes --noise and --flip")
+    t0 = time.perf_counter()
+    doc = run_survey(args.out, people=args.people, trials=args.trials, seed=args.seed, truth=args.truth,
+                     noise=0.0 if args.noise_free else args.noise, flip=0.0 if args.noise_free else args.flip,
+                     overwrite=args.overwrite)
+    a = doc["answers"]
+    noise = "noise-free" if doc["noise_free"] else f"noise sd {doc['noise']:g}, flip {doc['flip']:g}"
+    print(f"survey: {doc['people']} people x {doc['trials']} trials = {doc['rows']} interactions "
+          f"({a['too_close']} too_close, {a['comfortable']} comfortable, {a['too_far']} too_far), seed {doc['seed']}, "
+          f"hidden model {doc['truth']}, {noise}, {time.perf_counter() - t0:.1f} s")
+    out = Path(args.out)
+    print(f"wrote {out / FEEDBACK}")
+    print(f"wrote {out / SURVEY}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     import dataclasses
 
@@ -295,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .approach_study import run_approach_study
     from .compare import compare
     from .config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
-    from .learner import LEARNERS, config_class
+    from .learner import LEARNERS, READS_HIDDEN_MODEL, config_class
     from .run import LearnConfig
 
     parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
@@ -338,15 +392,20 @@ def build_parser() -> argparse.ArgumentParser:
     configs: dict[str, list[str]] = {}  # config class -> the learners that take it
     for name in learners:
         configs.setdefault(config_class(name).__name__, []).append(name)
-    p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's feedback",
-                       description="Tune the robot's model (thesis-initial) toward the people's hidden one "
-                       "(thesis-truth) with one learner: tabular Q-learning (q), R-learning (r), DQN (dqn) or "
-                       "actor-critic (ac) on TorchRL, or gradient descent on the differentiable feedback surrogate "
-                       "(gradient; stops by itself at convergence). Writes TensorBoard events, summary.json, the "
+    p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's answers",
+                       description="Tune the robot's model (thesis-initial) from the answers of simulated people "
+                       "(too_close, comfortable, too_far; hidden model thesis-truth or --truth FILE; 10 % noise on "
+                       "their boundaries and 5 % flipped answers unless --noise-free) with one learner: the "
+                       "maximum-likelihood fit of the answers (gradient, the default; 20 episodes, 100 "
+                       "interactions), tabular Q-learning (q), R-learning (r), DQN (dqn) or actor-critic (ac) on "
+                       "TorchRL, on eq. 4.4's reward from the same people, or oracle: gradient descent on a "
+                       "surrogate that READS THE HIDDEN MODEL (an upper bound, impossible with real people). "
+                       "Writes the interactions (feedback.csv), TensorBoard events, summary.json, the "
                        "learned model (.json, .fll, .fcl, .onnx), figures and a checkpoint to DIR; Ctrl-C or SIGTERM "
                        "writes the checkpoint and exits (--resume continues; summary.json is written last, so a "
                        "folder without it is an incomplete run). docs/learning.md describes every output.")
-    p.add_argument("--trainer", required=True, choices=learners, help="the learner (trainers.LEARNERS)")
+    p.add_argument("--trainer", default=learn_defaults["trainer"], choices=learners,
+                   help="the learner (trainers.LEARNERS; oracle reads the hidden model) (default: %(default)s)")
     p.add_argument("--scenario", default=learn_defaults["scenario"], metavar="NAME|FILE",
                    help=learn_docs["scenario"] + " (default: %(default)s)")
     episode = DQNConfig().episode_length
@@ -365,6 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=_int_at_least(1), default=learn_defaults["checkpoint_every"],
                    metavar="N", help=learn_docs["checkpoint_every"] + " (default: %(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help=learn_docs["cache_dir"])
+    _people_options(p, learn_docs, learn_defaults)
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting: a field of "
                    + "; ".join(f"{cls} for {', '.join(names)}" for cls, names in configs.items())
                    + " (trainers.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "
@@ -372,15 +432,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
     cmp: dict[str, Any] = _defaults(compare)
-    p = sub.add_parser("compare", help="run every learner over several seeds and write Table 4.1",
-                       description="Fill the shared reward cache, run `learn` for each trainer and seed in parallel "
-                       "processes (one torch thread each; each run in OUT/TRAINER-seedK/), and write "
-                       "OUT/table_4_1.{csv,md} beside the thesis' Table 4.1.")
+    p = sub.add_parser("compare", help="run every learner on the same simulated people, over seeds and noise levels",
+                       description="Run `learn` for each learner, noise level and seed in parallel processes (one "
+                       "torch thread each; each run in OUT/LEARNER-NOISE-seedK/) on the same simulated people, with "
+                       "the budget counted in interactions (one person approached once), and write "
+                       "OUT/comparison.{md,csv} (FIS-gap ratio, held-out social-map error, interactions to 50 % and "
+                       "20 % of the initial gap, too_close answers), OUT/gap_curves.png, TensorBoard under OUT/tb, "
+                       "and thesis Table 4.1 in its own noise-free protocol (OUT/table_4_1.{md,csv}). The oracle "
+                       "reads the hidden model (an upper bound) and is labelled so.")
     p.add_argument("--trainers", default=",".join(cmp["trainers"]), help="comma-separated (default: %(default)s)")
     p.add_argument("--seeds", type=_int_at_least(1), default=cmp["seeds"], help="seeds 0..N-1 (default: "
                    "%(default)s)")
-    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations per run (default: each "
-                   "trainer's; dqn and ac round up to whole episodes)")
+    p.add_argument("--interactions", type=_int_at_least(1), metavar="N", help="the budget of every learner in "
+                   "interactions (default: each learner's own: 100 for gradient, 25,000 for the RL learners, 5,000 "
+                   "iterations of 5 people; dqn and ac round up to whole episodes)")
+    p.add_argument("--noise", default=",".join(cmp["noise"]), help="comma-separated noise levels: free (noise-free "
+                   "people) and default (10 %% on the boundaries, 5 %% flipped answers) (default: %(default)s)")
+    p.add_argument("--truth", metavar="FILE", help="the people's hidden model, a model file (default: thesis-truth)")
     p.add_argument("--scenario", default=cmp["scenario"], metavar="NAME|FILE", help="(default: %(default)s)")
     p.add_argument("--out", default=cmp["out"], metavar="DIR", help="(default: %(default)s)")
     p.add_argument("--workers", type=_int_at_least(1), default=cmp["workers"], help="processes (default: "
@@ -404,7 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
                    '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.participants)')
-    p.add_argument("--trainer", nargs="+", default=list(study["learners"]), choices=learners,
+    p.add_argument("--trainer", nargs="+", default=list(study["learners"]),
+                   choices=[n for n in learners if n not in READS_HIDDEN_MODEL],
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")
     p.add_argument("--trials", type=_int_at_least(1), default=study["trials"], help="approaches per participant, "
@@ -418,6 +487,53 @@ def build_parser() -> argparse.ArgumentParser:
                        "participants, trials and seed): finished learner runs are kept")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_approach)
+    from .fit import PARAMETERS, fit_log
+    from .survey import run_survey
+
+    fit_defaults: dict[str, Any] = _defaults(fit_log)
+    p = sub.add_parser("fit", help="learn a model from a feedback log alone (no simulation, no hidden model)",
+                       description="Fit the robot's model to the answers (too_close, comfortable, too_far) of a "
+                       "feedback log (docs/feedback_log.md), e.g. one that `torchprox survey` or a real robot "
+                       "wrote: the maximum-likelihood fit of the answers, started from a grid search of the "
+                       "relationship means when that explains the answers better than the base model does. It "
+                       "reads the log and the base model and nothing else. Writes DIR/model.{json,fll,fcl,onnx}, "
+                       "DIR/memberships.png (base and fitted), TensorBoard events in DIR/tb and DIR/summary.json "
+                       "(written last: a folder without it holds an incomplete fit).")
+    p.add_argument("log", metavar="LOG", help="the feedback log (a CSV file with the columns of docs/feedback_log.md)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--parameters", choices=list(PARAMETERS), default=fit_defaults["parameters"],
+                   help="what the fit may change: the three relationship means, or every parameter of the fuzzy "
+                   "system (with a Gaussian prior on the start) (default: %(default)s)")
+    p.add_argument("--base", metavar="MODEL", help="the starting model, a model .json file holding a SocialModel "
+                   "(default: thesis-initial)")
+    p.add_argument("--steps", type=_int_at_least(0), default=fit_defaults["steps"], metavar="N",
+                   help="Adam steps of the fit; 0 keeps the start (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier fit's files in DIR (other files "
+                   "there, such as a feedback.csv, are kept)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
+    p.set_defaults(func=_cmd_fit)
+    survey_defaults: dict[str, Any] = _defaults(run_survey)
+    survey_docs = {"truth": "the people's hidden model: a model .json file holding a SocialModel (default: "
+                   "thesis-truth)",
+                   "noise": "sd of the log of each trial's factor on the people's boundaries (0.10: they vary by "
+                   "about 10 %% from one approach to the next)",
+                   "flip": "probability that an answer is replaced by a neighbouring one"}
+    p = sub.add_parser("survey", help="simulate a data collection and write its feedback log",
+                       description="Simulate a survey: draw N people from the documented population (gender 0 or 1, "
+                       "relationship uniform on [0, 1], standing), approach each K times at stops 0.5-3.5 m away "
+                       "within +-75 degrees of their heading, and record their answers (too_close, comfortable, "
+                       "too_far) under their hidden model (thesis-truth or --truth FILE), with 10 % noise on their "
+                       "boundaries and 5 % flipped answers unless --noise-free. Writes DIR/feedback.csv (a feedback "
+                       "log, which `torchprox fit` reads) and DIR/survey.json (the settings and counts). The same "
+                       "seed gives the same files.")
+    p.add_argument("--people", type=_int_at_least(1), required=True, metavar="N", help="people drawn")
+    p.add_argument("--trials", type=_int_at_least(1), required=True, metavar="K", help="approaches per person")
+    p.add_argument("--seed", type=_int_at_least(0), default=survey_defaults["seed"], metavar="S",
+                   help="seeds the people drawn, the stops and the answers (default: %(default)s)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _people_options(p, survey_docs, survey_defaults)
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier survey.json and feedback.csv in DIR")
+    p.set_defaults(func=_cmd_survey)
     p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
                        description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
                        "--format ros writes what a ROS 2 stack loads without torchprox: map_server maps of the "
@@ -440,6 +556,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _sigterm(signum, _frame):
     raise KeyboardInterrupt(signum)
+
+
+def _people_options(p: argparse.ArgumentParser, docs: dict[str, str], defaults: dict[str, Any]) -> None:
+    """``--truth``, ``--noise``, ``--flip`` and ``--noise-free``: the simulated people."""
+    p.add_argument("--truth", metavar="FILE", help=docs["truth"])
+    p.add_argument("--noise", type=_number_in(0.0, 1.0), default=defaults["noise"], metavar="SD",
+                   help=docs["noise"] + " (default: %(default)s)")
+    p.add_argument("--flip", type=_number_in(0.0, 0.5), default=defaults["flip"], metavar="P",
+                   help=docs["flip"] + " (default: %(default)s)")
+    p.add_argument("--noise-free", action="store_true", help="people answer without noise (--noise 0 --flip 0)")
+
+
+def _number_in(lo: float, hi: float):
+    """An argparse type: a finite real in [lo, hi]."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number in [{lo:g}, {hi:g}], got {text!r}") from None
+        if not (lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"must be a number in [{lo:g}, {hi:g}], got {text!r}")
+        return v
+
+    return parse
 
 
 def main(argv: list[str] | None = None) -> int:

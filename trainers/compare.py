@@ -1,36 +1,40 @@
-"""Every learner over several seeds, in parallel processes: ``torchprox compare`` and thesis Table 4.1.
+"""Every learner on the same simulated people, over seeds and noise levels: ``torchprox compare``.
 
-:func:`compare` first fills the shared reward cache of the problem (all 1,331 states, in worker
-processes), when the RL runs could need more states than are missing: short runs (``--iterations
-5``) evaluate the few states they reach themselves instead, and a gradient-only comparison needs
-none. Then it runs :func:`trainers.run.learn` for each
-(trainer, seed) in a process pool or on a Ray cluster (``ray=ADDRESS``,
-:mod:`trainers.parallel`), one torch thread per process, each run in
-``out/<trainer>-seed<k>/``, and writes ``out/table_4_1.csv`` and ``out/table_4_1.md``. Each row
-of the table gives the learner's mean ± standard deviation over the seeds of:
-- the learning time (iterations);
-- the converged social-map error (x 1e-3, the thesis' unit);
-- the reward error ``|R(final) - R(truth)| / |R(truth)|`` (SPEC);
-- the exploration rate (%);
-- the final means' largest distance from the true means;
-- the median over the seeds of the social-map error's reduction, ``1 - final / initial`` (%), the
-  learning issue's target measure;
-- the median of the FIS gap's ratio ``fis_gap(final) / fis_gap(initial)``
-  (:func:`torchprox.tuning.fis_gap`: the lateral spread's mean error over the whole input space;
-  below 1 means the learned FIS is closer to the truth everywhere on average, not only on the
-  training scenario);
-- the median environment steps (iterations) per second of a run, the cache being warm.
+The honest comparison (SPEC decisions 17-19). Every learner learns from the same people (the
+hidden model ``thesis-truth`` or ``truth``), noise-free and under the default noise (10 % on the
+boundaries, 5 % flipped answers), for ``seeds`` seeds each; the budget is counted in
+*interactions* (one person approached once; an RL iteration or a gradient episode on the
+five-person task costs five, SPEC decision 18). Each run is :func:`trainers.run.learn`, in a process
+pool or on a Ray cluster (:mod:`trainers.parallel`), one torch thread per process, in
+``out/<trainer>-<noise>-seed<k>/``. Per run, measured by the experimenter with the hidden model
+(no learner sees these):
 
-``out/compare.json`` records how long the cache fill took (with how many states it computed),
-the whole run's wall time and the worker count.
+- ``fis_gap_ratio``: :func:`torchprox.tuning.fis_gap` of the final model over the initial one (the
+  lateral spread's mean error over the whole input space);
+- ``held_out_map_error``: :func:`torchprox.feedback.held_out_map_error`, the social-map error on
+  20 scenes drawn from the population, none of them seen in learning (x 1e-3);
+- ``interactions_to_50pct`` and ``interactions_to_20pct``: the interactions after which the FIS gap
+  stays at or below 50 % (20 %) of its initial value to the end of the run (None: not within the
+  budget);
+- ``too_close_answers``: the discomfort learning caused.
 
-An existing comparison in ``out`` is refused unless ``overwrite`` (start every run afresh) or
-``resume``: then each run folder is resumed (a complete run is read back, an interrupted one
-continues from its checkpoint, exactly), and the table is written once all are complete. A
-signal stops the fill (its states are kept in the cache) or the runs (each checkpoints) and
-raises :class:`~torchprox.errors.Interrupted`.
+``out/comparison.md`` and ``.csv`` give the median and the spread (min-max) over the seeds per
+learner and noise level; ``out/gap_curves.png`` and TensorBoard (``out/tb/<trainer>-<noise>``,
+tag ``fis_gap_ratio/median`` against interactions) the gap's median curve. The ``oracle`` reads the
+hidden model: its rows say so, and it asks nobody (0 interactions).
 
-The thesis' Table 4.1 numbers are printed beside ours; the gradient trainer has none.
+Thesis Table 4.1 in the thesis' own protocol (noise-free people; learning time, social-map error,
+reward error, exploration rate) is ``out/table_4_1.md`` and ``.csv``, from the noise-free runs, with
+the thesis' numbers beside. Noise-free, the grid planner's ``dL`` is exactly 0 at the true means,
+so ``R`` spikes there (2,942 against a median 4.5): an artefact of the deterministic simulator
+that the RL learners can exploit (docs/learning.md); under noise it is gone.
+
+Before the runs, the shared reward cache of the noise-free problem is filled (all 1,331 states, in
+worker processes) when the noise-free RL runs could need more states than are missing.
+``out/compare.json`` records the timings. An existing comparison in ``out`` is refused unless
+``overwrite`` or ``resume`` (each run folder resumes exactly; complete runs are read back). A
+signal stops the fill or the runs (each checkpoints) and raises
+:class:`~torchprox.errors.Interrupted`.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ from .learner import LEARNERS
 from .parallel import run_jobs
 from .run import OUTPUTS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
 
-__all__ = ["THESIS_TABLE_4_1", "compare"]
+__all__ = ["NOISE_LEVELS", "THESIS_TABLE_4_1", "compare"]
 
 #: Thesis Table 4.1: learning time (iterations), converged social-map error (x 1e-3), reward
 #: error, exploration rate (%) (SPEC "Results to set beside the thesis").
@@ -66,20 +70,55 @@ THESIS_TABLE_4_1 = {
 
 
 #: What :func:`compare` writes into ``out`` itself (beside the run folders).
-COMPARE_OUTPUTS = ("comparison.json", "table_4_1.csv", "table_4_1.md", "runs.json", "compare.json")
+COMPARE_OUTPUTS = ("comparison.json", "comparison.csv", "comparison.md", "table_4_1.csv", "table_4_1.md",
+                   "gap_curves.png", "runs.json", "compare.json")
+
+
+#: The noise levels of a comparison: name -> (boundary sd, flip probability).
+NOISE_LEVELS = {"free": (0.0, 0.0), "default": (0.10, 0.05)}
 
 
 def _one(config: LearnConfig) -> dict[str, Any]:
+    """One run, and its experimenter's measures (module docstring)."""
     import torch
+
+    from torchprox import SocialModel, load_model
+    from torchprox.feedback import held_out_map_error
+
+    from .run import load_truth, read_checkpoint
 
     torch.set_num_threads(1)
     quiet_torchrl()  # its INFO lines would reach the terminal
     summary = learn(config, progress=False)
     summary.pop("written", None)
+    out = Path(config.out)
+    history = read_checkpoint(out / "checkpoint.pt")["history"]
+    g0 = summary["fis_gap_initial"]
+    curve = [(0, 1.0)] + [(int(h.get("feedback/interactions", 0)), h["fis_gap/value"] / g0) for h in history
+                          if "fis_gap/value" in h]
+    summary["gap_curve"] = curve
+    summary["fis_gap_ratio"] = summary["fis_gap_final"] / g0
+    for pct in (50, 20):
+        summary[f"interactions_to_{pct}pct"] = _stays_below(curve, pct / 100)
+    truth = load_truth(config.truth)
+    learned = load_model(out / "model.json")
+    assert isinstance(learned, SocialModel)  # learn writes the SocialModel it tuned
+    summary["held_out_map_error"] = held_out_map_error(learned, truth)
     return summary
 
 
-def _check_resumable(out_dir: Path, settings: dict[str, Any], folders: dict[tuple[str, int], Path]) -> None:
+def _stays_below(curve: list[tuple[int, float]], level: float) -> int | None:
+    """The interactions after which the ratio stays at or below ``level`` to the end, or None."""
+    at = None
+    for n, r in curve:
+        if r <= level:
+            at = n if at is None else at
+        else:
+            at = None
+    return at
+
+
+def _check_resumable(out_dir: Path, settings: dict[str, Any], folders: list[Path]) -> None:
     """``resume`` continues only the same comparison, and only run folders that are runs."""
     from torchprox import read_json
     from torchprox.errors import FileFormatError
@@ -90,7 +129,7 @@ def _check_resumable(out_dir: Path, settings: dict[str, Any], folders: dict[tupl
         if theirs != settings:
             raise InvalidInputError(f"{path}: --resume continues the same comparison, and this one differs "
                                     f"({theirs} here, {settings} asked); --overwrite starts afresh")
-    for folder in folders.values():
+    for folder in folders:
         if any((folder / n).exists() for n in OUTPUTS) and not (folder / "checkpoint.pt").exists():
             raise FileFormatError(f"{folder}: holds part of a run but no checkpoint.pt, so it cannot be resumed; "
                                   "--overwrite starts the comparison afresh")
@@ -113,16 +152,39 @@ def _fmt(values: list[float | None], scale: float = 1.0, digits: int = 3) -> str
     return f"{statistics.mean(vals):.{digits}f} ± {sd:.{digits}f}"
 
 
-def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None = None, scenario: str = "learning",
-            out: str = "results/compare", workers: int = 2, cache_dir: str | None = None,
-            overwrite: bool = False, resume: bool = False, ray: str | None = None,
-            progress: bool = False) -> dict[str, Any]:
-    """Run ``trainers`` x ``seeds`` (module docstring); returns the table rows and per-run summaries.
+def _budget(trainer: str, interactions: int | None, people: int) -> int | None:
+    """The iterations of ``trainer`` for ``interactions`` (None: the learner's own default)."""
+    if interactions is None:
+        return None
+    if getattr(LEARNERS[trainer], "reads_hidden_model", False):
+        return None  # the oracle asks nobody: its own steps
+    return max(1, interactions // people)
 
-    The runs go to a local pool of ``workers`` processes, or to the Ray cluster at ``ray``
-    (:func:`trainers.parallel.run_jobs`; the cache is filled locally first, so the cluster's
-    nodes must see ``cache_dir`` and ``out``). The results are the same either way. With
-    ``progress``, what is filled and run is reported on stderr as it happens.
+
+def _median(values: list[float | None]) -> str:
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "not within budget"
+    return f"{statistics.median(vals):.3g}" + (f" [{min(vals):.3g}, {max(vals):.3g}]" if len(vals) > 1 else "") \
+        + (f" ({len(vals)} of {len(values)})" if len(vals) < len(values) else "")
+
+
+def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | None = None,
+            noise: tuple[str, ...] = ("free", "default"), scenario: str = "learning", truth: str | None = None,
+            out: str = "results/compare", workers: int = 2, cache_dir: str | None = None, overwrite: bool = False,
+            resume: bool = False, ray: str | None = None, progress: bool = False) -> dict[str, Any]:
+    """Run ``trainers`` x ``noise`` x ``seeds`` on the same people (module docstring); returns the
+    table rows and the per-run summaries.
+
+    Args:
+        trainers: names of :data:`~trainers.learner.LEARNERS`.
+        seeds: seeds 0 .. seeds-1 of each learner (of its people too: the same people for every learner).
+        interactions: the budget of every learner in interactions (None: each learner's default,
+            100 for gradient and 25,000, the thesis' 5,000 iterations, for the RL learners).
+        noise: names of :data:`NOISE_LEVELS`.
+        scenario, truth: the task and the people's hidden model (a model file; None: thesis-truth).
+        out, workers, cache_dir, overwrite, resume, ray, progress: where and how (module docstring;
+            with ``ray`` the cluster's nodes must see ``cache_dir`` and ``out``).
 
     Raises:
         OutputExistsError: ``out`` holds a comparison or a run, and neither ``overwrite`` nor
@@ -130,8 +192,11 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
         Interrupted: SIGINT or SIGTERM arrived; ``resume=True`` continues.
     """
     trainers = check_names("trainers", trainers, LEARNERS)
+    noise = check_names("noise", noise, tuple(NOISE_LEVELS))
     check_int("seeds", seeds, at_least=1)
     check_int("workers", workers, at_least=1)
+    if interactions is not None:
+        check_int("interactions", interactions, at_least=1)
     if overwrite and resume:
         raise InvalidInputError("resume and overwrite exclude each other")
 
@@ -139,19 +204,22 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
         if progress:
             print(msg, file=sys.stderr, flush=True)
 
+    task = load_scenario(scenario)
+    n_people = int(task.people.shape[0])
     out_dir = Path(out)
-    folders = {(t, k): out_dir / f"{t}-seed{k}" for t in trainers for k in range(seeds)}
-    # every run folder of any comparison here (another --seeds or --trainers included)
+    folders = {(t, z, k): out_dir / f"{t}-{z}-seed{k}" for t in trainers for z in noise for k in range(seeds)}
     runs_here = sorted(f for f in out_dir.glob("*-seed*") if f.is_dir() and any((f / n).exists() for n in OUTPUTS))
     held = [out_dir / n for n in COMPARE_OUTPUTS if (out_dir / n).exists()] + runs_here
+    if (out_dir / "tb").exists():
+        held.append(out_dir / "tb")
     if held and not (overwrite or resume):
         more = " and more" if len(held) > 1 else ""
         raise OutputExistsError(f"{out_dir} already holds a comparison ({held[0]}{more}): pass --resume to complete "
                                 "it, --overwrite to start it afresh, or choose another --out")
-    settings = {"format": "torchprox.compare", "trainers": list(trainers), "seeds": seeds, "iterations": iterations,
-                "scenario": scenario}
+    settings = {"format": "torchprox.compare", "version": 2, "trainers": list(trainers), "seeds": seeds,
+                "interactions": interactions, "noise": list(noise), "scenario": scenario, "truth": truth}
     if resume:
-        _check_resumable(out_dir, settings, folders)
+        _check_resumable(out_dir, settings, list(folders.values()))
     if overwrite:  # all of it, before any work: an interrupted fresh start is then visibly incomplete
         import shutil
 
@@ -160,11 +228,13 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
     atomic_write_text(out_dir / "comparison.json", json.dumps(settings, indent=1) + "\n")
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
     t0 = time.perf_counter()
-    reward = FeedbackReward(load_scenario(scenario), cache_dir=cache)
+    from .run import load_truth
+
+    reward = FeedbackReward(task, truth=load_truth(truth), cache_dir=cache)  # the noise-free runs' cache
     cold = N_STATES - len(reward)
-    rl = [t for t in trainers if LEARNERS[t].uses_reward_cache]
+    rl = [t for t in trainers if LEARNERS[t].uses_reward_cache] if "free" in noise else []
     # each RL iteration plans at most two states it has not seen (the step's and the greedy end's)
-    bound = sum(seeds * (2 * planned_iterations(t, iterations) + 2) for t in rl)
+    bound = sum(seeds * (2 * planned_iterations(t, _budget(t, interactions, n_people)) + 2) for t in rl)
     fill = bool(rl) and cold > 0 and bound >= cold
     computed = 0
     if fill:
@@ -184,17 +254,19 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
                 bar.close()
         computed = cold
     elif rl and cold:
-        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the runs need at most "
-            f"{bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
+        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the noise-free runs need "
+            f"at most {bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
     fill_seconds = time.perf_counter() - t0
     truth_reward = reward(state_of(TRUE_MEANS)).reward
     reward.save()
     configs = []
-    for (t, k), folder in folders.items():
+    for (t, z, k), folder in folders.items():
         again = resume and (folder / "checkpoint.pt").exists()
-        configs.append(LearnConfig(trainer=t, scenario=scenario, iterations=iterations, seed=k, out=str(folder),
-                                   cache_dir=cache, overwrite=overwrite, resume=again))
-    say(f"running {len(configs)} learning runs ({', '.join(trainers)} x {seeds} seeds) "
+        sd, flip = NOISE_LEVELS[z]
+        configs.append(LearnConfig(trainer=t, scenario=scenario, iterations=_budget(t, interactions, n_people), seed=k,
+                                   out=str(folder), cache_dir=cache, overwrite=overwrite, resume=again, truth=truth,
+                                   noise=sd, flip=flip))
+    say(f"running {len(configs)} learning runs ({', '.join(trainers)} x noise {', '.join(noise)} x {seeds} seeds) "
         + (f"on the Ray cluster at {ray}" if ray else f"with {workers} worker{'s' if workers > 1 else ''}")
         + (f"; {sum(c.resume for c in configs)} resumed" if resume else ""))
     bar = _bar(progress, len(configs), "compare", "run")
@@ -206,42 +278,116 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 5, iterations: int | None 
     finally:
         if bar is not None:
             bar.close()
+    for c, sm in zip(configs, summaries):
+        sm["noise_level"] = next(z for z, v in NOISE_LEVELS.items() if v == (c.noise, c.flip))
     rows = []
     for t in trainers:
-        runs = [s for s in summaries if s["trainer"] == t]
-        reward_error = [abs(s["reward_final"] - truth_reward) / abs(truth_reward) for s in runs]
-        dist = [max(abs(a - b) for a, b in zip(s["means_final"], TRUE_MEANS)) for s in runs]
-        rate = [None if s["exploration_rate"] is None else 100 * s["exploration_rate"] for s in runs]
-        reduction = [100 * (1 - s["social_map_error_final"] / s["social_map_error_initial"]) for s in runs]
-        gap = [s["fis_gap_final"] / s["fis_gap_initial"] for s in runs]
-        rows.append({
-            "trainer": t, "seeds": len(runs),
-            "learning_time": _fmt([s["learning_time"] for s in runs], digits=0),
-            "social_map_error_1e-3": _fmt([s["social_map_error_final"] for s in runs], 1e3, 4),
-            "reward_error": _fmt(reward_error),
-            "exploration_rate_pct": _fmt(rate, digits=2),
-            "max_mean_distance": _fmt(dist),
-            "iterations": _fmt([s["iterations"] for s in runs], digits=0),
-            "map_error_reduction_pct_median": f"{statistics.median(reduction):.1f}",
-            "fis_gap_ratio_median": f"{statistics.median(gap):.3f}",
-            "steps_per_s_median": f"{statistics.median(s['iterations'] / s['wall_seconds'] for s in runs):.0f}",
-            "thesis": THESIS_TABLE_4_1.get(t),
-        })
-    header = ["trainer", "seeds", "iterations", "learning_time", "social_map_error_1e-3", "reward_error",
-              "exploration_rate_pct", "max_mean_distance", "map_error_reduction_pct_median", "fis_gap_ratio_median",
-              "steps_per_s_median", "thesis (time, error 1e-3, reward error, rate %)"]
-    csv_lines = [",".join(header)] + [",".join(f'"{r[k]}"' for k in header[:-1]) + f',"{r["thesis"]}"' for r in rows]
-    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    md += ["| " + " | ".join(str(r[k]) for k in header[:-1]) + f" | {r['thesis'] or 'n/a'} |" for r in rows]
-    written = [atomic_write_text(out_dir / "table_4_1.csv", "\n".join(csv_lines) + "\n"),
-               atomic_write_text(out_dir / "table_4_1.md", "\n".join(md) + "\n"),
-               atomic_write_text(out_dir / "runs.json",
-                                 json.dumps(json_safe(summaries), indent=1, allow_nan=False) + "\n")]
+        oracle = bool(getattr(LEARNERS[t], "reads_hidden_model", False))
+        for z in noise:
+            runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
+            rows.append({
+                "learner": t + (" (reads the hidden model)" if oracle else ""), "noise": z, "seeds": len(runs),
+                "interactions": _median([sm["interactions"] for sm in runs]),
+                "fis_gap_ratio": _median([sm["fis_gap_ratio"] for sm in runs]),
+                "held_out_map_error_1e-3": _median([1e3 * sm["held_out_map_error"] for sm in runs]),
+                "interactions_to_50pct": _median([sm["interactions_to_50pct"] for sm in runs]),
+                "interactions_to_20pct": _median([sm["interactions_to_20pct"] for sm in runs]),
+                "too_close_answers": _median([sm["too_close_answers"] for sm in runs]),
+            })
+    header = list(rows[0])
+    written = [atomic_write_text(out_dir / "comparison.csv", _csv(header, rows)),
+               atomic_write_text(out_dir / "comparison.md", _md(header, rows))]
+    thesis_rows = _table_4_1(trainers, [sm for sm in summaries if sm["noise_level"] == "free"], truth_reward)
+    if thesis_rows:
+        th = list(thesis_rows[0])
+        written += [atomic_write_text(out_dir / "table_4_1.csv", _csv(th, thesis_rows)),
+                    atomic_write_text(out_dir / "table_4_1.md", _TABLE_4_1_NOTE + _md(th, thesis_rows))]
+    written += _curves(out_dir, trainers, noise, summaries)
+    written.append(atomic_write_text(out_dir / "runs.json", json.dumps(json_safe(summaries), indent=1,
+                                                                       allow_nan=False) + "\n"))
     timing = {"fill_seconds": fill_seconds, "states_computed": computed, "states_missing_before": cold,
               "total_seconds": time.perf_counter() - t0, "workers": workers, "ray": ray,
               "reward_cache": str(reward.cache_path)}
     # compare.json last: its presence says the comparison is complete
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
-    return {"rows": rows, "runs": summaries, "reward_truth": truth_reward, "written": [str(p) for p in written],
-            "markdown": "\n".join(md), "timing": timing}
+    return {"rows": rows, "thesis_rows": thesis_rows, "runs": summaries, "reward_truth": truth_reward,
+            "written": [str(p) for p in written], "markdown": _md(header, rows), "timing": timing}
 
+
+_TABLE_4_1_NOTE = ("Thesis Table 4.1 in the thesis' own protocol: noise-free simulated people. The grid planner "
+                   "makes dL exactly 0 at the true means, so the reward spikes there, an artefact of a deterministic "
+                   "simulator, not learning from people (docs/learning.md).\n\n")
+
+
+def _table_4_1(trainers, runs: list[dict[str, Any]], truth_reward: float) -> list[dict[str, Any]]:
+    rows = []
+    for t in trainers:
+        mine = [sm for sm in runs if sm["trainer"] == t]
+        if not mine:
+            continue
+        rate = [None if sm["exploration_rate"] is None else 100 * sm["exploration_rate"] for sm in mine]
+        rows.append({
+            "learner": t + (" (reads the hidden model)" if getattr(LEARNERS[t], "reads_hidden_model", False) else ""),
+            "seeds": len(mine),
+            "iterations": _fmt([sm["iterations"] for sm in mine], digits=0),
+            "learning_time": _fmt([sm["learning_time"] for sm in mine], digits=0),
+            "social_map_error_1e-3": _fmt([sm["social_map_error_final"] for sm in mine], 1e3, 4),
+            "reward_error": _fmt([abs(sm["reward_final"] - truth_reward) / abs(truth_reward) for sm in mine]),
+            "exploration_rate_pct": _fmt(rate, digits=2),
+            "max_mean_distance": _fmt([max(abs(a - b) for a, b in zip(sm["means_final"], TRUE_MEANS)) for sm in mine]),
+            "thesis (time, error 1e-3, reward error, rate %)": THESIS_TABLE_4_1.get(t) or "n/a",
+        })
+    return rows
+
+
+def _csv(header: list[str], rows: list[dict[str, Any]]) -> str:
+    return "\n".join([",".join(header)] + [",".join(f'"{r[k]}"' for k in header) for r in rows]) + "\n"
+
+
+def _md(header: list[str], rows: list[dict[str, Any]]) -> str:
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(str(r[k]) for k in header) + " |" for r in rows]
+    return "\n".join(md) + "\n"
+
+
+def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> list[Path]:
+    """The FIS gap ratio's median over the seeds against interactions: a PNG and TensorBoard."""
+    import matplotlib
+    import numpy as np
+    from torch.utils.tensorboard import SummaryWriter
+
+    from torchprox.plotting import save_figure
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(noise), figsize=(5.5 * len(noise), 4.0), squeeze=False, layout="constrained")
+    for ax, z in zip(axes[0], noise):
+        for t in trainers:
+            runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
+            if not runs or getattr(LEARNERS[t], "reads_hidden_model", False):
+                continue  # the oracle asks nobody: it has no curve in interactions
+            grid = sorted({n for sm in runs for n, _ in sm["gap_curve"]})
+            med = [float(np.median([_at(sm["gap_curve"], n) for sm in runs])) for n in grid]
+            ax.plot(grid, med, label=t)
+            with SummaryWriter(str(out_dir / "tb" / f"{t}-{z}")) as w:
+                for n, v in zip(grid, med):
+                    w.add_scalar("fis_gap_ratio/median", v, n)
+        for level in (0.5, 0.2):
+            ax.axhline(level, color="0.6", lw=0.8, ls="--")
+        ax.set_xscale("symlog", linthresh=100)
+        ax.set_xlabel("interactions (one person approached once)")
+        ax.set_ylabel("FIS gap / initial gap (median over seeds)")
+        ax.set_title(f"noise: {z}")
+        ax.legend(fontsize=9.5)
+    return [save_figure(fig, out_dir / "gap_curves.png")]
+
+
+def _at(curve: list[tuple[int, float]], n: int) -> float:
+    """The curve's value after ``n`` interactions (its last point at or before ``n``)."""
+    v = curve[0][1]
+    for m, r in curve:
+        if m > n:
+            break
+        v = r
+    return v

@@ -16,8 +16,19 @@ from typing import Any
 
 from torchprox.validate import FieldChecks, check_instance, check_int
 
-__all__ = ["DEFAULT_ITERATIONS", "EXPLORATIONS", "PARAMETER_SETS", "REWARD_TRANSFORMS", "ACConfig", "DQNConfig",
-           "GradientConfig", "TabularConfig", "field_docs"]
+__all__ = [
+    "DEFAULT_ITERATIONS",
+    "EXPLORATIONS",
+    "PARAMETER_SETS",
+    "PROBE_BEARINGS",
+    "REWARD_TRANSFORMS",
+    "ACConfig",
+    "DQNConfig",
+    "GradientConfig",
+    "OracleConfig",
+    "TabularConfig",
+    "field_docs",
+]
 
 #: The tuning env's reward scales (:mod:`trainers.env`).
 REWARD_TRANSFORMS = ("bound", "log1p", "raw")
@@ -25,6 +36,8 @@ REWARD_TRANSFORMS = ("bound", "log1p", "raw")
 EXPLORATIONS = ("epsilon", "boltzmann")
 #: What the gradient learner tunes: the three relationship means, or every FIS parameter.
 PARAMETER_SETS = ("means", "all")
+#: Where the gradient learner stops around each person (:class:`GradientConfig`).
+PROBE_BEARINGS = ("sides", "uniform", "start")
 #: The RL learners' iterations in a run that does not say (the thesis' 5,000).
 DEFAULT_ITERATIONS = 5000
 
@@ -70,9 +83,10 @@ class TabularConfig:
 
     Attributes:
         algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
-        alpha: learning rate ``alpha`` in (0, 1]. Default 1.0: rewards and transitions are
-            deterministic (the reward is memoised per state), where a full step loses nothing to
-            noise (docs/learning.md §5 gives the sweep behind the defaults).
+        alpha: learning rate ``alpha`` in (0, 1]. Default 1.0, chosen for the thesis' noise-free
+            protocol, where rewards and transitions are deterministic and a full step loses
+            nothing to noise (docs/learning.md §4.5 gives the sweep behind the defaults; under
+            the default noise of SPEC decision 17 the defaults have not been swept).
         gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
         beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
         rho_init: the average reward ``rho`` at the start (R-learning only; a finite number).
@@ -86,7 +100,7 @@ class TabularConfig:
             one-step reward on the ``"bound"`` scale (Q itself can reach ``1 / (1 - gamma)``),
             helps where a reward comes near the bound; where they all lie far below it, untried
             pairs stay above every learned value and the greedy rollout follows them
-            (docs/learning.md §5).
+            (docs/learning.md §4.5).
         episode_length: steps after which the means go back to the start state (int >= 1), or
             None for one continuing trajectory. Default 30. The final value is a greedy rollout
             *from the start* (SPEC), and one continuing trajectory leaves the start region for
@@ -137,7 +151,7 @@ class DQNConfig(_Episodes):
         hidden: hidden layer widths of the Q-network. Default (64, 64).
         inputs: ``"onehot"`` (default; the state as a one-hot vector of 1,331, so the network
             can hold a spike at one state) or ``"means"`` (the three means; a smooth function of
-            them misses the learning scenario's one-state spike: docs/learning.md §8).
+            them misses the learning scenario's one-state spike: docs/learning.md §4.6).
         exploration: ``"epsilon"`` (default) or ``"boltzmann"``.
         eps_init, eps_end, eps_steps: ε annealed linearly over ``eps_steps`` frames. Defaults 1.0,
             0.05, 3000.
@@ -255,7 +269,62 @@ class ACConfig(_Episodes):
 
 @dataclass(frozen=True)
 class GradientConfig:
-    """Settings of :class:`~trainers.gradient.GradientLearner` (one source of defaults).
+    """Settings of :class:`~trainers.gradient.GradientLearner`: the maximum-likelihood fit of the
+    people's answers (one source of defaults).
+
+    Attributes:
+        max_iterations: episodes (int >= 1); each approaches every person of the scenario once
+            (5 interactions on the default scenario). Default 20: 100 interactions.
+        parameters: ``"means"`` (default; the three relationship means, the RL learners' state)
+            or ``"all"`` (every parameter of the FIS, with a prior toward the initial model).
+        probe_z: the normalised distance at which the robot stops, under its current model (> 0).
+            Default 3.0: the interaction boundary B_i, where an answer tells most about the spread
+            (too_far or comfortable about as often once the model is right) and no stop is meant
+            to intrude (2.0 would be the private boundary B_p).
+        probe_bearing: where around each person it stops: ``"sides"`` (default; +-75 degrees,
+            alternately left and right, the edge of the front cone, where the lateral spread that
+            the FIS gives acts most, eq. 3.4), ``"uniform"`` (uniform over the front cone) or
+            ``"start"`` (the bearing of the robot's start, clipped to the cone).
+        fit_steps: Adam steps of each refit, warm-started from the last (int >= 1). Default 100.
+        lr: Adam's learning rate (> 0). Default 0.03.
+        answer_sd, lapse: the answer noise the learner assumes (its own model of people, not the
+            simulator's settings): sd of the log boundary (> 0; default 0.10) and the probability
+            of a neighbouring answer (in [0, 0.5]; default 0.05).
+        prior_sd: sd of the Gaussian prior on every raw FIS parameter around the initial model,
+            ``parameters="all"`` only (> 0; default 0.1, the best of 0.1, 0.3 and 1.0 for
+            ``torchprox fit`` on simulated surveys, docs/learning.md §2).
+        seed: seeds the learner's choice of stops (int >= 0). Default 0.
+    """
+
+    max_iterations: int = 20
+    parameters: str = "means"
+    probe_z: float = 3.0
+    probe_bearing: str = "sides"
+    fit_steps: int = 100
+    lr: float = 0.03
+    answer_sd: float = 0.10
+    lapse: float = 0.05
+    prior_sd: float = 0.1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        c = FieldChecks(self)
+        c.int("max_iterations", at_least=1)
+        c.choice("parameters", PARAMETER_SETS)
+        c.number("probe_z", lo=0, lo_open=True)
+        c.choice("probe_bearing", PROBE_BEARINGS)
+        c.int("fit_steps", at_least=1)
+        c.number("lr", lo=0, lo_open=True)
+        c.number("answer_sd", lo=0, lo_open=True)
+        c.number("lapse", lo=0, hi=0.5)
+        c.number("prior_sd", lo=0, lo_open=True)
+        c.int("seed", at_least=0)
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    """Settings of :class:`~trainers.oracle.OracleLearner`, the white-box upper bound that reads the
+    hidden model (impossible with real people).
 
     Attributes:
         lr: Adam's learning rate (> 0). Default 0.01: a mean moves by about 0.01 per step, so 100

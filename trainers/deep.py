@@ -50,9 +50,10 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
 from torchprox.errors import InvalidInputError
+from torchprox.feedback import FeedbackSource
 from torchprox.participants import ApproachFeedback
 from torchprox.social import SocialModel
-from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
+from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance
 
 from .config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
@@ -103,7 +104,8 @@ class DeepLearner:
     docstring), as the config's type says; a :class:`~trainers.learner.Learner`.
 
     Args:
-        problem: the :class:`~torchprox.tuning.FeedbackReward` (shared memo), or a participant's
+        problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback` or
+            :class:`~torchprox.feedback.LogFeedback`), or a participant's
             :class:`~torchprox.participants.ApproachFeedback` (the approach study).
         config: a :class:`~trainers.config.DQNConfig` or an :class:`~trainers.config.ACConfig`.
 
@@ -114,7 +116,7 @@ class DeepLearner:
     Config: ClassVar[type] = DQNConfig
     uses_reward_cache: ClassVar[bool] = True
 
-    def __init__(self, problem: FeedbackReward | ApproachFeedback, config: DQNConfig | ACConfig):
+    def __init__(self, problem: FeedbackSource | ApproachFeedback, config: DQNConfig | ACConfig):
         from torchrl.envs import StepCounter, TransformedEnv
 
         check_instance("config", config, (DQNConfig, ACConfig))

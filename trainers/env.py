@@ -2,10 +2,13 @@
 
 State, actions and reward are :mod:`torchprox.tuning`'s: the three relationship means on the
 grid of SPEC decision 8 (1,331 states), 27 actions moving each mean by -0.1, 0 or +0.1 (a mean
-pushed past a bound stays there, decision 13), and the reward of eq. 4.4 / decision 9 from the
-simulated people's feedback on the new means, ``R(s_{t+1})`` (:class:`~torchprox.tuning.FeedbackReward`,
-memoised per state and shared by every environment, learner and seed that uses the same
-:class:`FeedbackReward`).
+pushed past a bound stays there, decision 13), and the reward of eq. 4.4 / decision 9 of one
+episode with the people on the new means, ``R(s_{t+1})``, from a feedback source
+(:class:`~torchprox.feedback.SimulatedFeedback`: the people answer at the task's approach poses and
+the episode is scored against that episode's noisy boundaries, SPEC decision 17; noise-free, the
+thesis' deterministic value, memoised per state in the source's
+:class:`~torchprox.tuning.FeedbackReward`, which the env never sees). Each step is one episode,
+N interactions on an N-person task (SPEC decision 18).
 
 The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done`` and
 ``terminated`` are always False; wrap the env in :class:`torchrl.envs.StepCounter` to cut it
@@ -13,13 +16,15 @@ into episodes. ``reset`` puts the means back to the start state (default ``thesi
 (0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
 
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
-    R ranges over 0 .. ``k1 N / eps`` for N people (:attr:`FeedbackReward.bound`): on the default
-    learning scenario a median of 4.5 over all states, a few hundred at the runners-up and
-    2,942 at the truth (``experiments/reward_landscape.py``), with a bound of 5,000. The env's
+    R ranges over 0 .. ``k1 N / eps`` for N people (the source's ``bound``): on the default
+    learning scenario, noise-free, a median of 4.5 over all states, a few hundred at the
+    runners-up and 2,942 at the truth, where the deterministic grid planner makes ``dL`` exactly 0
+    (``experiments/reward_landscape.py``; an artefact that the default noise removes,
+    docs/learning.md), with a bound of 5,000. The env's
     ``reward`` is, by ``reward_transform``:
 
     - ``"bound"`` (default): ``R / bound``, in [0, 1]. A linear scale: the value of reaching the
-      truth keeps its true weight against the floor around it (docs/learning.md §4-§5 measure
+      truth keeps its true weight against the floor around it (docs/learning.md §4.4-§4.5 measure
       the alternatives; the scale matters most for R-learning and small learning rates).
     - ``"log1p"``: ``log1p(R)``, in [0, 8] here. Increasing, so the best state stays the best, but
       it flattens the spike to 3x its neighbours, and discounted values then favour nearer, lower
@@ -37,6 +42,8 @@ in [0, 27)), ``"reward"`` (float32 (1,)), ``"raw_reward"`` (float64 (1,)), ``"do
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -44,9 +51,10 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchprox.errors import InvalidInputError
+from torchprox.feedback import FeedbackSource
 from torchprox.participants import ApproachFeedback
 from torchprox.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
-from torchprox.validate import check_choice, check_instance, is_int
+from torchprox.validate import check_choice, is_int
 
 from .config import REWARD_TRANSFORMS
 
@@ -67,20 +75,36 @@ class TuningEnv(EnvBase):
     """Thesis §4.1's MF-tuning problem (module docstring).
 
     Args:
-        reward: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
-            participant's :class:`~torchprox.participants.ApproachFeedback` (the approach study, §5.2).
+        reward: a feedback source (:class:`~torchprox.feedback.FeedbackSource`:
+            :class:`~torchprox.feedback.SimulatedFeedback`, live simulated people, each reward one
+            episode with them and its answers logged, noise-free the thesis' deterministic
+            protocol; or :class:`~torchprox.feedback.LogFeedback`, a log replayed), or a
+            participant's :class:`~torchprox.participants.ApproachFeedback` (the approach study,
+            §5.2, memoised per state). A :class:`~torchprox.tuning.FeedbackReward` is refused: it
+            holds the hidden model (SPEC decision 19). A source's reset costs no episode: its
+            ``raw_reward`` is 0.
         start: start state index, or means on the grid (default (0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).
 
-    The env is deterministic: :meth:`set_seed` has nothing to seed.
+    The env itself draws nothing: :meth:`set_seed` has nothing to seed (the people's noise is
+    seeded in their :class:`~torchprox.feedback.SimulatedPeople`).
     """
 
-    def __init__(self, reward: FeedbackReward | ApproachFeedback, *, start=INITIAL_MEANS,
+    def __init__(self, reward: FeedbackSource | ApproachFeedback, *, start=INITIAL_MEANS,
                  reward_transform: str = "bound", batch_size=(), device=None) -> None:
-        check_instance("reward", reward, (FeedbackReward, ApproachFeedback),
-                       "a torchprox.tuning.FeedbackReward or a torchprox.participants.ApproachFeedback")
+        if isinstance(reward, FeedbackReward):
+            raise InvalidInputError("a FeedbackReward holds the people's hidden model, which no learner may see "
+                                    "(SPEC decision 19): give the env a feedback source, "
+                                    "torchprox.feedback.SimulatedFeedback (noise=NOISE_FREE for the thesis' "
+                                    "deterministic protocol) or LogFeedback")
+        if not isinstance(reward, (FeedbackSource, ApproachFeedback)):
+            raise InvalidInputError(f"reward must be a feedback source (torchprox.feedback.SimulatedFeedback or "
+                                    f"LogFeedback) or a torchprox.participants.ApproachFeedback, got "
+                                    f"{type(reward).__name__}")
+        #: whether rewards are a function of the state (memoised), or a new episode per call
+        self.memoised = isinstance(reward, ApproachFeedback)
         check_choice("reward_transform", reward_transform, REWARD_TRANSFORMS)
         batch_size = torch.Size(batch_size)
         if len(batch_size) > 1:
@@ -108,7 +132,12 @@ class TuningEnv(EnvBase):
     def rewards(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(transformed, raw) rewards of a tensor of states (any shape), from the shared memo."""
         flat = states.reshape(-1).tolist()
-        raw = torch.tensor([self.reward_fn(int(s)).reward for s in flat], dtype=torch.float64).reshape(states.shape)
+        fn: Any = self.reward_fn
+        if self.memoised:
+            values = [fn(int(s)).reward for s in flat]
+        else:  # a feedback source: each call is one episode with the people
+            values = [fn.reward(int(s)) for s in flat]
+        raw = torch.tensor(values, dtype=torch.float64).reshape(states.shape)
         if self.reward_transform == "bound":
             shaped = raw / self.reward_fn.bound
         elif self.reward_transform == "log1p":
@@ -129,7 +158,7 @@ class TuningEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict and "state" in tensordict:
             keep = ~tensordict["_reset"].reshape(self.batch_size).cpu()
             states = torch.where(keep, tensordict["state"].reshape(self.batch_size).cpu(), states)
-        _, raw = self.rewards(states)
+        raw = self.rewards(states)[1] if self.memoised else torch.zeros(states.shape, dtype=torch.float64)
         out = self.observe(states, raw)
         out.set("done", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device))

@@ -1,42 +1,56 @@
-"""The gradient trainer: the relationship means (or every MF parameter) tuned by gradient descent
-on :func:`torchprox.tuning.feedback_surrogate`, plain torch.
+"""The gradient learner: the FIS fitted to people's answers by maximum likelihood, plain torch.
 
-One *iteration* is one optimiser step (SPEC). Each step evaluates the surrogate (the mean squared
-error, in the people's own true spreads, of where the robot stops when it approaches them, a
-differentiable stand-in for eq. 4.4; docs/learning.md §6), back-propagates through the
-:class:`~torchprox.social.SocialModel` and its :class:`~torchprox.social.SocialFIS`, and takes an
-Adam step. Constraints stay valid: standard deviations and sigmoid steepnesses are parametrized
-(``torch.nn.utils.parametrize``, they cannot leave their domains), and the relationship means are
-projected back onto [0, 1] after each step (the relationship input's range, as the RL learners'
-grid, decision 13). The run stops by itself when the surrogate falls to ``tolerance`` or after
-``max_iterations``.
+It sees only what a robot with real people would (SPEC decision 19): the people as it observes
+them, where it stopped, and their answers. One *iteration* is one episode: the robot approaches
+every person of the scenario once (N interactions, SPEC decision 18), stopping where its current
+model puts the normalised distance :attr:`~trainers.config.GradientConfig.probe_z` (default 3, the
+interaction boundary B_i) at the configured bearing (default the sides of the front cone, where
+the lateral spread acts); the people answer; the learner then refits its model to every answer so
+far (:func:`torchprox.feedback.fit_answers`: an ordinal probit model of the answer given the
+predicted normalised distance, differentiated through :class:`~torchprox.social.SocialModel`), from
+the better of its last fit and the best point of a coarse grid of means
+(:func:`torchprox.feedback.search_means`, after the first episode and every fifth). With
+``parameters="all"`` every FIS parameter is fitted, with a Gaussian prior toward the initial model.
+
+It counts what learning cost people: :attr:`GradientLearner.too_close` answers it caused. On a
+:class:`~torchprox.feedback.LogFeedback` it refits to the log's episodes in order (it cannot choose
+where a recorded robot stopped): the same learner, offline.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Mapping
 from dataclasses import asdict
 from typing import Any, ClassVar
 
+import numpy as np
 import torch
 
 from torchprox.errors import InvalidInputError
+from torchprox.feedback import FeedbackSource, LogFeedback, SimulatedFeedback, fit_answers, search_means, stop_for
+from torchprox.interactions import Interaction, InteractionLog
 from torchprox.participants import ApproachFeedback
-from torchprox.tuning import RELATIONSHIP_TERMS, FeedbackReward, feedback_surrogate
+from torchprox.planning.tasks import FRONT_CONE
+from torchprox.tuning import RELATIONSHIP_TERMS
 from torchprox.validate import check_instance
 
 from .config import PARAMETER_SETS, GradientConfig
 
 __all__ = ["PARAMETER_SETS", "GradientConfig", "GradientLearner"]
 
+#: Episodes between two global searches of the means (the first refit searches too).
+SEARCH_EVERY = 5
+
 
 class GradientLearner:
-    """Gradient descent on the feedback surrogate (module docstring); a :class:`~trainers.learner.Learner`.
+    """Maximum likelihood of the answers (module docstring); a :class:`~trainers.learner.Learner`.
 
     Args:
-        problem: the :class:`~torchprox.tuning.FeedbackReward` whose ``base`` model (copied) is
-            tuned on its ``scenario`` against its ``truth`` (the simulated people's hidden model).
+        problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback`, live simulated
+            people, or :class:`~torchprox.feedback.LogFeedback`, a log replayed): its ``base``
+            model is copied and tuned; its ``scenario`` gives the people and the robot's start.
         config: a :class:`~trainers.config.GradientConfig`.
     """
 
@@ -47,22 +61,23 @@ class GradientLearner:
     exploration_rate = None
     batch = 1
 
-    def __init__(self, problem: FeedbackReward, config: GradientConfig | None = None) -> None:
-        check_instance("problem", problem, FeedbackReward, "a torchprox.tuning.FeedbackReward")
+    def __init__(self, problem: FeedbackSource, config: GradientConfig | None = None) -> None:
+        check_instance("problem", problem, (SimulatedFeedback, LogFeedback),
+                       "a feedback source (torchprox.feedback.SimulatedFeedback or LogFeedback)")
         self.config = GradientConfig() if config is None else config
         check_instance("config", self.config, GradientConfig)
-        torch.manual_seed(self.config.seed)
+        self.problem = problem
+        self.initial = copy.deepcopy(problem.base)
         self.model = copy.deepcopy(problem.base)
-        self.truth, self.scenario = problem.truth, problem.scenario
-        self._means = [self.model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
-        params = self._means if self.config.parameters == "means" else list(self.model.fis.parameters())
-        for p in self.model.parameters():
-            p.requires_grad_(False)
-        for p in params:
-            p.requires_grad_(True)
-        self.optimizer = torch.optim.Adam(params, lr=self.config.lr)
+        self.rng = np.random.default_rng(self.config.seed)
+        self.data = InteractionLog()
         self.iteration = 0
-        self.loss = float(self._surrogate().detach())
+        self.nll = math.nan
+        self._robot = getattr(problem, "robot", None)
+        head = (0.0, 0.0) if self._robot is None else \
+            self._robot.head_floor_position(torch.zeros(3, dtype=torch.float64)).tolist()
+        self._head_offset = (float(head[0]), float(head[1]))
+        self._side = 1.0
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> GradientConfig:
@@ -71,12 +86,12 @@ class GradientLearner:
 
     @classmethod
     def default_iterations(cls, config: GradientConfig) -> int:
-        """``max_iterations`` (it may stop earlier, at convergence)."""
+        """``max_iterations`` episodes (20: 100 interactions on the five-person default scenario)."""
         return config.max_iterations
 
     @classmethod
     def planned(cls, config: GradientConfig, iterations: int | None) -> int:
-        """At most ``iterations`` and ``max_iterations`` (fewer at convergence)."""
+        """At most ``iterations`` and ``max_iterations`` episodes."""
         return min(iterations or config.max_iterations, config.max_iterations)
 
     @classmethod
@@ -87,32 +102,73 @@ class GradientLearner:
 
         return ApproachGradient(feedback)
 
-    def _surrogate(self) -> torch.Tensor:
-        return feedback_surrogate(self.model, self.truth, self.scenario)
-
     @property
     def done(self) -> bool:
-        """Whether the run has converged (surrogate <= tolerance) or used its iterations."""
-        return self.loss <= self.config.tolerance or self.iteration >= self.config.max_iterations
+        """Whether it has run its ``max_iterations`` episodes."""
+        return self.iteration >= self.config.max_iterations
 
+    @property
+    def too_close(self) -> int:
+        """``too_close`` answers in the episodes it ran: the discomfort learning cost."""
+        return self.data.count("too_close")
+
+    @property
+    def interactions(self) -> int:
+        """Interactions (answers) it has learned from."""
+        return len(self.data)
+
+    # ------------------------------------------------------------------------------ stops
+    def _bearing(self, person: torch.Tensor) -> float:
+        mode = self.config.probe_bearing
+        if mode == "sides":
+            self._side = -self._side
+            return self._side * FRONT_CONE
+        if mode == "uniform":
+            return float(self.rng.uniform(-FRONT_CONE, FRONT_CONE))
+        scenario = self.problem.scenario
+        start = (0.0, 0.0) if scenario is None else scenario.start
+        phi = math.atan2(start[1] - float(person[1]), start[0] - float(person[0])) - float(person[4])
+        phi = math.remainder(phi, 2 * math.pi)
+        return max(-FRONT_CONE, min(FRONT_CONE, phi))
+
+    def stops(self, people: torch.Tensor):
+        """One stop per person of ``people`` (N, 7): at normalised distance ``probe_z`` under the
+        current model, along :meth:`_bearing`'s bearing (``[(stop xy m, yaw rad, head xy m), ...]``)."""
+        return [stop_for(self.model, people[i], self._bearing(people[i]), self.config.probe_z,
+                         head_offset=self._head_offset) for i in range(people.shape[0])]
+
+    # ------------------------------------------------------------------------------ learning
     def step(self) -> dict[str, float]:
-        """One optimiser step; returns the surrogate before the step and the gradient norm."""
-        self.optimizer.zero_grad(set_to_none=True)
-        loss = self._surrogate()
-        if not torch.isfinite(loss):
-            raise InvalidInputError(f"the feedback surrogate is not finite ({float(loss)}) at iteration "
-                                    f"{self.iteration}")
-        loss.backward()
-        grads = [p.grad for g in self.optimizer.param_groups for p in g["params"] if p.grad is not None]
-        grad_norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads]))) if grads else 0.0
-        self.optimizer.step()
-        with torch.no_grad():
-            for mean in self._means:
-                mean.clamp_(0.0, 1.0)
+        """One episode: stop at everyone, take their answers, refit. Returns the fit's mean
+        negative log-likelihood (``loss/nll``) and the episode's answers (``feedback/*``)."""
+        rows: list[Interaction] = self.problem.episode(self.stops)
+        if not rows:
+            raise InvalidInputError(f"episode {self.iteration} brought no answers")
+        self.data.extend(rows)
+        c = self.config
+        if self.iteration % SEARCH_EVERY == 0:
+            triple, nll = search_means(self.model, self.data, sd=c.answer_sd, lapse=c.lapse)
+            if nll < self._nll():
+                with torch.no_grad():
+                    for term, v in zip(RELATIONSHIP_TERMS, triple):
+                        self.model.fis.inputs["relationship"][term].mean.fill_(v)
+        fit = fit_answers(self.model, self.data, parameters=c.parameters, prior=self.initial, prior_sd=c.prior_sd,
+                          sd=c.answer_sd, lapse=c.lapse, steps=c.fit_steps, lr=c.lr)
+        self.nll = fit["nll"]
         self.iteration += 1
-        before = float(loss.detach())
-        self.loss = float(self._surrogate().detach())
-        return {"loss/surrogate": before, "loss/grad_norm": grad_norm}
+        codes = [r.answer for r in rows]
+        return {"loss/nll": self.nll, "feedback/too_close": float(codes.count("too_close")),
+                "feedback/comfortable": float(codes.count("comfortable")),
+                "feedback/too_far": float(codes.count("too_far"))}
+
+    def _nll(self) -> float:
+        from torchprox.feedback import answer_log_likelihood, stop_normalised_distance
+
+        with torch.no_grad():
+            dtype = self.model.dtype
+            z = stop_normalised_distance(self.model, self.data.people(dtype), self.data.heads(dtype))
+            return float(-answer_log_likelihood(z, self.data.answer_codes(), sd=self.config.answer_sd,
+                                                lapse=self.config.lapse).mean())
 
     def means(self) -> tuple[float, float, float]:
         """The current relationship means (Fam, Acq, Str)."""
@@ -120,19 +176,23 @@ class GradientLearner:
         return fam, acq, stranger
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to resume exactly: the model's raw parameters, Adam's state, the
-        iteration and the config."""
+        """Everything needed to resume exactly: the model's raw parameters, the answers so far (as
+        CSV text), the stop generator, the iteration and the config."""
         return {"config": asdict(self.config), "model": copy.deepcopy(self.model.state_dict()),
-                "optimizer": copy.deepcopy(self.optimizer.state_dict()), "iteration": self.iteration,
-                "loss": self.loss}
+                "data": self.data.to_csv(), "rng": copy.deepcopy(self.rng.bit_generator.state),
+                "iteration": self.iteration, "nll": self.nll, "side": self._side}
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
+        from torchprox.interactions import parse_interactions
+
         if sd.get("config") != asdict(self.config):
             raise InvalidInputError("checkpoint was written with another GradientConfig: "
                                     f"{sd.get('config')} != {asdict(self.config)}")
         with torch.no_grad():
             self.model.load_state_dict(sd["model"])
-        self.optimizer.load_state_dict(sd["optimizer"])
+        self.data = parse_interactions(sd["data"], "checkpoint's answers")
+        self.rng.bit_generator.state = sd["rng"]
         self.iteration = int(sd["iteration"])
-        self.loss = float(sd["loss"])
+        self.nll = float(sd["nll"])
+        self._side = float(sd["side"])

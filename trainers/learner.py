@@ -1,8 +1,9 @@
 """The learner protocol and the registry of learners: :class:`Learner`, :data:`LEARNERS`.
 
 Every learner is a class built the same way, ``cls(problem, config)``: ``problem`` is what it learns
-from (the learning scenario's :class:`~torchprox.tuning.FeedbackReward`, or one participant's
-:class:`~torchprox.participants.ApproachFeedback` in the approach study) and ``config`` an instance of
+from, a feedback source (:class:`~torchprox.feedback.FeedbackSource`: live simulated people or a
+log replayed, never the people's hidden model, SPEC decision 19), or one participant's
+:class:`~torchprox.participants.ApproachFeedback` in the approach study, and ``config`` an instance of
 its ``Config`` dataclass (:mod:`trainers.config`). ``torchprox learn``, ``torchprox compare``,
 ``torchprox approach``, the CLI's choices and the experiments all read :data:`LEARNERS`; adding a
 learner is one class and one entry there (docs/learning.md, "Adding a learner").
@@ -21,9 +22,10 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 from torchprox.errors import InvalidInputError
 from torchprox.social import SocialModel
 
-from .config import ACConfig, DQNConfig, GradientConfig, TabularConfig
+from .config import ACConfig, DQNConfig, GradientConfig, OracleConfig, TabularConfig
 
-__all__ = ["FIXED_FIELDS", "LEARNERS", "Learner", "build_learner", "config_class", "settable_fields"]
+__all__ = ["FIXED_FIELDS", "LEARNERS", "READS_HIDDEN_MODEL", "Learner", "build_learner", "config_class",
+           "settable_fields"]
 
 
 @runtime_checkable
@@ -124,6 +126,8 @@ _ENTRIES: dict[str, tuple[str, type]] = {
     "dqn": ("trainers.deep:DQNLearner", DQNConfig),
     "ac": ("trainers.deep:ACLearner", ACConfig),
     "gradient": ("trainers.gradient:GradientLearner", GradientConfig),
+    # reads the hidden model: a white-box upper bound, impossible with real people (SPEC decision 19)
+    "oracle": ("trainers.oracle:OracleLearner", OracleConfig),
 }
 
 
@@ -157,6 +161,10 @@ class _Registry(Mapping[str, "type[Learner]"]):
 #: ``ac`` (TorchRL's DQN and actor-critic, Algorithms 7, 6) and ``gradient`` (gradient descent
 #: through the differentiable model).
 LEARNERS: Mapping[str, type[Learner]] = _Registry(_ENTRIES)
+#: The learners that read the people's hidden model (white-box upper bounds, impossible with real
+#: people; SPEC decision 19): labelled so in every table, help text and doc, and left out where
+#: only the people's answers exist (a log, the approach study).
+READS_HIDDEN_MODEL = ("oracle",)
 
 
 def config_class(name: str) -> type:

@@ -1,10 +1,17 @@
 """One learning run, as ``torchprox learn`` runs it: :func:`learn`.
 
-A run tunes the robot's model (``thesis-initial``) on a scenario's people (``thesis-truth``,
-their hidden model) with one trainer, and writes to ``out``:
+A run tunes the robot's model (``thesis-initial``) on a scenario's simulated people (hidden
+model ``thesis-truth`` or ``truth``; noise ``noise`` and ``flip``, SPEC decision 17) with one
+learner, which is given a :class:`~torchprox.feedback.SimulatedFeedback` source and nothing else
+(SPEC decision 19), and writes to ``out``:
+
+* ``feedback.csv``: every interaction of the run (:mod:`torchprox.interactions`), rewritten
+  atomically with each checkpoint, so that the run can be refitted offline (``torchprox fit``);
 
 * ``tb/``: TensorBoard events under fixed tag namespaces: ``reward/`` (R of eq. 4.4), ``social_map_error/``,
-  ``ID/``, ``UD/``, ``dL/``, ``loss/``, ``exploration/`` and ``mf/<input>/<term>/<parameter>`` for
+  ``ID/``, ``UD/``, ``dL/``, ``fis_gap/`` (the experimenter's measures, made with the hidden model
+  that the learner never sees), ``loss/``, ``feedback/`` (answers and interactions so far),
+  ``exploration/`` and ``mf/<input>/<term>/<parameter>`` for
   every MF parameter; the MF plots as figures (``mf/plot``, first and last iteration); the
   resolved config as text, and as hparams with the final measures;
 * ``config.json`` (the resolved settings) and ``checkpoint.pt``, written before anything else,
@@ -30,8 +37,10 @@ their hidden model) with one trainer, and writes to ``out``:
 Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.tabular`), ``"dqn"`` and ``"ac"``
 (:mod:`trainers.deep`, TorchRL; they step in whole episodes, so their iteration count is rounded
 up to a whole number of episodes, 30 steps each by default: 100 asked run 120, and the run says
-so), all 5,000 iterations by default; ``"gradient"`` (:mod:`trainers.gradient`, stops by
-itself at convergence, at most 100).
+so), all 5,000 iterations by default (5 interactions each on the default scenario);
+``"gradient"`` (:mod:`trainers.gradient`, the maximum-likelihood fit of the answers, 20 episodes
+of 5 interactions by default); ``"oracle"`` (:mod:`trainers.oracle`, READS THE HIDDEN MODEL, an
+upper bound: stops by itself at convergence, at most 100 steps, and asks nobody).
 """
 
 from __future__ import annotations
@@ -52,6 +61,8 @@ import torch
 
 from torchprox import atomic_path, atomic_write_text, export_model, read_json
 from torchprox.errors import FileFormatError, Interrupted, InvalidInputError, OutputExistsError
+from torchprox.feedback import Noise, SimulatedFeedback, SimulatedPeople
+from torchprox.interactions import InteractionLog, read_interactions, write_interactions
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, state_of
@@ -68,6 +79,7 @@ __all__ = [
     "json_safe",
     "learn",
     "learning_time",
+    "load_truth",
     "planned_iterations",
     "quiet_torchrl",
     "read_checkpoint",
@@ -83,8 +95,9 @@ _CHECKPOINT_FORMAT = "torchprox.learn-checkpoint"
 _SUMMARY = "summary.json"
 #: Everything a run writes into its folder. A folder holding any of them holds a run: a new run
 #: refuses it (``overwrite`` deletes exactly these first), ``resume`` continues it.
-OUTPUTS = (_CHECKPOINT, "config.json", _SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "maps.png",
-           "memberships.png", "curves.png", "tb")
+_FEEDBACK = "feedback.csv"
+OUTPUTS = (_CHECKPOINT, "config.json", _SUMMARY, _FEEDBACK, "model.json", "model.fll", "model.fcl", "model.onnx",
+           "maps.png", "memberships.png", "curves.png", "tb")
 
 
 @dataclass(frozen=True)
@@ -109,6 +122,11 @@ class LearnConfig:
             write there.
         options: the learner's settings: fields of its ``Config`` (:mod:`trainers.config`;
             :func:`~trainers.learner.settable_fields`).
+        truth: the simulated people's hidden model: a model file (``.json``, a SocialModel), or
+            None for ``thesis-truth``. No learner but ``oracle`` reads it (SPEC decision 19).
+        noise: sd of the log of each trial's factor on the people's boundaries (SPEC decision 17;
+            default 0.10; 0 with ``flip`` 0 is noise-free).
+        flip: probability that a person's answer is replaced by a neighbouring one (default 0.05).
     """
 
     trainer: str = "gradient"
@@ -121,6 +139,9 @@ class LearnConfig:
     checkpoint_every: int = 500
     cache_dir: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
+    truth: str | None = None
+    noise: float = 0.10
+    flip: float = 0.05
 
     def __post_init__(self) -> None:
         if self.resume and self.overwrite:
@@ -137,8 +158,31 @@ class LearnConfig:
         c.text("out")
         if self.cache_dir is not None:
             c.text("cache_dir")
+        if self.truth is not None:
+            c.text("truth")
+        object.__setattr__(self, "noise", c.number("noise", lo=0.0, hi=1.0))
+        object.__setattr__(self, "flip", c.number("flip", lo=0.0, hi=0.5))
         if not isinstance(self.options, dict) or not all(isinstance(k, str) for k in self.options):
             raise c.fail("options", "a dict of setting name -> value")
+
+
+def load_truth(path: str | None) -> SocialModel:
+    """The simulated people's hidden model: ``thesis-truth`` (float64) for None, else the
+    :class:`~torchprox.social.SocialModel` of a model file (``torchprox.load_model``), in float64.
+
+    Raises:
+        InvalidInputError: the file holds a SocialFIS alone (the people need a whole model).
+        FileFormatError: the file is not a valid model file.
+    """
+    from torchprox import load_model
+
+    if path is None:
+        return SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    model = load_model(path)
+    if not isinstance(model, SocialModel):
+        raise InvalidInputError(f"--truth {path}: holds a {type(model).__name__}; the people's hidden model must be "
+                                "a SocialModel (export_model(model, 'truth.json') of a SocialModel)")
+    return model.to(torch.float64)
 
 
 def learning_time(curve, final: float | None = None, iterations=None) -> int:
@@ -178,22 +222,29 @@ def _mf_scalars(model: SocialModel) -> dict[str, float]:
     return out
 
 
-def _measures(reward: FeedbackReward, learner) -> dict[str, float]:
+def _measures(reward: FeedbackReward, learner, gaps: dict[int, float], last: bool = False) -> dict[str, float]:
     """The task's measures of the learner's current model (the experimenter's view: they use the
-    people's hidden model): from the reward memo when the model is a grid state (every
-    iteration), else the social-map error every iteration and a full task plan every 10
-    iterations and at the end; and the ``*/visited`` reward of where an exploring walk stands."""
+    people's hidden model, and no learner sees them): from the reward memo when the model is a
+    grid state (every iteration), else the social-map error every iteration and a full task plan
+    every 10 iterations and at the run's ``last`` one; the FIS gap (``fis_gap/value``, memoised per grid state
+    in ``gaps``); and the ``*/visited`` reward of where an exploring walk stands."""
     out: dict[str, float] = {}
+    state = learner.grid_state
+    if state is None:
+        out["fis_gap/value"] = fis_gap(learner.model, reward.truth)
+    else:
+        if state not in gaps:
+            gaps[state] = fis_gap(learner.model, reward.truth)
+        out["fis_gap/value"] = gaps[state]
     walk = learner.walk_state
     if walk is not None:
         rec = reward(walk)
         out.update({"reward/visited": rec.reward, "social_map_error/visited": rec.social_map_error})
-    state = learner.grid_state
     if state is not None:
         rec = reward(state)
     else:
         out["social_map_error/E"] = reward.social_map_error(learner.model)
-        if learner.iteration % 10 and not learner.done:
+        if learner.iteration % 10 and not (learner.done or last):
             return out
         rec = reward.evaluate_model(learner.model)
     out.update({"reward/R": rec.reward, "social_map_error/E": rec.social_map_error, "ID/value": rec.interaction_degree,
@@ -216,8 +267,8 @@ def quiet_torchrl() -> None:
 def planned_iterations(trainer: str, iterations: int | None = None, options: dict[str, Any] | None = None) -> int:
     """How many iterations a run of ``trainer`` asked for ``iterations`` (None: the default) takes
     at most (the learner's ``planned``): dqn and ac round up to whole batches (episodes of
-    ``episode_length`` steps, 30 by default); the gradient learner stops at its ``max_iterations``
-    (100) or earlier, at convergence."""
+    ``episode_length`` steps, 30 by default); the gradient learner runs its ``max_iterations``
+    episodes (20); the oracle stops at its ``max_iterations`` (100) or earlier, at convergence."""
     check_choice("trainer", trainer, tuple(LEARNERS))
     cls = LEARNERS[trainer]
     return cls.planned(cls.configure(0, options or {}), iterations)
@@ -266,11 +317,14 @@ def _decode(obj: Any) -> Any:
 
 
 def _save_checkpoint(out: Path, config: LearnConfig, learner, history: list[dict[str, float]], wall: float,
-                     reward: FeedbackReward) -> None:
+                     source: SimulatedFeedback) -> None:
     if learner.uses_reward_cache:
-        reward.save()  # keep the rewards evaluated so far for later runs of the same problem
+        source.experimenter.save()  # keep the rewards evaluated so far for later runs of the same problem
+    # the log first: a checkpoint never counts more interactions than feedback.csv holds
+    write_interactions(source.log, out / _FEEDBACK)
     doc = {"format": _CHECKPOINT_FORMAT, "config": asdict(config) | {"resume": False, "overwrite": False},
-           "learner": _encode(learner.state_dict()), "history": _encode(history), "wall_seconds": float(wall)}
+           "learner": _encode(learner.state_dict()), "history": _encode(history), "wall_seconds": float(wall),
+           "source": _encode(source.state_dict()), "interactions": len(source.log)}
     with atomic_path(out / _CHECKPOINT) as tmp:
         torch.save(doc, tmp)
 
@@ -306,9 +360,12 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
                               f"tensors and plain data, which is refused): {reason[:300]}") from None
     if not isinstance(doc, dict) or doc.get("format") != _CHECKPOINT_FORMAT:
         raise FileFormatError(f"{path}: not a torchprox learn checkpoint (format {_CHECKPOINT_FORMAT!r} expected)")
-    for key, kind in (("config", dict), ("learner", dict), ("history", list), ("wall_seconds", (int, float))):
+    for key, kind in (("config", dict), ("learner", dict), ("history", list), ("wall_seconds", (int, float)),
+                      ("source", dict), ("interactions", int)):
         if not isinstance(doc.get(key), kind) or isinstance(doc.get(key), bool):
             raise FileFormatError(f"{path}: field {key!r} missing or of the wrong type")
+    if doc["interactions"] < 0:
+        raise FileFormatError(f"{path}: field 'interactions' must be an int >= 0")
     if not math.isfinite(doc["wall_seconds"]) or doc["wall_seconds"] < 0:
         raise FileFormatError(f"{path}: field 'wall_seconds' must be a finite number >= 0")
     for i, h in enumerate(doc["history"]):
@@ -323,6 +380,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     except (TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: field 'config': {exc}") from None
     try:
+        doc["source"] = _decode(doc["source"])
         doc["learner"] = _decode(doc["learner"])
     except (TypeError, ValueError, RuntimeError, RecursionError) as exc:  # a tensor numpy cannot hold, ...
         raise FileFormatError(f"{path}: field 'learner': {type(exc).__name__}: {str(exc)[:200]}") from None
@@ -344,7 +402,7 @@ def _plain(obj: Any, depth: int = 0) -> bool:
     return False
 
 
-def _load_checkpoint(out: Path, config: LearnConfig, learner) -> dict[str, Any]:
+def _load_checkpoint(out: Path, config: LearnConfig, learner, source: SimulatedFeedback) -> dict[str, Any]:
     path = out / _CHECKPOINT
     if not path.exists():
         raise InvalidInputError(f"--resume: {out} holds no checkpoint ({_CHECKPOINT}); start the run without --resume")
@@ -366,6 +424,15 @@ def _load_checkpoint(out: Path, config: LearnConfig, learner) -> dict[str, Any]:
                               f"{str(exc)[:300]})") from None
     if learner.iteration != (doc["history"][-1]["iteration"] if doc["history"] else 0):
         raise FileFormatError(f"{path}: field 'history' does not end at the learner's iteration {learner.iteration}")
+    n = doc["interactions"]
+    log = read_interactions(out / _FEEDBACK) if (out / _FEEDBACK).exists() else InteractionLog()
+    if len(log) < n:
+        raise FileFormatError(f"{out / _FEEDBACK}: holds {len(log)} interactions, the checkpoint {n}: the run's "
+                              "feedback log was changed or lost; rerun with --overwrite")
+    try:
+        source.load_state_dict(doc["source"], log[:n])  # rows after the checkpoint are the resumed run's to redo
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: field 'source': malformed ({type(exc).__name__}: {str(exc)[:200]})") from None
     return doc
 
 
@@ -498,14 +565,16 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
 
     out = Path(config.out)
     scenario = load_scenario(config.scenario)
-    truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+    truth = load_truth(config.truth)
     base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     cache_dir = Path(default_cache_dir() if config.cache_dir is None else config.cache_dir)
     uses_cache = LEARNERS[config.trainer].uses_reward_cache
     if uses_cache:
         _check_writable(cache_dir, "the reward cache folder (--cache-dir)")
-    reward = FeedbackReward(scenario, truth=truth, base=base, cache_dir=cache_dir if uses_cache else None)
-    learner = build_learner(config.trainer, reward, seed=config.seed, options=config.options)
+    people = SimulatedPeople(truth, noise=Noise(config.noise, config.flip), seed=config.seed)
+    source = SimulatedFeedback(scenario, people, base=base, cache_dir=cache_dir if uses_cache else None)
+    reward = source.experimenter  # the experimenter's measurements; the learner gets the source only
+    learner = build_learner(config.trainer, source, seed=config.seed, options=config.options)
     asked = config.iterations or learner.default_iterations(learner.config)
     iterations = learner.planned(learner.config, asked)
     _claim(out, config)
@@ -513,7 +582,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     history: list[dict[str, float]] = []
     wall_before = 0.0
     if config.resume:
-        doc = _load_checkpoint(out, config, learner)
+        doc = _load_checkpoint(out, config, learner, source)
         history = list(doc["history"])
         wall_before = float(doc["wall_seconds"])
         state["saved"] = learner.iteration
@@ -528,7 +597,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
                 "reward_cache": str(reward.cache_path) if uses_cache else None, "scenario": scenario.to_dict()}
     t0 = time.perf_counter()
     if not config.resume:  # from here on the folder is a valid run, resumable from iteration 0
-        _save_checkpoint(out, config, learner, history, 0.0, reward)
+        _save_checkpoint(out, config, learner, history, 0.0, source)
         state["saved"] = 0
     atomic_write_text(out / "config.json", json.dumps(resolved, indent=1, default=str) + "\n")
     if iterations != asked:
@@ -561,12 +630,16 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
             bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it",
                        leave=False, file=sys.stderr)
         known0 = len(reward)
+        gaps: dict[int, float] = {}
         continuous = learner.grid_state is None  # a learner's kind: its MFs move off the grid, logged every step
         try:
             with signals_to_flag(flag):
                 while not _finished(learner, iterations):
                     before = learner.iteration
-                    scalars = {**learner.step(), **_measures(reward, learner)}
+                    stepped = learner.step()
+                    scalars = {**stepped, **_measures(reward, learner, gaps, _finished(learner, iterations)),
+                               "feedback/interactions": float(len(source.log)),
+                               "feedback/too_close_total": float(source.log.count("too_close"))}
                     it = learner.iteration
                     history.append({"iteration": it, **scalars})
                     for k, v in scalars.items():
@@ -581,7 +654,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
                             bar.set_postfix_str(f"{len(reward) - known0} new rewards planned", refresh=False)
                     if "signal" in flag:
                         _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
-                                         reward)
+                                         source)
                         state["saved"] = it
                         writer.flush()
                         raise Interrupted(f"{signal_name(flag['signal'])} at iteration {it}: checkpoint written to "
@@ -589,13 +662,13 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
                     if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
                         last_checkpoint = it
                         _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
-                                         reward)
+                                         source)
                         state["saved"] = it
         finally:
             if bar is not None:
                 bar.close()
         wall = wall_before + time.perf_counter() - t0
-        _save_checkpoint(out, config, learner, history, wall, reward)
+        _save_checkpoint(out, config, learner, history, wall, source)
         state["saved"] = learner.iteration
         if learner.iteration == 0:
             say(f"{config.trainer}: nothing to learn, the initial model already meets the stopping rule")
@@ -624,6 +697,9 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
             "means_true": truth.fis.relationship_means.tolist(),
             "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
             "wall_seconds": wall, "reward_cache": str(reward.cache_path) if uses_cache else None,
+            "interactions": len(source.log), "too_close_answers": source.log.count("too_close"),
+            "noise": {"boundary_sd": config.noise, "flip": config.flip}, "truth": config.truth or "thesis-truth",
+            "reads_hidden_model": bool(getattr(LEARNERS[config.trainer], "reads_hidden_model", False)),
         }
         if learner.grid_state is not None:
             summary["final_state"] = state_of(final.means)

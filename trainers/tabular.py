@@ -48,9 +48,10 @@ import torch
 from tensordict import TensorDict
 
 from torchprox.errors import InvalidInputError
+from torchprox.feedback import FeedbackSource
 from torchprox.participants import ApproachFeedback
 from torchprox.social import SocialModel
-from torchprox.tuning import N_ACTIONS, N_STATES, FeedbackReward, greedy_rollout, means_of, set_relationship_means
+from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance
 
 from .config import DEFAULT_ITERATIONS, EXPLORATIONS, TabularConfig
@@ -63,7 +64,8 @@ class TabularLearner:
     """Q- or R-learning (module docstring), as ``config.algorithm`` says; a :class:`~trainers.learner.Learner`.
 
     Args:
-        problem: the :class:`~torchprox.tuning.FeedbackReward` (its memo is shared), or a
+        problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback`, live people, or
+            :class:`~torchprox.feedback.LogFeedback`, a log replayed), or a
             participant's :class:`~torchprox.participants.ApproachFeedback`; the learner steps a
             :class:`~trainers.env.TuningEnv` over it with the config's ``reward_transform``.
         config: a :class:`~trainers.config.TabularConfig`.
@@ -74,7 +76,7 @@ class TabularLearner:
     #: The algorithm a subclass fixes (None: the config's).
     algorithm: ClassVar[str | None] = None
 
-    def __init__(self, problem: FeedbackReward | ApproachFeedback, config: TabularConfig | None = None) -> None:
+    def __init__(self, problem: FeedbackSource | ApproachFeedback, config: TabularConfig | None = None) -> None:
         self.config = TabularConfig(algorithm=self.algorithm or "q") if config is None else config
         check_instance("config", self.config, TabularConfig)
         if self.algorithm is not None and self.config.algorithm != self.algorithm:
@@ -216,7 +218,7 @@ class TabularLearner:
         self.rng.bit_generator.state = sd["rng"]
         self.iteration = int(sd["iteration"])
         s = int(sd["state"])
-        _, raw = self.env.rewards(torch.tensor(s))
+        raw = self.env.rewards(torch.tensor(s))[1] if self.env.memoised else torch.zeros((), dtype=torch.float64)
         self._td = self.env.observe(torch.tensor(s), raw)
         self._td.set("done", torch.zeros(1, dtype=torch.bool))
         self._td.set("terminated", torch.zeros(1, dtype=torch.bool))

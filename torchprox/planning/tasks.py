@@ -51,6 +51,7 @@ import numpy as np
 import torch
 
 from ..costmap import merge_static, social_cost_map
+from ..errors import InvalidInputError
 from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
 from ..validate import check_choice, check_instance, check_int
@@ -70,8 +71,11 @@ __all__ = [
     "START_IN_COLLISION",
     "PlanOutcome",
     "approach_pose",
+    "approach_stops",
     "plan_scenario",
+    "plan_scenario_legs",
     "planning_map",
+    "score_plan",
 ]
 
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
@@ -280,9 +284,57 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
         head = _head_at(robot, pos, yaw)
 
 
+def approach_stops(scenario: Scenario, model: SocialModel, *, robot=None) -> list[tuple[int, tuple[float, float], float,
+                                                                                     np.ndarray]]:
+    """Where the robot stops at each person of a visit or approach task when it plans with
+    ``model``: the approach poses of :func:`plan_scenario`'s legs, without planning the paths
+    between them (the poses do not depend on the paths: each is chosen from the map seen from the
+    previous pose, and the robot faces along the leg it drove).
+
+    Args:
+        scenario: a ``visit`` or ``approach`` scenario.
+        model: the robot's model.
+        robot: the :class:`~torchprox.robot.RobotModel` (default: the shipped robot, float64).
+
+    Returns:
+        One ``(person index, (x, y) m of the base, yaw rad, head floor point (2,) m)`` per person
+        with a free approach pose, in the task's visiting order (a person without one is left
+        out, as :func:`plan_scenario` leaves them unvisited).
+
+    Raises:
+        InvalidInputError: a ``cross`` scenario (it has nobody to approach), or a bad argument.
+    """
+    from ..robot import RobotModel
+
+    check_instance("scenario", scenario, Scenario)
+    check_instance("model", model, SocialModel)
+    if scenario.task == "cross":
+        raise InvalidInputError("a 'cross' scenario approaches nobody: approach_stops needs a visit or approach task")
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), float(robot.footprint().circumscribed_radius))
+    out = []
+    for start, goal, _, person, _ in _legs(model, scenario, robot, inflated, _visit_order(scenario, scenario.start)):
+        if goal is None or person is None:
+            continue
+        yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+        head = _head_at(robot, goal, yaw).detach().cpu().numpy()
+        out.append((int(person), (float(goal[0]), float(goal[1])), float(yaw), head))
+    return out
+
+
 def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
                   seed: int = 0, config: TRRTConfig | None = None, robot=None,
                   cost_weight: float = DEFAULT_COST_WEIGHT, planner: str = "trrt") -> PlanOutcome:
+    """Plan ``scenario``'s task on ``model``'s estimated map (default ``thesis-initial``), score it
+    against ``truth`` (default ``thesis-truth``): :func:`plan_scenario_legs`' outcome alone."""
+    return plan_scenario_legs(scenario, model, truth=truth, seed=seed, config=config, robot=robot,
+                              cost_weight=cost_weight, planner=planner)[0]
+
+
+def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
+                       seed: int = 0, config: TRRTConfig | None = None, robot=None,
+                       cost_weight: float = DEFAULT_COST_WEIGHT,
+                       planner: str = "trrt") -> tuple[PlanOutcome, list[tuple[np.ndarray, np.ndarray]]]:
     """Plan ``scenario``'s task on ``model``'s estimated map (default ``thesis-initial``), score it
     against ``truth`` (default ``thesis-truth``).
 
@@ -294,8 +346,12 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
 
     A plan that fails is returned, not raised: ``success`` False, with
     :attr:`PlanOutcome.failure_kind` and :attr:`PlanOutcome.failure_reason` (module docstring,
-    Failures). :class:`~torchprox.errors.InvalidInputError` is for bad arguments only."""
-    from ..metrics import evaluate_path
+    Failures). :class:`~torchprox.errors.InvalidInputError` is for bad arguments only.
+
+    Returns:
+        ``(outcome, scored)``: the :class:`PlanOutcome`, and for each leg that was planned its
+        ``(path (P, 2) m, head floor point (2,) m at the leg's start)``, what :func:`score_plan`
+        scores the same plan against another truth with (a simulated person's noisy trial)."""
     from ..robot import RobotModel
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
@@ -320,10 +376,7 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
     failures: list[tuple[str, str]] = []
     cost = optimal_cost = 0.0
     success = True
-    ids = np.zeros(len(scenario.people))
-    ud = 0.0
-    min_dist = math.inf
-    intimate = personal = 0.0
+    scored: list[tuple[np.ndarray, np.ndarray]] = []
     rng = np.random.default_rng(seed)
     for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
         where = "leg 1/1 (start to goal)" if person is None else f"leg {len(legs) + 1}/{n_legs} (to person {person})"
@@ -362,23 +415,11 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         paths.append(res.path if res is not None and ok else np.asarray([start, goal], dtype=np.float64))
         optimal.append(ref.path)
         if res is not None and ok and len(scenario.people):
-            m = evaluate_path(res.path, scenario.people, head.detach().cpu().numpy(), truth)
-            ids = np.maximum(ids, m.interaction_degrees)
-            ud += m.unacceptable_degree
-            min_dist = min(min_dist, m.min_distance_m)
-            intimate += m.intimate_fraction * m.length_m
-            personal += m.personal_fraction * m.length_m
+            scored.append((res.path, head.detach().cpu().numpy()))
     seconds = time.perf_counter() - t0
     path = _concat(paths)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if success else math.inf
-    # L_opt: the grid-optimal plan of the same task on the true map (true approach poses); inf
-    # when the truth leaves a person no approach pose (or the start or goal off the grid)
-    true_len = 0.0
-    for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
-        if goal is None or not _inside(grid, start, goal):
-            true_len = math.inf
-            break
-        true_len += plan_grid(merged, grid, start, goal, cost_weight=cost_weight).length_m
+    score = _score(scenario, scored, truth, robot, inflated, order, cost_weight)
     opt = _concat(optimal)
     reason = None
     if failures:
@@ -388,12 +429,78 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
         scenario=scenario.name, task=scenario.task, seed=seed, success=bool(success), path=path, waypoints=waypoints,
         length_m=length, cost=cost if success else math.inf, optimal_path=opt,
         optimal_length_m=float(np.linalg.norm(np.diff(opt, axis=0), axis=1).sum()) if len(opt) > 1 else 0.0,
-        optimal_cost=optimal_cost, true_optimal_length_m=true_len, interaction_degree=float(ids.sum()),
-        unacceptable_degree=ud if success else math.inf, min_distance_m=min_dist,
-        intimate_fraction=intimate / length if success and length > 0 else 0.0,
-        personal_fraction=personal / length if success and length > 0 else 0.0, plan_seconds=seconds, legs=legs,
+        optimal_cost=optimal_cost, plan_seconds=seconds, legs=legs,
         failure_reason=reason, failure_kind=failures[0][0] if failures else None,
-    )
+        **_score_fields(score, success, length),
+    ), scored
+
+
+def _score(scenario: Scenario, scored, truth: SocialModel, robot, inflated: np.ndarray, order: list[int],
+           cost_weight: float) -> tuple[np.ndarray, float, float, float, float, float]:
+    """(per-person ID, UD, min distance, intimate length, personal length, L_opt) of the legs
+    ``scored`` against ``truth``."""
+    from ..metrics import evaluate_path
+
+    ids = np.zeros(len(scenario.people))
+    ud = 0.0
+    min_dist = math.inf
+    intimate = personal = 0.0
+    for leg_path, head in scored:
+        m = evaluate_path(leg_path, scenario.people, head, truth)
+        ids = np.maximum(ids, m.interaction_degrees)
+        ud += m.unacceptable_degree
+        min_dist = min(min_dist, m.min_distance_m)
+        intimate += m.intimate_fraction * m.length_m
+        personal += m.personal_fraction * m.length_m
+    # L_opt: the grid-optimal plan of the same task on the true map (true approach poses); inf
+    # when the truth leaves a person no approach pose (or the start or goal off the grid)
+    grid = scenario.grid()
+    true_len = 0.0
+    for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
+        if goal is None or not _inside(grid, start, goal):
+            true_len = math.inf
+            break
+        true_len += plan_grid(merged, grid, start, goal, cost_weight=cost_weight).length_m
+    return ids, ud, min_dist, intimate, personal, true_len
+
+
+def _score_fields(score, success: bool, length: float) -> dict[str, Any]:
+    ids, ud, min_dist, intimate, personal, true_len = score
+    return {"true_optimal_length_m": true_len, "interaction_degree": float(ids.sum()),
+            "unacceptable_degree": ud if success else math.inf, "min_distance_m": min_dist,
+            "intimate_fraction": intimate / length if success and length > 0 else 0.0,
+            "personal_fraction": personal / length if success and length > 0 else 0.0}
+
+
+def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialModel, *, robot=None,
+               cost_weight: float = DEFAULT_COST_WEIGHT) -> PlanOutcome:
+    """The same plan (:func:`plan_scenario_legs`' ``outcome`` and ``scored`` legs) scored against
+    another ``truth``: ID, UD, the minimum distance, the band fractions and ``L_opt`` (so ``dL``)
+    recomputed, the path and everything the robot planned kept.
+
+    What a simulated person's noisy trial needs (docs/learning.md, "Simulated people"): the
+    robot's plan depends only on its own model, the score on that day's boundaries, so the plan is
+    made once per model and scored once per trial. ``robot`` and ``cost_weight`` must be those
+    the plan was made with (default: the shipped robot, :data:`DEFAULT_COST_WEIGHT`).
+
+    Returns:
+        A new :class:`PlanOutcome`; equal to ``plan_scenario(..., truth=truth)``'s for the same
+        arguments.
+
+    Raises:
+        InvalidInputError: ``truth`` is not a :class:`~torchprox.social.SocialModel`.
+    """
+    import dataclasses
+
+    from ..robot import RobotModel
+
+    check_instance("truth", truth, SocialModel)
+    check_instance("scenario", scenario, Scenario)
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), float(robot.footprint().circumscribed_radius))
+    order = _visit_order(scenario, scenario.start)
+    score = _score(scenario, scored, truth, robot, inflated, order, float(cost_weight))
+    return dataclasses.replace(outcome, **_score_fields(score, outcome.success, outcome.length_m))
 
 
 def _xy(p) -> str:

@@ -1,8 +1,11 @@
-"""The gradient trainer against the learning issue's targets, on the default learning scenario.
+"""The oracle (gradient descent on a surrogate that READS THE HIDDEN MODEL: an upper bound,
+impossible with real people) against its targets, on the default learning scenario.
 
-    .venv/bin/python experiments/gradient_targets.py [--seeds 5]
+    .venv/bin/python experiments/oracle_targets.py [--seeds 5]
 
-Targets: the social-map error down to at most 5 % of its initial value within 100 iterations,
+What a learner that could see inside people's heads reaches; the learner from answers alone is
+experiments/gradient_answers.py. Targets (of the earlier learning issue, when this was the
+gradient trainer): the social-map error down to at most 5 % of its initial value within 100 iterations,
 in under 60 s, with the learned means closer to the true means than the initial ones; and the
 learned FIS closer to the true one over the whole input space. That last measure is the mean
 absolute difference of the lateral spread over 100,000 random (gender, distance 0-8 m,
@@ -20,10 +23,12 @@ import time
 
 import torch
 
+from torchprox.feedback import SimulatedFeedback, SimulatedPeople
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
 from torchprox.tuning import TRUE_MEANS, FeedbackReward, fis_gap
-from trainers.gradient import GradientConfig, GradientLearner
+from trainers.config import OracleConfig
+from trainers.oracle import OracleLearner
 
 TRUE = torch.tensor(TRUE_MEANS, dtype=torch.float64)
 
@@ -46,7 +51,8 @@ def main() -> None:
     for params in ("means", "all"):
         rows = []
         for seed in range(args.seeds):
-            t = GradientLearner(FeedbackReward(s, truth=truth, base=init), GradientConfig(parameters=params, seed=seed))
+            t = OracleLearner(SimulatedFeedback(s, SimulatedPeople(truth), base=init),
+                              OracleConfig(parameters=params, seed=seed))
             t0 = time.perf_counter()
             while not t.done:
                 t.step()

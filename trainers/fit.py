@@ -1,0 +1,260 @@
+"""Learn a model from a feedback log alone, as ``torchprox fit`` does: :func:`fit_log`.
+
+The fit reads two things and nothing else: the log (docs/feedback_log.md) and the robot's own
+starting model (``base``: a model file, or ``thesis-initial``). No hidden model of any person is
+read: a log holds none, and the fit never loads ``thesis-truth``. So the figure shows the base
+beside the fitted model, with no truth.
+
+The fit is the maximum-likelihood fit of the answers (:func:`torchprox.feedback.fit_answers`,
+its defaults for the assumed answer noise, the prior and the learning rate), started from the
+grid search of the three relationship means (:func:`torchprox.feedback.search_means`) when that
+explains the answers better than the base does, and run in chunks of :data:`CHUNK` Adam steps
+(one optimiser throughout, so the chunks are one fit of ``steps`` steps) so that TensorBoard
+and the progress bar follow it.
+
+``fit_log`` writes into ``out``:
+
+* ``model.json`` (the fitted :class:`~torchprox.social.SocialModel`), ``model.fll``,
+  ``model.fcl``, ``model.onnx`` (:func:`torchprox.export_model`);
+* ``memberships.png``: the base's membership functions (dashed) and the fitted ones;
+* ``tb/``: TensorBoard events: ``loss/nll`` (the mean negative log-likelihood of the answers,
+  nats per answer) at step 0 and after each chunk, ``mf/<input>/<term>/<parameter>`` for every MF
+  parameter (``mf/relationship/Fam/mean``, ...), the settings as text and the figure
+  (``mf/plot``);
+* ``summary.json`` last (:data:`SUMMARY_KEYS` and more): a folder without it holds an
+  incomplete fit.
+
+Every file but the TensorBoard events (an append-only stream, as in ``torchprox learn``) is
+written atomically: a temporary file beside the target, renamed over it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchprox import atomic_write_text, export_model
+from torchprox.errors import InvalidInputError, OutputExistsError
+from torchprox.feedback import answer_log_likelihood, fit_answers, search_means, stop_normalised_distance
+from torchprox.interactions import ANSWERS, InteractionLog, read_interactions
+from torchprox.social import SocialModel
+from torchprox.tuning import set_relationship_means
+from torchprox.validate import check_choice, check_int, check_number
+
+__all__ = ["CHUNK", "OUTPUTS", "PARAMETERS", "SUMMARY_KEYS", "fit_log", "load_base"]
+
+#: Adam steps between two TensorBoard points (and progress-bar updates).
+CHUNK = 25
+#: The parameter sets a fit may free: the three relationship means, or every FIS parameter.
+PARAMETERS = ("means", "all")
+_SUMMARY = "summary.json"
+#: Everything :func:`fit_log` writes into ``out``. A folder holding any of them holds a fit: it is
+#: refused unless ``overwrite``, which deletes exactly these first (any other file is kept).
+OUTPUTS = (_SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "memberships.png", "tb")
+#: Keys every ``summary.json`` holds.
+SUMMARY_KEYS = ("log", "interactions", "episodes", "answers", "parameters", "base", "steps", "nll_initial",
+                "nll_final", "means_initial", "means_final", "wall_seconds")
+_RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
+
+
+def load_base(path: str | os.PathLike | None) -> SocialModel:
+    """The robot's starting model: ``thesis-initial`` (float64) for None, else the
+    :class:`~torchprox.social.SocialModel` of a model file (:func:`torchprox.load_model`), in float64.
+
+    Raises:
+        InvalidInputError: the file holds a SocialFIS alone (a fit needs a whole model).
+        FileFormatError: the file is not a valid model file (the message names it).
+    """
+    from torchprox import load_model
+
+    if path is None:
+        return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    model = load_model(path)
+    if not isinstance(model, SocialModel):
+        raise InvalidInputError(f"--base {os.fspath(path)}: holds a {type(model).__name__}; the starting model must "
+                                "be a SocialModel (export_model(model, 'base.json') of a SocialModel)")
+    return model.to(torch.float64)
+
+
+def _nll(model: SocialModel, log: InteractionLog) -> float:
+    """The mean negative log-likelihood (nats per answer) of ``log``'s answers under ``model``, with
+    :func:`~torchprox.feedback.fit_answers`' default answer noise."""
+    with torch.no_grad():
+        z = stop_normalised_distance(model, log.people(model.dtype).to(model.device),
+                                     log.heads(model.dtype).to(model.device))
+        return float(-answer_log_likelihood(z, log.answer_codes().to(model.device)).mean())
+
+
+def _free(model: SocialModel, parameters: str) -> list[torch.Tensor]:
+    """The tensors :func:`~torchprox.feedback.fit_answers` frees for ``parameters`` (the same
+    objects, so that one Adam over them carries on from chunk to chunk)."""
+    if parameters == "means":
+        return [model.fis.inputs["relationship"][t].mean for t in _RELATIONSHIP_TERMS]
+    return list(model.fis.parameters())
+
+
+def _means(model: SocialModel) -> list[float]:
+    """``[Fam, Acq, Str]``: the relationship means."""
+    return [float(v) for v in model.fis.relationship_means.detach().cpu()]
+
+
+def _mf_scalars(model: SocialModel) -> dict[str, float]:
+    """``mf/<input>/<term>/<parameter>`` -> value for every MF parameter (as ``torchprox learn`` logs them)."""
+    out: dict[str, float] = {}
+    spec = model.fis.spec()
+    for var in [*spec["inputs"], {**spec["output"], "name": "lateral_spread"}]:
+        for term, s in var["terms"].items():
+            for k, v in s.items():
+                if k != "type":
+                    out[f"mf/{var['name']}/{term}/{k}"] = float(v)
+    return out
+
+
+def _claim(out: Path, overwrite: bool) -> None:
+    """Refuse an ``out`` that holds a fit's files unless ``overwrite``; with it, delete exactly
+    those (summary.json first, so that a folder stopped half-way reads as incomplete)."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {str(out)!r} is a file, not a folder")
+    present = [name for name in OUTPUTS if (out / name).exists() or (out / name).is_symlink()]
+    if present and not overwrite:
+        listed = ", ".join(present[:3]) + (f" and {len(present) - 3} more" if len(present) > 3 else "")
+        raise OutputExistsError(f"{out} already holds a fit ({listed}): pass --overwrite to replace it, or choose "
+                                "another --out")
+    for name in present:
+        p = out / name
+        shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+
+
+def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str = "means",
+            base: str | os.PathLike | None = None,
+            steps: int = 500, overwrite: bool = False, progress: bool = True,
+            prior_sd: float = 0.1) -> dict[str, Any]:
+    """Fit the robot's model to the answers of a feedback log and write it to ``out`` (module docstring).
+
+    Args:
+        log: the feedback log file (docs/feedback_log.md; at least one interaction).
+        out: the output folder (created if needed).
+        parameters: ``"means"`` (the three relationship means) or ``"all"`` (every FIS parameter,
+            with :func:`~torchprox.feedback.fit_answers`' Gaussian prior centred on the start).
+        base: the starting model's file (a SocialModel ``.json``), or None for ``thesis-initial``.
+        steps: Adam steps in all (int >= 0; 0: the start alone), run in chunks of :data:`CHUNK`.
+        overwrite: replace the files of an earlier fit in ``out`` (:data:`OUTPUTS`; nothing else is
+            touched); without it such a folder is refused.
+        progress: a progress bar and one line per phase on stderr.
+        prior_sd: the prior's sd (raw parameter units, > 0), ``"all"`` only.
+
+    Returns:
+        The summary (as written to ``summary.json``): :data:`SUMMARY_KEYS` -- ``log`` (the path),
+        ``interactions``, ``episodes``, ``answers`` (count per answer), ``parameters``, ``base``
+        (the file or ``"thesis-initial"``), ``steps``, ``nll_initial`` (the base's mean negative
+        log-likelihood, nats per answer), ``nll_final``, ``means_initial`` (the base's relationship
+        means, Fam, Acq, Str), ``means_final``, ``wall_seconds`` (s) -- and ``start`` (``"search"``
+        or ``"base"``), ``search_means``, ``nll_search``, ``means_start``, ``nll_start``,
+        ``prior_sd``, ``chunk``; the returned dict also holds ``written`` (the paths).
+
+    Raises:
+        FileFormatError: the log or the base file is unreadable or wrong (the message names the
+            file, and for a log the row and the field).
+        InvalidInputError: an empty log, a bad setting, or an ``out`` that is a file or cannot be written.
+        OutputExistsError: ``out`` holds an earlier fit's files and ``overwrite`` is False.
+    """
+    from torch.utils.tensorboard import SummaryWriter
+
+    from torchprox.plotting import plot_model_memberships, save_figure
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    check_choice("parameters", parameters, PARAMETERS)
+    steps = check_int("steps", steps, at_least=0)
+    prior_sd = check_number("prior_sd", prior_sd, lo=0.0, lo_open=True)
+    t0 = time.perf_counter()
+    log_path = Path(os.fspath(log))
+    out = Path(os.fspath(out))
+    records = read_interactions(log_path)
+    if not len(records):
+        raise InvalidInputError(f"{log_path}: the feedback log holds no interactions (a header alone): nothing to fit")
+    base_model = load_base(base)
+    _claim(out, overwrite)  # only after the inputs are known to be good: a bad log deletes nothing
+
+    nll_initial = _nll(base_model, records)
+    say(f"searching the relationship means on a grid for a start ({len(records)} answers) ...")
+    found, nll_search = search_means(base_model, records)
+    if nll_search < nll_initial:
+        model, start = set_relationship_means(base_model, found), "search"
+    else:
+        model, start = copy.deepcopy(base_model), "base"
+    centre = copy.deepcopy(model)  # the prior's centre ("all"): the start, as one fit_answers call would take it
+    nll_start = _nll(model, records)
+    means_start = _means(model)
+    settings = {"log": str(log_path), "parameters": parameters,
+                "base": "thesis-initial" if base is None else os.fspath(base), "steps": steps,
+                "prior_sd": prior_sd, "chunk": CHUNK}
+    out.mkdir(parents=True, exist_ok=True)
+    writer = SummaryWriter(str(out / "tb"))
+    bar = None
+    nll_final = nll_start
+    try:
+        writer.add_text("settings", "```\n" + json.dumps(settings, indent=1) + "\n```", 0)
+        writer.add_scalar("loss/nll", nll_start, 0)
+        for k, v in _mf_scalars(model).items():
+            writer.add_scalar(k, v, 0)
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=steps, desc=f"fit {parameters}", unit="step", leave=False, file=sys.stderr)
+        opt = torch.optim.Adam(_free(model, parameters), lr=0.03)  # fit_answers' default rate
+        done = 0
+        while done < steps:
+            n = min(CHUNK, steps - done)
+            result = fit_answers(model, records, parameters=parameters, prior=centre, prior_sd=prior_sd, steps=n,
+                                 lr=0.03, optimizer=opt)
+            done += n
+            nll_final = float(result["nll"])
+            writer.add_scalar("loss/nll", nll_final, done)
+            for k, v in _mf_scalars(model).items():
+                writer.add_scalar(k, v, done)
+            if bar is not None:
+                bar.update(n)
+                bar.set_postfix_str(f"nll {nll_final:.4f}", refresh=False)
+        if bar is not None:
+            bar.close()
+            bar = None
+        figure = plot_model_memberships(base_model.fis, model.fis, None,
+                                        labels=(f"base ({settings['base']})", "fitted", ""),
+                                        title=f"Membership functions: base and fitted to {len(records)} answers")
+        writer.add_figure("mf/plot", figure, steps, close=False)
+    finally:
+        if bar is not None:
+            bar.close()
+        writer.close()
+    say("writing the fitted model (.json, .fll, .fcl, .onnx) and memberships.png ...")
+    try:
+        written = [export_model(model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
+    except BaseException:
+        import matplotlib.pyplot as plt
+
+        plt.close(figure)
+        raise
+    written.append(save_figure(figure, out / "memberships.png"))  # closes the figure
+    summary: dict[str, Any] = {
+        "log": str(log_path), "interactions": len(records), "episodes": len(records.episodes()),
+        "answers": {a: records.count(a) for a in ANSWERS}, "parameters": parameters, "base": settings["base"],
+        "steps": steps, "nll_initial": nll_initial, "nll_final": nll_final, "means_initial": _means(base_model),
+        "means_final": _means(model), "wall_seconds": time.perf_counter() - t0, "start": start,
+        "search_means": list(found),
+        "nll_search": nll_search, "means_start": means_start, "nll_start": nll_start, "prior_sd": prior_sd,
+        "chunk": CHUNK, "nll_unit": "nats per answer (mean negative log-likelihood)",
+    }
+    # summary.json last: its presence says the fit is complete
+    written.insert(0, atomic_write_text(out / _SUMMARY, json.dumps(summary, indent=1, allow_nan=False) + "\n"))
+    return {**summary, "written": [str(p) for p in written]}
