@@ -49,6 +49,8 @@ from torchprox.social import SocialModel
 from torchprox.tuning import set_relationship_means
 from torchprox.validate import check_choice, check_int, check_number
 
+from .run import load_social_model
+
 __all__ = ["CHUNK", "OUTPUTS", "PARAMETERS", "SUMMARY_KEYS", "fit_log", "load_base"]
 
 #: Adam steps between two TensorBoard points (and progress-bar updates).
@@ -67,21 +69,14 @@ _RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
 
 def load_base(path: str | os.PathLike | None) -> SocialModel:
     """The robot's starting model: ``thesis-initial`` (float64) for None, else the
-    :class:`~torchprox.social.SocialModel` of a model file (:func:`torchprox.load_model`), in float64.
+    :class:`~torchprox.social.SocialModel` of a model file, in float64
+    (:func:`trainers.run.load_social_model`).
 
     Raises:
         InvalidInputError: the file holds a SocialFIS alone (a fit needs a whole model).
         FileFormatError: the file is not a valid model file (the message names it).
     """
-    from torchprox import load_model
-
-    if path is None:
-        return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-    model = load_model(path)
-    if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"--base {os.fspath(path)}: holds a {type(model).__name__}; the starting model must "
-                                "be a SocialModel (export_model(model, 'base.json') of a SocialModel)")
-    return model.to(torch.float64)
+    return load_social_model(path, preset="thesis-initial", option="--base", role="the starting model")
 
 
 def _nll(model: SocialModel, log: InteractionLog) -> float:

@@ -79,6 +79,7 @@ __all__ = [
     "json_safe",
     "learn",
     "learning_time",
+    "load_social_model",
     "load_truth",
     "planned_iterations",
     "quiet_torchrl",
@@ -166,23 +167,30 @@ class LearnConfig:
             raise c.fail("options", "a dict of setting name -> value")
 
 
-def load_truth(path: str | None) -> SocialModel:
-    """The simulated people's hidden model: ``thesis-truth`` (float64) for None, else the
-    :class:`~torchprox.social.SocialModel` of a model file (``torchprox.load_model``), in float64.
+def load_social_model(path, *, preset: str, option: str, role: str) -> SocialModel:
+    """A :class:`~torchprox.social.SocialModel` in float64: the ``preset``'s for ``path`` None,
+    else a model file's (``torchprox.load_model``). ``option`` and ``role`` name the command-line
+    option and what the model is for, in the message when the file holds a SocialFIS alone.
 
     Raises:
-        InvalidInputError: the file holds a SocialFIS alone (the people need a whole model).
-        FileFormatError: the file is not a valid model file.
+        InvalidInputError: the file holds a SocialFIS alone (a whole model is needed).
+        FileFormatError: the file is not a valid model file (the message names it).
     """
     from torchprox import load_model
 
     if path is None:
-        return SocialModel.from_preset("thesis-truth", dtype=torch.float64)
+        return SocialModel.from_preset(preset, dtype=torch.float64)
     model = load_model(path)
     if not isinstance(model, SocialModel):
-        raise InvalidInputError(f"--truth {path}: holds a {type(model).__name__}; the people's hidden model must be "
-                                "a SocialModel (export_model(model, 'truth.json') of a SocialModel)")
+        raise InvalidInputError(f"{option} {os.fspath(path)}: holds a {type(model).__name__}; {role} must be a "
+                                "SocialModel (export_model(model, 'model.json') of a SocialModel)")
     return model.to(torch.float64)
+
+
+def load_truth(path: str | None) -> SocialModel:
+    """The simulated people's hidden model: ``thesis-truth`` (float64) for None, else the
+    :class:`~torchprox.social.SocialModel` of a model file (:func:`load_social_model`)."""
+    return load_social_model(path, preset="thesis-truth", option="--truth", role="the people's hidden model")
 
 
 def learning_time(curve, final: float | None = None, iterations=None) -> int:
@@ -427,8 +435,8 @@ def _load_checkpoint(out: Path, config: LearnConfig, learner, source: SimulatedF
     n = doc["interactions"]
     log = read_interactions(out / _FEEDBACK) if (out / _FEEDBACK).exists() else InteractionLog()
     if len(log) < n:
-        raise FileFormatError(f"{out / _FEEDBACK}: holds {len(log)} interactions, the checkpoint {n}: the run's "
-                              "feedback log was changed or lost; rerun with --overwrite")
+        raise FileFormatError(f"{path}: field 'interactions': the checkpoint counts {n}, but {out / _FEEDBACK} "
+                              f"holds {len(log)}: the run's feedback log was changed or lost; rerun with --overwrite")
     try:
         source.load_state_dict(doc["source"], log[:n])  # rows after the checkpoint are the resumed run's to redo
     except (KeyError, TypeError, ValueError) as exc:
