@@ -24,7 +24,8 @@ _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_fra
 _STEPS = {"q": 6, "r": 6, "dqn": 3, "ac": 3, "gradient": 3}
 
 
-@pytest.mark.parametrize("name", [n for n in LEARNERS if n != "oracle"])
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("dqn", "ac") else n
+                                  for n in LEARNERS if n != "oracle"])
 def test_a_learner_learns_the_same_from_the_log_of_its_own_run(name, tmp_path):
     scenario = visit_group(2)
     live = SimulatedFeedback(scenario, SimulatedPeople(seed=5))  # the default noise

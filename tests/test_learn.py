@@ -41,6 +41,7 @@ def test_learning_time_follows_spec():
         learning_time([1, 2], iterations=[0])
 
 
+@pytest.mark.slow
 def test_gradient_run_learns_from_answers_and_writes_everything(tmp_path, cache):
     """A short `learn --trainer gradient` (6 episodes, 30 interactions, default noise): every output,
     the interactions in feedback.csv, and the model moved toward the truth; the full default run's
@@ -203,6 +204,7 @@ def test_actor_critic_run_resumes_exactly(tmp_path, cache):
     assert resumed["iterations"] == 40 and resumed["exploration_rate"] > 0
 
 
+@pytest.mark.slow
 def test_compare_runs_every_learner_on_the_same_people(tmp_path, cache):
     out = tmp_path / "cmp"
     assert main(["compare", "--trainers", "q,gradient,oracle", "--seeds", "1", "--interactions", "10", "--out",

@@ -22,7 +22,7 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.feedback import SimulatedFeedback, SimulatedPeople
+from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
 from trainers import run as run_mod
 from trainers.cli import build_parser, main
 from trainers.learner import LEARNERS, build_learner
@@ -427,7 +427,8 @@ def test_every_trainer_runs_on_every_scenario_it_accepts(name, tmp_path):
 
     scenario = tp.scenarios.builtin_scenario(name)
     base = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-    source = SimulatedFeedback(scenario, SimulatedPeople(), base=base)  # one in-memory memo for the trainers
+    # noise-free people: each RL reward is the state's memoised one, not an episode scored per step
+    source = SimulatedFeedback(scenario, SimulatedPeople(noise=NOISE_FREE), base=base)
     reward = source.experimenter
     for trainer in LEARNERS:
         learner = build_learner(trainer, source, options=_TINY[trainer])
