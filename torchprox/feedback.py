@@ -64,6 +64,7 @@ import torch
 from .errors import InvalidInputError
 from .interactions import ANSWERS, Interaction, InteractionLog
 from .metrics import INTERACTION_THRESHOLD, threshold_radius
+from .metrics import reward as eq_4_4
 from .scenarios import Scenario
 from .social import PRIVATE_THRESHOLD, SocialModel
 from .validate import FieldChecks, check_choice, check_instance, check_int, check_number
@@ -604,28 +605,21 @@ class SimulatedFeedback:
 
         s = check_state(state)
         people = self.scenario.people.to(torch.float64)
+        if s not in self._stops:  # the approach poses depend on the state only
+            self._stops[s] = approach_stops(self.scenario, set_relationship_means(self.base, means_of(s)),
+                                            robot=self.robot)
+        stops = self._stops[s]
         if self.people.noise.free:
             r = self._reward(s).reward
-            if s not in self._stops:
-                self._stops[s] = approach_stops(self.scenario, set_relationship_means(self.base, means_of(s)),
-                                                robot=self.robot)
-            stops = self._stops[s]
             scales = np.ones(people.shape[0])
         else:
             outcome, legs = self._reward.plan(s)
-            if s not in self._stops:
-                self._stops[s] = approach_stops(self.scenario, set_relationship_means(self.base, means_of(s)),
-                                                robot=self.robot)
-            stops = self._stops[s]
             scales = self.people.trial_scales(people.shape[0])
+            r = 0.0
             if outcome.success:
                 day = score_plan(outcome, legs, self.scenario, self._reward.truth.with_spread_scale(scales),
                                  robot=self.robot, cost_weight=self._reward.cost_weight)
-                from .metrics import reward as eq_4_4
-
                 r = float(eq_4_4(day.interaction_degree, day.unacceptable_degree, day.dl, **self._reward.weights))
-            else:
-                r = 0.0
         rows = []
         if stops:
             idx = [p for p, _, _, _ in stops]
