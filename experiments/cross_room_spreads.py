@@ -62,9 +62,11 @@ STYLE = {"fuzzy-initial": ("k", "-"), "fuzzy-true": ("0.5", "--"), "common-small
          "common-large": ("tab:blue", "-")}
 RAW_COLUMNS = ("sweep", "n_men", "n_familiar", "estimator", "seed", "success", "length_m",
                "unacceptable_degree", "interaction_degree", "min_distance_m", "dl_m", "cost", "grid_cost",
-               "grid_length_m", "grid_unacceptable_degree", "plan_seconds")
+               "grid_length_m", "grid_unacceptable_degree", "plan_seconds", "spl", "min_person_distance_m",
+               "min_body_clearance_m", "space_compliance", "personal_fraction", "heading_change_rad")
 METRICS = ("length_m", "unacceptable_degree", "interaction_degree", "min_distance_m", "dl_m", "cost_ratio",
-           "grid_length_m", "grid_unacceptable_degree")
+           "grid_length_m", "grid_unacceptable_degree", "spl", "min_person_distance_m", "min_body_clearance_m",
+           "space_compliance", "personal_fraction", "heading_change_rad")
 
 
 class CommonSpreadModel(SocialModel):
@@ -135,7 +137,10 @@ def _plan(job: tuple[str, int, int, str, int]) -> dict:
             "success": o.success, "length_m": o.length_m, "unacceptable_degree": o.unacceptable_degree,
             "interaction_degree": o.interaction_degree, "min_distance_m": o.min_distance_m, "dl_m": o.dl,
             "cost": o.cost, "grid_cost": o.optimal_cost, "grid_length_m": o.optimal_length_m,
-            "grid_unacceptable_degree": g.unacceptable_degree, "plan_seconds": o.plan_seconds}
+            "grid_unacceptable_degree": g.unacceptable_degree, "plan_seconds": o.plan_seconds, "spl": o.spl,
+            "min_person_distance_m": o.min_person_distance_m, "min_body_clearance_m": o.min_body_clearance_m,
+            "space_compliance": o.space_compliance, "personal_fraction": o.personal_fraction,
+            "heading_change_rad": o.heading_change_rad}
 
 
 def _csv(rows: list[dict], columns) -> str:
@@ -235,6 +240,27 @@ def print_summary(summary: list[dict]) -> None:
               f"{s['grid_unacceptable_degree_mean']:>7.4f}")
 
 
+def markdown_tables(summary: list[dict]) -> str:
+    """The two sweeps as the Markdown tables of docs/cross_room.md (mean +- sample std over the
+    successful seeds; the grid-optimal columns are one deterministic plan)."""
+    head = ("| {what} | estimator | T-RRT length m | T-RRT UD | SPL | closest person m | personal band | turning rad "
+            "| grid-optimal length m | grid-optimal UD |\n|---|---|---|---|---|---|---|---|---|---|\n")
+    short = {"fuzzy-initial": "fuzzy, initial (thesis-initial)", "fuzzy-true": "fuzzy, learned/true (thesis-truth)",
+             "common-small": "common small", "common-large": "common large"}
+    out = []
+    for sweep, what in (("men", "men"), ("familiar", "familiar")):
+        lines = [head.format(what=what)]
+        for s in (x for x in summary if x["sweep"] == sweep):
+            def ms(m: str, p: int, s: dict = s) -> str:
+                return f"{float(s[m + '_mean']):.{p}f} ± {float(s[m + '_std']):.{p}f}"
+            lines.append(f"| {s['count']} | {short[s['estimator']]} | {ms('length_m', 3)} | "
+                         f"{ms('unacceptable_degree', 4)} | {ms('spl', 3)} | {ms('min_person_distance_m', 3)} | "
+                         f"{ms('personal_fraction', 3)} | {ms('heading_change_rad', 2)} | "
+                         f"{float(s['grid_length_m_mean']):.3f} | {float(s['grid_unacceptable_degree_mean']):.4f} |\n")
+        out.append("".join(lines))
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="T-RRT seeds per sweep point and estimator")
@@ -254,6 +280,7 @@ def main() -> None:
     if args.replot:
         summary = read_summary(out / "summary.csv")
         write_figures(summary, small, large, out)
+        atomic_write_text(out / "tables.md", markdown_tables(summary))
         print_summary(summary)
         return
     jobs = [(sw, nm, nf, est, seed) for sw, nm, nf in sweep_points() for est in ESTIMATORS
@@ -276,10 +303,11 @@ def main() -> None:
     summary = summarise(rows)
     atomic_write_text(out / "cross_room.csv", _csv(rows, RAW_COLUMNS))
     atomic_write_text(out / "summary.csv", _csv(summary, list(summary[0])))
+    atomic_write_text(out / "tables.md", markdown_tables(summary))
     write_figures(summary, small, large, out)
     failed = sum(not r["success"] for r in rows)
     print(f"done: {len(rows)} plans in {wall:.0f} s wall ({failed} failed); wrote {out}/cross_room.csv, summary.csv, "
-          f"fig_3_8_men.png, fig_3_9_familiar.png")
+          f"tables.md, fig_3_8_men.png, fig_3_9_familiar.png")
     print_summary(summary)
 
 

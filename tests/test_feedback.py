@@ -35,7 +35,8 @@ TRUE_STATE = state_of(TRUE_MEANS)
 MEAN_NAMES = tuple(f"fis.inputs.relationship.{t}.mean" for t in ("Fam", "Acq", "Str"))
 SHIPPED_HEAD_OFFSET = (-0.038, 0.0)  # m, the shipped robot's head floor point in its base frame (about)
 OUTCOME_FIELDS = ("success", "length_m", "true_optimal_length_m", "dl", "interaction_degree", "unacceptable_degree",
-                  "min_distance_m", "intimate_fraction", "personal_fraction")
+                  "min_distance_m", "intimate_fraction", "personal_fraction", "social_fraction", "space_compliance",
+                  "min_person_distance_m", "min_body_clearance_m", "spl")
 
 
 def truth_model() -> SocialModel:

@@ -141,7 +141,8 @@ def test_far_path_scores_zero(truth):
     path = np.array([[-10.0, 20.0], [10.0, 20.0], [10.0, 30.0]])
     m = evaluate_path(path, people, ROBOT, truth)
     assert m.interaction_degree == 0.0 and m.unacceptable_degree == 0.0
-    assert m.intimate_fraction == 0.0 and m.personal_fraction == 0.0
+    assert m.intimate_fraction == 0.0 and m.personal_fraction == 0.0 and m.social_fraction == 0.0
+    assert m.space_compliance == 0.0
     assert m.interaction_degrees.shape == (2,) and m.unacceptable_degrees.shape == (2,)
 
 
@@ -173,24 +174,80 @@ def test_perception_range_from_robot_start(truth):
         assert evaluate_path(path, people, robot, truth).min_normalised_distances[0] == pytest.approx(0.8 / s)
 
 
-def test_zone_fractions_hand_computed(truth):
+def test_band_fractions_hand_computed(truth):
+    """HuNavSim's bands by the nearest person: intimate < 0.45 m, personal 0.45-1.2 m, social 1.2-3.6 m."""
     people = _person()
     path = np.array([[-2.0, 0.3], [2.0, 0.3]])
     m = evaluate_path(path, people, ROBOT, truth)
-    assert m.intimate_fraction == pytest.approx(2 * math.sqrt(0.46**2 - 0.09) / 4.0)
-    assert m.personal_fraction == pytest.approx(2 * math.sqrt(1.22**2 - 0.09) / 4.0)
+    chord = {r: 2 * math.sqrt(r**2 - 0.09) for r in (0.45, 0.5, 1.2)}
+    assert m.intimate_fraction == pytest.approx(chord[0.45] / 4.0)
+    assert m.personal_fraction == pytest.approx((chord[1.2] - chord[0.45]) / 4.0)
+    assert m.social_fraction == pytest.approx((4.0 - chord[1.2]) / 4.0)  # the whole path is within 3.6 m
+    assert m.space_compliance == pytest.approx(chord[0.5] / 4.0)
     # two people whose intimate zones overlap: the union counts once
     two = np.concatenate([_person(), _person(x=0.5)])
     path = np.array([[-2.0, 0.0], [0.0, 0.0], [2.5, 0.0]])
     m = evaluate_path(path, two, ROBOT, truth)
-    assert m.intimate_fraction == pytest.approx((0.96 + 0.46) / 4.5)
-    np.testing.assert_allclose(m.intimate_fractions, [0.92 / 4.5, 0.92 / 4.5])
-    assert m.personal_fraction == pytest.approx((1.72 + 1.22) / 4.5)
-    assert zone_fraction(path, two, 0.46) == pytest.approx(m.intimate_fraction)
+    assert m.intimate_fraction == pytest.approx(1.4 / 4.5)  # -0.45 .. 0.95
+    np.testing.assert_allclose(m.intimate_fractions, [0.9 / 4.5, 0.9 / 4.5])
+    assert m.personal_fraction == pytest.approx((2.9 - 1.4) / 4.5)  # -1.2 .. 1.7, less the intimate part
+    assert m.social_fraction == pytest.approx((4.5 - 2.9) / 4.5)
+    assert m.intimate_fraction + m.personal_fraction + m.social_fraction == pytest.approx(1.0)
+    assert zone_fraction(path, two, 0.45) == pytest.approx(m.intimate_fraction)
     assert zone_fraction(path, two[:, :2], 10.0) == pytest.approx(1.0)
     # a zero-length path counts whether its point is inside
-    assert zone_fraction(np.array([[0.2, 0.0]]), two, 0.46) == 1.0
-    assert zone_fraction(np.array([[3.0, 0.0]]), two, 0.46) == 0.0
+    assert zone_fraction(np.array([[0.2, 0.0]]), two, 0.45) == 1.0
+    assert zone_fraction(np.array([[3.0, 0.0]]), two, 0.45) == 0.0
+
+
+def test_body_clearance_is_exact_for_the_swept_rectangle():
+    from torchprox.metrics import body_clearance
+    from torchprox.robot import Footprint
+
+    fp = Footprint(-0.2, 0.3, -0.25, 0.25, 1.0)
+    # driving along +x past a person 1 m to the left: the rectangle's left side is 0.75 m from them
+    assert body_clearance([[0.0, 0.0], [4.0, 0.0]], [[2.0, 1.0]], fp) == pytest.approx(0.75)
+    # a person ahead of the goal: the front edge stops 0.3 m past the end point
+    assert body_clearance([[0.0, 0.0], [4.0, 0.0]], [[5.0, 0.0]], fp) == pytest.approx(0.7)
+    # ... and behind the start: the rear edge 0.2 m back
+    assert body_clearance([[0.0, 0.0], [4.0, 0.0]], [[-1.0, 0.0]], fp) == pytest.approx(0.8)
+    # a person under the footprint: 0
+    assert body_clearance([[0.0, 0.0], [4.0, 0.0]], [[1.0, 0.1]], fp) == 0.0
+    # heading along each segment: the same person, a path going up past them on the right
+    assert body_clearance([[1.0, -2.0], [1.0, 2.0]], [[0.0, 0.0]], fp) == pytest.approx(0.75)
+    # brute force: the rectangle's corners and edges sampled along a random path
+    rng = np.random.default_rng(0)
+    path, people = rng.uniform(0, 5, (5, 2)), rng.uniform(0, 5, (4, 2))
+    best = math.inf
+    for a, b in itertools.pairwise(path):
+        h = math.atan2(b[1] - a[1], b[0] - a[0])
+        rot = np.array([[math.cos(h), -math.sin(h)], [math.sin(h), math.cos(h)]])
+        gx, gy = np.meshgrid(np.linspace(-0.2, 0.3, 51), np.linspace(-0.25, 0.25, 51))
+        body = np.stack([gx.ravel(), gy.ravel()], 1) @ rot.T
+        for t in np.linspace(0, 1, 401):
+            pts = a + t * (b - a) + body
+            best = min(best, np.linalg.norm(pts[:, None] - people[None], axis=-1).min())
+    got = body_clearance(path, people, fp)
+    assert got <= best + 1e-9 and got == pytest.approx(best, abs=0.02)
+    assert body_clearance([[0.0, 0.0], [1.0, 0.0]], np.zeros((0, 2)), fp) == math.inf
+    with pytest.raises(tp.InvalidInputError, match="footprint"):
+        body_clearance([[0.0, 0.0], [1.0, 0.0]], [[0.0, 1.0]], (0.3, -0.2, -0.25, 0.25))
+
+
+def test_heading_change_and_spl():
+    from torchprox.metrics import heading_change, spl
+
+    assert heading_change([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]) == 0.0
+    assert heading_change([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0]]) == pytest.approx(math.pi / 2)
+    assert heading_change([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]) == pytest.approx(math.pi)
+    # turning left then right: absolute values add; across the +-pi seam the wrap takes the short way
+    assert heading_change([[0, 0], [1, 0], [2, 1], [3, 1]]) == pytest.approx(math.pi / 2)
+    assert heading_change([[0, 0], [-1, 0.1], [-2, -0.1]]) == pytest.approx(
+        abs(math.remainder(math.atan2(-0.2, -1) - math.atan2(0.1, -1), 2 * math.pi)))
+    assert spl(True, 10.0, 8.0) == pytest.approx(0.8) and spl(True, 7.9, 8.0) == 1.0
+    assert spl(False, 10.0, 8.0) == 0.0 and math.isnan(spl(True, 10.0, math.inf))
+    with pytest.raises(tp.InvalidInputError, match="length_m"):
+        spl(True, -1.0, 8.0)
 
 
 def test_min_distance(truth):

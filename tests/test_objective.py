@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import torchprox as tp
-from torchprox.planning import cost_at, inflate_obstacles, objective, path_cost_integral, path_length
+from torchprox.planning import cost_at, objective, path_cost_integral, path_length
 
 GRID = tp.Grid((0.0, 0.0), (10, 10), 0.1)  # 1 m x 1 m
 
@@ -56,18 +56,6 @@ def test_bad_inputs():
         path_cost_integral([[0, 0], [0.5, 0.5]], np.full((10, 10), np.nan), GRID)
     with pytest.raises(tp.InvalidInputError, match="cost_weight"):
         objective([[0, 0], [0.5, 0.5]], np.zeros((10, 10)), GRID, cost_weight=-1)
-
-
-def test_inflation_is_a_disc():
-    occ = np.zeros((10, 10), dtype=bool)
-    occ[5, 5] = True
-    inflated = inflate_obstacles(occ, GRID, 0.2)
-    rows, cols = np.nonzero(inflated)
-    dist = np.hypot(rows - 5, cols - 5) * 0.1
-    assert dist.max() <= 0.2 + 1e-9 and inflated.sum() == 13  # the cells within 2 cells' distance
-    assert not inflate_obstacles(np.zeros((10, 10)), GRID, 0.3).any()
-    with pytest.raises(tp.InvalidInputError, match="radius"):
-        inflate_obstacles(occ, GRID, -1.0)
 
 
 def test_one_cell_steps_are_four_pieces_whatever_the_rounding():

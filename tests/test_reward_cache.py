@@ -268,7 +268,7 @@ def test_config_is_standard_json_and_names_each_input():
 
 
 def test_the_planner_gets_the_hashed_robot_and_settings(monkeypatch):
-    """The robot and T-RRT settings in config() are the ones plan_scenario is given."""
+    """The robot and T-RRT settings in config() are the ones plan_scenario_legs is given."""
     seen = {}
 
     class Stop(Exception):
@@ -278,12 +278,15 @@ def test_the_planner_gets_the_hashed_robot_and_settings(monkeypatch):
         seen.update(kwargs)
         raise Stop
 
-    monkeypatch.setattr(tasks, "plan_scenario", spy)
+    monkeypatch.setattr(tasks, "plan_scenario_legs", spy)
     fr = FeedbackReward(SCENARIO, planner="trrt", cost_weight=2.0)
     with pytest.raises(Stop):
         fr(0)
     assert seen["robot"] is fr.robot and seen["config"] == fr._trrt_config()
     assert seen["config"].cost_weight == 2.0 and seen["cost_weight"] == 2.0
+    # L_opt is planned once, with the same robot and weight, and handed to every state's plan
+    assert seen["true_optimal_length_m"] == fr.true_optimal_length() == tasks.true_optimal_length(
+        SCENARIO, fr.truth, robot=fr.robot, cost_weight=2.0)
 
 
 # ---------------------------------------------------------------------- fuzzing the loader

@@ -55,17 +55,17 @@ FAILURES = {
                               {"config": TRRTConfig(max_iterations=50)}, NO_COLLISION_FREE_PATH, "separate the start"),
     "a wall across (grid)": (_scenario("cross", [], *FREE, (((1.4, 0.0), (1.6, 2.0)),)), {"planner": "grid"},
                              NO_COLLISION_FREE_PATH, "separate the start"),
-    "a person across a corridor": (_scenario("cross", [[1.5, 0.5, *A_PERSON]], (0.2, 0.5), (2.8, 0.5), (3.0, 1.0)),
+    "a person across a corridor": (_scenario("cross", [[2.0, 0.5, *A_PERSON]], (0.5, 0.5), (3.5, 0.5), (4.0, 1.0)),
                                    {"config": TRRTConfig(c_max=0.05, max_iterations=50)}, NO_PATH_UNDER_C_MAX,
                                    "crosses cells costing more than c_max = 0.05"),
-    "a goal above c_max": (_scenario("cross", [[1.5, 0.5, *A_PERSON]], (0.2, 0.5), (2.0, 0.5), (3.0, 1.0)),
+    "a goal above c_max": (_scenario("cross", [[1.5, 0.5, *A_PERSON]], (0.5, 0.5), (2.0, 0.5), (3.0, 1.0)),
                            {"config": TRRTConfig(c_max=0.5)}, NO_PATH_UNDER_C_MAX, "itself costs"),
     # every approach candidate (about 1.1-1.3 m out) lies outside the 1.2 m room
     "no approach pose": (_scenario("approach", [[0.6, 0.6, *A_PERSON]], (0.1, 0.1), None, (1.2, 1.2)), {},
                          NO_FREE_APPROACH_POSE, "leg 1/1 (to person 0): every candidate"),
     # person 0 stands in an obstacle; person 1, nearer, is visited first, then the robot gives up on 0
     "no approach pose on a later leg": (_scenario("visit", [[3.5, 1.5, 0, 0, math.pi, 0.5, 0.5], [1.0, 1.5, *A_PERSON]],
-                                                  (0.3, 0.3), None, (4.0, 3.0), (((2.3, 0.0), (4.0, 3.0)),)), {},
+                                                  (0.5, 0.5), None, (4.0, 3.0), (((2.3, 0.0), (4.0, 3.0)),)), {},
                                         NO_FREE_APPROACH_POSE, "leg 2/2 (to person 0)"),
 }
 
@@ -118,8 +118,15 @@ def test_plan_command_writes_json_and_png(tmp_path, capsys):
     assert main(["plan", "--scenario", "approach-1", "--seed", "2", "--out", str(tmp_path)]) == 0
     doc = json.loads((tmp_path / "plan.json").read_text(), parse_constant=_no_constant)
     for key in ("path", "start", "goal", "length_m", "cost", "optimal_length_m", "optimal_cost",
-                "interaction_degree", "unacceptable_degree", "min_distance_m", "plan_seconds", "failure_reason"):
+                "interaction_degree", "unacceptable_degree", "min_distance_m", "plan_seconds", "failure_reason",
+                "spl", "min_person_distance_m", "min_body_clearance_m", "space_compliance", "intimate_fraction",
+                "personal_fraction", "social_fraction", "heading_change_rad", "timings_s"):
         assert key in doc, key
+    # issue 14: where the time goes, phase by phase
+    assert set(doc["timings_s"]) == {"map", "inflation", "search", "smoothing", "reference", "metrics"}
+    assert all(v >= 0 for v in doc["timings_s"].values()) and doc["timings_s"]["search"] > 0
+    assert 0 < doc["spl"] <= 1 and doc["min_body_clearance_m"] < doc["min_person_distance_m"]
+    assert doc["intimate_fraction"] + doc["personal_fraction"] + doc["social_fraction"] <= 1 + 1e-12
     assert doc["success"] is True and doc["failure_reason"] is None and doc["failure_kind"] is None
     assert doc["path"][0] == doc["start"] and doc["seed"] == 2
     assert (tmp_path / "plan.png").stat().st_size > 10_000
@@ -211,3 +218,38 @@ def test_a_failed_plan_command_writes_standard_json(tmp_path):
     doc = json.loads((tmp_path / "o" / "plan.json").read_text(), parse_constant=_no_constant)
     assert doc["success"] is False and doc["failure_kind"] == START_IN_COLLISION
     assert doc["failure_reason"].startswith("start in collision: leg 1/1 (start to goal): the start (0.50, 1.00) m")
+
+
+def test_approach_stops_read_the_map_at_the_candidates_only_and_find_the_same_poses():
+    """issue 14: approach poses without making the whole map, bit for bit the poses (and the costs)
+    that the merged map gives."""
+    from torchprox.planning.tasks import (
+        _legs,
+        _merged,
+        _point_costs,
+        _terms_at,
+        _visit_order,
+        approach_stops,
+        lethal_cells,
+    )
+    from torchprox.robot import RobotModel
+    from torchprox.scenarios import random_scenario
+    from torchprox.social import SocialModel
+    from torchprox.tuning import means_of, set_relationship_means
+
+    robot = RobotModel(dtype=torch.float64)
+    base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    rng = np.random.default_rng(0)
+    scenes = [builtin_scenario("learning"), builtin_scenario("visit-4"), random_scenario(3, task="visit")]
+    for scenario in scenes:
+        inflated = lethal_cells(scenario, robot)
+        for state in rng.integers(0, 1331, 3):
+            model = set_relationship_means(base, means_of(int(state)))
+            legs = list(_legs(model, scenario, robot, inflated, _visit_order(scenario, scenario.start)))
+            want = [leg[1] for leg in legs if leg[1] is not None]
+            assert [stop[1] for stop in approach_stops(scenario, model, robot=robot)] == want
+            head = legs[-1][4]
+            merged = _merged(model, scenario, head, inflated)
+            pts = rng.uniform(-0.5, 10.5, (500, 2))
+            np.testing.assert_array_equal(_point_costs(model, scenario, _terms_at(model, scenario, head), inflated)(pts),
+                                          cost_at(merged, scenario.grid(), pts))

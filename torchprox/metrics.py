@@ -18,7 +18,11 @@ Every measure is defined once, in ``docs/metrics.md``; the docstrings below use 
 * Unacceptable degree ``UD = sum_i UD_i``, ``UD_i = integral_path max(0, r_p - r_i(s)) ds``.
 * ``dL = L_est - L_opt``; reward ``R = k1 ID / (k2 UD + k3 |dL| + eps)`` (eq. 4.4, decision 9).
 * Social-map error ``E = mean over cells (C_est - C_true)^2`` (Fig. 4.6a).
-* Clearance ``min_s min_i |p(s) - c_i| - (rho_person + rho_robot)``; Hall zone fractions.
+* Clearance ``min_s min_i |p(s) - c_i| - (rho_person + rho_robot)``.
+* The field's common set (Francis et al. 2023, "Principles and Guidelines for Evaluating Social
+  Robot Navigation Algorithms"; HuNavSim; SocNavBench): ``spl``, ``min_person_distance_m``,
+  ``min_body_clearance_m``, ``space_compliance``, the intimate/personal/social band fractions
+  (HuNavSim's 0.45, 1.2, 3.6 m) and ``heading_change_rad``.
 """
 
 from __future__ import annotations
@@ -31,24 +35,31 @@ import torch
 
 from .errors import InvalidInputError
 from .planning.objective import midpoint_samples
-from .social import HALL_INTIMATE, HALL_PERSONAL, PRIVATE_THRESHOLD, People, PersonTerms, SocialModel, validate_people
+from .social import PRIVATE_THRESHOLD, People, PersonTerms, SocialModel, validate_people
 from .validate import as_array, as_number, as_path, as_point, check_instance
 
 __all__ = [
+    "COMPLIANCE_RADIUS",
     "DEFAULT_STEP",
     "INTERACTION_THRESHOLD",
+    "INTIMATE_BAND",
+    "PERSONAL_BAND",
     "PERSON_RADIUS",
     "PRIVATE_THRESHOLD",
     "REWARD_EPS",
     "ROBOT_RADIUS",
+    "SOCIAL_BAND",
     "PathMetrics",
+    "body_clearance",
     "evaluate_path",
+    "heading_change",
     "interaction_degree",
     "min_centre_distance",
     "normalised_distance",
     "path_length_difference",
     "reward",
     "social_map_error",
+    "spl",
     "threshold_radius",
     "unacceptable_degree",
     "zone_fraction",
@@ -68,6 +79,13 @@ ROBOT_RADIUS = 0.25
 DEFAULT_STEP = 0.01
 #: Default ``eps`` of the reward (SPEC decision 9).
 REWARD_EPS = 1e-3
+#: Outer radii (m, from a person's centre) of HuNavSim's proxemic bands: intimate below 0.45 m,
+#: personal 0.45-1.2 m, social 1.2-3.6 m (Hall's zones as HuNavSim's evaluator rounds them).
+INTIMATE_BAND = 0.45
+PERSONAL_BAND = 1.2
+SOCIAL_BAND = 3.6
+#: Radius (m) of ``space_compliance``: the fraction of the path within 0.5 m of a person's centre.
+COMPLIANCE_RADIUS = 0.5
 
 
 def threshold_radius(threshold) -> float | np.ndarray:
@@ -91,16 +109,24 @@ class PathMetrics:
         min_distance_m: clearance, ``min_centre_distance_m - person_radius - robot_radius`` (m;
             negative means the bodies overlap; ``inf`` with no people).
         min_centre_distance_m: smallest distance from the path to a person's centre (m).
-        intimate_fraction: fraction of ``L`` closer than :data:`~torchprox.social.HALL_INTIMATE`
-            (0.46 m) to any person's centre.
-        personal_fraction: the same for :data:`~torchprox.social.HALL_PERSONAL` (1.22 m; the
-            personal zone here includes the intimate one).
+        intimate_fraction: fraction of ``L`` whose nearest person's centre is closer than
+            :data:`INTIMATE_BAND` (0.45 m).
+        personal_fraction: the fraction whose nearest person is 0.45-1.2 m away (the band alone,
+            :data:`PERSONAL_BAND`).
+        social_fraction: the same for 1.2-3.6 m (:data:`SOCIAL_BAND`).
+        space_compliance: fraction of ``L`` within :data:`COMPLIANCE_RADIUS` (0.5 m) of a person's
+            centre (0 is compliant).
+        min_body_clearance_m: smallest distance from the robot's footprint (its rectangle, heading
+            along each segment; :func:`body_clearance`) to a person's centre (m; 0 when a centre
+            lies under the footprint).
+        heading_change_rad: total absolute turning along the path (:func:`heading_change`).
         interaction_degrees: ``ID_i``.
         unacceptable_degrees: ``UD_i``.
         min_normalised_distances: ``min_s r_i(s)``.
         min_centre_distances: ``min_s |p(s) - c_i|`` (m).
         intrusion_lengths_m: length of path inside person i's private area ``r_i < r_p`` (m).
-        intimate_fractions, personal_fractions: per-person zone fractions.
+        intimate_fractions, personal_fractions: per person, the fraction of ``L`` closer than
+            0.45 m to them, and 0.45-1.2 m from them.
     """
 
     interaction_degree: float
@@ -110,6 +136,10 @@ class PathMetrics:
     min_centre_distance_m: float
     intimate_fraction: float
     personal_fraction: float
+    social_fraction: float
+    space_compliance: float
+    min_body_clearance_m: float
+    heading_change_rad: float
     interaction_degrees: np.ndarray
     unacceptable_degrees: np.ndarray
     min_normalised_distances: np.ndarray
@@ -321,6 +351,85 @@ def zone_fraction(path, positions, radius: float) -> float:
     return _fractions(p, c, _positive("radius", radius))[1]
 
 
+def body_clearance(path, positions, footprint=None) -> float:
+    """Smallest distance (m) from the robot's footprint to a person's centre along ``path``.
+
+    The footprint is the rectangle ``x_min .. x_max`` (forward) by ``y_min .. y_max`` (left) of
+    the base frame, the robot facing along each segment as it drives it; on a segment the
+    rectangle sweeps ``[x_min, x_max + length] x [y_min, y_max]`` of the segment's frame, so the
+    distance is exact. Turning in place at a vertex is not swept. A one-point path (no heading)
+    counts the footprint's circumscribed disc.
+
+    Args:
+        path: (P, 2) polyline in metres, P >= 1.
+        positions: (N, 2) people's centres (or the (N, 7) people array).
+        footprint: a :class:`~torchprox.robot.Footprint`, or ``(x_min, x_max, y_min, y_max)`` m;
+            default a disc of :data:`ROBOT_RADIUS` (the clearance is then the centre distance
+            minus the radius, floored at 0).
+
+    Returns:
+        The clearance in metres, 0 when a centre lies under the footprint, ``inf`` with no people.
+    """
+    p = as_path("path", path)
+    c = _centres_of(positions)
+    if not len(c):
+        return math.inf
+    if footprint is None:
+        return max(0.0, float(_segment_distances(p, c).min()) - ROBOT_RADIUS)
+    box = tuple(getattr(footprint, k) for k in ("x_min", "x_max", "y_min", "y_max")) \
+        if hasattr(footprint, "x_min") else tuple(as_array("footprint", footprint).reshape(-1).tolist())
+    if len(box) != 4 or not all(math.isfinite(v) for v in box) or box[0] > box[1] or box[2] > box[3]:
+        raise InvalidInputError(f"footprint must be (x_min, x_max, y_min, y_max) with min <= max, got {footprint!r}")
+    x_min, x_max, y_min, y_max = box
+    seg = np.diff(p, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    keep = length > 0
+    if not keep.any():  # no heading anywhere: any heading, the circumscribed disc
+        radius = math.hypot(max(abs(x_min), abs(x_max)), max(abs(y_min), abs(y_max)))
+        return max(0.0, float(np.linalg.norm(p[0] - c, axis=1).min()) - radius)
+    a, d, length = p[:-1][keep], seg[keep] / length[keep, None], length[keep]
+    rel = c[None, :, :] - a[:, None, :]  # (S, N, 2)
+    u = rel[..., 0] * d[:, None, 0] + rel[..., 1] * d[:, None, 1]  # forward
+    v = rel[..., 1] * d[:, None, 0] - rel[..., 0] * d[:, None, 1]  # left
+    gx = np.maximum.reduce([x_min - u, np.zeros_like(u), u - (x_max + length[:, None])])
+    gy = np.maximum.reduce([y_min - v, np.zeros_like(v), v - y_max])
+    return float(np.hypot(gx, gy).min())
+
+
+def heading_change(path) -> float:
+    """Total absolute turning ``sum_k |wrap(theta_{k+1} - theta_k)|`` (rad) between consecutive
+    segments of ``path`` (P, 2), zero-length segments skipped: a path-irregularity measure (0 for
+    a straight line, ``pi`` for one reversal)."""
+    p = as_path("path", path)
+    seg = np.diff(p, axis=0)
+    seg = seg[np.linalg.norm(seg, axis=1) > 0]
+    if len(seg) < 2:
+        return 0.0
+    theta = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.remainder(np.diff(theta) + math.pi, 2 * math.pi) - math.pi
+    return float(np.abs(turn).sum())
+
+
+def spl(success: bool, length_m: float, optimal_length_m: float) -> float:
+    """Success weighted by path length, ``S * L_opt / max(L, L_opt)`` (Anderson et al. 2018, as
+    Francis et al. 2023 recommend), in [0, 1]; ``L_opt`` is the grid-optimal length on the true
+    map (``true_optimal_length_m``). 0 for a failure; NaN where ``L_opt`` is not finite (the truth
+    leaves no plan to compare with).
+
+    Raises:
+        InvalidInputError: a negative or NaN length.
+    """
+    for name, v in (("length_m", length_m), ("optimal_length_m", optimal_length_m)):
+        if not isinstance(v, (int, float, np.floating, np.integer)) or math.isnan(float(v)) or float(v) < 0:
+            raise InvalidInputError(f"{name} must be a length >= 0 (m), got {v!r}")
+    if not math.isfinite(float(optimal_length_m)):
+        return math.nan
+    if not success:
+        return 0.0
+    longest = max(float(length_m), float(optimal_length_m))
+    return 1.0 if longest == 0 else float(optimal_length_m) / longest
+
+
 def path_length_difference(length_estimated: float, length_optimal: float) -> float:
     """``dL = L_est - L_opt`` (m; eq. 4.4, SPEC decision 9): the length of the path planned on
     the estimated map minus that of the grid-optimal path on the true map. ``L_est`` may be
@@ -399,6 +508,7 @@ def evaluate_path(
     robot_radius: float = ROBOT_RADIUS,
     private_threshold=PRIVATE_THRESHOLD,
     interaction_threshold=INTERACTION_THRESHOLD,
+    footprint=None,
 ) -> PathMetrics:
     """All measures of ``docs/metrics.md`` for one path.
 
@@ -413,6 +523,8 @@ def evaluate_path(
         person_radius, robot_radius: ``rho_person``, ``rho_robot`` (m) for the clearance.
         private_threshold, interaction_threshold: ``tau_p``, ``tau_i`` (fractions of ``A``;
             numbers, or (N,) arrays for people with their own boundaries, ``tau_i < tau_p``).
+        footprint: the robot's footprint for ``min_body_clearance_m`` (:func:`body_clearance`;
+            default a disc of ``ROBOT_RADIUS``).
     """
     p = as_path("path", path)
     ppl = _people(people)
@@ -432,8 +544,10 @@ def evaluate_path(
     intrusion = ((r < r_p) * ds[:, None]).sum(0)
     centres = ppl[:, :2].numpy()
     d_min = _segment_distances(p, centres)
-    intimate_i, intimate = _fractions(p, centres, HALL_INTIMATE)
-    personal_i, personal = _fractions(p, centres, HALL_PERSONAL)
+    intimate_i, intimate = _fractions(p, centres, INTIMATE_BAND)
+    personal_i, personal = _fractions(p, centres, PERSONAL_BAND)
+    _, social = _fractions(p, centres, SOCIAL_BAND)
+    _, compliance = _fractions(p, centres, COMPLIANCE_RADIUS)
     centre = float(d_min.min()) if n else math.inf
     return PathMetrics(
         interaction_degree=float(ids.sum()),
@@ -442,12 +556,16 @@ def evaluate_path(
         min_distance_m=centre - rho,
         min_centre_distance_m=centre,
         intimate_fraction=intimate,
-        personal_fraction=personal,
+        personal_fraction=personal - intimate,  # the bands: nearest person 0.45-1.2 m, 1.2-3.6 m
+        social_fraction=social - personal,
+        space_compliance=compliance,
+        min_body_clearance_m=body_clearance(p, centres, footprint),
+        heading_change_rad=heading_change(p),
         interaction_degrees=ids,
         unacceptable_degrees=uds,
         min_normalised_distances=r_min,
         min_centre_distances=d_min,
         intrusion_lengths_m=intrusion,
         intimate_fractions=intimate_i,
-        personal_fractions=personal_i,
+        personal_fractions=personal_i - intimate_i,
     )

@@ -167,13 +167,30 @@ class Scenario:
         """The room as a planning :class:`Grid` at ``resolution``."""
         return Grid.from_size((0.0, 0.0), self.room, self.resolution)
 
-    def occupancy(self) -> np.ndarray:
-        """(H, W) bool: cells whose centre lies in an obstacle box."""
+    def occupancy(self, *, cover: bool = False) -> np.ndarray:
+        """(H, W) bool occupancy of :meth:`grid`.
+
+        Args:
+            cover: False (default): the cells whose centre lies in an obstacle box, the map a
+                robot's occupancy grid would show (what ``torchprox.ros`` exports). True: every
+                cell that a box, or the space outside the room, overlaps by any area, so that the
+                cells' squares cover every obstacle: what collision checking needs (the planners'
+                lethal cells, :func:`~torchprox.planning.tasks.lethal_cells`).
+        """
         grid = self.grid()
         xs, ys = (a.numpy() for a in grid.axes(torch.float64))
         occ = np.zeros(grid.shape, dtype=bool)
+        if not cover:
+            for (x0, y0), (x1, y1) in self.obstacles:
+                occ |= ((ys >= y0) & (ys <= y1))[:, None] & ((xs >= x0) & (xs <= x1))[None, :]
+            return occ
+        half = grid.resolution / 2.0
+        tol = 1e-9 * grid.resolution  # a box edge on a cell border overlaps the cell beyond by nothing
+        lo_x, hi_x, lo_y, hi_y = xs - half, xs + half, ys - half, ys + half
         for (x0, y0), (x1, y1) in self.obstacles:
-            occ |= ((ys >= y0) & (ys <= y1))[:, None] & ((xs >= x0) & (xs <= x1))[None, :]
+            occ |= ((lo_y < y1 - tol) & (hi_y > y0 + tol))[:, None] & ((lo_x < x1 - tol) & (hi_x > x0 + tol))[None, :]
+        width, height = self.room  # the grid rounds the room up to whole cells: what lies beyond is wall
+        occ |= (hi_y > height + tol)[:, None] | (hi_x > width + tol)[None, :]
         return occ
 
     def robot(self) -> torch.Tensor:

@@ -310,6 +310,7 @@ class FeedbackReward:
         self._records: dict[int, RewardRecord] = {}
         self._plans: dict[int, tuple[Any, list[Any]]] = {}
         self._true_map: torch.Tensor | None = None
+        self._true_length: float | None = None
         self.fingerprint = self._fingerprint()
         if self.cache_dir is not None:
             self._load()
@@ -368,6 +369,8 @@ class FeedbackReward:
                  "head_frame": self.robot.head_frame, "base_frame": self.robot.base_frame,
                  "footprint": {k: float(getattr(fp, k)) for k in ("x_min", "x_max", "y_min", "y_max", "height")},
                  "inflation_radius": float(fp.circumscribed_radius),
+                 # decision 16: cells as squares, the room's walls inflated like the boxes
+                 "inflation": "squares-and-walls",
                  "head_floor_point": [float(v) for v in head.detach().cpu().reshape(-1)]}
         return {"format": _CACHE_FORMAT, "version": _CACHE_VERSION, "torchprox": __version__,
                 "scenario": self.scenario.to_dict(), "truth": model_to_document(self.truth), "base": base,
@@ -474,19 +477,31 @@ class FeedbackReward:
             got = self._plans[s] = plan_scenario_legs(self.scenario, model, truth=self.truth,
                                                       seed=self.seed * N_STATES + s, planner=self.planner,
                                                       cost_weight=self.cost_weight, robot=self.robot,
-                                                      config=self._trrt_config())
+                                                      config=self._trrt_config(),
+                                                      true_optimal_length_m=self.true_optimal_length())
             self._records.setdefault(s, self._record(model, got[0]))
         return got
 
     def evaluate_model(self, model: SocialModel, *, seed: int = 0) -> RewardRecord:
         """Plan the task with ``model`` as the robot's model and score it (not memoised; for a
         model whose other parameters were learned too, such as the gradient trainer's)."""
-        from .planning.tasks import plan_scenario
+        from .planning.tasks import plan_scenario_legs
 
         check_instance("model", model, SocialModel)
-        out = plan_scenario(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
-                            cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config())
+        out, _ = plan_scenario_legs(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
+                                    cost_weight=self.cost_weight, robot=self.robot, config=self._trrt_config(),
+                                    true_optimal_length_m=self.true_optimal_length())
         return self._record(model, out)
+
+    def true_optimal_length(self) -> float:
+        """``L_opt`` of the scenario against the truth (m; :func:`~torchprox.planning.tasks.true_optimal_length`):
+        the same for every state, so planned once and kept."""
+        from .planning.tasks import true_optimal_length
+
+        if self._true_length is None:
+            self._true_length = true_optimal_length(self.scenario, self.truth, robot=self.robot,
+                                                    cost_weight=self.cost_weight)
+        return self._true_length
 
     def _record(self, model: SocialModel, out) -> RewardRecord:
         means = model.fis.relationship_means.detach().cpu().double().numpy()

@@ -136,6 +136,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
           f"{num(outcome.length_m, ' m')}, objective J = L + w * integral(c ds) {num(outcome.cost)} "
           f"(grid-optimal {num(outcome.optimal_cost)}), ID {num(outcome.interaction_degree)}, "
           f"UD {num(outcome.unacceptable_degree)}, {outcome.plan_seconds:.2f} s")
+    print(f"  SPL {num(outcome.spl)}, closest person {num(outcome.min_person_distance_m, ' m')} (body "
+          f"{num(outcome.min_body_clearance_m, ' m')}), within 0.5 m {outcome.space_compliance:.1%}, bands intimate "
+          f"{outcome.intimate_fraction:.1%} / personal {outcome.personal_fraction:.1%} / social "
+          f"{outcome.social_fraction:.1%}, turning {outcome.heading_change_rad:.2f} rad")
+    print("  time: " + ", ".join(f"{k} {v:.2f} s" for k, v in outcome.timings_s.items()))
     if not outcome.success:
         print(f"planning failed: {outcome.failure_reason}", file=sys.stderr)
     for p in written:

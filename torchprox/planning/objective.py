@@ -8,7 +8,8 @@ walls). The integral is a midpoint sum over sub-segments no longer than a quarte
 exact up to where a sub-segment straddles a cell border.
 
 Maps here are numpy or torch ``(H, W)`` arrays on a :class:`~torchprox.costmap.Grid`, ``inf`` in
-lethal cells (obstacles inflated by the robot's footprint, see ``inflate_obstacles``).
+lethal cells (obstacles and the room's walls inflated by the robot's footprint, see
+``inflate_obstacles``).
 """
 
 from __future__ import annotations
@@ -111,9 +112,32 @@ def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) 
     return path_length(path) + cost_weight * integral
 
 
-def inflate_obstacles(occupancy, grid: Grid, radius: float) -> np.ndarray:
-    """(H, W) bool: cells whose centre lies within ``radius`` metres of an occupied cell's
-    centre (the robot's footprint as a disc; scipy's exact Euclidean distance transform)."""
+def inflate_obstacles(occupancy, grid: Grid, radius: float, *, walls: bool = True) -> np.ndarray:
+    """(H, W) bool lethal cells of a disc-shaped robot body of ``radius`` metres (the footprint's
+    circumscribed radius) among the obstacles ``occupancy`` (H, W) on ``grid`` (SPEC decision 16).
+
+    Cells are squares, and an occupied cell is the whole of its square. A cell is lethal when it is
+    occupied, or when its square comes closer than ``radius`` to an occupied cell's square, or
+    (``walls``, the default) to the grid's boundary: outside the grid is an obstacle like any
+    other. So a disc of ``radius`` about *any* point of a free cell stays inside the grid and off
+    every occupied square; a path that keeps to free cells keeps the whole body clear. For
+    offset ``(di, dj)`` cells the distance between the two squares is
+    ``res * hypot(max(|di| - 1, 0), max(|dj| - 1, 0))``; a wall is ``i * res`` from the square of
+    the ``i``-th cell in from it. (Exactly ``radius`` away is a touch, not an overlap: free.)
+
+    Args:
+        occupancy: (H, W) bool-like numpy or torch array, True where an obstacle is.
+        grid: the :class:`~torchprox.costmap.Grid` of ``occupancy``.
+        radius: the body's radius in metres (>= 0).
+        walls: whether the grid's boundary is an obstacle (the room's walls); False inflates the
+            occupied cells alone.
+
+    Returns:
+        (H, W) bool numpy array, True in lethal cells.
+
+    Raises:
+        InvalidInputError: ``occupancy`` not of the grid's shape, or ``radius`` negative or not finite.
+    """
     from scipy import ndimage
 
     occ = occupancy.detach().cpu().numpy() if hasattr(occupancy, "detach") else np.asarray(occupancy)
@@ -121,7 +145,13 @@ def inflate_obstacles(occupancy, grid: Grid, radius: float) -> np.ndarray:
     if occ.shape != tuple(grid.shape):
         raise InvalidInputError(f"occupancy must have the grid's shape {grid.shape}, got {occ.shape}")
     radius = as_number("radius", radius, lo=0.0)
-    if not occ.any():
+    if walls:
+        occ = np.pad(occ, 1, constant_values=True)
+    # the distance between two squares is the least centre distance from one square's centre to
+    # the other's 3 x 3 block of cells: so the exact Euclidean distance transform (scipy) of the
+    # occupied cells grown by their 8 neighbours gives every cell's distance to the nearest square
+    grown = ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool))
+    if not grown.any():
         return occ
-    dist = ndimage.distance_transform_edt(~occ) * grid.resolution
-    return dist <= radius + 1e-12
+    lethal = occ | (ndimage.distance_transform_edt(~grown) * float(grid.resolution) < radius - 1e-9)
+    return np.ascontiguousarray(lethal[1:-1, 1:-1]) if walls else lethal

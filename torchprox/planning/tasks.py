@@ -4,7 +4,9 @@ true model (thesis §3.4 cross the room, §4.3 visit everyone, §5.2 approach on
 For every leg (the whole path for ``cross``; one leg per person for ``visit`` and ``approach``)
 the estimated social map is made with the perception range measured from the leg's start, at
 the floor point under the robot's head frame (SPEC decision 14), merged with the static map
-whose obstacles are inflated by the robot footprint's circumscribed radius. T-RRT plans the
+whose obstacles, and the room's walls, are inflated by the robot footprint's circumscribed
+radius (:func:`lethal_cells`, SPEC decision 16: no path, pose or reference path puts the body
+outside the room or into an obstacle). T-RRT plans the
 leg; the grid-optimal planner plans the same leg on the same map and objective (the quality
 bar); the grid-optimal planner on the *true* map, through approach poses chosen from the true
 model, gives ``L_opt`` for ``dL = L_est - L_opt`` (decision 9).
@@ -22,8 +24,9 @@ Failures (:attr:`PlanOutcome.failure_reason`)
     ``failure_reason`` says why, as ``"KIND: leg K/N (...): details"`` with ``KIND`` one of
     :data:`FAILURE_KINDS` (also in ``failure_kind``), for the first leg that failed:
 
-    * :data:`START_IN_COLLISION`: the leg's start lies in an obstacle inflated by the robot
-      footprint's circumscribed radius, or outside the room;
+    * :data:`START_IN_COLLISION`: the leg's start lies in an obstacle or within the robot
+      footprint's circumscribed radius of one or of the room's walls (no pose of the body fits
+      there), or outside the room;
     * :data:`GOAL_IN_COLLISION`: the same for the goal (a ``cross`` scenario's goal);
     * :data:`NO_FREE_APPROACH_POSE`: every approach-pose candidate around the person is blocked
       (the leg is skipped; the robot goes on to the next person from where it stands);
@@ -72,10 +75,12 @@ __all__ = [
     "PlanOutcome",
     "approach_pose",
     "approach_stops",
+    "lethal_cells",
     "plan_scenario",
     "plan_scenario_legs",
     "planning_map",
     "score_plan",
+    "true_optimal_length",
 ]
 
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
@@ -109,6 +114,14 @@ class PlanOutcome:
     ``failure_kind`` is None on success, else one of :data:`FAILURE_KINDS` (the first failed
     leg's); ``failure_reason`` is None on success, else ``"KIND: leg K/N (...): details"``
     naming the leg, the person, the point and the setting involved (module docstring, Failures).
+
+    The field's measures (docs/metrics.md §7) over the legs planned: ``min_person_distance_m``
+    (centre to centre), ``min_body_clearance_m`` (the footprint to a centre), ``space_compliance``
+    and the ``intimate``/``personal``/``social_fraction`` bands (fractions of ``length_m``), and
+    the properties :attr:`spl` and :attr:`heading_change_rad`; ``min_distance_m`` is the disc
+    clearance of ``evaluate_path``. ``timings_s`` holds the wall-clock seconds of each phase of
+    :func:`plan_scenario` (``map``, ``inflation``, ``search``, ``smoothing``, ``reference``,
+    ``metrics``; their sum is at most ``plan_seconds`` plus the inflation's and the metrics').
     """
 
     scenario: str
@@ -132,11 +145,31 @@ class PlanOutcome:
     legs: list[dict[str, Any]] = field(default_factory=list)
     failure_reason: str | None = None
     failure_kind: str | None = None
+    min_person_distance_m: float = math.inf
+    min_body_clearance_m: float = math.inf
+    social_fraction: float = 0.0
+    space_compliance: float = 0.0
+    timings_s: dict[str, float] = field(default_factory=dict)
 
     @property
     def dl(self) -> float:
         """``dL = L_est - L_opt`` (m), decision 9."""
         return self.length_m - self.true_optimal_length_m
+
+    @property
+    def spl(self) -> float:
+        """Success weighted by path length against ``L_opt`` (:func:`torchprox.metrics.spl`; NaN
+        where ``true_optimal_length_m`` is ``inf``)."""
+        from ..metrics import spl
+
+        return spl(self.success, self.length_m if self.success else 0.0, self.true_optimal_length_m)
+
+    @property
+    def heading_change_rad(self) -> float:
+        """Total absolute turning along ``path`` (rad; :func:`torchprox.metrics.heading_change`)."""
+        from ..metrics import heading_change
+
+        return heading_change(self.path) if len(self.path) else 0.0
 
     def to_json(self, start, goal) -> dict[str, Any]:
         """The ``plan.json`` document: standard JSON (``json.dumps(..., allow_nan=False)`` accepts
@@ -154,8 +187,12 @@ class PlanOutcome:
             "optimal_cost": f(self.optimal_cost), "true_optimal_length_m": f(self.true_optimal_length_m),
             "dl_m": f(self.dl), "interaction_degree": self.interaction_degree,
             "unacceptable_degree": self.unacceptable_degree, "min_distance_m": f(self.min_distance_m),
-            "intimate_fraction": self.intimate_fraction, "personal_fraction": self.personal_fraction,
-            "plan_seconds": self.plan_seconds, "legs": self.legs,
+            "min_person_distance_m": f(self.min_person_distance_m),
+            "min_body_clearance_m": f(self.min_body_clearance_m), "spl": f(self.spl),
+            "space_compliance": self.space_compliance, "intimate_fraction": self.intimate_fraction,
+            "personal_fraction": self.personal_fraction, "social_fraction": self.social_fraction,
+            "heading_change_rad": self.heading_change_rad,
+            "plan_seconds": self.plan_seconds, "timings_s": dict(self.timings_s), "legs": self.legs,
             "failure_kind": self.failure_kind, "failure_reason": self.failure_reason,
         })
 
@@ -175,6 +212,26 @@ def _json_safe(x):
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     return x
+
+
+def lethal_cells(scenario: Scenario, robot=None) -> np.ndarray:
+    """(H, W) bool cells of ``scenario.grid()`` where the robot's base may not stand (SPEC decision
+    16): :func:`~torchprox.planning.objective.inflate_obstacles` of the cells the obstacle boxes
+    and the space beyond the room overlap (:meth:`~torchprox.scenarios.Scenario.occupancy` with
+    ``cover=True``), with the walls, by the footprint's circumscribed radius. Every point of a free
+    cell has the whole footprint, at any heading, inside the room and off every box; the merged
+    maps of :func:`planning_map` and :func:`plan_scenario` are ``inf`` here.
+
+    Args:
+        scenario: the :class:`~torchprox.scenarios.Scenario`.
+        robot: the :class:`~torchprox.robot.RobotModel` (default: the shipped robot).
+    """
+    from ..robot import RobotModel
+
+    check_instance("scenario", scenario, Scenario)
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    return inflate_obstacles(scenario.occupancy(cover=True), scenario.grid(),
+                             float(robot.footprint().circumscribed_radius), walls=True)
 
 
 def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated: np.ndarray) -> np.ndarray:
@@ -197,7 +254,7 @@ def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=
     check_instance("model", model, SocialModel)
     check_instance("scenario", scenario, Scenario)
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), robot.footprint().circumscribed_radius)
+    inflated = lethal_cells(scenario, robot)
     if position is None and yaw is None:
         head = robot.start_head_position(scenario)
     else:
@@ -223,9 +280,44 @@ def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, mer
         ``(x m, y m)`` of the pose at normalised distance :data:`APPROACH_RADIUS`, or None if
         every candidate is blocked.
     """
-    people = scenario.people.to(model.dtype)
+    grid = scenario.grid()
+    return _approach_pose(model, scenario, person, head, lambda pts: cost_at(merged, grid, pts), robot_xy)
+
+
+def _point_costs(model: SocialModel, scenario: Scenario, terms, inflated: np.ndarray):
+    """``points (M, 2) -> (M,)`` costs of the merged map :func:`_merged` would make, read at the
+    points' cells without making the map: the model's sum (eq. 3.1) over the people's ``terms``
+    (:meth:`~torchprox.social.SocialModel.person_terms` from the head point) at those cells'
+    centres, the same values as the map's (tested), ``inf`` in lethal cells and off the grid.
+    Approach poses need the map at a few hundred candidates, not at every cell."""
+    from ..social import _gaussian_sum
+
+    grid = scenario.grid()
+    xs, ys = grid.axes(model.dtype, model.device)
     with torch.no_grad():
-        t = model.person_terms(people, torch.as_tensor(head, dtype=model.dtype))
+        amp = model.amplitudes(terms)
+
+    def cost(points: np.ndarray) -> np.ndarray:
+        row, col, inside = cell_of(np.asarray(points, dtype=np.float64), grid)
+        r, c = torch.from_numpy(row), torch.from_numpy(col)
+        with torch.no_grad():
+            social = _gaussian_sum(torch.stack([xs[c], ys[r]], -1), terms, amp).double().cpu().numpy()
+        return np.where(inside & ~inflated[row, col], social, np.inf)
+
+    return cost
+
+
+def _terms_at(model: SocialModel, scenario: Scenario, head):
+    with torch.no_grad():
+        return model.person_terms(scenario.people.to(model.dtype), torch.as_tensor(head, dtype=model.dtype))
+
+
+def _approach_pose(model: SocialModel, scenario: Scenario, person: int, head, lookup,
+                   robot_xy, terms=None) -> tuple[float, float] | None:
+    """:func:`approach_pose` with the merged map read through ``lookup(points (M, 2)) -> (M,)``
+    (and the people's ``terms`` seen from ``head``, when the caller has them)."""
+    people = scenario.people.to(model.dtype)
+    t = _terms_at(model, scenario, head) if terms is None else terms
     x, y = float(people[person, 0]), float(people[person, 1])
     heading = float(people[person, 4])
     k_front, k_back, k_lat = (float(k[person]) for k in (t.k_front, t.k_back, t.k_lat))
@@ -237,7 +329,7 @@ def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, mer
         # 2 k = 1 / sigma^2: r^2 = d^2 (cos^2 / sigma_f^2 + sin^2 / sigma_s^2)
         d = APPROACH_RADIUS / np.sqrt(2 * k_f * np.cos(phi) ** 2 + 2 * k_lat * np.sin(phi) ** 2)
         cand = np.stack([x + d * np.cos(heading + phi), y + d * np.sin(heading + phi)], -1)
-        others = cost_at(merged, scenario.grid(), cand) - own  # what the others add at the candidate
+        others = lookup(cand) - own  # what the others add at the candidate
         free = np.isfinite(others) & (others < limit)
         if free.any():
             dist = np.linalg.norm(cand - np.asarray(robot_xy, dtype=np.float64), axis=1)
@@ -264,18 +356,27 @@ def _visit_order(scenario: Scenario, start) -> list[int]:
     return order
 
 
-def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, order: list[int]):
+def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, order: list[int], *,
+          maps: bool = True):
     """Yield (leg start, leg goal, merged estimated map, person index or None, head floor point)
     along the task; the robot faces along each leg it has driven. The goal is None for a person
-    with no free approach pose: the robot stays where it is for the next person."""
+    with no free approach pose: the robot stays where it is for the next person. ``maps=False``
+    yields None for the map and reads the poses' costs without making one (the same poses)."""
     pos, yaw = scenario.start, scenario.yaw
     head = robot.start_head_position(scenario)
     if scenario.task == "cross":
-        yield pos, scenario.goal, _merged(model, scenario, head, inflated), None, head
+        yield pos, scenario.goal, _merged(model, scenario, head, inflated) if maps else None, None, head
         return
+    grid = scenario.grid()
     for i in order:
-        merged = _merged(model, scenario, head, inflated)
-        goal = approach_pose(model, scenario, i, head, merged, pos)
+        if maps:
+            merged = _merged(model, scenario, head, inflated)
+            goal = _approach_pose(model, scenario, i, head, lambda pts, m=merged: cost_at(m, grid, pts), pos)
+        else:
+            merged = None
+            terms = _terms_at(model, scenario, head)
+            goal = _approach_pose(model, scenario, i, head, _point_costs(model, scenario, terms, inflated), pos,
+                                  terms)
         yield pos, goal, merged, i, head
         if goal is None:  # the robot stays where it is, and so does its head
             continue
@@ -311,9 +412,10 @@ def approach_stops(scenario: Scenario, model: SocialModel, *, robot=None) -> lis
     if scenario.task == "cross":
         raise InvalidInputError("a 'cross' scenario approaches nobody: approach_stops needs a visit or approach task")
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), float(robot.footprint().circumscribed_radius))
+    inflated = lethal_cells(scenario, robot)
     out = []
-    for start, goal, _, person, _ in _legs(model, scenario, robot, inflated, _visit_order(scenario, scenario.start)):
+    for start, goal, _, person, _ in _legs(model, scenario, robot, inflated, _visit_order(scenario, scenario.start),
+                                           maps=False):
         if goal is None or person is None:
             continue
         yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
@@ -333,8 +435,9 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
 
 def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
                        seed: int = 0, config: TRRTConfig | None = None, robot=None,
-                       cost_weight: float = DEFAULT_COST_WEIGHT,
-                       planner: str = "trrt") -> tuple[PlanOutcome, list[tuple[np.ndarray, np.ndarray]]]:
+                       cost_weight: float = DEFAULT_COST_WEIGHT, planner: str = "trrt",
+                       true_optimal_length_m: float | None = None,
+                       ) -> tuple[PlanOutcome, list[tuple[np.ndarray, np.ndarray]]]:
     """Plan ``scenario``'s task on ``model``'s estimated map (default ``thesis-initial``), score it
     against ``truth`` (default ``thesis-truth``).
 
@@ -347,6 +450,9 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     A plan that fails is returned, not raised: ``success`` False, with
     :attr:`PlanOutcome.failure_kind` and :attr:`PlanOutcome.failure_reason` (module docstring,
     Failures). :class:`~torchprox.errors.InvalidInputError` is for bad arguments only.
+
+    ``true_optimal_length_m``: ``L_opt`` when the caller has it (:func:`true_optimal_length` of
+    the same scenario, truth, robot and weight; it does not depend on ``model``), else planned here.
 
     Returns:
         ``(outcome, scored)``: the :class:`PlanOutcome`, and for each leg that was planned its
@@ -365,12 +471,16 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     grid = scenario.grid()
-    occupancy = scenario.occupancy()
+    occupancy = scenario.occupancy(cover=True)
     radius = float(robot.footprint().circumscribed_radius)
-    inflated = inflate_obstacles(occupancy, grid, radius)
+    t_inflate = time.perf_counter()
+    inflated = lethal_cells(scenario, robot)
+    timings = dict.fromkeys(("map", "inflation", "search", "smoothing", "reference", "metrics"), 0.0)
+    timings["inflation"] = time.perf_counter() - t_inflate
     order = _visit_order(scenario, scenario.start)
     n_legs = 1 if scenario.task == "cross" else len(order)
     t0 = time.perf_counter()
+    t_leg = t0  # the legs' generator makes each map (and approach pose) between loop bodies
     paths, optimal, waypoints = [], [], []
     legs: list[dict[str, Any]] = []
     failures: list[tuple[str, str]] = []
@@ -379,6 +489,7 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     scored: list[tuple[np.ndarray, np.ndarray]] = []
     rng = np.random.default_rng(seed)
     for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
+        timings["map"] += time.perf_counter() - t_leg
         where = "leg 1/1 (start to goal)" if person is None else f"leg {len(legs) + 1}/{n_legs} (to person {person})"
         if goal is None:  # no approach pose: nothing to plan, the robot stays for the next person
             detail = (f"every candidate at r = {APPROACH_RADIUS} around person {person} (at "
@@ -391,6 +502,7 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
             success = False
             cost += math.inf
             optimal_cost += math.inf
+            t_leg = time.perf_counter()
             continue
         failure = _blocked(merged, grid, occupancy, radius, start, goal, planner, config)
         ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight) if _inside(grid, start, goal) else \
@@ -416,10 +528,18 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
         optimal.append(ref.path)
         if res is not None and ok and len(scenario.people):
             scored.append((res.path, head.detach().cpu().numpy()))
+        timings["reference"] += ref.seconds
+        if isinstance(res, TRRTResult):
+            timings["search"] += res.seconds - res.smooth_seconds
+            timings["smoothing"] += res.smooth_seconds
+        t_leg = time.perf_counter()
     seconds = time.perf_counter() - t0
     path = _concat(paths)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if success else math.inf
-    score = _score(scenario, scored, truth, robot, inflated, order, cost_weight)
+    t_score = time.perf_counter()
+    score = _score(scenario, scored, truth, robot, inflated, order, cost_weight, true_optimal_length_m)
+    timings["reference"] += score["true_len_seconds"]  # the grid planner on the true map (L_opt)
+    timings["metrics"] = time.perf_counter() - t_score - score["true_len_seconds"]
     opt = _concat(optimal)
     reason = None
     if failures:
@@ -430,46 +550,83 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
         length_m=length, cost=cost if success else math.inf, optimal_path=opt,
         optimal_length_m=float(np.linalg.norm(np.diff(opt, axis=0), axis=1).sum()) if len(opt) > 1 else 0.0,
         optimal_cost=optimal_cost, plan_seconds=seconds, legs=legs,
-        failure_reason=reason, failure_kind=failures[0][0] if failures else None,
+        failure_reason=reason, failure_kind=failures[0][0] if failures else None, timings_s=timings,
         **_score_fields(score, success, length),
     ), scored
 
 
 def _score(scenario: Scenario, scored, truth: SocialModel, robot, inflated: np.ndarray, order: list[int],
-           cost_weight: float) -> tuple[np.ndarray, float, float, float, float, float]:
-    """(per-person ID, UD, min distance, intimate length, personal length, L_opt) of the legs
-    ``scored`` against ``truth``."""
+           cost_weight: float, true_len: float | None = None) -> dict[str, Any]:
+    """The measures of the legs ``scored`` against ``truth`` (per-person ``ids``, ``ud``, the
+    distances, the band lengths) and ``L_opt`` (``true_len``: planned here unless given)."""
     from ..metrics import evaluate_path
 
     ids = np.zeros(len(scenario.people))
-    ud = 0.0
-    min_dist = math.inf
-    intimate = personal = 0.0
+    out: dict[str, Any] = {"ud": 0.0, "min_dist": math.inf, "min_centre": math.inf, "min_body": math.inf,
+                           "intimate": 0.0, "personal": 0.0, "social": 0.0, "compliance": 0.0}
+    footprint = robot.footprint()
     for leg_path, head in scored:
-        m = evaluate_path(leg_path, scenario.people, head, truth)
+        m = evaluate_path(leg_path, scenario.people, head, truth, footprint=footprint)
         ids = np.maximum(ids, m.interaction_degrees)
-        ud += m.unacceptable_degree
-        min_dist = min(min_dist, m.min_distance_m)
-        intimate += m.intimate_fraction * m.length_m
-        personal += m.personal_fraction * m.length_m
-    # L_opt: the grid-optimal plan of the same task on the true map (true approach poses); inf
-    # when the truth leaves a person no approach pose (or the start or goal off the grid)
+        out["ud"] += m.unacceptable_degree
+        out["min_dist"] = min(out["min_dist"], m.min_distance_m)
+        out["min_centre"] = min(out["min_centre"], m.min_centre_distance_m)
+        out["min_body"] = min(out["min_body"], m.min_body_clearance_m)
+        for key, frac in (("intimate", m.intimate_fraction), ("personal", m.personal_fraction),
+                          ("social", m.social_fraction), ("compliance", m.space_compliance)):
+            out[key] += frac * m.length_m  # lengths: the fractions of the whole path below
+    out["ids"] = ids
+    t_true = time.perf_counter()
+    out["true_len"] = _true_length(scenario, truth, robot, inflated, order, cost_weight) if true_len is None \
+        else true_len
+    out["true_len_seconds"] = time.perf_counter() - t_true
+    return out
+
+
+def _true_length(scenario: Scenario, truth: SocialModel, robot, inflated: np.ndarray, order: list[int],
+                 cost_weight: float) -> float:
+    """L_opt: the length of the grid-optimal plan of the task on the true map (true approach
+    poses); inf when the truth leaves a person no approach pose (or the start or goal off the grid)."""
     grid = scenario.grid()
     true_len = 0.0
     for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
         if goal is None or not _inside(grid, start, goal):
-            true_len = math.inf
-            break
+            return math.inf
         true_len += plan_grid(merged, grid, start, goal, cost_weight=cost_weight).length_m
-    return ids, ud, min_dist, intimate, personal, true_len
+    return true_len
 
 
-def _score_fields(score, success: bool, length: float) -> dict[str, Any]:
-    ids, ud, min_dist, intimate, personal, true_len = score
-    return {"true_optimal_length_m": true_len, "interaction_degree": float(ids.sum()),
-            "unacceptable_degree": ud if success else math.inf, "min_distance_m": min_dist,
-            "intimate_fraction": intimate / length if success and length > 0 else 0.0,
-            "personal_fraction": personal / length if success and length > 0 else 0.0}
+def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *, robot=None,
+                        cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
+    """``L_opt`` of ``scenario``'s task (m): the grid-optimal plan on ``truth``'s map (default
+    ``thesis-truth``) through the true approach poses, what ``dL`` is measured against (decision 9).
+
+    It depends on the scenario, the truth, the robot and ``cost_weight`` only, not on the robot's
+    model: a caller scoring many models against one truth computes it once and passes it to
+    :func:`plan_scenario_legs` (``true_optimal_length_m``), as the learners' reward does.
+
+    Returns:
+        The length in metres; ``inf`` when the truth leaves a person no approach pose.
+    """
+    from ..robot import RobotModel
+
+    check_instance("scenario", scenario, Scenario)
+    truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
+    check_instance("truth", truth, SocialModel)
+    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    return _true_length(scenario, truth, robot, lethal_cells(scenario, robot), _visit_order(scenario, scenario.start),
+                        float(cost_weight))
+
+
+def _score_fields(score: dict[str, Any], success: bool, length: float) -> dict[str, Any]:
+    def frac(key: str) -> float:
+        return score[key] / length if success and length > 0 else 0.0
+
+    return {"true_optimal_length_m": score["true_len"], "interaction_degree": float(score["ids"].sum()),
+            "unacceptable_degree": score["ud"] if success else math.inf, "min_distance_m": score["min_dist"],
+            "min_person_distance_m": score["min_centre"], "min_body_clearance_m": score["min_body"],
+            "intimate_fraction": frac("intimate"), "personal_fraction": frac("personal"),
+            "social_fraction": frac("social"), "space_compliance": frac("compliance")}
 
 
 def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialModel, *, robot=None,
@@ -497,7 +654,7 @@ def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialMo
     check_instance("truth", truth, SocialModel)
     check_instance("scenario", scenario, Scenario)
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
-    inflated = inflate_obstacles(scenario.occupancy(), scenario.grid(), float(robot.footprint().circumscribed_radius))
+    inflated = lethal_cells(scenario, robot)
     order = _visit_order(scenario, scenario.start)
     score = _score(scenario, scored, truth, robot, inflated, order, float(cost_weight))
     return dataclasses.replace(outcome, **_score_fields(score, outcome.success, outcome.length_m))
@@ -524,15 +681,26 @@ def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, sta
             return kind, (f"the {label} {_xy(p)} lies outside the room's grid (x in [{x_min:g}, {x_max:g}), "
                           f"y in [{y_min:g}, {y_max:g}) m)")
         if not math.isfinite(float(merged[row, col])):
-            where = "in an obstacle" if occupancy[row, col] else \
-                f"within the robot footprint's circumscribed radius ({radius:.2f} m) of an obstacle"
-            return kind, f"the {label} {_xy(p)} lies {where}"
+            return kind, f"the {label} {_xy(p)} lies {_what_blocks(occupancy, grid, radius, int(row), int(col))}"
     if planner == "trrt":
         c_goal = float(cost_at(merged, grid, np.asarray(goal, dtype=np.float64)))
         if c_goal > config.c_max:
             return NO_PATH_UNDER_C_MAX, (f"the goal {_xy(goal)} itself costs {c_goal:.3g} > c_max = "
                                          f"{config.c_max:g} (TRRTConfig.c_max)")
     return None
+
+
+def _what_blocks(occupancy: np.ndarray, grid, radius: float, row: int, col: int) -> str:
+    """Why the cell (row, col) is lethal, for a failure reason: in an obstacle (``occupancy`` the
+    covering one), or within the footprint's radius of an obstacle, of the walls, or of both."""
+    if occupancy[row, col]:
+        return "in an obstacle or outside the room"
+    near_box = bool(inflate_obstacles(occupancy, grid, radius, walls=False)[row, col])
+    near_wall = bool(inflate_obstacles(np.zeros_like(occupancy), grid, radius, walls=True)[row, col])
+    what = " and ".join(w for w, near in (("an obstacle", near_box), ("the room's walls", near_wall)) if near) \
+        or "an obstacle"
+    return (f"within the robot footprint's circumscribed radius ({radius:.2f} m) of {what}: no pose of the body "
+            f"fits there")
 
 
 def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: str, config: TRRTConfig,

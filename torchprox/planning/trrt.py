@@ -159,6 +159,8 @@ class TRRTResult:
         tree_parents: (n,) int64 parent index of each node, ``-1`` for the start.
         tree_costs: (n,) cost ``c`` of each node.
         n_refine: number of refinement nodes (Algorithm 3's nbRefineNodes).
+        smooth_seconds: the part of ``seconds`` spent smoothing (summed over the searches when
+            ``config.restarts > 1``; per problem in a batch).
     """
 
     path: np.ndarray
@@ -175,6 +177,7 @@ class TRRTResult:
     tree_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     tree_costs: np.ndarray = field(default_factory=lambda: np.zeros(0))
     n_refine: int = 0
+    smooth_seconds: float = 0.0
 
     def __repr__(self) -> str:  # the arrays would drown the numbers
         shown = ("success", "iterations", "tree_size", "objective", "length_m", "temperature_final", "seconds")
@@ -407,7 +410,8 @@ def pick_best(runs: list[TRRTResult], seconds: float) -> TRRTResult:
         objective is ``inf``, last), with ``iterations`` summed over ``runs`` and ``seconds`` set.
     """
     best = min(runs, key=lambda r: r.objective)
-    return replace(best, iterations=sum(r.iterations for r in runs), seconds=seconds)
+    return replace(best, iterations=sum(r.iterations for r in runs), seconds=seconds,
+                   smooth_seconds=sum(r.smooth_seconds for r in runs))
 
 
 def tree_path(nodes: np.ndarray, parents: np.ndarray, goal_index: int, start: np.ndarray,
@@ -484,16 +488,19 @@ def finish_plan(cost: np.ndarray, grid: Grid, config: TRRTConfig, start: np.ndar
     success = bool(goal_index >= 0)
     raw = path = np.zeros((0, 2))
     obj = length = math.inf
+    smooth_seconds = 0.0
     if success:
         raw = tree_path(nodes, parents, goal_index, start, goal)
+        t_smooth = time.perf_counter()
         path = smooth_path(raw, cost, grid, config, smooth_rng, segments) if config.smooth else raw.copy()
+        smooth_seconds = time.perf_counter() - t_smooth
         obj = objective(path, cost, grid, config.cost_weight)
         length = path_length(path)
     return TRRTResult(
         path=path, success=success, iterations=int(iterations), tree_size=len(nodes), objective=float(obj),
         length_m=float(length), temperature_final=float(temperature_final),
         temperature_min=float(temperature_min), seconds=0.0, raw_path=raw, tree_nodes=nodes.copy(),
-        tree_parents=parents.copy(), tree_costs=costs.copy(), n_refine=int(n_refine),
+        tree_parents=parents.copy(), tree_costs=costs.copy(), n_refine=int(n_refine), smooth_seconds=smooth_seconds,
     )
 
 
