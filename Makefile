@@ -68,10 +68,14 @@ bench-deps:
 	      || echo "note: could not apt-get install libompl-dev; the planning benchmark skips OMPL"; \
 	  else echo "note: libompl-dev absent and not installable here; the planning benchmark skips OMPL"; fi; }
 
+# torch-fis 0.2 (the other differentiable Mamdani library on PyPI) is bench_fis.py's peer; --no-deps
+# keeps pip from replacing the CPU torch
 bench: $(STAMP) bench-deps
+	$(BIN)/pip install --quiet --no-deps torch-fis==0.2.0
 	$(BIN)/python experiments/bench_fis.py
 	$(BIN)/python experiments/bench_costmap.py
 	$(BIN)/python experiments/bench_planning.py
+	$(BIN)/python experiments/bench_reward.py
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache .mypy_cache .ruff_cache

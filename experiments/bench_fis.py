@@ -1,5 +1,6 @@
-"""SocialFIS evaluations per second (batched, CPU) beside pyfuzzylite's vectorised engine and
-scikit-fuzzy's ControlSystemSimulation, at the same centroid resolution (1000).
+"""SocialFIS evaluations per second (batched, CPU) beside pyfuzzylite's vectorised engine,
+scikit-fuzzy's ControlSystemSimulation and torch-fis's batched MamdaniSystem, at the same centroid
+resolution (1000).
 
 What it measures: crisp lateral-spread evaluations per second of the ``thesis-initial``
 :class:`torchprox.SocialFIS` (Table 3.1, min/max Mamdani, centroid on 1000 midpoints) through its
@@ -10,7 +11,17 @@ time is reported on its own line), beside
 * pyfuzzylite 8 (``fuzzylite``): the same FIS exported with ``export_model(fis, "....fll")`` and
   evaluated by ``Engine.process()`` on numpy arrays (its vectorised mode), and
 * scikit-fuzzy 0.5 (``skfuzzy.control``): the same system rebuilt from ``fis.spec()``, one
-  ``ControlSystemSimulation.compute()`` per sample (its only mode).
+  ``ControlSystemSimulation.compute()`` per sample (its only mode), and
+* torch-fis 0.2 (PyPI ``torch-fis``, imported as ``fuzzy_torch``; the other differentiable
+  Mamdani library on PyPI): the same system rebuilt from ``fis.spec()`` as a
+  ``fuzzy_torch.MamdaniSystem`` (``SigmoidMF``/``GaussianMF``, min AND, min implication, max
+  aggregation, ``Centroid``), evaluated batched on the same float32 tensors, in eval mode (so it
+  caches its output sets) under ``torch.inference_mode()``. Its ``Centroid(lo, hi, J)`` samples
+  ``torch.linspace(lo, hi, J)`` (the end points); ``Centroid(lo + dx/2, hi - dx/2, J)`` with
+  ``dx = (hi - lo) / J`` gives our J midpoints (to float32 rounding), so that is what is built;
+  the disagreement of its stock end-point grid is printed for information. It is checked against
+  torchprox on 5,000 separately seeded samples before it is timed, and optional: without it the
+  row is skipped with the reason (``pip install --no-deps torch-fis==0.2.0``).
 
 Inputs are seeded: gender ~ U[0, 1], distance ~ U[0, 8] m, relationship ~ U[0, 1], float32.
 Each engine is warmed up once at its timed size, then timed ``--repeats`` times with
@@ -23,13 +34,14 @@ time), PASS/FAIL for each of the sorted and compiled routes.
 
 Run from the repository root:
 
-    .venv/bin/python experiments/bench_fis.py            # full run (~40 s on 2 quiet cores)
+    .venv/bin/python experiments/bench_fis.py            # full run (~50 s on 2 quiet cores)
     .venv/bin/python experiments/bench_fis.py --quick    # smaller batches, fewer repeats
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -46,6 +58,7 @@ THREADS = 2
 RESOLUTION = 1000
 TARGET_RATE = 1_000_000
 TARGET_VS_FUZZYLITE = 100.0
+TORCHFIS_CHECK_N = 5_000  # samples of torch-fis's correctness check, made before it is timed
 
 
 def make_inputs(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -75,6 +88,39 @@ def skfuzzy_simulation(fis: tp.SocialFIS):
     return sim, fis.input_names, fis.output_variable.name, fuzz.__version__
 
 
+def torchfis_system(fis: tp.SocialFIS, midpoints: bool = True):
+    """``fis.spec()`` as a torch-fis ``MamdaniSystem`` (eval mode) and torch-fis's version.
+
+    ``midpoints=False``: torch-fis's stock ``Centroid(lo, hi, J)``, sampled at ``linspace(lo, hi, J)``.
+    Raises ImportError when torch-fis is not installed.
+    """
+    import fuzzy_torch as ft
+
+    def mf(s: dict):
+        if s["type"] == "sigmoid":  # both: sigmoid(slope * (x - center))
+            return ft.SigmoidMF(s["slope"], s["center"])
+        if s["type"] == "gaussian":  # both: exp(-(x - mean)^2 / (2 sd^2))
+            return ft.GaussianMF(s["mean"], s["sd"])
+        raise ValueError(f"torch-fis peer: no counterpart for membership function {s['type']!r}")
+
+    def variable(v: dict):
+        lo, hi = v["range"]  # torch-fis reads an input's range only for plots and TSK
+        var = ft.FuzzyVariable(v["name"], lo, math.inf if hi is None else hi)
+        for term, s in v["terms"].items():
+            var.add_term(term, mf(s))
+        return var
+
+    spec = fis.spec()
+    inputs = [variable(v) for v in spec["inputs"]]
+    out = variable(spec["output"])
+    rules = [ft.FuzzyRule(list(zip(inputs, r["if"])), (out, r["then"]), t_norm=ft.Min()) for r in spec["rules"]]
+    (lo, hi), j = spec["output"]["range"], spec["resolution"]
+    half = (hi - lo) / j / 2 if midpoints else 0.0
+    system = ft.MamdaniSystem(inputs, out, rules, defuzz_method=ft.Centroid(lo + half, hi - half, j),
+                              implication=ft.Min(), aggregation=ft.Max(), no_rule_value=spec["default"])
+    return system.eval(), ft.__version__
+
+
 def rate(n: int, times: list[float]) -> tuple[float, float]:
     """(evaluations/s at the best time, at the median time)."""
     return n / min(times), n / statistics.median(times)
@@ -93,6 +139,8 @@ def main() -> None:
     ap.add_argument("--dense-batch", type=int, default=None, help="batch for dense (default 100,000; quick 20,000)")
     ap.add_argument("--fuzzylite-n", type=int, default=None, help="pyfuzzylite samples (default 20,000; quick 2,000)")
     ap.add_argument("--skfuzzy-n", type=int, default=None, help="scikit-fuzzy samples (default 200; quick 50)")
+    ap.add_argument("--torchfis-n", type=int, default=None,
+                    help="torch-fis samples (default: --fuzzylite-n; also timed at 2,000 when larger)")
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats per engine (default 5; quick 3)")
     ap.add_argument("--no-compile", action="store_true", help="skip the compiled route")
     ap.add_argument("--seed", type=int, default=0)
@@ -102,6 +150,7 @@ def main() -> None:
     dense_batch = args.dense_batch or (20_000 if q else 100_000)
     n_fl = args.fuzzylite_n or (2_000 if q else 20_000)
     n_sk = args.skfuzzy_n or (50 if q else 200)
+    n_tf = args.torchfis_n or n_fl
     repeats = args.repeats or (3 if q else 5)
     rep_slow = min(repeats, 3)  # dense and the reference engines: at most 3 timed repeats
 
@@ -113,14 +162,15 @@ def main() -> None:
     print(f"load average (1/5/15 min) at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
           "(other processes on the machine make the timings noisy; best-of-N is the figure to trust)")
     print(f"mode: {'quick' if q else 'full'}; seed {args.seed}; warm-up once at the timed size, then "
-          f"{repeats} timed repeats ({rep_slow} for dense / pyfuzzylite / scikit-fuzzy); "
+          f"{repeats} timed repeats ({rep_slow} for dense / pyfuzzylite / scikit-fuzzy / torch-fis); "
           "rate = samples / time, best (min time) and median")
     print("inputs: gender ~ U[0,1], distance ~ U[0,8] m, relationship ~ U[0,1], float32, torch.inference_mode()")
     print()
 
-    n_all = max(batch, dense_batch, n_fl, n_sk)
+    n_all = max(batch, dense_batch, n_fl, n_sk, n_tf)
     x_all = make_inputs(n_all, args.seed)
     rows: list[tuple[str, int, float, float]] = []  # (engine, n, best rate, median rate)
+    notes: dict[str, str] = {}  # engine -> printed after its table row
     outputs: dict[str, torch.Tensor] = {}
     modules: dict[str, tp.SocialFIS] = {}
     compile_line = None
@@ -191,6 +241,41 @@ def main() -> None:
     best, med = rate(n_sk, times)
     rows.append((f"scikit-fuzzy {sk_version}", n_sk, best, med))
     print(f"  timed scikit-fuzzy       n={n_sk:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times))
+
+    # ---------------------------------------------------------------- torch-fis
+    try:
+        tf_sys, tf_version = torchfis_system(fis_ref)
+        tf_stock, _ = torchfis_system(fis_ref, midpoints=False)
+    except ImportError as exc:
+        tf_sys = None
+        print(f"  torch-fis: skipped (not installed: {exc}; pip install --no-deps torch-fis==0.2.0)")
+    if tf_sys is not None:
+        def run_torchfis(xs: list[torch.Tensor], system=tf_sys) -> torch.Tensor:
+            return system(dict(zip(fis_ref.input_names, xs)))
+
+        # correctness first, on separately seeded samples: a peer whose answers differ is not a peer
+        xs_chk = list(make_inputs(TORCHFIS_CHECK_N, args.seed + 1))
+        with torch.inference_mode():
+            y_ref = modules["sorted"](*xs_chk).double()
+            tf_diff = (run_torchfis(xs_chk).double() - y_ref).abs().max().item()
+            tf_stock_diff = (run_torchfis(xs_chk, tf_stock).double() - y_ref).abs().max().item()
+        tf_note = f"max |diff| vs sorted {tf_diff:.2g} m ({TORCHFIS_CHECK_N:,} samples)"
+        print(f"  check torch-fis vs torchprox sorted ({TORCHFIS_CHECK_N:,} samples, seed {args.seed + 1}): "
+              f"max |diff| {tf_diff:.3g} m with the midpoint grid; {tf_stock_diff:.3g} m with torch-fis's "
+              "stock end-point grid linspace(lo, hi, J) (info)")
+        tf_sizes = [n_tf] + ([2_000] if n_tf > 2_000 else [])
+        for n in tf_sizes:
+            xs_tf = [x[:n] for x in x_all]
+            with torch.inference_mode():
+                times, y = timed(lambda xs_tf=xs_tf: run_torchfis(xs_tf), rep_slow)
+            best, med = rate(n, times)
+            name = f"torch-fis {tf_version}"
+            rows.append((name, n, best, med))
+            notes[name] = tf_note
+            print(f"  timed torch-fis          n={n:>9,}  times (s): " + ", ".join(f"{t:.3f}" for t in times)
+                  + f"   {tf_note}")
+            if n == n_tf:
+                y_tf = y.double().numpy()
     print()
 
     # ---------------------------------------------------------------- table
@@ -204,7 +289,7 @@ def main() -> None:
     for name, n, best, med in rows:
         line = f"{name:<22} {n:>10,} {fmt_rate(best):>15} {fmt_rate(med):>17} {sorted_rate / best:>13.1f}x"
         line += f" {compiled_rate / best:>15.1f}x" if compiled_rate else ""
-        print(line)
+        print(line + (f"   {notes[name]}" if name in notes else ""))
     print("(ratios use the best-time rates; torchprox rows are per-second rates at their own batch sizes)")
     if compile_line:
         print(compile_line)
@@ -212,12 +297,13 @@ def main() -> None:
 
     # ---------------------------------------------------------------- agreement
     print("agreement with torchprox on the reference engines' own samples (max |diff|, metres):")
-    n_chk = max(n_fl, n_sk)
+    n_chk = max(n_fl, n_sk, n_tf if tf_sys is not None else 0)
     with torch.inference_mode():
         ref = {m: fis(*(x[:n_chk] for x in x_all)).double().numpy() for m, fis in modules.items()}
     for m, y in ref.items():
+        tf_part = "" if tf_sys is None else f"   vs torch-fis ({n_tf:,} samples): {np.abs(y[:n_tf] - y_tf).max():.3g}"
         print(f"  torchprox {m:<8} vs pyfuzzylite ({n_fl:,} samples): {np.abs(y[:n_fl] - y_fl).max():.3g}   "
-              f"vs scikit-fuzzy ({n_sk:,} samples): {np.abs(y[:n_sk] - y_sk).max():.3g}")
+              f"vs scikit-fuzzy ({n_sk:,} samples): {np.abs(y[:n_sk] - y_sk).max():.3g}{tf_part}")
     n_cmp = min(len(y) for y in outputs.values())
     base = outputs["sorted"][:n_cmp].double()
     for m, y in outputs.items():
@@ -228,6 +314,12 @@ def main() -> None:
     sk_ok = np.abs(ref["sorted"][:n_sk] - y_sk).max() <= 1e-3
     print(f"  pyfuzzylite within 1e-5: {'yes' if fl_ok else 'NO'}; scikit-fuzzy within 1e-3: {'yes' if sk_ok else 'NO'}"
           " (skfuzzy integrates its centroid piecewise-linearly, fuzzylite and torchprox by midpoint sums)")
+    if tf_sys is not None:
+        tf_ok = max(tf_diff, np.abs(ref["sorted"][:n_tf] - y_tf).max()) <= 1e-5
+        print(f"  torch-fis within 1e-5 (its check and its timed samples): {'yes' if tf_ok else 'NO: not a peer'}"
+              " (float32 sums on the same midpoints, its grid from linspace)")
+    else:
+        print("  torch-fis: skipped (not installed)")
     print()
 
     # ---------------------------------------------------------------- targets

@@ -289,3 +289,27 @@ def test_male_smaller_than_female_unless_stranger():
 def test_near_smaller_than_far(preset, g, r, near, far):
     fis = _FISES[preset]
     assert fis(g, near, r).item() < fis(g, far, r).item()
+
+
+def test_no_grad_tables_are_kept_until_an_output_set_changes():
+    """The output sets and centroid tables are reused between no-grad calls (issue 14: a planner's
+    fixed cost per call), and rebuilt when an output MF changes in place or gradients are wanted."""
+    from torchprox.fis import _TABLES
+
+    fis = tp.SocialFIS.from_preset("thesis-initial", dtype=torch.float64)
+    x = (torch.tensor([0.0, 1.0]), torch.tensor([1.0, 4.0]), torch.tensor([0.2, 0.9]))
+    with torch.no_grad():
+        before = fis(*x)
+        kept = _TABLES[fis][3]
+        assert torch.equal(fis(*x), before) and _TABLES[fis][3] is kept
+        out_param = next(iter(fis.outputs.parameters()))
+        out_param.add_(0.05)  # an output set moves: the tables must follow
+        moved = fis(*x)
+        assert _TABLES[fis][3] is not kept and not torch.equal(moved, before)
+    fresh = tp.SocialFIS.from_preset("thesis-initial", dtype=torch.float64)
+    fresh.load_state_dict(fis.state_dict())
+    with torch.no_grad():
+        torch.testing.assert_close(fresh(*x), moved, rtol=0, atol=0)
+    out = fis(*x).sum()  # with autograd: the gradient still reaches the output sets
+    (grad,) = torch.autograd.grad(out, [out_param])
+    assert torch.isfinite(grad).all() and grad.abs().sum() > 0

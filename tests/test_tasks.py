@@ -251,5 +251,5 @@ def test_approach_stops_read_the_map_at_the_candidates_only_and_find_the_same_po
             head = legs[-1][4]
             merged = _merged(model, scenario, head, inflated)
             pts = rng.uniform(-0.5, 10.5, (500, 2))
-            np.testing.assert_array_equal(_point_costs(model, scenario, _terms_at(model, scenario, head), inflated)(pts),
-                                          cost_at(merged, scenario.grid(), pts))
+            lookup = _point_costs(model, scenario, _terms_at(model, scenario, head), inflated)
+            np.testing.assert_array_equal(lookup(pts), cost_at(merged, scenario.grid(), pts))

@@ -531,29 +531,105 @@ class _CostFunction(nn.Module):
         return self.model(people, points, robot)
 
 
-def _export_onnx(model: SocialModel, path: Path) -> Path:
-    # float32 graph with the dense centroid (ONNX has no searchsorted; N is small there anyway)
-    m = copy.deepcopy(model).float().cpu().eval()
-    m.fis.method = "dense"
+# structure key -> the unoptimised ONNX graph (bytes) torch.export traced for it: a graph whose
+# initializers are exactly the module's parameters and buffers, so that another model of the same
+# structure needs new initializer values, not a new trace (about 6 s of torch.export each)
+_ONNX_GRAPHS: dict[str, bytes] = {}
+_ONNX_CHECK = (torch.tensor([[1.0, 2.0, 0.3, -0.2, 0.5, 0.0, 0.2], [3.0, 1.0, 0.0, 0.0, -2.0, 1.0, 0.9]]),
+               torch.tensor([[0.0, 0.0], [1.5, 1.8], [2.6, 1.2], [4.0, 3.0]]), torch.tensor([0.5, 0.5]))
+
+
+def _onnx_structure(m: SocialModel) -> str:
+    """What the traced graph depends on besides parameter values: the class, the FIS's names,
+    ranges, MF kinds, rules, resolution and default, and the parameters' and buffers' names and shapes."""
+    spec = m.spec()
+
+    def shape_only(x: Any) -> Any:
+        if isinstance(x, dict):
+            if "type" in x and x.get("type") in MF_KINDS:
+                return {"type": x["type"]}  # an MF's parameters are initializers
+            return {k: shape_only(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [shape_only(v) for v in x]
+        return x
+
+    state = [(k, tuple(v.shape), str(v.dtype)) for k, v in m.state_dict().items()]
+    return json.dumps({"class": type(m).__name__, "spec": shape_only(spec), "state": state}, sort_keys=True,
+                      default=str)
+
+
+def _trace_onnx(m: SocialModel) -> bytes:
+    """The unoptimised graph of ``m`` (torch.export, dynamic N and M), serialised."""
     example = (torch.rand(3, 7), torch.rand(5, 2), torch.zeros(2))
     n, mm = torch.export.Dim("N", min=1), torch.export.Dim("M", min=1)
+    # the exporter logs that torchvision's ops are unavailable and warns about pytree
+    # internals: nothing a user of this graph can act on
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
+    registration.setLevel(logging.ERROR)
+    try:
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            program = torch.onnx.export(
+                _CostFunction(m).eval(), example, input_names=["people", "points", "robot"],
+                output_names=["cost"], dynamic_shapes=({0: n}, {0: mm}, None), dynamo=True,
+                external_data=False, verbose=False, optimize=False,
+            )
+    finally:
+        registration.setLevel(level)
+    if program is None:  # torch.onnx.export returns a program when given no file to write
+        raise TorchproxError("torch.onnx.export returned no ONNX program")
+    return program.model_proto.SerializeToString()
+
+
+def _with_values(graph: bytes, m: SocialModel):
+    """The graph with ``m``'s parameters and buffers as its initializers, or None when the
+    initializers are not exactly the module's state (then the graph must be traced again)."""
+    import onnx
+    from onnx import numpy_helper
+
+    proto = onnx.load_from_string(graph)
+    state = {f"model.{k}": v for k, v in m.state_dict().items()}
+    if {t.name for t in proto.graph.initializer} != set(state):
+        return None
+    for t in proto.graph.initializer:
+        t.CopyFrom(numpy_helper.from_array(state[t.name].detach().cpu().numpy(), t.name))
+    return proto
+
+
+def _agrees(proto, m: SocialModel) -> bool:
+    """Whether the graph computes ``m``'s cost on a fixed example (onnx's reference evaluator)."""
+    from onnx.reference import ReferenceEvaluator
+
+    people, points, robot = _ONNX_CHECK
+    outputs: Any = ReferenceEvaluator(proto).run(None, {"people": people.numpy(), "points": points.numpy(),
+                                                        "robot": robot.numpy()})
+    got = np.asarray(outputs[0])
+    with torch.no_grad():
+        want = m(people, points, robot).numpy()
+    return bool(np.allclose(got, want, rtol=1e-5, atol=1e-6))
+
+
+def _export_onnx(model: SocialModel, path: Path) -> Path:
+    # float32 graph with the dense centroid (ONNX has no searchsorted; N is small there anyway)
+    from onnxscript import optimizer
+
+    m = copy.deepcopy(model).float().cpu().eval()
+    m.fis.method = "dense"
+    key = _onnx_structure(m)
+    proto = _with_values(_ONNX_GRAPHS[key], m) if key in _ONNX_GRAPHS else None
+    if proto is None or not _agrees(proto, m):  # first of its structure (or a graph that kept a value)
+        _ONNX_GRAPHS[key] = _trace_onnx(m)
+        proto = _with_values(_ONNX_GRAPHS[key], m)
+        if proto is None:  # initializers that are not the module's state: keep the traced graph as it is
+            import onnx
+
+            proto = onnx.load_from_string(_ONNX_GRAPHS[key])
+            del _ONNX_GRAPHS[key]
+    # what torch.onnx.export(optimize=True) runs: constant folding and graph clean-up
+    data = optimizer.optimize(proto).SerializeToString()
 
     def write(tmp: Path) -> None:
-        tmp.unlink(missing_ok=True)
-        # the exporter logs that torchvision's ops are unavailable and warns about pytree
-        # internals: nothing a user of this graph can act on
-        registration = logging.getLogger("torch.onnx._internal.exporter._registration")
-        level = registration.level
-        registration.setLevel(logging.ERROR)
-        try:
-            with torch.no_grad(), warnings.catch_warnings():
-                warnings.simplefilter("ignore", FutureWarning)
-                torch.onnx.export(
-                    _CostFunction(m).eval(), example, str(tmp), input_names=["people", "points", "robot"],
-                    output_names=["cost"], dynamic_shapes=({0: n}, {0: mm}, None), dynamo=True,
-                    external_data=False, verbose=False,
-                )
-        finally:
-            registration.setLevel(level)
+        tmp.write_bytes(data)
 
     return atomic_write_with(path, write)

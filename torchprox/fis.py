@@ -46,6 +46,9 @@ _METHODS = ("sorted", "dense", "compiled")
 # "compiled": the dense route through torch.compile, one compiled function per module, kept here
 # (not on the module) so that deepcopy/pickle of the module never carries a stale binding.
 _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# FIS -> (key, grid, sets, _Centroid) of its last no-grad call: the output sets and the centroid's
+# sorted tables depend on the output MFs alone, which do not change between a planner's calls
+_TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _CHUNK = 1 << 15  # evaluations per block in forward
 # 2^K - 1 subsets are enumerated by the "sorted" route; past this many output sets it falls back.
 _MAX_SORTED_SETS = 10
@@ -262,17 +265,36 @@ class MamdaniFIS(nn.Module):
         prepared = self._prepare(xs)
         shape = prepared[0].shape
         flat = [x.reshape(-1) for x in prepared]
-        grid = self.grid()
-        sets = self.output_sets(grid)
+        grid, sets, centroid = self._tables()
         if self.method == "compiled" and not tracing():
             levels_fn, centroid_fn = self._compiled()
             return centroid_fn(levels_fn(*flat), sets, grid).reshape(shape)
-        centroid = _Centroid(sets, grid, self.default, self.method)
         if tracing() or flat[0].numel() <= _CHUNK:
             return centroid(self._levels(*flat)).reshape(shape)
         # Blocks keep every (block, ...) temporary cache-resident (experiments/bench_fis.py).
         blocks = zip(*(x.split(_CHUNK) for x in flat))
         return torch.cat([centroid(self._levels(*b)) for b in blocks]).reshape(shape)
+
+    def _tables(self) -> tuple[torch.Tensor, torch.Tensor, _Centroid]:
+        """The output grid (J,), the output sets (K, J) and the centroid's tables. Without autograd
+        (``torch.no_grad``, inference mode) they are kept between calls while the output MFs'
+        parameters are unchanged (same storage, same in-place version), which saves about a
+        millisecond per call: most of a small batch's time. With autograd they are rebuilt, so
+        that gradients reach the output MFs."""
+        cacheable = not torch.is_grad_enabled() and not tracing()
+        key = None
+        if cacheable:
+            key = (self.resolution, self.method, self.default, torch.is_inference_mode_enabled(),
+                   tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in self.outputs.parameters()))
+            hit = _TABLES.get(self)
+            if hit is not None and hit[0] == key:
+                return hit[1], hit[2], hit[3]
+        grid = self.grid()
+        sets = self.output_sets(grid)
+        centroid = _Centroid(sets, grid, self.default, self.method)
+        if key is not None:
+            _TABLES[self] = (key, grid, sets, centroid)
+        return grid, sets, centroid
 
     # The rule stage is elementwise throughout (no stacking or gathers until the end), so that
     # torch.compile fuses memberships, rules and aggregation into one pass.

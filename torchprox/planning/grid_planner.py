@@ -142,12 +142,12 @@ def _index(idx: np.ndarray):
     return idx
 
 
-def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: int, w: float):
-    """Objective of the segment from each cell centre to the centre ``(dr, dc)`` away.
-
-    Returns (row slice, col slice, weights) for the source cells whose target is in the grid;
-    ``inf`` where the edge is not allowed. Same arithmetic as ``path_cost_integral``.
-    """
+@functools.lru_cache(maxsize=64)
+def _move_geometry(grid: Grid, dr: int, dc: int):
+    """What :func:`_move_weights` computes from the grid alone, for the move ``(dr, dc)``: the
+    source cells' (row slice, col slice), the segment lengths and piece counts, and for each piece
+    count the sample cells' row and column indices (slices where consecutive). Cached: a robot
+    plans many maps on one grid, and this is most of the table's arithmetic that is not the map's."""
     h, wd = grid.shape
     res = grid.resolution
     x0, y0 = grid.origin
@@ -155,7 +155,7 @@ def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: in
     rs = slice(max(0, -dr), max(max(0, -dr), min(h, h - dr)))
     cs = slice(max(0, -dc), max(max(0, -dc), min(wd, wd - dc)))
     if rs.start == rs.stop or cs.start == cs.stop:  # the grid is too small for this move
-        return rs, cs, np.empty((rs.stop - rs.start, cs.stop - cs.start))
+        return rs, cs, None, None, ()
     r = np.arange(h)[rs]
     col = np.arange(wd)[cs]
     p0y, p0x = ys[r], xs[col]
@@ -166,16 +166,37 @@ def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: in
     # one value per move type normally; the loop keeps exactness should rounding ever split it
     values = [n for n in range(int(pieces.min()), int(pieces.max()) + 1)
               if n == pieces.min() or n == pieces.max() or bool((pieces == n).any())]
-    integral = np.zeros_like(seg_len)
+    samples = []
     for n in values:
-        acc = np.zeros_like(seg_len)
+        cells = []
         for k in range(n):
             frac = (k + 0.5) / n
             rows = np.floor((p0y + frac * segy - y0) / res).astype(np.int64)
             cols = np.floor((p0x + frac * segx - x0) / res).astype(np.int64)
             # a sample between two centres lies in the grid; clip only guards the indexing
-            acc += c[_index(np.clip(rows, 0, h - 1))][:, _index(np.clip(cols, 0, wd - 1))]
-        integral = acc if len(values) == 1 else np.where(pieces == n, acc, integral)
+            cells.append((_index(np.clip(rows, 0, h - 1)), _index(np.clip(cols, 0, wd - 1))))
+        samples.append((n, tuple(cells)))
+    for a in (seg_len, pieces):
+        a.flags.writeable = False
+    return rs, cs, seg_len, pieces, tuple(samples)
+
+
+def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: int, w: float):
+    """Objective of the segment from each cell centre to the centre ``(dr, dc)`` away.
+
+    Returns (row slice, col slice, weights) for the source cells whose target is in the grid;
+    ``inf`` where the edge is not allowed. Same arithmetic as ``path_cost_integral``; the
+    map-independent part comes from :func:`_move_geometry`.
+    """
+    rs, cs, seg_len, pieces, samples = _move_geometry(grid, dr, dc)
+    if seg_len is None:
+        return rs, cs, np.empty((rs.stop - rs.start, cs.stop - cs.start))
+    integral = np.zeros_like(seg_len)
+    for n, cells in samples:
+        acc = np.zeros_like(seg_len)
+        for rows, cols in cells:
+            acc += c[rows][:, cols]
+        integral = acc if len(samples) == 1 else np.where(pieces == n, acc, integral)
     integral *= seg_len / pieces
     ok = np.isfinite(integral)
     # never touch a lethal cell: the source, the target, and the cells the move passes between
