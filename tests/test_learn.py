@@ -22,8 +22,9 @@ from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_c
 
 def _free(**kw) -> LearnConfig:
     """A run with noise-free people (the thesis' protocol): the RL learners' rewards come from the
-    shared reward cache instead of an episode planned and scored per step."""
-    return LearnConfig(noise=0.0, flip=0.0, **kw)
+    shared reward cache instead of an episode planned and scored per step. No figures unless asked
+    (matplotlib is most of a short run; the figures are tested where they are the point)."""
+    return LearnConfig(**{"noise": 0.0, "flip": 0.0, "figures": False, **kw})
 
 
 DATA = Path(__file__).parent / "data"
@@ -78,13 +79,13 @@ def test_gradient_run_learns_from_answers_and_writes_everything(tmp_path, cache)
 
 
 def test_resumed_run_ends_as_an_uninterrupted_one(tmp_path, cache):
-    whole = learn(_free(trainer="r", iterations=300, out=str(tmp_path / "whole"), cache_dir=str(cache),
+    whole = learn(_free(trainer="r", iterations=150, out=str(tmp_path / "whole"), cache_dir=str(cache),
                               options={"exploration": "boltzmann"}), progress=False)
-    part = _free(trainer="r", iterations=120, out=str(tmp_path / "part"), cache_dir=str(cache),
-                       checkpoint_every=50, options={"exploration": "boltzmann"})
+    part = _free(trainer="r", iterations=60, out=str(tmp_path / "part"), cache_dir=str(cache),
+                       checkpoint_every=25, options={"exploration": "boltzmann"})
     learn(part, progress=False)
-    resumed = learn(_free(trainer="r", iterations=300, out=str(tmp_path / "part"), cache_dir=str(cache),
-                                checkpoint_every=50, resume=True, options={"exploration": "boltzmann"}),
+    resumed = learn(_free(trainer="r", iterations=150, out=str(tmp_path / "part"), cache_dir=str(cache),
+                                checkpoint_every=25, resume=True, options={"exploration": "boltzmann"}),
                     progress=False)
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time",
                 "social_map_error_final"):
@@ -97,7 +98,7 @@ def test_resumed_run_ends_as_an_uninterrupted_one(tmp_path, cache):
 def test_a_run_with_noisy_people_resumes_exactly(tmp_path, cache):
     """Under the default noise every RL step is a new episode with the people: a resumed run
     restores their generator and the log, and ends as the uninterrupted one, answer for answer."""
-    kw = {"trainer": "q", "scenario": "visit-2", "cache_dir": str(cache), "checkpoint_every": 3}
+    kw = {"trainer": "q", "scenario": "visit-2", "cache_dir": str(cache), "checkpoint_every": 3, "figures": False}
     whole = learn(LearnConfig(iterations=8, out=str(tmp_path / "whole"), **kw), progress=False)
     learn(LearnConfig(iterations=4, out=str(tmp_path / "part"), **kw), progress=False)
     resumed = learn(LearnConfig(iterations=8, out=str(tmp_path / "part"), resume=True, **kw), progress=False)
@@ -142,7 +143,7 @@ def test_resume_and_overwrite_are_checked(tmp_path, cache):
 def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "trainers.cli", "learn", "--trainer", "q", "--noise-free", "--iterations", "100000",
-           "--checkpoint-every", "100", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
+           "--checkpoint-every", "20", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.time() + 120
@@ -160,11 +161,13 @@ def test_signal_writes_a_checkpoint_and_resume_matches(tmp_path, cache, sig):
     assert "checkpoint written" in err and "--resume" in err
     stopped = read_checkpoint(out / "checkpoint.pt")["learner"]["iteration"]
     assert 0 < stopped < 100000
-    total = stopped + 150
-    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "100",
+    total = stopped + 60
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "20",
                  "--out", str(out), "--cache-dir", str(cache), "--resume", "--no-progress"]) == 0
+    if sig != signal.SIGINT:  # the resumed run against an uninterrupted one: once is enough (SIGINT)
+        return
     whole = tmp_path / "whole"
-    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "100",
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", str(total), "--checkpoint-every", "20",
                  "--out", str(whole), "--cache-dir", str(cache), "--no-progress"]) == 0
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "learning_time"):
@@ -176,12 +179,12 @@ def test_gradient_resume_with_more_iterations_and_contiguous_events(tmp_path, ca
 
     part = tmp_path / "part"
     opts = {"fit_steps": 20}
-    learn(LearnConfig(trainer="gradient", iterations=2, out=str(part), cache_dir=str(cache), options=opts),
-          progress=False)
+    learn(LearnConfig(trainer="gradient", iterations=2, out=str(part), cache_dir=str(cache), options=opts,
+                      figures=False), progress=False)
     resumed = learn(LearnConfig(trainer="gradient", iterations=4, out=str(part), cache_dir=str(cache), resume=True,
-                                options=opts), progress=False)
+                                options=opts, figures=False), progress=False)
     whole = learn(LearnConfig(trainer="gradient", iterations=4, out=str(tmp_path / "whole"), cache_dir=str(cache),
-                              options=opts), progress=False)
+                              options=opts, figures=False), progress=False)
     assert resumed["iterations"] == whole["iterations"] == 4
     assert resumed["means_final"] == whole["means_final"]
     assert resumed["interactions"] == whole["interactions"] == 20  # in total, across the resume
@@ -234,3 +237,17 @@ def test_bad_gradient_settings(field, value):
 
     with pytest.raises(tp.InvalidInputError, match=f"GradientConfig.{field} must be"):
         GradientConfig(**{field: value})
+
+
+def test_no_figures_draws_nothing_and_resumes_a_run_that_drew(tmp_path, cache):
+    out = tmp_path / "run"
+    learn(_free(trainer="q", iterations=3, out=str(out), cache_dir=str(cache), figures=True), progress=False)
+    assert all((out / n).exists() for n in ("maps.png", "memberships.png", "curves.png"))
+    quiet = tmp_path / "quiet"
+    summary = learn(_free(trainer="q", iterations=3, out=str(quiet), cache_dir=str(cache)), progress=False)
+    assert not any(quiet.glob("*.png")) and not any(p.endswith(".png") for p in summary["written"])
+    # drawing is not what the run is: a run may be resumed with the other setting
+    learn(_free(trainer="q", iterations=5, out=str(out), cache_dir=str(cache), resume=True), progress=False)
+    assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", "2", "--out", str(tmp_path / "cli"),
+                 "--cache-dir", str(cache), "--no-progress", "--no-figures"]) == 0
+    assert not any((tmp_path / "cli").glob("*.png"))

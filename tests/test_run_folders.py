@@ -184,8 +184,10 @@ def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, mo
 
 def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     out = tmp_path / "cmp"
+    # 500 q iterations per seed: long enough to be under way when the signal comes (each run's start
+    # alone is seconds), short enough for make test
     cmd = [sys.executable, "-m", "trainers.cli", "compare", "--trainers", "q", "--seeds", "2", "--interactions",
-           "10000", "--noise", "free", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
+           "2500", "--noise", "free", "--workers", "2", "--out", str(out), "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.time() + 180
@@ -203,11 +205,11 @@ def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     from trainers.compare import compare
 
     with pytest.raises(tp.OutputExistsError, match="--resume"):  # an incomplete comparison is not run over
-        compare(trainers=["q"], seeds=2, interactions=10000, noise=("free",), out=str(out), cache_dir=str(cache))
+        compare(trainers=["q"], seeds=2, interactions=2500, noise=("free",), out=str(out), cache_dir=str(cache))
     res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     runs = json.loads((out / "runs.json").read_text())
-    whole = learn(_free(trainer="q", iterations=2000, seed=1, out=str(tmp_path / "whole"),
+    whole = learn(_free(trainer="q", iterations=500, seed=1, out=str(tmp_path / "whole"),
                               cache_dir=str(cache)), progress=False)
     assert runs[1]["means_final"] == whole["means_final"] and runs[1]["learning_time"] == whole["learning_time"]
 

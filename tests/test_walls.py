@@ -131,3 +131,26 @@ def test_where_no_pose_fits_the_reason_names_the_walls():
     for planner in ("grid", "trrt"):
         out = plan_scenario(gap, seed=0, planner=planner)
         assert not out.success and out.failure_kind == NO_COLLISION_FREE_PATH, (planner, out.failure_reason)
+
+
+def test_the_gradient_learner_stops_only_where_the_body_fits():
+    """Its +75 degree probe of the learning scenario's person 1 (4.6, 1.4) lies 0.23 m from the wall:
+    it takes the mirror side there, and the people refuse a stop in the wall."""
+    from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
+    from torchprox.planning.objective import cell_of
+    from torchprox.scenarios import builtin_scenario
+    from trainers.gradient import GradientLearner
+
+    scenario = builtin_scenario("learning")
+    source = SimulatedFeedback(scenario, SimulatedPeople(noise=NOISE_FREE))
+    learner = GradientLearner(source)
+    lethal = lethal_cells(scenario)
+    people = scenario.people.to(torch.float64)
+    for _ in range(2):  # the sides alternate between episodes: both of them at every person
+        for stop in learner.stops(people):
+            row, col, inside = cell_of(np.asarray(stop[0]), scenario.grid())
+            assert inside and not lethal[row, col]
+    with pytest.raises(tp.InvalidInputError, match="person 1 .* body does not fit"):
+        source.episode(lambda p: [((1.0, 1.0), 0.0, (1.0, 1.0)), ((4.6, 0.1), 0.0, (4.6, 0.1))] + [None] * 3)
+    rows = source.episode(lambda p: [None, None, ((5.0, 3.0), 0.0, (5.0, 3.0)), None, None])
+    assert [r.person for r in rows] == ["person2"]

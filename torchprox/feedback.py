@@ -497,9 +497,10 @@ def held_out_map_error(model: SocialModel, truth: SocialModel, *, scenes: int = 
 # ---------------------------------------------------------------------------------------------
 # feedback sources: all a learner is given (SPEC decision 19)
 
-#: ``stops(people (N, 7)) -> [(stop (x, y), yaw, head (x, y)), ...]``: a learner's choice of where
-#: to stop at each person of an episode.
-StopChooser = Callable[[torch.Tensor], Sequence[tuple[tuple[float, float], float, tuple[float, float]]]]
+#: ``stops(people (N, 7)) -> [(stop (x, y), yaw, head (x, y)) or None, ...]``: a learner's choice
+#: of where to stop at each person of an episode (None: that person is not approached, as where
+#: no stop the robot's body fits in is found).
+StopChooser = Callable[[torch.Tensor], Sequence[tuple[tuple[float, float], float, tuple[float, float]] | None]]
 
 
 @runtime_checkable
@@ -522,7 +523,8 @@ class FeedbackSource(Protocol):
     def bound(self) -> float: ...
 
     def episode(self, stops: StopChooser) -> list[Interaction]:
-        """One episode of the gradient learner: everyone approached once, at ``stops``' choice."""
+        """One episode of the gradient learner: everyone approached once, at ``stops``' choice
+        (a person whose stop is None is left out)."""
         ...
 
     def reward(self, state: int) -> float:
@@ -563,6 +565,7 @@ class SimulatedFeedback:
         self._episode = 0
         self._stops: dict[int, list] = {}
         self._plans: dict[int, tuple] = {}
+        self._lethal: np.ndarray | None = None
 
     # the experimenter's side (the learn loop), never a learner's ---------------------------
     @property
@@ -588,16 +591,45 @@ class SimulatedFeedback:
         return len(self.log)
 
     def episode(self, stops: StopChooser) -> list[Interaction]:
+        """Everyone approached once at ``stops``' choice (None leaves a person out); a stop where
+        the robot's body does not fit (a lethal cell of :func:`~torchprox.planning.tasks.lethal_cells`:
+        an obstacle or a wall within the footprint's radius, or outside the room) is refused with an
+        :class:`~torchprox.errors.InvalidInputError` naming it (SPEC decision 16)."""
+        from .planning.objective import cell_of
+
         people = self.scenario.people.to(torch.float64)
         chosen = list(stops(people.clone()))
         if len(chosen) != people.shape[0]:
             raise InvalidInputError(f"stops must give one stop per person ({people.shape[0]}), got {len(chosen)}")
-        heads = torch.tensor([c[2] for c in chosen], dtype=torch.float64)
-        answers = self.people.answer(people, heads)
-        rows = [_interaction(self._episode, f"person{i}", people[i], c[0], c[1], c[2], a)
-                for i, (c, a) in enumerate(zip(chosen, answers))]
+        lethal = self.lethal()
+        for i, c in enumerate(chosen):
+            if c is None:
+                continue
+            row, col, inside = cell_of(np.asarray(c[0], dtype=np.float64), self.scenario.grid())
+            if not bool(inside) or lethal[row, col]:
+                raise InvalidInputError(
+                    f"stop for person {i} at ({float(c[0][0]):.2f}, {float(c[0][1]):.2f}) m: the robot's body does "
+                    f"not fit there ({'outside the room' if not bool(inside) else 'an obstacle or a wall lies within'}"
+                    f"{'' if not bool(inside) else ' the footprint radius'}; SPEC decision 16)")
+        kept = [i for i, c in enumerate(chosen) if c is not None]
+        if not kept:
+            self._commit([])
+            return []
+        heads = torch.tensor([chosen[i][2] for i in kept], dtype=torch.float64)  # type: ignore[index]
+        answers = self.people.answer(people[kept], heads)
+        rows = [_interaction(self._episode, f"person{i}", people[i], chosen[i][0], chosen[i][1],  # type: ignore[index]
+                             chosen[i][2], a) for i, a in zip(kept, answers)]  # type: ignore[index]
         self._commit(rows)
         return rows
+
+    def lethal(self) -> np.ndarray:
+        """(H, W) bool cells of the scenario's grid where the robot's base cannot stand (walls and
+        obstacles inflated by its footprint: what the robot's own map tells it, not feedback)."""
+        from .planning.tasks import lethal_cells
+
+        if self._lethal is None:
+            self._lethal = lethal_cells(self.scenario, self.robot)
+        return self._lethal
 
     def reward(self, state: int) -> float:
         from .planning.tasks import approach_stops, score_plan

@@ -580,6 +580,22 @@ class SocialModel(nn.Module):
         check_last_dim("points", points, 2, "x m, y m")
         check_finite("points", points)
         _check_leading("people", terms.x.shape[:-1], "points", points.shape[:-2])
+        return self.cost_from_terms(terms, points, valid)
+
+    def cost_from_terms(self, terms: PersonTerms, points: torch.Tensor,
+                        valid: torch.Tensor | None = None) -> torch.Tensor:
+        """The cost ``F = sum_i f_i`` (eqs. 3.1-3.2) at ``points`` from the people's terms: what
+        :meth:`forward` computes after :meth:`person_terms`, for a caller that evaluates the same
+        people seen from the same head point at several sets of points (the same values).
+
+        Args:
+            terms: the :class:`PersonTerms` (..., N) of :meth:`person_terms`.
+            points: (..., M, 2) query points (x, y), m, in the model's dtype and device.
+            valid: optional (..., N) bool; False marks a padded person, who costs nothing.
+
+        Returns:
+            (..., M) cost, dimensionless.
+        """
         amp = self.amplitudes(terms, valid)
         n = amp.shape[-1]
         m = points.shape[-2]

@@ -181,7 +181,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
                          out=args.out, resume=args.resume, overwrite=args.overwrite,
                          checkpoint_every=args.checkpoint_every,
                          cache_dir=args.cache_dir, options=options, truth=args.truth,
-                         noise=0.0 if args.noise_free else args.noise, flip=0.0 if args.noise_free else args.flip)
+                         noise=0.0 if args.noise_free else args.noise, flip=0.0 if args.noise_free else args.flip,
+                         figures=not args.no_figures)
     summary = learn(config, progress=not args.no_progress)
     rows = [("relationship means (Fam, Acq, Str)", summary["means_initial"], summary["means_final"]),
             ("social-map error", summary["social_map_error_initial"], summary["social_map_error_final"]),
@@ -430,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="N", help=learn_docs["checkpoint_every"] + " (default: %(default)s)")
     p.add_argument("--cache-dir", metavar="DIR", help=learn_docs["cache_dir"])
     _people_options(p, learn_docs, learn_defaults)
+    p.add_argument("--no-figures", action="store_true", help="write no PNG figures and no TensorBoard mf/plot "
+                   "figures (LearnConfig.figures: a batch run's matplotlib time, about 8 s)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting: a field of "
                    + "; ".join(f"{cls} for {', '.join(names)}" for cls, names in configs.items())
                    + " (trainers.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "

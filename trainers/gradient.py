@@ -32,7 +32,8 @@ from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource, LogFeedback, SimulatedFeedback, fit_answers, search_means, stop_for
 from torchprox.interactions import Interaction, InteractionLog
 from torchprox.participants import ApproachFeedback
-from torchprox.planning.tasks import FRONT_CONE
+from torchprox.planning.objective import cell_of
+from torchprox.planning.tasks import FRONT_CONE, lethal_cells
 from torchprox.tuning import RELATIONSHIP_TERMS
 from torchprox.validate import check_instance
 
@@ -78,6 +79,7 @@ class GradientLearner:
             self._robot.head_floor_position(torch.zeros(3, dtype=torch.float64)).tolist()
         self._head_offset = (float(head[0]), float(head[1]))
         self._side = 1.0
+        self._lethal: np.ndarray | None = None
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> GradientConfig:
@@ -133,9 +135,40 @@ class GradientLearner:
 
     def stops(self, people: torch.Tensor):
         """One stop per person of ``people`` (N, 7): at normalised distance ``probe_z`` under the
-        current model, along :meth:`_bearing`'s bearing (``[(stop xy m, yaw rad, head xy m), ...]``)."""
-        return [stop_for(self.model, people[i], self._bearing(people[i]), self.config.probe_z,
-                         head_offset=self._head_offset) for i in range(people.shape[0])]
+        current model, along :meth:`_bearing`'s bearing where the robot's body fits there, else the
+        nearest bearing where it does (:meth:`_fitting_stop`); ``[(stop xy m, yaw rad, head xy m)
+        or None, ...]``, None where no bearing fits."""
+        return [self._fitting_stop(people[i], self._bearing(people[i])) for i in range(people.shape[0])]
+
+    def _fitting_stop(self, person: torch.Tensor, bearing: float):
+        """The stop at ``bearing``, or where the base would stand in a lethal cell (a wall or an
+        obstacle within the footprint's radius: the robot's own map, SPEC decision 16), the first
+        that fits of the mirror bearing and then bearings closer to the person's front (5/6, 4/6,
+        ... 0 of it, either side); None if none fits. Without a scenario the design bearing as it is."""
+        z, offset = self.config.probe_z, self._head_offset
+        lethal = self._lethal_map()
+        if lethal is None:
+            return stop_for(self.model, person, bearing, z, head_offset=offset)
+        grid = self.problem.scenario.grid()  # type: ignore[union-attr]
+        tried: list[float] = []
+        for b in [bearing, -bearing] + [s * bearing * k / 6 for k in (5, 4, 3, 2, 1, 0) for s in (1.0, -1.0)]:
+            if any(abs(b - t) < 1e-12 for t in tried):
+                continue
+            tried.append(b)
+            stop = stop_for(self.model, person, b, z, head_offset=offset)
+            row, col, inside = cell_of(np.asarray(stop[0], dtype=np.float64), grid)
+            if bool(inside) and not lethal[row, col]:
+                return stop
+        return None
+
+    def _lethal_map(self) -> np.ndarray | None:
+        """The scenario's cells where the base cannot stand (the robot's map; None without a scenario)."""
+        scenario = self.problem.scenario
+        if scenario is None:
+            return None
+        if self._lethal is None:
+            self._lethal = lethal_cells(scenario, self._robot)
+        return self._lethal
 
     # ------------------------------------------------------------------------------ learning
     def step(self) -> dict[str, float]:
@@ -143,7 +176,8 @@ class GradientLearner:
         negative log-likelihood (``loss/nll``) and the episode's answers (``feedback/*``)."""
         rows: list[Interaction] = self.problem.episode(self.stops)
         if not rows:
-            raise InvalidInputError(f"episode {self.iteration} brought no answers")
+            raise InvalidInputError(f"episode {self.iteration} brought no answers (no stop the robot's body "
+                                    "fits in was found at anyone)")
         self.data.extend(rows)
         c = self.config
         if self.iteration % SEARCH_EVERY == 0:

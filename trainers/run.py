@@ -128,6 +128,10 @@ class LearnConfig:
         noise: sd of the log of each trial's factor on the people's boundaries (SPEC decision 17;
             default 0.10; 0 with ``flip`` 0 is noise-free).
         flip: probability that a person's answer is replaced by a neighbouring one (default 0.05).
+        figures: draw ``maps.png``, ``memberships.png``, ``curves.png`` and the ``mf/plot``
+            TensorBoard figures (default True). False for batch runs nobody looks at one by one:
+            matplotlib's layout is about 8 s of a short run. Not part of what the run is: a run
+            may be resumed with another value.
     """
 
     trainer: str = "gradient"
@@ -143,6 +147,7 @@ class LearnConfig:
     truth: str | None = None
     noise: float = 0.10
     flip: float = 0.05
+    figures: bool = True
 
     def __post_init__(self) -> None:
         if self.resume and self.overwrite:
@@ -157,6 +162,7 @@ class LearnConfig:
                                                          what="an int >= 1 (or left out for the learner's default)"))
         c.text("scenario")
         c.text("out")
+        c.bool("figures")
         if self.cache_dir is not None:
             c.text("cache_dir")
         if self.truth is not None:
@@ -417,7 +423,8 @@ def _load_checkpoint(out: Path, config: LearnConfig, learner, source: SimulatedF
     doc = read_checkpoint(path)
     mine = asdict(config) | {"resume": False, "overwrite": False}
     theirs = dict(doc["config"])
-    free = ("iterations", "out", "checkpoint_every")  # how far, where and how often: not what the run is
+    # how far, where, how often and whether it draws: not what the run is
+    free = ("iterations", "out", "checkpoint_every", "figures")
     if {k: v for k, v in theirs.items() if k not in free} != {k: v for k, v in mine.items() if k not in free}:
         diff = sorted(k for k in set(theirs) | set(mine) if k not in free and theirs.get(k) != mine.get(k))
         raise InvalidInputError(f"{path} was written by another run configuration (differs in "
@@ -625,7 +632,8 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     try:
         if start_iteration == 0:
             writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)
-            writer.add_figure("mf/plot", plot_model_memberships(base.fis, None, truth.fis), 0)
+            if config.figures:
+                writer.add_figure("mf/plot", plot_model_memberships(base.fis, None, truth.fis), 0)
             for k, v in _mf_scalars(base).items():
                 writer.add_scalar(k, v, 0)
         state["phase"] = "training"
@@ -687,7 +695,9 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
         final = reward.evaluate_model(final_model)
         for k, v in _mf_scalars(final_model).items():
             writer.add_scalar(k, v, learner.iteration)
-        writer.add_figure("mf/plot", plot_model_memberships(base.fis, final_model.fis, truth.fis), learner.iteration)
+        if config.figures:
+            writer.add_figure("mf/plot", plot_model_memberships(base.fis, final_model.fis, truth.fis),
+                              learner.iteration)
         curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
         at = [0] + [h["iteration"] for h in history]
         summary = {
@@ -720,9 +730,10 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     state["phase"] = "writing the model exports"
     say("writing the learned model (.json, .fll, .fcl, .onnx) ...")
     written = [export_model(final_model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
-    state["phase"] = "drawing the figures"
-    say("drawing the figures ...")
-    written += _figures(out, scenario, base, final_model, truth, history)
+    if config.figures:
+        state["phase"] = "drawing the figures"
+        say("drawing the figures ...")
+        written += _figures(out, scenario, base, final_model, truth, history)
     state["phase"] = f"writing {_SUMMARY}"
     # summary.json last: its presence says the run is complete
     text = json.dumps(json_safe(summary), indent=1, allow_nan=False)

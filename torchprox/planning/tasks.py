@@ -290,18 +290,14 @@ def _point_costs(model: SocialModel, scenario: Scenario, terms, inflated: np.nda
     (:meth:`~torchprox.social.SocialModel.person_terms` from the head point) at those cells'
     centres, the same values as the map's (tested), ``inf`` in lethal cells and off the grid.
     Approach poses need the map at a few hundred candidates, not at every cell."""
-    from ..social import _gaussian_sum
-
     grid = scenario.grid()
     xs, ys = grid.axes(model.dtype, model.device)
-    with torch.no_grad():
-        amp = model.amplitudes(terms)
 
     def cost(points: np.ndarray) -> np.ndarray:
         row, col, inside = cell_of(np.asarray(points, dtype=np.float64), grid)
         r, c = torch.from_numpy(row), torch.from_numpy(col)
         with torch.no_grad():
-            social = _gaussian_sum(torch.stack([xs[c], ys[r]], -1), terms, amp).double().cpu().numpy()
+            social = model.cost_from_terms(terms, torch.stack([xs[c], ys[r]], -1)).double().cpu().numpy()
         return np.where(inside & ~inflated[row, col], social, np.inf)
 
     return cost
