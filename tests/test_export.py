@@ -194,30 +194,38 @@ def test_onnx_runs_in_onnxruntime_with_dynamic_sizes(tmp_path):
     assert sorted(f.name for f in tmp_path.iterdir()) == ["m.onnx"]  # one file, no external data
 
 
-def test_onnx_graphs_of_one_structure_are_traced_once(tmp_path):
+def test_onnx_graphs_of_one_structure_are_traced_once(tmp_path, monkeypatch):
     """issue 14: a second model of the same structure gets the traced graph with its own values (the
     same bytes torch.onnx.export would write), a model of another structure a trace of its own."""
     import onnxruntime as ort
 
-    from torchprox.export import _ONNX_GRAPHS, _onnx_structure
+    import torchprox.export as ex
 
     initial = tp.SocialModel.from_preset("thesis-initial")
     moved = tp.SocialModel.from_preset("thesis-initial")
     with torch.no_grad():
         for p in moved.parameters():
-            p.mul_(1.07)  # every parameter, the output sets and spreads included
+            p.mul_(1.07)  # every parameter: MFs, output sets, sigma_f0, f_f, amplitude
     coarse = tp.SocialModel(tp.SocialFIS(resolution=200))
     people = torch.tensor([[1.0, 1.0, 0.4, 0.1, 0.3, 0.0, 0.3], [2.5, 0.5, 0.0, 0.0, 2.0, 1.0, 0.8]])
     points = torch.rand(50, 2, generator=torch.Generator().manual_seed(1)) * 4
     robot = torch.tensor([0.2, 0.1])
-    for name, model in (("a", initial), ("b", moved), ("c", coarse)):
+
+    def check(name, model):
         path = tp.export_model(model, tmp_path / f"{name}.onnx")
         (cost,) = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(
             None, {"people": people.numpy(), "points": points.numpy(), "robot": robot.numpy()})
         np.testing.assert_allclose(cost, model(people, points, robot).detach().numpy(), rtol=1e-5, atol=1e-6)
-    keys = {_onnx_structure(tp.SocialModel.from_preset(p).float()) for p in ("thesis-initial", "thesis-truth")}
-    assert len(keys) == 1 and keys <= set(_ONNX_GRAPHS)
-    assert _onnx_structure(coarse.float()) != next(iter(keys))
+
+    check("a", initial)
+    assert ex._onnx_structure(moved.float()) == ex._onnx_structure(initial.float())
+    traces = []
+    real = ex._trace_onnx
+    monkeypatch.setattr(ex, "_trace_onnx", lambda m: traces.append(m) or real(m))
+    check("b", moved)  # the template with the moved values: no new trace
+    assert traces == []
+    check("c", coarse)  # another resolution: another graph
+    assert len(traces) == 1
     assert (tmp_path / "a.onnx").read_bytes() != (tmp_path / "b.onnx").read_bytes()
 
 

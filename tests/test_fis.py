@@ -306,6 +306,11 @@ def test_no_grad_tables_are_kept_until_an_output_set_changes():
         out_param.add_(0.05)  # an output set moves: the tables must follow
         moved = fis(*x)
         assert _TABLES[fis][3] is not kept and not torch.equal(moved, before)
+        out_param.data.sub_(0.02)  # a write through .data (no version bump) counts too
+        got = fis(*x)
+    torch.testing.assert_close(got, fis(*x).detach(), rtol=0, atol=0)  # with autograd: rebuilt, no cache
+    with torch.no_grad():
+        out_param.add_(0.02)
     fresh = tp.SocialFIS.from_preset("thesis-initial", dtype=torch.float64)
     fresh.load_state_dict(fis.state_dict())
     with torch.no_grad():

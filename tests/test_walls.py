@@ -19,6 +19,7 @@ from torchprox.planning.tasks import (
     START_IN_COLLISION,
     lethal_cells,
     plan_scenario,
+    plan_scenario_legs,
     planning_map,
 )
 from torchprox.robot import RobotModel
@@ -152,5 +153,22 @@ def test_the_gradient_learner_stops_only_where_the_body_fits():
             assert inside and not lethal[row, col]
     with pytest.raises(tp.InvalidInputError, match="person 1 .* body does not fit"):
         source.episode(lambda p: [((1.0, 1.0), 0.0, (1.0, 1.0)), ((4.6, 0.1), 0.0, (4.6, 0.1))] + [None] * 3)
+    with pytest.raises(tp.InvalidInputError, match="stop for person 0 must be"):
+        source.episode(lambda p: [(1.0, 2.0)] + [None] * 4)
     rows = source.episode(lambda p: [None, None, ((5.0, 3.0), 0.0, (5.0, 3.0)), None, None])
     assert [r.person for r in rows] == ["person2"]
+
+
+def test_failure_words_and_bad_arguments():
+    # a room that is not a whole number of cells: the cells beyond it are wall, not an obstacle
+    s = _scene("odd", [], (2.30, 1.0), (1.0, 1.0), (2.47, 2.0))
+    out = plan_scenario(s, seed=0, planner="grid")
+    assert out.failure_kind == START_IN_COLLISION and "of the room's walls:" in out.failure_reason
+    assert "obstacle" not in out.failure_reason
+    with pytest.raises(tp.InvalidInputError, match="true_optimal_length_m"):
+        plan_scenario_legs(s, planner="grid", true_optimal_length_m="x")
+    # a grid given as lists (as Grid accepts) plans as before
+    from torchprox.planning import plan_grid
+
+    grid = tp.Grid([0.0, 0.0], [20, 20], 0.1)
+    assert plan_grid(np.zeros((20, 20)), grid, (0.5, 0.5), (1.5, 1.5)).success

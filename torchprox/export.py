@@ -535,27 +535,35 @@ class _CostFunction(nn.Module):
 # initializers are exactly the module's parameters and buffers, so that another model of the same
 # structure needs new initializer values, not a new trace (about 6 s of torch.export each)
 _ONNX_GRAPHS: dict[str, bytes] = {}
-_ONNX_CHECK = (torch.tensor([[1.0, 2.0, 0.3, -0.2, 0.5, 0.0, 0.2], [3.0, 1.0, 0.0, 0.0, -2.0, 1.0, 0.9]]),
-               torch.tensor([[0.0, 0.0], [1.5, 1.8], [2.6, 1.2], [4.0, 3.0]]), torch.tensor([0.5, 0.5]))
+_ONNX_CHECK = (torch.tensor([[1.0, 2.0, 0.3, -0.2, 0.5, 0.0, 0.2], [3.0, 1.0, 0.0, 0.0, -2.0, 1.0, 0.9],
+                             [0.5, 4.0, 0.0, 0.8, 1.4, 0.3, 0.5], [6.0, 5.5, -0.6, 0.0, 3.0, 0.7, 0.05]]),
+               torch.stack(torch.meshgrid(torch.linspace(-1.0, 7.0, 9), torch.linspace(-1.0, 7.0, 9),
+                                          indexing="ij"), -1).reshape(-1, 2),
+               torch.tensor([0.5, 0.5]))
 
 
 def _onnx_structure(m: SocialModel) -> str:
     """What the traced graph depends on besides parameter values: the class, the FIS's names,
-    ranges, MF kinds, rules, resolution and default, and the parameters' and buffers' names and shapes."""
+    ranges, MF kinds, rules, resolution and default, the parameters' and buffers' names and shapes,
+    and every module's plain attributes (a parametrization's floor, say, is a constant of the graph)."""
+    learned = {part for k in m.state_dict() for part in k.split(".")}  # names of parameters and buffers
     spec = m.spec()
 
     def shape_only(x: Any) -> Any:
         if isinstance(x, dict):
             if "type" in x and x.get("type") in MF_KINDS:
                 return {"type": x["type"]}  # an MF's parameters are initializers
-            return {k: shape_only(v) for k, v in x.items()}
+            return {k: (None if k in learned and isinstance(v, float) else shape_only(v)) for k, v in x.items()}
         if isinstance(x, list):
             return [shape_only(v) for v in x]
         return x
 
     state = [(k, tuple(v.shape), str(v.dtype)) for k, v in m.state_dict().items()]
-    return json.dumps({"class": type(m).__name__, "spec": shape_only(spec), "state": state}, sort_keys=True,
-                      default=str)
+    plain = [(name, type(mod).__name__, sorted((k, repr(v)) for k, v in vars(mod).items()
+                                               if isinstance(v, (bool, int, float, str)) and not k.startswith("_")))
+             for name, mod in m.named_modules()]
+    return json.dumps({"class": type(m).__name__, "spec": shape_only(spec), "state": state, "modules": plain},
+                      sort_keys=True, default=str)
 
 
 def _trace_onnx(m: SocialModel) -> bytes:

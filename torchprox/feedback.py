@@ -605,7 +605,16 @@ class SimulatedFeedback:
         for i, c in enumerate(chosen):
             if c is None:
                 continue
-            row, col, inside = cell_of(np.asarray(c[0], dtype=np.float64), self.scenario.grid())
+            try:
+                (sx, sy), yaw, (hx, hy) = c
+                stop = np.array([float(sx), float(sy)])
+                float(yaw), float(hx), float(hy)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"stop for person {i} must be ((x, y) m, yaw rad, (head x, head y) m) or "
+                                        f"None, got {c!r}") from None
+            if not np.isfinite(stop).all():
+                raise InvalidInputError(f"stop for person {i}: the position must be finite, got {c!r}")
+            row, col, inside = cell_of(stop, self.scenario.grid())
             if not bool(inside) or lethal[row, col]:
                 raise InvalidInputError(
                     f"stop for person {i} at ({float(c[0][0]):.2f}, {float(c[0][1]):.2f}) m: the robot's body does "

@@ -277,15 +277,18 @@ class MamdaniFIS(nn.Module):
 
     def _tables(self) -> tuple[torch.Tensor, torch.Tensor, _Centroid]:
         """The output grid (J,), the output sets (K, J) and the centroid's tables. Without autograd
-        (``torch.no_grad``, inference mode) they are kept between calls while the output MFs'
-        parameters are unchanged (same storage, same in-place version), which saves about a
-        millisecond per call: most of a small batch's time. With autograd they are rebuilt, so
-        that gradients reach the output MFs."""
+        (``torch.no_grad``, inference mode) they are kept between calls while everything they are
+        made of is unchanged: the output range, the resolution, the method, the default and the
+        output MFs' parameter *values* (compared exactly, so a write through ``.data`` counts too),
+        which saves about a millisecond per call: most of a small batch's time. With autograd they
+        are rebuilt, so that gradients reach the output MFs."""
         cacheable = not torch.is_grad_enabled() and not tracing()
         key = None
         if cacheable:
-            key = (self.resolution, self.method, self.default, torch.is_inference_mode_enabled(),
-                   tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in self.outputs.parameters()))
+            o = self.output_variable
+            values = tuple((p.dtype, p.device, tuple(p.detach().reshape(-1).tolist()))
+                           for p in self.outputs.parameters())
+            key = (self.resolution, self.method, self.default, o.lo, o.hi, torch.is_inference_mode_enabled(), values)
             hit = _TABLES.get(self)
             if hit is not None and hit[0] == key:
                 return hit[1], hit[2], hit[3]

@@ -351,7 +351,7 @@ def zone_fraction(path, positions, radius: float) -> float:
     return _fractions(p, c, _positive("radius", radius))[1]
 
 
-def body_clearance(path, positions, footprint=None) -> float:
+def body_clearance(path, positions, footprint=None, *, radius: float = ROBOT_RADIUS) -> float:
     """Smallest distance (m) from the robot's footprint to a person's centre along ``path``.
 
     The footprint is the rectangle ``x_min .. x_max`` (forward) by ``y_min .. y_max`` (left) of
@@ -364,8 +364,9 @@ def body_clearance(path, positions, footprint=None) -> float:
         path: (P, 2) polyline in metres, P >= 1.
         positions: (N, 2) people's centres (or the (N, 7) people array).
         footprint: a :class:`~torchprox.robot.Footprint`, or ``(x_min, x_max, y_min, y_max)`` m;
-            default a disc of :data:`ROBOT_RADIUS` (the clearance is then the centre distance
-            minus the radius, floored at 0).
+            default a disc of ``radius`` (the clearance is then the centre distance minus the
+            radius, floored at 0).
+        radius: the disc's radius in metres when ``footprint`` is None (default :data:`ROBOT_RADIUS`).
 
     Returns:
         The clearance in metres, 0 when a centre lies under the footprint, ``inf`` with no people.
@@ -375,7 +376,7 @@ def body_clearance(path, positions, footprint=None) -> float:
     if not len(c):
         return math.inf
     if footprint is None:
-        return max(0.0, float(_segment_distances(p, c).min()) - ROBOT_RADIUS)
+        return max(0.0, float(_segment_distances(p, c).min()) - _positive("radius", radius, allow_zero=True))
     box = tuple(getattr(footprint, k) for k in ("x_min", "x_max", "y_min", "y_max")) \
         if hasattr(footprint, "x_min") else tuple(as_array("footprint", footprint).reshape(-1).tolist())
     if len(box) != 4 or not all(math.isfinite(v) for v in box) or box[0] > box[1] or box[2] > box[3]:
@@ -524,7 +525,7 @@ def evaluate_path(
         private_threshold, interaction_threshold: ``tau_p``, ``tau_i`` (fractions of ``A``;
             numbers, or (N,) arrays for people with their own boundaries, ``tau_i < tau_p``).
         footprint: the robot's footprint for ``min_body_clearance_m`` (:func:`body_clearance`;
-            default a disc of ``ROBOT_RADIUS``).
+            default a disc of ``robot_radius``).
     """
     p = as_path("path", path)
     ppl = _people(people)
@@ -559,7 +560,7 @@ def evaluate_path(
         personal_fraction=personal - intimate,  # the bands: nearest person 0.45-1.2 m, 1.2-3.6 m
         social_fraction=social - personal,
         space_compliance=compliance,
-        min_body_clearance_m=body_clearance(p, centres, footprint),
+        min_body_clearance_m=body_clearance(p, centres, footprint, radius=robot_radius),
         heading_change_rad=heading_change(p),
         interaction_degrees=ids,
         unacceptable_degrees=uds,

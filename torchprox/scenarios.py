@@ -167,7 +167,7 @@ class Scenario:
         """The room as a planning :class:`Grid` at ``resolution``."""
         return Grid.from_size((0.0, 0.0), self.room, self.resolution)
 
-    def occupancy(self, *, cover: bool = False) -> np.ndarray:
+    def occupancy(self, *, cover: bool = False, beyond_room: bool = True) -> np.ndarray:
         """(H, W) bool occupancy of :meth:`grid`.
 
         Args:
@@ -176,6 +176,8 @@ class Scenario:
                 cell that a box, or the space outside the room, overlaps by any area, so that the
                 cells' squares cover every obstacle: what collision checking needs (the planners'
                 lethal cells, :func:`~torchprox.planning.tasks.lethal_cells`).
+            beyond_room: with ``cover``, whether the cells that reach beyond the room count (default
+                True; False: the boxes alone).
         """
         grid = self.grid()
         xs, ys = (a.numpy() for a in grid.axes(torch.float64))
@@ -189,8 +191,9 @@ class Scenario:
         lo_x, hi_x, lo_y, hi_y = xs - half, xs + half, ys - half, ys + half
         for (x0, y0), (x1, y1) in self.obstacles:
             occ |= ((lo_y < y1 - tol) & (hi_y > y0 + tol))[:, None] & ((lo_x < x1 - tol) & (hi_x > x0 + tol))[None, :]
-        width, height = self.room  # the grid rounds the room up to whole cells: what lies beyond is wall
-        occ |= (hi_y > height + tol)[:, None] | (hi_x > width + tol)[None, :]
+        if beyond_room:
+            width, height = self.room  # the grid rounds the room up to whole cells: what lies beyond is wall
+            occ |= (hi_y > height + tol)[:, None] | (hi_x > width + tol)[None, :]
         return occ
 
     def robot(self) -> torch.Tensor:

@@ -136,8 +136,8 @@ class GradientLearner:
     def stops(self, people: torch.Tensor):
         """One stop per person of ``people`` (N, 7): at normalised distance ``probe_z`` under the
         current model, along :meth:`_bearing`'s bearing where the robot's body fits there, else the
-        nearest bearing where it does (:meth:`_fitting_stop`); ``[(stop xy m, yaw rad, head xy m)
-        or None, ...]``, None where no bearing fits."""
+        first bearing of :meth:`_fitting_stop`'s order where it does; ``[(stop xy m, yaw rad,
+        head xy m) or None, ...]``, None where no bearing fits."""
         return [self._fitting_stop(people[i], self._bearing(people[i])) for i in range(people.shape[0])]
 
     def _fitting_stop(self, person: torch.Tensor, bearing: float):

@@ -142,15 +142,29 @@ def _index(idx: np.ndarray):
     return idx
 
 
-@functools.lru_cache(maxsize=64)
+#: Grids up to this many cells keep their moves' geometry between plans (:func:`_move_geometry`;
+#: about 250 bytes a cell for the 16 moves, so at most 8 such grids hold about 2 GB).
+GEOMETRY_CACHE_CELLS = 1 << 20
+
+
 def _move_geometry(grid: Grid, dr: int, dc: int):
     """What :func:`_move_weights` computes from the grid alone, for the move ``(dr, dc)``: the
     source cells' (row slice, col slice), the segment lengths and piece counts, and for each piece
-    count the sample cells' row and column indices (slices where consecutive). Cached: a robot
-    plans many maps on one grid, and this is most of the table's arithmetic that is not the map's."""
-    h, wd = grid.shape
-    res = grid.resolution
-    x0, y0 = grid.origin
+    count the sample cells' row and column indices (slices where consecutive). Kept for grids of
+    at most :data:`GEOMETRY_CACHE_CELLS` cells: a robot plans many maps on one grid, and this is
+    most of the table's arithmetic that is not the map's."""
+    h, wd = (int(v) for v in grid.shape)
+    key = ((float(grid.origin[0]), float(grid.origin[1])), (h, wd), float(grid.resolution))
+    if h * wd > GEOMETRY_CACHE_CELLS:
+        return _geometry(*key, dr, dc)
+    return _cached_geometry(*key, dr, dc)
+
+
+def _geometry(origin: tuple[float, float], shape: tuple[int, int], resolution: float, dr: int, dc: int):
+    grid = Grid(origin, shape, resolution)
+    h, wd = shape
+    res = resolution
+    x0, y0 = origin
     xs, ys = _centres(grid)
     rs = slice(max(0, -dr), max(max(0, -dr), min(h, h - dr)))
     cs = slice(max(0, -dc), max(max(0, -dc), min(wd, wd - dc)))
@@ -179,6 +193,9 @@ def _move_geometry(grid: Grid, dr: int, dc: int):
     for a in (seg_len, pieces):
         a.flags.writeable = False
     return rs, cs, seg_len, pieces, tuple(samples)
+
+
+_cached_geometry = functools.lru_cache(maxsize=8 * 16)(_geometry)  # 8 grids of 16 moves
 
 
 def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: int, w: float):

@@ -130,7 +130,7 @@ def inflate_obstacles(occupancy, grid: Grid, radius: float, *, walls: bool = Tru
         grid: the :class:`~torchprox.costmap.Grid` of ``occupancy``.
         radius: the body's radius in metres (>= 0).
         walls: whether the grid's boundary is an obstacle (the room's walls); False inflates the
-            occupied cells alone.
+            occupied cells alone (for a local window into a larger map, whose border is not a wall).
 
     Returns:
         (H, W) bool numpy array, True in lethal cells.

@@ -57,7 +57,7 @@ from ..costmap import merge_static, social_cost_map
 from ..errors import InvalidInputError
 from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
-from ..validate import check_choice, check_instance, check_int
+from ..validate import check_choice, check_instance, check_int, check_number
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .trrt import TRRTConfig, TRRTResult, plan_trrt
@@ -121,7 +121,9 @@ class PlanOutcome:
     the properties :attr:`spl` and :attr:`heading_change_rad`; ``min_distance_m`` is the disc
     clearance of ``evaluate_path``. ``timings_s`` holds the wall-clock seconds of each phase of
     :func:`plan_scenario` (``map``, ``inflation``, ``search``, ``smoothing``, ``reference``,
-    ``metrics``; their sum is at most ``plan_seconds`` plus the inflation's and the metrics').
+    ``metrics``). ``plan_seconds`` covers the legs only; the inflation, the reference plan on the
+    true map (``L_opt``, counted in ``reference``) and the metrics run outside it, so the phases
+    may add up to more than ``plan_seconds``.
     """
 
     scenario: str
@@ -463,11 +465,14 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     check_int("seed", seed)
     check_instance("scenario", scenario, Scenario)
     check_choice("planner", planner, ("trrt", "grid"))
+    if true_optimal_length_m is not None:
+        true_optimal_length_m = check_number("true_optimal_length_m", true_optimal_length_m, lo=0.0, finite=False,
+                                             what="a length >= 0 (m; inf: the truth leaves no plan)")
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = RobotModel(dtype=torch.float64) if robot is None else robot
     grid = scenario.grid()
-    occupancy = scenario.occupancy(cover=True)
+    occupancy = scenario.occupancy(cover=True, beyond_room=False)  # the boxes alone: the failure's words
     radius = float(robot.footprint().circumscribed_radius)
     t_inflate = time.perf_counter()
     inflated = lethal_cells(scenario, robot)
@@ -688,9 +693,9 @@ def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, sta
 
 def _what_blocks(occupancy: np.ndarray, grid, radius: float, row: int, col: int) -> str:
     """Why the cell (row, col) is lethal, for a failure reason: in an obstacle (``occupancy`` the
-    covering one), or within the footprint's radius of an obstacle, of the walls, or of both."""
+    boxes' covering cells), or within the footprint's radius of an obstacle, of the walls, or of both."""
     if occupancy[row, col]:
-        return "in an obstacle or outside the room"
+        return "in an obstacle"
     near_box = bool(inflate_obstacles(occupancy, grid, radius, walls=False)[row, col])
     near_wall = bool(inflate_obstacles(np.zeros_like(occupancy), grid, radius, walls=True)[row, col])
     what = " and ".join(w for w, near in (("an obstacle", near_box), ("the room's walls", near_wall)) if near) \
