@@ -217,15 +217,17 @@ def test_onnx_graphs_of_one_structure_are_traced_once(tmp_path, monkeypatch):
             None, {"people": people.numpy(), "points": points.numpy(), "robot": robot.numpy()})
         np.testing.assert_allclose(cost, model(people, points, robot).detach().numpy(), rtol=1e-5, atol=1e-6)
 
-    check("a", initial)
-    assert ex._onnx_structure(moved.float()) == ex._onnx_structure(initial.float())
+    monkeypatch.setattr(ex, "_ONNX_GRAPHS", {})  # this process's earlier exports do not count
     traces = []
     real = ex._trace_onnx
     monkeypatch.setattr(ex, "_trace_onnx", lambda m: traces.append(m) or real(m))
-    check("b", moved)  # the template with the moved values: no new trace
-    assert traces == []
-    check("c", coarse)  # another resolution: another graph
+    check("a", initial)
     assert len(traces) == 1
+    assert ex._onnx_structure(moved.float()) == ex._onnx_structure(initial.float())
+    check("b", moved)  # the template with the moved values: no new trace
+    assert len(traces) == 1
+    check("c", coarse)  # another resolution: another graph
+    assert len(traces) == 2
     assert (tmp_path / "a.onnx").read_bytes() != (tmp_path / "b.onnx").read_bytes()
 
 

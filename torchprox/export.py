@@ -610,8 +610,9 @@ def _agrees(proto, m: SocialModel) -> bool:
     from onnx.reference import ReferenceEvaluator
 
     people, points, robot = _ONNX_CHECK
-    outputs: Any = ReferenceEvaluator(proto).run(None, {"people": people.numpy(), "points": points.numpy(),
-                                                        "robot": robot.numpy()})
+    with np.errstate(over="ignore", invalid="ignore"):  # its sigmoid computes both branches; np.where keeps one
+        outputs: Any = ReferenceEvaluator(proto).run(None, {"people": people.numpy(), "points": points.numpy(),
+                                                            "robot": robot.numpy()})
     got = np.asarray(outputs[0])
     with torch.no_grad():
         want = m(people, points, robot).numpy()
