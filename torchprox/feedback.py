@@ -71,8 +71,8 @@ from .validate import FieldChecks, check_choice, check_instance, check_int, chec
 
 __all__ = ["DEFAULT_NOISE", "INTERACTION_RADIUS", "NOISE_FREE", "POPULATION", "PRIVATE_RADIUS", "FeedbackSource",
            "LogFeedback", "Noise", "SimulatedFeedback", "SimulatedPeople", "answer_log_likelihood",
-           "answer_probabilities", "draw_people", "fit_answers", "held_out_map_error", "search_means", "stop_for",
-           "stop_normalised_distance", "survey", "survey_bearing", "survey_step"]
+           "answer_probabilities", "draw_people", "fit_answers", "free_parameters", "held_out_map_error",
+           "search_means", "stop_for", "stop_normalised_distance", "survey", "survey_bearing", "survey_step"]
 
 #: ``z`` at the private boundary ``B_p`` (normalised distance, dimensionless): 2.
 PRIVATE_RADIUS = float(threshold_radius(PRIVATE_THRESHOLD))
@@ -238,7 +238,10 @@ def answer_log_likelihood(z, codes, *, sd: float = 0.10, lapse: float = 0.05) ->
     return torch.log(p.gather(-1, codes[..., None])[..., 0].clamp_min(1e-300))
 
 
-def _free_parameters(model: SocialModel, parameters: str) -> list[torch.Tensor]:
+def free_parameters(model: SocialModel, parameters: str) -> list[torch.Tensor]:
+    """The tensors :func:`fit_answers` frees for ``parameters``: ``"means"``, the three
+    relationship means (Fam, Acq, Str), or ``"all"``, every FIS parameter. The model's own
+    objects, so that one optimizer over them carries on from call to call."""
     check_choice("parameters", parameters, ("means", "all"))
     if parameters == "means":
         return [model.fis.inputs["relationship"][t].mean for t in ("Fam", "Acq", "Str")]
@@ -263,7 +266,7 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
         prior, prior_sd: the prior's centre and sd (raw parameter units), ``"all"`` only.
         sd, lapse: the learner's assumed answer noise (:func:`answer_probabilities`).
         steps, lr: Adam's steps and learning rate.
-        optimizer: an Adam over :func:`_free_parameters` to continue (warm start), else a new one.
+        optimizer: an Adam over :func:`free_parameters` to continue (warm start), else a new one.
 
     Returns:
         ``{"nll": mean negative log-likelihood at the end, "steps": steps}``.
@@ -278,7 +281,7 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
     prior_sd = check_number("prior_sd", prior_sd, lo=0.0, lo_open=True)
     people, heads = log.people(model.dtype).to(model.device), log.heads(model.dtype).to(model.device)
     codes = log.answer_codes().to(model.device)
-    free = _free_parameters(model, parameters)
+    free = free_parameters(model, parameters)
     for p in model.parameters():
         p.requires_grad_(False)
     for q in free:
@@ -286,9 +289,9 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
     centre = None
     if parameters == "all":
         ref = model if prior is None else prior
-        centre = [p.detach().clone() for p in _free_parameters(ref, "all")]
+        centre = [p.detach().clone() for p in free_parameters(ref, "all")]
     opt = torch.optim.Adam(free, lr=lr) if optimizer is None else optimizer
-    means = _free_parameters(model, "means")
+    means = free_parameters(model, "means")
     k = len(log)
 
     def loss_fn() -> torch.Tensor:
@@ -327,7 +330,7 @@ def search_means(model: SocialModel, log: InteractionLog, *, values: Sequence[fl
     if not len(log):
         raise InvalidInputError("search_means needs at least one interaction, the log is empty")
     probe = copy.deepcopy(model)
-    means = _free_parameters(probe, "means")
+    means = free_parameters(probe, "means")
     people, heads = log.people(probe.dtype).to(probe.device), log.heads(probe.dtype).to(probe.device)
     codes = log.answer_codes().to(probe.device)
     best: tuple[tuple[float, float, float], float] | None = None

@@ -43,7 +43,13 @@ import torch
 
 from torchprox import atomic_write_text, export_model
 from torchprox.errors import InvalidInputError, OutputExistsError
-from torchprox.feedback import answer_log_likelihood, fit_answers, search_means, stop_normalised_distance
+from torchprox.feedback import (
+    answer_log_likelihood,
+    fit_answers,
+    free_parameters,
+    search_means,
+    stop_normalised_distance,
+)
 from torchprox.interactions import ANSWERS, InteractionLog, read_interactions
 from torchprox.social import SocialModel
 from torchprox.tuning import set_relationship_means
@@ -64,7 +70,6 @@ OUTPUTS = (_SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "memb
 #: Keys every ``summary.json`` holds.
 SUMMARY_KEYS = ("log", "interactions", "episodes", "answers", "parameters", "base", "steps", "nll_initial",
                 "nll_final", "means_initial", "means_final", "wall_seconds")
-_RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
 
 
 def load_base(path: str | os.PathLike | None) -> SocialModel:
@@ -86,14 +91,6 @@ def _nll(model: SocialModel, log: InteractionLog) -> float:
         z = stop_normalised_distance(model, log.people(model.dtype).to(model.device),
                                      log.heads(model.dtype).to(model.device))
         return float(-answer_log_likelihood(z, log.answer_codes().to(model.device)).mean())
-
-
-def _free(model: SocialModel, parameters: str) -> list[torch.Tensor]:
-    """The tensors :func:`~torchprox.feedback.fit_answers` frees for ``parameters`` (the same
-    objects, so that one Adam over them carries on from chunk to chunk)."""
-    if parameters == "means":
-        return [model.fis.inputs["relationship"][t].mean for t in _RELATIONSHIP_TERMS]
-    return list(model.fis.parameters())
 
 
 def _means(model: SocialModel) -> list[float]:
@@ -207,7 +204,7 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
             from tqdm import tqdm
 
             bar = tqdm(total=steps, desc=f"fit {parameters}", unit="step", leave=False, file=sys.stderr)
-        opt = torch.optim.Adam(_free(model, parameters), lr=0.03)  # fit_answers' default rate
+        opt = torch.optim.Adam(free_parameters(model, parameters), lr=0.03)  # fit_answers' default rate
         done = 0
         while done < steps:
             n = min(CHUNK, steps - done)
