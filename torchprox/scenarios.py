@@ -1,8 +1,8 @@
 """Scenarios: people with states and social factors, static obstacles, the room, the robot's start
 and goal; a documented JSON file format, the thesis' built-in scenarios, and a seeded generator.
 
-The file format (``*.json``, UTF-8, version 1) is specified in ``docs/scenarios.md``: every field,
-its unit, default and limits. In short::
+The file format (``*.json``, UTF-8, version 2; version-1 files still load) is specified in
+``docs/scenarios.md``: every field, its unit, default and limits. In short::
 
     {"format": "torchprox.scenario", "version": 1, "name": "cross-room", "description": "...",
      "task": "cross",                                                 # or "visit", "approach"
@@ -11,6 +11,11 @@ its unit, default and limits. In short::
      "people": [{"x": 3.0, "y": 2.5, "vx": 0.0, "vy": 0.0, "heading": 1.57,
                  "gender": 0.0, "relationship": 0.9}],                # m, m/s, rad, 0..1, 0..1
      "obstacles": [{"min": [4.0, 0.0], "max": [4.2, 3.0]}]}           # axis-aligned boxes, metres
+
+Version 2 adds people who walk: a person may carry ``"waypoints": [[x, y], ...]`` (m), ``"speed"``
+(preferred walking speed, m/s) and ``"loop"`` (walk the waypoints round and round), and the
+scenario a ``"crowd"`` object with the closed loop's settings (:class:`CrowdSettings`). A file
+that uses neither is written as version 1, so every version-1 file reads and writes as before.
 
 A person's ``vx``, ``vy`` and ``heading`` default to 0 (a missing ``heading`` is 0 rad: facing
 +x); ``resolution`` to 0.05 m, ``yaw`` to 0 rad, ``description`` to "", ``obstacles`` to none.
@@ -37,12 +42,18 @@ from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
 from .validate import brief, finite_real
 
-__all__ = ["BUILTIN_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MIN_CLEARANCE", "TASKS",
-           "Scenario", "builtin_scenario", "cross_room", "load_scenario", "random_scenario", "save_scenario",
-           "visit_group"]
+__all__ = ["BUILTIN_SCENARIOS", "CROWD_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MAX_WAYPOINTS",
+           "MIN_CLEARANCE", "TASKS", "CrowdSettings", "Scenario", "Walk", "builtin_scenario", "cross_room",
+           "load_scenario", "random_scenario", "save_scenario", "visit_group"]
 
 FORMAT = "torchprox.scenario"
-VERSION = 1
+VERSION = 2
+#: The versions :func:`load_scenario` reads (version 1 has no walks and no crowd settings).
+READS = (1, 2)
+#: The most waypoints one person's walk holds.
+MAX_WAYPOINTS = 1000
+#: The fastest preferred walking speed (m/s) a walk may ask for (a brisk walk is about 1.8 m/s).
+MAX_WALKING_SPEED = 3.0
 TASKS = ("cross", "visit", "approach")
 
 #: The most people a scenario holds (the thesis' have 1 to 8; every planner and cost map is
@@ -56,6 +67,97 @@ MAX_NAME_LENGTH = 200
 #: ``PERSON_RADIUS + ROBOT_RADIUS`` (0.2 + 0.25 = 0.45 m, :mod:`torchprox.metrics`), the distance
 #: at which their bodies touch (clearance 0). Closer, the robot would stand inside the person.
 MIN_CLEARANCE = PERSON_RADIUS + ROBOT_RADIUS
+
+
+@dataclass(frozen=True)
+class Walk:
+    """Where one person walks (file format version 2, ``people[i].waypoints/speed/loop``).
+
+    Attributes:
+        waypoints: ((x, y), ...) metres inside the room, at most :data:`MAX_WAYPOINTS`; the person
+            heads for each in turn (reached within 0.5 m) and leaves the scene at the last one
+            (a door), unless ``loop``. Empty: the person keeps walking along their initial
+            velocity ``(vx, vy)`` and leaves the scene at the room's edge.
+        speed: preferred walking speed (m/s, in (0, :data:`MAX_WALKING_SPEED`]); None: the speed of
+            the initial velocity, or 1.2 m/s when that is zero.
+        loop: after the last waypoint, head for the first again (a flow that keeps crossing).
+    """
+
+    waypoints: tuple[tuple[float, float], ...] = ()
+    speed: float | None = None
+    loop: bool = False
+
+    def __post_init__(self) -> None:
+        if len(self.waypoints) > MAX_WAYPOINTS:
+            raise InvalidInputError(f"waypoints: {len(self.waypoints)} points, more than the {MAX_WAYPOINTS}-point "
+                                    "limit (torchprox.scenarios.MAX_WAYPOINTS)")
+        for k, p in enumerate(self.waypoints):
+            _pair(f"waypoints[{k}]", p)
+        if self.speed is not None:
+            v = finite_real(self.speed)
+            if v is None or not 0.0 < v <= MAX_WALKING_SPEED:
+                raise InvalidInputError(f"speed: must be a walking speed in (0, {MAX_WALKING_SPEED:g}] m/s, "
+                                        f"got {brief(self.speed)}")
+        if not isinstance(self.loop, bool):
+            raise InvalidInputError(f"loop: must be true or false, got {brief(self.loop)}")
+        if self.loop and len(self.waypoints) < 2:
+            raise InvalidInputError("loop: a looping walk needs at least two waypoints")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file-format fields (only those that differ from the defaults)."""
+        out: dict[str, Any] = {}
+        if self.waypoints:
+            out["waypoints"] = [list(p) for p in self.waypoints]
+        if self.speed is not None:
+            out["speed"] = self.speed
+        if self.loop:
+            out["loop"] = True
+        return out
+
+
+_CROWD_LIMITS: dict[str, tuple[float, float]] = {
+    "duration_s": (0.1, 3600.0), "people_hz": (1.0, 100.0), "replan_hz": (0.1, 50.0),
+    "goal_tolerance_m": (0.01, 5.0), "position_jitter_m": (0.0, 5.0), "speed_jitter": (0.0, 0.9),
+}
+
+
+@dataclass(frozen=True)
+class CrowdSettings:
+    """The closed loop's settings of a scenario whose people walk (file format version 2,
+    ``"crowd"``; ``docs/crowd.md``).
+
+    Attributes:
+        duration_s: the episode's time limit (s, 0.1..3600): it ends there as a timeout.
+        people_hz: the people's (and the controller's) update rate (Hz, 1..100; default 10).
+        replan_hz: the robot's replanning rate on the current social map (Hz, 0.1..50, at most
+            ``people_hz``; default 2).
+        goal_tolerance_m: the robot has arrived within this distance of its goal (m; default 0.25).
+        position_jitter_m: each episode moves every person's start by up to this much in x and y
+            (uniform, seeded; m; default 0.25), so that seeds give different episodes.
+        speed_jitter: each episode scales every walker's preferred speed by ``1 + U(-j, j)``
+            (default 0.1).
+    """
+
+    duration_s: float = 60.0
+    people_hz: float = 10.0
+    replan_hz: float = 2.0
+    goal_tolerance_m: float = 0.25
+    position_jitter_m: float = 0.25
+    speed_jitter: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi) in _CROWD_LIMITS.items():
+            v = finite_real(getattr(self, name))
+            if v is None or not lo <= v <= hi:
+                raise InvalidInputError(f"crowd.{name}: must be a number in [{lo:g}, {hi:g}], "
+                                        f"got {brief(getattr(self, name))}")
+        if self.replan_hz > self.people_hz:
+            raise InvalidInputError(f"crowd.replan_hz: {self.replan_hz:g} Hz is faster than people_hz "
+                                    f"({self.people_hz:g} Hz); the robot replans at most once a step")
+
+    def to_dict(self) -> dict[str, float]:
+        """The file-format ``crowd`` object (every field)."""
+        return {name: float(getattr(self, name)) for name in _CROWD_LIMITS}
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +179,11 @@ class Scenario:
             :data:`torchprox.costmap.MAX_GRID_CELLS` cells.
         obstacles: axis-aligned boxes ``((x0, y0), (x1, y1))`` in metres, ``x1 > x0``, ``y1 > y0``;
             at most :data:`MAX_OBSTACLES`.
+        walks: () (nobody walks anywhere: a snapshot), or one :class:`Walk` or None per person
+            (None: the person stands, or walks at their fixed velocity in the snapshot tasks);
+            waypoints inside the room. Version 2.
+        crowd: the closed loop's :class:`CrowdSettings` (None: the defaults where the loop runs).
+            Version 2.
 
     Raises:
         InvalidInputError: any of the above fails; the message names the field as the file
@@ -93,6 +200,8 @@ class Scenario:
     resolution: float = 0.05
     yaw: float = 0.0
     obstacles: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = field(default_factory=tuple)
+    walks: tuple[Walk | None, ...] = ()
+    crowd: CrowdSettings | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH:
@@ -155,6 +264,23 @@ class Scenario:
             (x0, y0), (x1, y1) = _pair(f"obstacles[{i}].min", box[0]), _pair(f"obstacles[{i}].max", box[1])
             if not (x1 > x0 and y1 > y0):
                 raise InvalidInputError(f"obstacles[{i}]: obstacle box must have max > min, got {box!r}")
+        if self.walks:
+            if len(self.walks) != len(self.people):
+                raise InvalidInputError(f"walks: one walk (or None) per person, got {len(self.walks)} for "
+                                        f"{len(self.people)} people")
+            for i, walk in enumerate(self.walks):
+                if walk is None:
+                    continue
+                if not isinstance(walk, Walk):
+                    raise InvalidInputError(f"people[{i}]: walk must be a torchprox.scenarios.Walk or None, "
+                                            f"got {brief(walk)}")
+                for k, (x, y) in enumerate(walk.waypoints):
+                    if not (0 <= x <= w and 0 <= y <= h):
+                        raise InvalidInputError(f"people[{i}].waypoints[{k}]: ({x:g}, {y:g}) m lies outside the "
+                                                f"{w:g} m x {h:g} m room")
+        if self.crowd is not None and not isinstance(self.crowd, CrowdSettings):
+            raise InvalidInputError(f"crowd: must be a torchprox.scenarios.CrowdSettings or None, "
+                                    f"got {brief(self.crowd)}")
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -200,17 +326,31 @@ class Scenario:
         """(2,) float64 robot start position."""
         return torch.tensor(self.start, dtype=torch.float64)
 
+    @property
+    def walking(self) -> bool:
+        """Whether anyone has a :class:`Walk` or the scenario has :class:`CrowdSettings` (a version-2
+        scenario, for the closed loop of :mod:`torchprox.crowd`)."""
+        return any(w is not None for w in self.walks) or self.crowd is not None
+
     def to_dict(self) -> dict[str, Any]:
-        """The file-format document (``docs/scenarios.md``)."""
+        """The file-format document (``docs/scenarios.md``): version 2 when :attr:`walking`, else
+        version 1 (the same document as before version 2 existed)."""
         people = [dict(zip(PEOPLE_COLUMNS, map(float, row))) for row in self.people.tolist()]
-        return {
-            "format": FORMAT, "version": VERSION, "name": self.name, "description": self.description,
+        for i, walk in enumerate(self.walks):
+            if walk is not None:
+                people[i].update(walk.to_dict())
+        doc = {
+            "format": FORMAT, "version": VERSION if self.walking else 1, "name": self.name,
+            "description": self.description,
             "task": self.task, "room": {"width": self.room[0], "height": self.room[1], "resolution": self.resolution},
             "robot": {"start": list(self.start), "yaw": self.yaw,
                       "goal": None if self.goal is None else list(self.goal)},
             "people": people,
             "obstacles": [{"min": list(a), "max": list(b)} for a, b in self.obstacles],
         }
+        if self.crowd is not None:
+            doc["crowd"] = self.crowd.to_dict()
+        return doc
 
     @classmethod
     def from_dict(cls, doc: Any, source: str = "scenario") -> Scenario:
@@ -229,10 +369,11 @@ class Scenario:
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             raise FileFormatError(f"{source}: not a torchprox scenario (expected format {FORMAT!r})")
         version = doc.get("version")
-        if isinstance(version, bool) or version != VERSION:
-            raise FileFormatError(f"{source}: unknown scenario version {brief(version)} (reads {VERSION})")
+        if isinstance(version, bool) or version not in READS:
+            raise FileFormatError(f"{source}: unknown scenario version {brief(version)} (reads "
+                                  f"{', '.join(map(str, READS))})")
         r.fields("", doc, ("format", "version", "name", "task", "room", "robot", "people"),
-                 ("description", "obstacles"))
+                 ("description", "obstacles") + (("crowd",) if version >= 2 else ()))
         name = r.string("name", doc["name"])
         description = r.string("description", doc.get("description", ""))
         task = doc["task"]
@@ -248,10 +389,13 @@ class Scenario:
         goal = None if robot.get("goal") is None else r.point("robot.goal", robot["goal"])
         people = r.items("people", doc["people"], MAX_PEOPLE, "torchprox.scenarios.MAX_PEOPLE")
         rows = []
+        walks: list[Walk | None] = []
         for i, person in enumerate(people):
             f = f"people[{i}]"
-            r.fields(f, person, ("x", "y", "gender", "relationship"), ("vx", "vy", "heading"))
+            r.fields(f, person, ("x", "y", "gender", "relationship"),
+                     ("vx", "vy", "heading") + (("waypoints", "speed", "loop") if version >= 2 else ()))
             row = [r.number(f"{f}.{c}", person.get(c, 0.0)) for c in PEOPLE_COLUMNS]
+            walks.append(r.walk(f, person))
             for c in ("gender", "relationship"):
                 if not 0.0 <= row[PEOPLE_COLUMNS.index(c)] <= 1.0:
                     raise r.fail(f"{f}.{c}", f"must lie in [0, 1], got {row[PEOPLE_COLUMNS.index(c)]!r}")
@@ -261,9 +405,17 @@ class Scenario:
                                         "torchprox.scenarios.MAX_OBSTACLES")):
             r.fields(f"obstacles[{i}]", box, ("min", "max"))
             boxes.append((r.point(f"obstacles[{i}].min", box["min"]), r.point(f"obstacles[{i}].max", box["max"])))
+        crowd = None
+        if "crowd" in doc:
+            given = r.fields("crowd", doc["crowd"], (), tuple(_CROWD_LIMITS))
+            try:
+                crowd = CrowdSettings(**{k: r.number(f"crowd.{k}", v) for k, v in given.items()})
+            except InvalidInputError as exc:
+                raise FileFormatError(f"{source}: {exc}") from None
         try:
             return cls(name=name, description=description, task=task, people=_people(rows), start=start, goal=goal,
-                       room=(width, height), resolution=resolution, yaw=yaw, obstacles=tuple(boxes))
+                       room=(width, height), resolution=resolution, yaw=yaw, obstacles=tuple(boxes),
+                       walks=tuple(walks) if any(w is not None for w in walks) else (), crowd=crowd)
         except InvalidInputError as exc:  # the checks across fields: they name the field already
             raise FileFormatError(f"{source}: {exc}") from None
 
@@ -302,6 +454,22 @@ class _Reader:
         if not isinstance(value, list) or len(value) != 2:
             raise self.fail(field, f"must be a point [x, y] in metres, got {brief(value)}")
         return self.number(f"{field}[0]", value[0]), self.number(f"{field}[1]", value[1])
+
+    def walk(self, field: str, person: dict) -> Walk | None:
+        """The person's :class:`Walk` (version 2 fields), or None when they have none."""
+        if not any(k in person for k in ("waypoints", "speed", "loop")):
+            return None
+        points = self.items(f"{field}.waypoints", person.get("waypoints", []), MAX_WAYPOINTS,
+                            "torchprox.scenarios.MAX_WAYPOINTS")
+        waypoints = tuple(self.point(f"{field}.waypoints[{k}]", p) for k, p in enumerate(points))
+        speed = None if person.get("speed") is None else self.number(f"{field}.speed", person["speed"])
+        loop = person.get("loop", False)
+        if not isinstance(loop, bool):
+            raise self.fail(f"{field}.loop", f"must be true or false, got {brief(loop)}")
+        try:
+            return Walk(waypoints=waypoints, speed=speed, loop=loop)
+        except InvalidInputError as exc:
+            raise self.fail(field, str(exc)) from None
 
     def string(self, field: str, value: Any) -> str:
         if not isinstance(value, str):
@@ -443,6 +611,64 @@ def _demo() -> Scenario:
                     room=(10.0, 8.0), description="five people of mixed gender, relationship and speed (make run)")
 
 
+def _crowd_crossing() -> Scenario:
+    # a flow that keeps crossing the robot's line: ten people walking up and down a 12 m x 8 m hall,
+    # each between y = 0.8 and 7.2 m on their own x, half starting upward, half downward
+    rows, walks = [], []
+    for i in range(10):
+        x = 3.0 + 0.65 * i
+        up = i % 2 == 0
+        y = 1.0 + (0.63 * i) % 6.0 if up else 7.0 - (0.71 * i) % 6.0
+        speed = 1.0 + 0.05 * (i % 5)
+        heading = math.pi / 2 if up else -math.pi / 2
+        relationship = [0.05, 0.3, 0.5, 0.8, 0.95][i % 5]
+        rows.append((x, y, 0.0, speed if up else -speed, heading, float(i % 2 == 1), relationship))
+        ends = [(x, 7.2), (x, 0.8)] if up else [(x, 0.8), (x, 7.2)]
+        walks.append(Walk(waypoints=tuple(ends), speed=speed, loop=True))
+    return Scenario(name="crowd-crossing", task="cross", people=_people(rows), start=(0.8, 4.0), goal=(11.2, 4.0),
+                    room=(12.0, 8.0), resolution=0.1, walks=tuple(walks), crowd=CrowdSettings(duration_s=60.0),
+                    description="crossing flow: 10 people walk to and fro across the robot's way in a 12 x 8 m hall")
+
+
+def _crowd_corridor() -> Scenario:
+    # a head-on corridor, 16 m x 3 m: eight people walk toward the robot in two lanes and leave by
+    # the robot's end; two walk ahead of it, the way it goes, and leave by the far end
+    rows, walks = [], []
+    for i in range(8):
+        lane = 1.0 if i % 2 == 0 else 2.0
+        x = 5.0 + 1.4 * i
+        speed = 1.0 + 0.04 * i
+        rows.append((x, lane, -speed, 0.0, math.pi, float(i % 3 == 0), [0.05, 0.5, 0.95, 0.3][i % 4]))
+        walks.append(Walk(waypoints=((0.4, lane),), speed=speed))
+    for i, (x, lane) in enumerate(((2.6, 1.8), (3.8, 1.2))):
+        rows.append((x, lane, 0.9, 0.0, 0.0, float(i), 0.8))
+        walks.append(Walk(waypoints=((15.6, lane),), speed=0.9))
+    return Scenario(name="crowd-corridor", task="cross", people=_people(rows), start=(0.8, 1.5), goal=(15.2, 1.5),
+                    room=(16.0, 3.0), resolution=0.1, walks=tuple(walks), crowd=CrowdSettings(duration_s=60.0),
+                    description="head-on corridor: 8 people walk toward the robot in a 16 x 3 m corridor, "
+                                "2 ahead of it")
+
+
+def _crowd_group() -> Scenario:
+    # a standing conversation group of four across the robot's line, and four passers-by who walk
+    # straight at constant velocity (no waypoints) and leave at the room's edge
+    rows: list[tuple[float, ...]] = []
+    cx, cy, radius = 5.0, 4.2, 0.8
+    for i in range(4):
+        a = math.pi / 4 + i * math.pi / 2
+        x, y = cx + radius * math.cos(a), cy + radius * math.sin(a)
+        rows.append((x, y, 0.0, 0.0, _facing(x, y, cx, cy), float(i % 2), [0.05, 0.5, 0.3, 0.95][i]))
+    for x, y, vx, vy, g, r in ((3.0, 0.6, 0.1, 1.1, 0.0, 0.9), (7.2, 7.4, -0.1, -1.0, 1.0, 0.5),
+                               (9.4, 1.2, -0.9, 0.5, 0.0, 0.2), (1.6, 7.2, 0.8, -0.7, 1.0, 0.95)):
+        rows.append((x, y, vx, vy, math.atan2(vy, vx), g, r))
+    return Scenario(name="crowd-group", task="cross", people=_people(rows), start=(0.8, 4.0), goal=(9.2, 4.0),
+                    room=(10.0, 8.0), resolution=0.1, walks=(None,) * 8, crowd=CrowdSettings(duration_s=60.0),
+                    description="a standing group of 4 across the robot's way and 4 passers-by at constant velocity")
+
+
+#: The built-in scenarios whose people walk (``torchprox crowd``).
+CROWD_SCENARIOS = ("crowd-crossing", "crowd-corridor", "crowd-group")
+
 #: name -> builder of each built-in scenario.
 BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "cross-room": cross_room,
@@ -455,6 +681,9 @@ BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "approach-1": _approach,
     "learning": _learning,
     "demo": _demo,
+    "crowd-crossing": _crowd_crossing,
+    "crowd-corridor": _crowd_corridor,
+    "crowd-group": _crowd_group,
 }
 
 
