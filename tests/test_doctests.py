@@ -15,6 +15,7 @@ EXAMPLES = {
     "torchprox.planning.trrt": ("plan_trrt",),
     "torchprox.export": ("export_model", "load_model"),
     "torchprox.validate": ("FieldChecks",),
+    "torchprox.crowd": ("run_episode",),
 }
 
 

@@ -61,6 +61,7 @@ __all__ = [
     "social_map_error",
     "spl",
     "threshold_radius",
+    "trajectory_normalised_distance",
     "unacceptable_degree",
     "zone_fraction",
 ]
@@ -305,6 +306,28 @@ def normalised_distance(points, people, robot_start, true_model: SocialModel) ->
         raise InvalidInputError("points contains NaN or infinite values")
     t = _terms(_people(people), as_point("robot_start", robot_start), _model(true_model))
     return np.sqrt(_r2(*_frame(pts, t), t))
+
+
+def trajectory_normalised_distance(points, people, references, true_model: SocialModel) -> np.ndarray:
+    """``r_i`` (T, N) of the robot at ``points`` (T, 2) to people who move: at step ``t`` the people
+    ``people[t]`` ((T, N, 7)) and the perception range measured from ``references[t]`` ((T, 2),
+    the floor point under the robot's head then; SPEC decision 14). What the closed loop
+    (:mod:`torchprox.crowd`) scores its trajectories with; for a fixed scene it equals
+    :func:`normalised_distance` one step at a time."""
+    pts = as_array("points", points)
+    ref = as_array("references", references)
+    ppl = torch.as_tensor(as_array("people", people), dtype=torch.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or ref.shape != pts.shape:
+        raise InvalidInputError(f"points and references must both have shape (T, 2), got {pts.shape} and {ref.shape}")
+    if ppl.dim() != 3 or ppl.shape[0] != len(pts) or ppl.shape[2] != 7:
+        raise InvalidInputError(f"people must have shape (T={len(pts)}, N, 7), got {tuple(ppl.shape)}")
+    if not (np.isfinite(pts).all() and np.isfinite(ref).all()):
+        raise InvalidInputError("points and references must be finite")
+    validate_people(ppl)
+    if ppl.shape[1] == 0:
+        return np.zeros((len(pts), 0))
+    t = _terms(ppl, ref, _model(true_model))
+    return np.sqrt(_r2(*_frame(pts, t), t))  # points (T, 2) against terms (T, N): (T, N)
 
 
 def interaction_degree(path, people, robot_start, true_model: SocialModel, *,

@@ -30,9 +30,20 @@ from .costmap import Grid, social_cost_map
 from .errors import InvalidInputError
 from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
 
-__all__ = ["LEARNING_CURVES", "MIN_FONT_SIZE", "plot_approach", "plot_cost_map", "plot_learning_curves",
-           "plot_learning_maps", "plot_memberships", "plot_model_memberships", "plot_personal_space_panels",
-           "plot_plan", "save_figure"]
+__all__ = [
+    "LEARNING_CURVES",
+    "MIN_FONT_SIZE",
+    "plot_approach",
+    "plot_cost_map",
+    "plot_episode",
+    "plot_learning_curves",
+    "plot_learning_maps",
+    "plot_memberships",
+    "plot_model_memberships",
+    "plot_personal_space_panels",
+    "plot_plan",
+    "save_figure",
+]
 
 #: Smallest font size (pt) any figure uses.
 MIN_FONT_SIZE = 9.0
@@ -524,6 +535,44 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
                  f"unacceptable degree UD {outcome.unacceptable_degree:.3f}", fontsize=11.5)
     handles = _scene_handles(ax, scenario.people)
     _legend(ax, handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
+    return fig
+
+
+def plot_episode(scenario, episode):
+    """A closed-loop episode (:class:`~torchprox.crowd.Episode`) over the room (x, y in metres): the
+    robot's trajectory coloured by time (s, colour bar), each person's trajectory as a thin grey
+    line with dots every second (the last, larger, where they were at the end), the obstacles
+    (hatched), the start (green square), the goal (blue ring), and a red cross where a collision
+    ended it; the title gives the model, seed, how it ended and ID/UD."""
+    plt = _plt()
+    grid = scenario.grid()
+    h, w = grid.shape
+    fig, ax = plt.subplots(figsize=(9, max(3.2, 9 * h / w + 1.4)), layout="constrained")
+    rec = episode.record
+    t, xy = episode.times, episode.robot[:, :2]
+    rate = max(1, round(1.0 / (t[1] - t[0]))) if len(t) > 1 else 1
+    for i in range(episode.people.shape[1]):
+        keep = episode.present[:, i]
+        p = episode.people[keep, i, :2]
+        if not len(p):
+            continue
+        ax.plot(p[:, 0], p[:, 1], "-", color="0.55", lw=0.9, zorder=3, label="person (dots every 1 s)" if i == 0
+                else "_nolegend_")
+        ax.plot(p[::rate, 0], p[::rate, 1], ".", color="0.55", ms=3.5, zorder=3)
+        ax.plot(p[-1, 0], p[-1, 1], "o", color="0.45", mec="w", ms=7, zorder=4)
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=t, cmap="viridis", s=9, zorder=6, label="robot")
+    _colorbar(fig, sc, ax, "time (s)")
+    _draw_obstacles(ax, scenario.obstacles)
+    _draw_robot(ax, scenario.start)
+    _draw_goal(ax, scenario.goal)
+    if rec.get("collision"):
+        ax.plot(xy[-1, 0], xy[-1, 1], "x", color="tab:red", mew=3, ms=14, zorder=11, label="collision")
+    _map_axes(ax, grid)
+    end = {"goal": f"goal at {t[-1]:.1f} s", "collision": f"collision at {t[-1]:.1f} s",
+           "timeout": f"timeout at {t[-1]:.0f} s"}[rec["end"]]
+    ax.set_title(f"{scenario.name}, model {rec['model']}, seed {rec['seed']}: {end}; ID "
+                 f"{rec['interaction_degree']:.2f}, UD {rec['unacceptable_degree']:.3f}", fontsize=11)
+    _legend(ax, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=5)
     return fig
 
 
