@@ -76,6 +76,7 @@ bench: $(STAMP) bench-deps
 	$(BIN)/python experiments/bench_costmap.py
 	$(BIN)/python experiments/bench_planning.py
 	$(BIN)/python experiments/bench_reward.py
+	$(BIN)/python experiments/bench_crowd.py --trrt
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache .mypy_cache .ruff_cache

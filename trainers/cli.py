@@ -243,6 +243,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_crowd(args: argparse.Namespace) -> int:
+    from .crowd import run_crowd
+
+    result = run_crowd(scenario=args.scenario, models=tuple(m for m in args.models.split(",") if m),
+                       episodes=args.episodes, seed=args.seed, out=args.out, planner=args.planner,
+                       workers=args.workers, figures=not args.no_figures, tensorboard=args.tensorboard,
+                       overwrite=args.overwrite, resume=args.resume, progress=not args.no_progress)
+    print(result["markdown"])
+    for p in result["written"]:
+        print(f"wrote {p}")
+    return 0
+
+
 def _load_any_model(spec: str):
     """A model file (``.json``, any :func:`torchprox.load_model` reads) or a preset name."""
     from torchprox.export import load_model
@@ -355,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .approach_study import run_approach_study
     from .compare import compare
     from .config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
+    from .crowd import run_crowd
     from .learner import LEARNERS, READS_HIDDEN_MODEL, config_class
     from .run import LearnConfig
 
@@ -472,6 +486,32 @@ def build_parser() -> argparse.ArgumentParser:
                    "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
                    "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
     p.set_defaults(func=_cmd_compare)
+    crowd: dict[str, Any] = _defaults(run_crowd)
+    p = sub.add_parser("crowd", help="closed-loop episodes among walking people: each cost model on the same seeds",
+                       description="Drive the robot through a scene whose people walk (social force), replanning on "
+                       "each model's social map at the scene's rate, for EPISODES seeds per model; write "
+                       "OUT/episodes.json (one record per episode), OUT/table.{md,csv} (mean, sd, median per model), "
+                       "OUT/figures/ (one per episode) and, with --tensorboard, OUT/tb. docs/crowd.md explains "
+                       "every measure.")
+    p.add_argument("--scenario", default=crowd["scenario"], metavar="NAME|FILE", help="a built-in crowd scene "
+                   "(crowd-crossing, crowd-corridor, crowd-group) or a scenario file (default: %(default)s)")
+    p.add_argument("--models", default=",".join(crowd["models"]), help="comma-separated: none, ros-proxemic, a "
+                   "preset or a model file (default: %(default)s)")
+    p.add_argument("--episodes", type=_int_at_least(1), default=crowd["episodes"], help="episodes per model "
+                   "(default: %(default)s)")
+    p.add_argument("--seed", type=_int_at_least(0), default=crowd["seed"], help="the first episode's seed; episode "
+                   "e has seed SEED + e for every model (default: %(default)s)")
+    p.add_argument("--planner", choices=("grid", "trrt"), default=crowd["planner"], help="(default: %(default)s)")
+    p.add_argument("--out", default=crowd["out"], metavar="DIR", help="(default: %(default)s)")
+    p.add_argument("--workers", type=_int_at_least(1), default=crowd["workers"], help="processes (default: "
+                   "%(default)s)")
+    p.add_argument("--no-figures", action="store_true", help="no figure per episode")
+    p.add_argument("--tensorboard", action="store_true", help="write every episode's measures under OUT/tb")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--overwrite", action="store_true", help="replace an earlier run in DIR")
+    group.add_argument("--resume", action="store_true", help="finish an interrupted run in DIR (same settings)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=_cmd_crowd)
     study: dict[str, Any] = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
