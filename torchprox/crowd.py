@@ -62,7 +62,7 @@ from .planning.tasks import lethal_cells
 from .planning.trrt import TRRTConfig, plan_trrt
 from .scenarios import CrowdSettings, Scenario
 from .social import SocialModel
-from .validate import brief, check_choice, check_instance, check_int, check_number
+from .validate import FieldChecks, brief, check_choice, check_instance, check_int, check_number
 
 __all__ = ["BASELINE_MODELS", "PLANNERS", "RECORD_KEYS", "CostModel", "Episode", "NoSocialCost", "PepperLimits",
            "SocialCost", "cost_model", "footprint_distance", "optimal_length", "run_episode", "step_min_distance",
@@ -108,8 +108,9 @@ class PepperLimits:
     max_yaw_accel: float = 3.0
 
     def __post_init__(self) -> None:
+        f = FieldChecks(self)
         for name in ("max_speed", "max_accel", "max_yaw_rate", "max_yaw_accel"):
-            check_number(f"PepperLimits.{name}", getattr(self, name), lo=0.0, lo_open=True)
+            f.number(name, lo=0.0, lo_open=True)
 
 
 class CostModel(Protocol):
@@ -339,11 +340,12 @@ class _Crowd:
         self.standing = np.array([not self.waypoints[i] and np.isnan(self.far[i, 0]) for i in range(n)], dtype=bool)
         self.present = np.ones(n, dtype=bool)
         self.acc = np.zeros((n, 2))
-        self.robot_acc = np.zeros(2)
         dt = 1.0 / settings.people_hz
         self.walls = _outlines(scenario)
         self.space = socialforce.potentials.PedSpacePotential(list(self.walls))
-        self.sim = socialforce.Simulator(ped_space=self.space, delta_t=dt, oversampling=2)
+        self.heading = people[:, 4].copy()
+        self.sim = socialforce.Simulator(ped_space=self.space, delta_t=dt / 2, oversampling=1)
+        self._update_headings()
 
     def destinations(self) -> np.ndarray:
         dest = self.far.copy()
@@ -352,32 +354,43 @@ class _Crowd:
                 dest[i] = pts[self.target[i]]
         return dest
 
-    def tensor(self) -> torch.Tensor:
-        """(N_present, 7) float64 people as the cost models see them: a walker's heading is their
-        direction of motion (above 0.1 m/s), else their last heading."""
+    def _update_headings(self) -> None:
+        """A walker's heading is their direction of motion (above 0.1 m/s), else their last one."""
         moving = np.hypot(self.vel[:, 0], self.vel[:, 1]) > 0.1
         self.heading = np.where(moving, np.arctan2(self.vel[:, 1], self.vel[:, 0]), self.heading)
+
+    def tensor(self) -> torch.Tensor:
+        """(N_present, 7) float64 people as the cost models see them (headings as of the last step)."""
         rows = np.concatenate([self.pos, self.vel, self.heading[:, None], self.factors], 1)[self.present]
         return torch.from_numpy(rows)
 
-    def step(self, robot_xy: np.ndarray, robot_v: np.ndarray, outline: np.ndarray) -> None:
-        """Advance the present people by one step, the robot (at its pose before the step) among
-        them twice over: as a pedestrian (the anticipating ped-ped potential) and its footprint's
-        ``outline`` (P, 2) as a boundary (the strong, short-range potential of walls)."""
-        self.space.space = [*self.walls, torch.tensor(outline, dtype=torch.float32)]
+    def step(self, robot_poses: list[np.ndarray], robot_v: np.ndarray, box: tuple[float, float, float, float]) -> None:
+        """Advance the present people by one step: two socialforce sub-steps (``oversampling=1``
+        each), the robot among them twice over, as a pedestrian (the anticipating ped-ped
+        potential) and as its footprint's outline (a boundary: the strong, short-range potential
+        of walls). Before each sub-step the robot's row is set to its own pose then
+        (``robot_poses``: (x, y, yaw) at the start of each sub-step) and velocity ``robot_v``, so
+        that no force of the crowd's moves it (the controller does)."""
         idx = np.flatnonzero(self.present)
         dest = self.destinations()[idx]
         rows = np.zeros((len(idx) + 1, 10))
         rows[:-1, 0:2], rows[:-1, 2:4], rows[:-1, 4:6] = self.pos[idx], self.vel[idx], self.acc[idx]
         rows[:-1, 6:8], rows[:-1, 8], rows[:-1, 9] = dest, 0.5, self.speed[idx]
-        rows[-1, 0:2], rows[-1, 2:4], rows[-1, 4:6] = robot_xy, robot_v, self.robot_acc
         rows[-1, 6:8], rows[-1, 8], rows[-1, 9] = np.nan, 0.5, max(float(np.hypot(*robot_v)), _STANDING_SPEED)
-        with torch.no_grad():
-            out = self.sim(torch.tensor(rows, dtype=torch.float32)).double().numpy()
+        state = torch.tensor(rows, dtype=torch.float32)
+        for pose in robot_poses:
+            self.space.space = [*self.walls, torch.tensor(_outline(pose, box), dtype=torch.float32)]
+            state[-1, 0:2] = torch.tensor(pose[:2], dtype=torch.float32)
+            state[-1, 2:4] = torch.tensor(robot_v, dtype=torch.float32)
+            state[-1, 4:6] = 0.0
+            with torch.no_grad():
+                state = self.sim(state)
+        out = state.double().numpy()
         stand = self.standing[idx]
         new_pos, new_vel = out[:-1, 0:2], out[:-1, 2:4]
         new_pos[stand], new_vel[stand] = self.pos[idx][stand], 0.0
         self.pos[idx], self.vel[idx], self.acc[idx] = new_pos, new_vel, out[:-1, 4:6]
+        self._update_headings()
         w, h = self.scenario.room
         for i in idx:
             pts = self.waypoints[i]
@@ -389,9 +402,15 @@ class _Crowd:
                 else:
                     self.present[i] = False  # reached the door
             x, y = self.pos[i]
-            edge = min(x, y, w - x, h - y)
-            if edge < 0.0 or (not pts and not self.standing[i] and edge < _EDGE):
-                self.present[i] = False  # walked out of the room (the walls' push keeps them from the edge)
+            if min(x, y, w - x, h - y) < 0.0:
+                self.present[i] = False  # out of the room
+            elif not pts and not self.standing[i]:
+                # a walker without waypoints leaves by the edge they walk toward (the walls' push
+                # keeps them from reaching it)
+                vx, vy = self.vel[i]
+                if (x < _EDGE and vx < 0) or (w - x < _EDGE and vx > 0) or (y < _EDGE and vy < 0) \
+                        or (h - y < _EDGE and vy > 0):
+                    self.present[i] = False
 
 
 def _outline(pose: np.ndarray, box: tuple[float, float, float, float], spacing: float = 0.05) -> np.ndarray:
@@ -407,22 +426,24 @@ def _outline(pose: np.ndarray, box: tuple[float, float, float, float], spacing: 
 def _guard(pos: np.ndarray, vel: np.ndarray, new_vel: np.ndarray, centres: np.ndarray, velocities: np.ndarray,
            limits: PepperLimits, dt: float) -> np.ndarray:
     """The safety layer between plans (a collision monitor's slow-down zone) for the people who
-    walk: the largest fraction (1, 3/4, ..., 0) of ``new_vel`` under which, people keeping their
-    velocities for
-    :data:`_GUARD_HORIZON` s, no centre comes within :data:`_GUARD_RADIUS` of the robot's; 0 brakes
-    as hard as the limits allow."""
+    walk: the largest fraction (1, 3/4, 1/2, 1/4, else 0) of ``new_vel`` under which, people keeping
+    their velocities for :data:`_GUARD_HORIZON` s, no centre comes within :data:`_GUARD_RADIUS` of
+    the robot's while approaching it; the velocity then changes toward it within the acceleration
+    limit, as every change does."""
     if not len(centres):
         return new_vel
     ts = np.linspace(dt, _GUARD_HORIZON, round(_GUARD_HORIZON / dt))
     now = np.linalg.norm(centres - pos, axis=1)
-    for frac in (1.0, 0.75, 0.5, 0.25):
+    for frac in (1.0, 0.75, 0.5, 0.25):  # else: 0
         v = new_vel * frac
         rel = (centres[None] + ts[:, None, None] * velocities[None]) - (pos + ts[:, None, None] * v)
         d = np.linalg.norm(rel, axis=-1)
         # only an approach counts: a person already close may be left (distance growing)
         if not ((d < _GUARD_RADIUS) & (d < now[None] + 1e-9)).any():
-            return v
-    dv = -vel
+            break
+    else:
+        v = np.zeros(2)
+    dv = v - vel  # slowing down obeys the acceleration limit too
     n = float(np.hypot(*dv))
     cap = limits.max_accel * dt
     return vel + (dv if n <= cap else dv * (cap / n))
@@ -548,6 +569,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
                                 f"got {brief(model)}")
     check_choice("planner", planner, PLANNERS)
     seed = check_int("seed", seed, at_least=0)
+    if not isinstance(name, str) or not name:
+        raise InvalidInputError(f"name: must be a non-empty string, got {brief(name)}")
     settings = scenario.crowd or CrowdSettings()
     robot = RobotModel(dtype=torch.float64) if robot is None else check_instance("robot", robot, RobotModel)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else \
@@ -600,7 +623,10 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         if k % replan_every == 0:
             people_now = crowd.tensor()
             head = head_of(pos, yaw)
-            merged = np.asarray(model.cost_map(people_now, head, grid), dtype=np.float64).copy()
+            try:
+                merged = np.array(model.cost_map(people_now, head, grid), dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(f"model {name!r}: cost_map did not give a float (H, W) array: {exc}") from None
             if merged.shape != grid.shape or np.isnan(merged).any() or (merged < 0).any():
                 raise InvalidInputError(f"model {name!r}: cost_map gave shape {merged.shape} or NaN/negative costs")
             blocked = static | _body_mask(xs, ys, people_now[:, :2].numpy(), body)
@@ -631,8 +657,9 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         new_yaw, rate = _turn(yaw, rate, new_vel, limits, dt)
         q0 = crowd.pos.copy()
         was = crowd.present.copy()
-        crowd.robot_acc = (new_vel - vel) / dt
-        crowd.step(pos, vel, _outline(np.array([pos[0], pos[1], yaw]), box))
+        half = (pos + 0.5 * (new_pos - pos), yaw + 0.5 * math.remainder(new_yaw - yaw, 2 * math.pi))
+        crowd.step([np.array([pos[0], pos[1], yaw]), np.array([half[0][0], half[0][1], half[1]])],
+                   0.5 * (vel + new_vel), box)
         idx = np.flatnonzero(was)
         hit = False
         if len(idx):
@@ -668,7 +695,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     success = end == "goal"
     centre = np.linalg.norm(people_arr[:, :, :2] - xy[:, None, :], axis=-1)
     centre = np.where(present_arr, centre, np.inf)
-    nearest = centre.min(axis=1) if n else np.full(len(times), np.inf)
+    # the bands and compliance over the T steps (the state after each), not the start state
+    nearest = (centre.min(axis=1) if n else np.full(len(times), np.inf))[1:]
     if len(times) >= 4:
         jerk = np.diff(xy, n=3, axis=0) / dt**3
         mean_jerk = float(np.linalg.norm(jerk, axis=1).mean())
@@ -689,7 +717,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     record: dict[str, Any] = {
         "model": name, "seed": seed, "success": success, "collision": end == "collision", "timeout": end == "timeout",
         "time_to_goal_s": float(t_arr[-1]) if success else None, "path_length_m": length,
-        "spl": float(l_opt / max(length, l_opt)) if success and math.isfinite(l_opt) else 0.0,
+        "spl": (1.0 if l_opt == 0.0 else float(l_opt / max(length, l_opt))) if success and math.isfinite(l_opt)
+        else 0.0,
         "min_person_distance_m": finite(min_dist), "min_ttc_s": finite(min_ttc),
         "space_compliance": float((nearest < COMPLIANCE_RADIUS).mean()),
         "intimate_time_fraction": float((nearest < INTIMATE_BAND).mean()),

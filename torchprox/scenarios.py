@@ -42,9 +42,26 @@ from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
 from .validate import brief, finite_real
 
-__all__ = ["BUILTIN_SCENARIOS", "CROWD_SCENARIOS", "MAX_NAME_LENGTH", "MAX_OBSTACLES", "MAX_PEOPLE", "MAX_WAYPOINTS",
-           "MIN_CLEARANCE", "TASKS", "CrowdSettings", "Scenario", "Walk", "builtin_scenario", "cross_room",
-           "load_scenario", "random_scenario", "save_scenario", "visit_group"]
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "CROWD_SCENARIOS",
+    "MAX_NAME_LENGTH",
+    "MAX_OBSTACLES",
+    "MAX_PEOPLE",
+    "MAX_WAYPOINTS",
+    "MIN_CLEARANCE",
+    "TASKS",
+    "WAYPOINT_MARGIN",
+    "CrowdSettings",
+    "Scenario",
+    "Walk",
+    "builtin_scenario",
+    "cross_room",
+    "load_scenario",
+    "random_scenario",
+    "save_scenario",
+    "visit_group",
+]
 
 FORMAT = "torchprox.scenario"
 VERSION = 2
@@ -52,6 +69,9 @@ VERSION = 2
 READS = (1, 2)
 #: The most waypoints one person's walk holds.
 MAX_WAYPOINTS = 1000
+#: The least distance (m) of a waypoint from the room's walls: their potential holds a walker about
+#: 0.65 m off a wall, and a waypoint is reached within 0.5 m, so nearer the wall it never would be.
+WAYPOINT_MARGIN = 0.3
 #: The fastest preferred walking speed (m/s) a walk may ask for (a brisk walk is about 1.8 m/s).
 MAX_WALKING_SPEED = 3.0
 TASKS = ("cross", "visit", "approach")
@@ -88,6 +108,9 @@ class Walk:
     loop: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.waypoints, tuple):
+            raise InvalidInputError(f"waypoints: must be a tuple of (x, y) points in metres, "
+                                    f"got {brief(self.waypoints)}")
         if len(self.waypoints) > MAX_WAYPOINTS:
             raise InvalidInputError(f"waypoints: {len(self.waypoints)} points, more than the {MAX_WAYPOINTS}-point "
                                     "limit (torchprox.scenarios.MAX_WAYPOINTS)")
@@ -127,10 +150,11 @@ class CrowdSettings:
     ``"crowd"``; ``docs/crowd.md``).
 
     Attributes:
-        duration_s: the episode's time limit (s, 0.1..3600): it ends there as a timeout.
+        duration_s: the episode's time limit (s, 0.1..3600), rounded up to whole steps: it ends
+            there as a timeout.
         people_hz: the people's (and the controller's) update rate (Hz, 1..100; default 10).
         replan_hz: the robot's replanning rate on the current social map (Hz, 0.1..50, at most
-            ``people_hz``; default 2).
+            ``people_hz``, which it must divide into whole steps; default 2).
         goal_tolerance_m: the robot has arrived within this distance of its goal (m; default 0.25).
         position_jitter_m: each episode moves every person's start by up to this much in x and y
             (uniform, seeded; m; default 0.25), so that seeds give different episodes.
@@ -154,6 +178,10 @@ class CrowdSettings:
         if self.replan_hz > self.people_hz:
             raise InvalidInputError(f"crowd.replan_hz: {self.replan_hz:g} Hz is faster than people_hz "
                                     f"({self.people_hz:g} Hz); the robot replans at most once a step")
+        ratio = self.people_hz / self.replan_hz
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise InvalidInputError(f"crowd.replan_hz: people_hz / replan_hz must be a whole number of steps, got "
+                                    f"{self.people_hz:g} / {self.replan_hz:g} = {ratio:.6g}")
 
     def to_dict(self) -> dict[str, float]:
         """The file-format ``crowd`` object (every field)."""
@@ -264,6 +292,9 @@ class Scenario:
             (x0, y0), (x1, y1) = _pair(f"obstacles[{i}].min", box[0]), _pair(f"obstacles[{i}].max", box[1])
             if not (x1 > x0 and y1 > y0):
                 raise InvalidInputError(f"obstacles[{i}]: obstacle box must have max > min, got {box!r}")
+        if not isinstance(self.walks, tuple):
+            raise InvalidInputError(f"walks: must be a tuple with one Walk or None per person, "
+                                    f"got {brief(self.walks)}")
         if self.walks:
             if len(self.walks) != len(self.people):
                 raise InvalidInputError(f"walks: one walk (or None) per person, got {len(self.walks)} for "
@@ -275,9 +306,15 @@ class Scenario:
                     raise InvalidInputError(f"people[{i}]: walk must be a torchprox.scenarios.Walk or None, "
                                             f"got {brief(walk)}")
                 for k, (x, y) in enumerate(walk.waypoints):
-                    if not (0 <= x <= w and 0 <= y <= h):
-                        raise InvalidInputError(f"people[{i}].waypoints[{k}]: ({x:g}, {y:g}) m lies outside the "
-                                                f"{w:g} m x {h:g} m room")
+                    m = WAYPOINT_MARGIN
+                    if not (m <= x <= w - m and m <= y <= h - m):
+                        raise InvalidInputError(
+                            f"people[{i}].waypoints[{k}]: ({x:g}, {y:g}) m must lie in the {w:g} m x {h:g} m room at "
+                            f"least {WAYPOINT_MARGIN:g} m from its walls (the walls' push keeps a walker about 0.65 m "
+                            "off, and a waypoint counts as reached within 0.5 m)")
+                if not walk.waypoints and not float(torch.linalg.vector_norm(self.people[i, 2:4])) > 0:
+                    raise InvalidInputError(f"people[{i}]: a walk without waypoints walks on along the person's "
+                                            "velocity (vx, vy), which is zero: give waypoints or a velocity")
         if self.crowd is not None and not isinstance(self.crowd, CrowdSettings):
             raise InvalidInputError(f"crowd: must be a torchprox.scenarios.CrowdSettings or None, "
                                     f"got {brief(self.crowd)}")
@@ -330,7 +367,7 @@ class Scenario:
     def walking(self) -> bool:
         """Whether anyone has a :class:`Walk` or the scenario has :class:`CrowdSettings` (a version-2
         scenario, for the closed loop of :mod:`torchprox.crowd`)."""
-        return any(w is not None for w in self.walks) or self.crowd is not None
+        return any(w is not None and bool(w.to_dict()) for w in self.walks) or self.crowd is not None
 
     def to_dict(self) -> dict[str, Any]:
         """The file-format document (``docs/scenarios.md``): version 2 when :attr:`walking`, else

@@ -8,9 +8,9 @@ Files in ``out`` (all written atomically; ``docs/crowd.md``):
 
 * ``episodes.json``: ``{"format": "torchprox.crowd", "version": 1, "config": {...}, "episodes":
   [record, ...]}``, one record per episode (keys :data:`torchprox.crowd.RECORD_KEYS` and a few
-  more), sorted by model then seed. It is rewritten after every batch of episodes, so an
-  interrupted run keeps what it finished and ``resume=True`` runs only the rest (the config must
-  match).
+  more), sorted by model then seed. It is rewritten after every batch of ``4 x workers``
+  episodes, so an interrupted run keeps every finished batch (the batch it was in is lost) and
+  ``resume=True`` runs only the rest (the config must match).
 * ``table.md`` (a row per measure, a column per model) and ``table.csv`` (a row per model): the
   success, collision and timeout rates and the mean, sd and median of every measure (over
   successful episodes for ``time_to_goal_s``).
@@ -53,11 +53,15 @@ def _job(job: dict[str, Any]) -> dict[str, Any]:
     from torchprox.crowd import cost_model, run_episode
     from torchprox.scenarios import Scenario
 
-    torch.set_num_threads(1)
-    scenario = Scenario.from_dict(job["scenario"], "scenario")
-    name, model = cost_model(job["model"])
-    ep = run_episode(scenario, model, name=name, seed=job["seed"], planner=job["planner"],
-                     optimal_length_m=job["optimal_length_m"])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small tensors: one thread is fastest, and workers do not fight over cores
+    try:
+        scenario = Scenario.from_dict(job["scenario"], "scenario")
+        name, model = cost_model(job["model"])
+        ep = run_episode(scenario, model, name=name, seed=job["seed"], planner=job["planner"],
+                         optimal_length_m=job["optimal_length_m"])
+    finally:
+        torch.set_num_threads(threads)
     if job["figure"]:
         from torchprox.plotting import plot_episode, save_figure
 
@@ -188,15 +192,18 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
         if doc.get("config") != config:
             raise InvalidInputError(f"{path}: resume needs the same scenario, models, planner and seed as the "
                                     "interrupted run")
-        done = list(doc["episodes"])
+        kept = doc.get("episodes")
+        if not isinstance(kept, list) or not all(isinstance(r, dict) and isinstance(r.get("model"), str)
+                                                 and isinstance(r.get("seed"), int) for r in kept):
+            raise FileFormatError(f"{path}: 'episodes' must be a list of records with a model and a seed")
+        done = kept
     elif any((out_dir / f).exists() for f in _FILES) and not overwrite:
         raise OutputExistsError(f"{out_dir} holds a crowd run: pass --overwrite to replace it or --resume to go on")
-    elif overwrite:  # an earlier run's figures and TensorBoard files would mix with this run's
-        import shutil
-
+    elif overwrite:  # nothing of an earlier run may mix with this one's
+        for f in _FILES:
+            (out_dir / f).unlink(missing_ok=True)
         for old in (out_dir / "figures").glob("*-seed-*.png"):
             old.unlink()
-        shutil.rmtree(out_dir / "tb", ignore_errors=True)
     have = {(r["model"], r["seed"]) for r in done}
     l_opt = optimal_length(sc)
     fig_dir = out_dir / "figures"
@@ -229,13 +236,17 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
             bar.close()
     if not jobs:
         save(done)
-    rows = summarise(done, names)
+    wanted = range(seed, seed + episodes)  # a resume with fewer episodes keeps the rest in the file only
+    rows = summarise([r for r in done if r["seed"] in wanted], names)
     markdown = _markdown(rows, sc.name, planner)
     written = [path, atomic_write_text(out_dir / "table.md", markdown), atomic_write_text(out_dir / "table.csv",
                                                                                             _csv(rows))]
     if tensorboard:
+        import shutil
+
         from torch.utils.tensorboard import SummaryWriter
 
+        shutil.rmtree(out_dir / "tb", ignore_errors=True)  # every record is written afresh each time
         for n in names:
             with SummaryWriter(str(out_dir / "tb" / n)) as w:
                 for r in (r for r in done if r["model"] == n):
