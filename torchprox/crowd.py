@@ -54,13 +54,13 @@ from .metrics import (
     INTIMATE_BAND,
     PERSON_RADIUS,
     PERSONAL_BAND,
-    ROBOT_RADIUS,
     trajectory_normalised_distance,
 )
 from .planning.grid_planner import plan_grid
+from .planning.objective import cell_of
 from .planning.tasks import lethal_cells
 from .planning.trrt import TRRTConfig, plan_trrt
-from .scenarios import CrowdSettings, Scenario
+from .scenarios import MIN_CLEARANCE, CrowdSettings, Scenario
 from .social import SocialModel
 from .validate import FieldChecks, brief, check_choice, check_instance, check_int, check_number
 
@@ -83,7 +83,6 @@ _EDGE = 0.8  # m: a walker without waypoints leaves the scene this close to the 
 # potential holds a walker pressing toward them about 0.65 m off)
 _DEFAULT_WALK_SPEED = 1.2  # m/s: a walker's preferred speed when neither the walk nor the velocity gives one
 _STANDING_SPEED = 1e-6  # m/s: socialforce caps speeds at 1.3 x this, so a standing person holds their place
-_TTC_RADIUS = PERSON_RADIUS + ROBOT_RADIUS  # m: bodies as discs for the time-to-collision (0.45 m)
 _GUARD_HORIZON = 1.0  # s: the safety layer's look-ahead (a braking robot stops within 1 s at 0.55 m/s^2)
 _GUARD_RADIUS = 0.6  # m: centre distance the safety layer keeps free (bodies touch at 0.41-0.52 m)
 
@@ -221,15 +220,17 @@ def optimal_length(scenario: Scenario, robot=None) -> float:
     return max(0.0, float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) - tolerance)
 
 
+def _sample(a, b, spacing: float) -> np.ndarray:
+    """Points from ``a`` to ``b`` (both included), at most ``spacing`` m apart, at least two."""
+    return np.linspace(a, b, max(2, math.ceil(math.dist(a, b) / spacing) + 1))
+
+
 def _string_pull(path: np.ndarray, lethal: np.ndarray, grid: Grid, step: float = 0.02) -> np.ndarray:
     """``path`` with every vertex skipped that a straight line through free cells (sampled every
     ``step`` m) can skip, from the start on: the lattice path's any-angle shortening (an empty
     room's start-goal line, for one)."""
     def free(a: np.ndarray, b: np.ndarray) -> bool:
-        n = max(2, math.ceil(math.dist(a, b) / step) + 1)
-        pts = np.linspace(a, b, n)
-        rows = np.clip(((pts[:, 1] - grid.origin[1]) / grid.resolution).astype(int), 0, grid.shape[0] - 1)
-        cols = np.clip(((pts[:, 0] - grid.origin[0]) / grid.resolution).astype(int), 0, grid.shape[1] - 1)
+        rows, cols, _ = cell_of(_sample(a, b, step), grid)
         return not lethal[rows, cols].any()
 
     out, i = [path[0]], 0
@@ -247,8 +248,7 @@ def _outlines(scenario: Scenario, spacing: float = 0.1) -> list[torch.Tensor]:
     w, h = scenario.room
 
     def seg(a, b) -> np.ndarray:
-        n = max(2, math.ceil(math.dist(a, b) / spacing) + 1)
-        return np.linspace(a, b, n)
+        return _sample(a, b, spacing)
 
     walls = [seg((0, 0), (w, 0)), seg((w, 0), (w, h)), seg((w, h), (0, h)), seg((0, h), (0, 0))]
     for (x0, y0), (x1, y1) in scenario.obstacles:
@@ -281,7 +281,7 @@ def step_min_distance(r0, r1, q0, q1) -> np.ndarray:
     return np.linalg.norm(d0 + t[:, None] * dd, axis=-1)
 
 
-def time_to_collision(p: np.ndarray, v: np.ndarray, radius: float = PERSON_RADIUS + ROBOT_RADIUS) -> float:
+def time_to_collision(p: np.ndarray, v: np.ndarray, radius: float = MIN_CLEARANCE) -> float:
     """Least time (s) until any relative position ``p`` (N, 2) m moving at ``v`` (N, 2) m/s comes
     within ``radius`` m (default 0.45: bodies as discs); 0 if one is within already, ``inf`` if
     none is on a collision course."""
@@ -316,7 +316,7 @@ class _Crowd:
         self.pos = np.clip(people[:, :2] + jitter, 0.3, [w - 0.3, h - 0.3])
         for i in range(n):  # a jittered start never puts a person on the robot's start or goal
             for p in (scenario.start, scenario.goal):
-                if p is not None and math.dist(self.pos[i], p) < _TTC_RADIUS + 0.3:
+                if p is not None and math.dist(self.pos[i], p) < MIN_CLEARANCE + 0.3:
                     self.pos[i] = people[i, :2]
         self.vel = people[:, 2:4].copy()
         self.heading = people[:, 4].copy()
@@ -417,8 +417,7 @@ def _outline(pose: np.ndarray, box: tuple[float, float, float, float], spacing: 
     """(P, 2) points every ``spacing`` m along the footprint rectangle at ``pose`` (x, y, yaw)."""
     x_min, x_max, y_min, y_max = box
     corners = [(x_min, y_min), (x_max, y_min), (x_max, y_max), (x_min, y_max), (x_min, y_min)]
-    pts = np.concatenate([np.linspace(a, b, max(2, math.ceil(math.dist(a, b) / spacing) + 1))[:-1]
-                          for a, b in itertools.pairwise(corners)])
+    pts = np.concatenate([_sample(a, b, spacing)[:-1] for a, b in itertools.pairwise(corners)])
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return pose[:2] + pts @ np.array([[c, s], [-s, c]])
 
@@ -443,7 +442,13 @@ def _guard(pos: np.ndarray, vel: np.ndarray, new_vel: np.ndarray, centres: np.nd
             break
     else:
         v = np.zeros(2)
-    dv = v - vel  # slowing down obeys the acceleration limit too
+    return _accelerate(vel, v, limits, dt)  # slowing down obeys the acceleration limit too
+
+
+def _accelerate(vel: np.ndarray, want: np.ndarray, limits: PepperLimits, dt: float) -> np.ndarray:
+    """The velocity after one step from ``vel`` toward ``want`` (m/s), its change capped at
+    ``max_accel * dt``."""
+    dv = want - vel
     n = float(np.hypot(*dv))
     cap = limits.max_accel * dt
     return vel + (dv if n <= cap else dv * (cap / n))
@@ -484,10 +489,7 @@ def _follow(path: np.ndarray | None, pos: np.ndarray, vel: np.ndarray, limits: P
         dn = float(np.hypot(*d))
         speed = min(limits.max_speed, math.sqrt(2.0 * limits.max_accel * max(remaining, 0.0)))
         want = np.zeros(2) if dn < 1e-9 else d / dn * min(speed, dn / dt)
-    dv = want - vel
-    n = float(np.hypot(*dv))
-    cap = limits.max_accel * dt
-    return vel + (dv if n <= cap else dv * (cap / n))
+    return _accelerate(vel, want, limits, dt)
 
 
 def _turn(yaw: float, rate: float, vel: np.ndarray, limits: PepperLimits, dt: float) -> tuple[float, float]:
@@ -630,8 +632,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
             if merged.shape != grid.shape or np.isnan(merged).any() or (merged < 0).any():
                 raise InvalidInputError(f"model {name!r}: cost_map gave shape {merged.shape} or NaN/negative costs")
             blocked = static | _body_mask(xs, ys, people_now[:, :2].numpy(), body)
-            r0 = min(max(int((pos[1] - grid.origin[1]) / grid.resolution), 0), grid.shape[0] - 1)
-            c0 = min(max(int((pos[0] - grid.origin[0]) / grid.resolution), 0), grid.shape[1] - 1)
+            r0, c0, _ = cell_of(pos, grid)
             blocked[r0, c0] = static[r0, c0]
             merged[blocked] = np.inf
             replans += 1
@@ -639,8 +640,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
                 res = plan_grid(merged, grid, pos, goal)
                 ok, new_path = res.success, res.path
             else:
-                goal_cell = merged[min(int((goal[1] - grid.origin[1]) / grid.resolution), grid.shape[0] - 1),
-                                   min(int((goal[0] - grid.origin[0]) / grid.resolution), grid.shape[1] - 1)]
+                goal_cell = merged[cell_of(goal, grid)[:2]]
                 ok, new_path = False, None
                 if math.isfinite(merged[r0, c0]) and goal_cell <= trrt_config.c_max:
                     tres = plan_trrt(merged, grid, pos, goal, config=trrt_config, seed=trrt_rng)
