@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[all,test]'
 	$(BIN)/pip install --quiet --no-deps pyfuzzylite==8.0.6
 	touch $@
 
@@ -38,7 +38,7 @@ test: $(STAMP) system-deps
 
 # the slow tests include the Ray ones: install the optional ray extra first
 $(VENV)/.ray: $(STAMP)
-	$(BIN)/pip install --quiet -e '.[test,ray]'
+	$(BIN)/pip install --quiet -e '.[all,test,ray]'
 	touch $@
 
 test-slow: $(VENV)/.ray system-deps
@@ -46,7 +46,7 @@ test-slow: $(VENV)/.ray system-deps
 
 # the linters are pinned in the optional lint extra (ruff's default rule set moves between releases)
 $(VENV)/.lint: $(STAMP)
-	$(BIN)/pip install --quiet -e '.[test,lint]'
+	$(BIN)/pip install --quiet -e '.[all,test,lint]'
 	touch $@
 
 # ruff (settings in pyproject's [tool.ruff]) over all the Python, then mypy ([tool.mypy]) over the

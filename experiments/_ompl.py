@@ -46,7 +46,7 @@ threshold test on ``dCost``, and that ``solve()`` calls ``motionCost`` once per 
       ``motionCost >= c_max``), i.e. the uphill rise of one step, not the cost of a state. With
       ``c_max_on_states=True`` (the default) the objective also gives an infinite motion cost
       (always refused) to an edge whose end cell costs more than ``max_cost`` or that crosses a
-      cell costing more than ``max(max_cost, c_i)``: torchprox's rule (SPEC decision 11).
+      cell costing more than ``max(max_cost, c_i)``: torchprox's rule (decision 11).
       ``setCostThreshold(max_cost)`` is applied as well, which on maps in [0, 1] almost never
       binds (a rise of ``max_cost`` within one step). ``c_max_on_states=False`` is pure OMPL.
     * Refinement control ("minimum expansion control") counts a node as refinement when its
@@ -424,7 +424,8 @@ def _demo() -> None:
     for simplify in (False, True):
         runs = run_ompl_trrt(cost, grid, start, goal, n_runs=n, seed=0, simplify=simplify)
         again = run_ompl_trrt(cost, grid, start, goal, n_runs=n, seed=0, simplify=simplify)
-        same = all(a["success"] == b["success"] and np.array_equal(a["path"], b["path"]) for a, b in zip(runs, again))
+        same = all(a["success"] == b["success"] and np.array_equal(a["path"], b["path"])
+                   for a, b in zip(runs, again, strict=True))
         ok = [r for r in runs if r["success"]]
         for r in ok:
             p = r["path"]

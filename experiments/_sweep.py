@@ -5,17 +5,17 @@ from __future__ import annotations
 
 import statistics
 
-from torchprox.tuning import TRUE_MEANS
+from torchprox.feedback.tuning import TRUE_MEANS
 
 
 def full_reward(scenario: str, cache_dir: str):
-    """The scenario's :class:`~torchprox.tuning.FeedbackReward`, one torch thread; exits naming
+    """The scenario's :class:`~torchprox.feedback.tuning.FeedbackReward`, one torch thread; exits naming
     the command that fills its cache when the cache is not full."""
     import torch
 
     torch.set_num_threads(1)
+    from torchprox.feedback.tuning import N_STATES, FeedbackReward
     from torchprox.scenarios import load_scenario
-    from torchprox.tuning import N_STATES, FeedbackReward
 
     reward = FeedbackReward(load_scenario(scenario), cache_dir=cache_dir)
     if len(reward) < N_STATES:
@@ -38,7 +38,7 @@ def full_source(scenario: str, cache_dir: str):
 
 def outcome(reward, start: int, final: int) -> tuple[float, int]:
     """(final/initial social-map error, grid steps from the final state to the true means)."""
-    from torchprox.tuning import grid_steps, state_of
+    from torchprox.feedback.tuning import grid_steps, state_of
 
     return (reward(final).social_map_error / reward(start).social_map_error,
             grid_steps(final, state_of(TRUE_MEANS)))
@@ -74,13 +74,13 @@ def common_args(description: str):
 
 def run_sweep(fn, jobs: list, args) -> list:
     """The sweep's jobs on ``--workers`` local processes, or on the Ray cluster at ``--ray``
-    (:func:`trainers.parallel.run_jobs`); results in job order either way. Ray's workers get this
+    (:func:`trainers.runs.parallel.run_jobs`); results in job order either way. Ray's workers get this
     folder and the repository root on their ``PYTHONPATH``, so they import ``_sweep`` as the
     script does (on a remote cluster the same paths must hold the same checkout)."""
     import os
     from pathlib import Path
 
-    from trainers.parallel import run_jobs
+    from trainers.runs.parallel import run_jobs
 
     here = Path(__file__).resolve().parent
     env = {"env_vars": {"PYTHONPATH": os.pathsep.join([str(here), str(here.parent)])}} if args.ray else None

@@ -113,7 +113,8 @@ def torchfis_system(fis: tp.SocialFIS, midpoints: bool = True):
     spec = fis.spec()
     inputs = [variable(v) for v in spec["inputs"]]
     out = variable(spec["output"])
-    rules = [ft.FuzzyRule(list(zip(inputs, r["if"])), (out, r["then"]), t_norm=ft.Min()) for r in spec["rules"]]
+    rules = [ft.FuzzyRule(list(zip(inputs, r["if"], strict=True)), (out, r["then"]), t_norm=ft.Min())
+             for r in spec["rules"]]
     (lo, hi), j = spec["output"]["range"], spec["resolution"]
     half = (hi - lo) / j / 2 if midpoints else 0.0
     system = ft.MamdaniSystem(inputs, out, rules, defuzz_method=ft.Centroid(lo + half, hi - half, j),
@@ -203,7 +204,7 @@ def main() -> None:
         engine, fl_version = fuzzylite_engine(fis_ref, tmp)
 
     def run_fuzzylite(xs: list[np.ndarray]) -> np.ndarray:
-        for name, arr in zip(("gender", "distance", "relationship"), xs):
+        for name, arr in zip(("gender", "distance", "relationship"), xs, strict=False):
             engine.input_variable(name).value = arr
         engine.process()
         return np.array(engine.output_variable("lateral_spread").value, dtype=np.float64, copy=True)
@@ -231,7 +232,7 @@ def main() -> None:
     def run_skfuzzy() -> np.ndarray:
         out = np.empty(n_sk)
         for i in range(n_sk):
-            for name, arr in zip(names, xs_sk):
+            for name, arr in zip(names, xs_sk, strict=False):
                 sim.input[name] = float(arr[i])
             sim.compute()
             out[i] = sim.output[out_name]
@@ -251,7 +252,7 @@ def main() -> None:
         print(f"  torch-fis: skipped (not installed: {exc}; pip install --no-deps torch-fis==0.2.0)")
     if tf_sys is not None:
         def run_torchfis(xs: list[torch.Tensor], system=tf_sys) -> torch.Tensor:
-            return system(dict(zip(fis_ref.input_names, xs)))
+            return system(dict(zip(fis_ref.input_names, xs, strict=False)))
 
         # correctness first, on separately seeded samples: a peer whose answers differ is not a peer
         xs_chk = list(make_inputs(TORCHFIS_CHECK_N, args.seed + 1))

@@ -107,7 +107,7 @@ def main() -> None:
                               seeds=list(range(size)))
         wall = time.perf_counter() - t0
         scalar = rows[label.replace(" batch", "")]
-        same = all(np.array_equal(a.path, b.path) for a, b in zip(res, scalar))  # the first n seeds
+        same = all(np.array_equal(a.path, b.path) for a, b in zip(res, scalar, strict=False))  # the first n seeds
         ok = [r for r in res if r.success]
         print(_row(f"{label}, B={size}", len(ok), size, [r.seconds for r in res], [r.objective for r in ok],
                    ref.objective, per_s=size / wall) + ("" if same else "  (paths differ from the scalar plans!)"))

@@ -17,7 +17,7 @@ import time
 
 import torch
 
-from torchprox.tuning import N_STATES, FeedbackReward, means_of, set_relationship_means
+from torchprox.feedback.tuning import N_STATES, FeedbackReward, means_of, set_relationship_means
 
 
 def main() -> None:

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import torch
 
-from torchprox import atomic_write_text
+from torchprox.io import atomic_write_text
 from torchprox.metrics import evaluate_path
 from torchprox.planning.tasks import plan_scenario
 from torchprox.plotting import save_figure
@@ -88,7 +88,7 @@ class CommonSpreadModel(SocialModel):
 
 def _head(scenario) -> torch.Tensor:
     """Floor point under the robot's head at the start: where the perception range is measured
-    from (SPEC decision 14), as in ``plan_scenario``."""
+    from (decision 14), as in ``plan_scenario``."""
     return RobotModel(dtype=torch.float64).start_head_position(scenario)
 
 
@@ -191,7 +191,8 @@ def plot_sweep(summary: list[dict], sweep: str, small: float, large: float, titl
             label = LABELS[est] + (f" = {small:.2f} m" if est == "common-small" else
                                    f" = {large:.2f} m" if est == "common-large" else "")
             ax.plot(x, mean, ls, color=color, marker="o", ms=4, label=label)
-            ax.fill_between(x, [m - d for m, d in zip(mean, std)], [m + d for m, d in zip(mean, std)],
+            ax.fill_between(x, [m - d for m, d in zip(mean, std, strict=True)],
+                            [m + d for m, d in zip(mean, std, strict=True)],
                             color=color, alpha=0.15, lw=0)
             ax.plot(x, [s[f"grid_{metric}_mean"] for s in pts], ":", color=color, lw=1.2)
         ax.plot([], [], ":", color="0.3", label="dotted: grid-optimal plan on the same estimated map")

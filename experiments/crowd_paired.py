@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from trainers.crowd import MEASURES
+from trainers.runs.crowd_episodes import MEASURES
 
 
 def paired(records: list[dict], a: str, b: str, key: str) -> tuple[int, float, float, float, int, int]:

@@ -3,8 +3,8 @@
     .venv/bin/python experiments/deep_sweep.py [--iterations 5000] [--seeds 5] [--workers 2 | --ray ADDRESS]
         [--scenarios learning,visit-5] [--cache-dir results/reward_cache]
 
-Runs each setting of :data:`SETTINGS` (options of :class:`trainers.deep.DQNConfig` or
-:class:`~trainers.deep.ACConfig` over their defaults) for ``--iterations`` environment steps and
+Runs each setting of :data:`SETTINGS` (options of :class:`trainers.learners.deep.DQNConfig` or
+:class:`~trainers.learners.deep.ACConfig` over their defaults) for ``--iterations`` environment steps and
 ``--seeds`` seeds on each scenario's reward, one torch thread per worker process. The reward
 caches must be full (``experiments/reward_landscape.py --scenario NAME``). Prints, per setting
 and scenario: how many runs end with a social-map error at most 20 % of the initial one (the

@@ -26,7 +26,7 @@ from torchprox.plotting import plot_memberships, save_figure
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
 from trainers import LEARNERS
-from trainers.run import read_checkpoint
+from trainers.runs.learn import read_checkpoint
 
 
 def main() -> None:
@@ -49,7 +49,7 @@ def main() -> None:
     robot = torch.tensor(s.start, dtype=torch.float64)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
     with torch.no_grad():
-        for ax, model, title in zip(axes, (truth, init), ("(a) ground truth", "(b) initial estimate")):
+        for ax, model, title in zip(axes, (truth, init), ("(a) ground truth", "(b) initial estimate"), strict=False):
             im = ax.imshow(social_cost_map(model, people, robot, grid).numpy(), origin="lower", extent=grid.extent,
                            cmap="magma_r", vmin=0, vmax=1)
             ax.plot(people[:, 0], people[:, 1], "c.", ms=8)

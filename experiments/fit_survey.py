@@ -1,13 +1,13 @@
 """Fit a model to a simulated survey's answers alone: the FIS-gap ratio per seed and its median.
 
 For each seed a survey of ``--people`` people x ``--trials`` trials (``torchprox survey``:
-:func:`trainers.survey.run_survey`, hidden model ``thesis-truth``, the default noise unless
-``--noise``/``--flip``) is written to ``OUT/seedK/survey``, and ``torchprox fit`` (:func:`trainers.fit.fit_log`,
+:func:`trainers.runs.survey.run_survey`, hidden model ``thesis-truth``, the default noise unless
+``--noise``/``--flip``) is written to ``OUT/seedK/survey``, and ``torchprox fit`` (:func:`trainers.runs.fit.fit_log`,
 base ``thesis-initial``) fits it once per configuration (``--parameters`` x ``--prior-sd`` for
 ``all`` x ``--steps``) into ``OUT/seedK/fit-...``. The fit reads the log alone; only this script,
 the experimenter, reads the truth, to score the fit:
 
-* ``ratio = fis_gap(fitted, truth) / fis_gap(thesis-initial, truth)`` (:func:`torchprox.tuning.fis_gap`:
+* ``ratio = fis_gap(fitted, truth) / fis_gap(thesis-initial, truth)`` (:func:`torchprox.feedback.tuning.fis_gap`:
   the mean |lateral spread difference| in m over the whole input space; 0 is the truth, 1 no gain);
 * ``nll - nll(truth)``: the fitted model's mean negative log-likelihood of the answers minus the
   truth's (nats per answer). Negative: the fit explains the answers better than the truth does,
@@ -32,11 +32,11 @@ from pathlib import Path
 import torch
 
 from torchprox.feedback import answer_log_likelihood, stop_normalised_distance
-from torchprox.interactions import read_interactions
+from torchprox.feedback.log import read_interactions
+from torchprox.feedback.tuning import fis_gap
 from torchprox.social import SocialModel
-from torchprox.tuning import fis_gap
-from trainers.fit import fit_log, load_base
-from trainers.survey import FEEDBACK, run_survey
+from trainers.runs.fit import fit_log, load_base
+from trainers.runs.survey import FEEDBACK, run_survey
 
 
 def _floats(text: str) -> list[float]:

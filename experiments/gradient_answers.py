@@ -1,8 +1,8 @@
 """The gradient learner from answers alone: the FIS-gap ratio it reaches within its budget, per seed.
 
-Runs :class:`trainers.gradient.GradientLearner` on the default learning scenario against live
+Runs :class:`trainers.learners.gradient.GradientLearner` on the default learning scenario against live
 simulated people (:class:`torchprox.feedback.SimulatedFeedback`), noise-free and under the default
-noise (SPEC decision 17), for ``--seeds`` seeds (the people's seed and the learner's), and prints
+noise (decision 17), for ``--seeds`` seeds (the people's seed and the learner's), and prints
 per seed the FIS-gap ratio ``fis_gap(final) / fis_gap(initial)`` (the experimenter's measure,
 with the hidden model), the final means and the ``too_close`` answers the learning caused, then
 the median. The issue's targets: median at most 0.2 noise-free and at most 0.35 under the
@@ -21,8 +21,8 @@ import time
 import torch
 
 from torchprox.feedback import DEFAULT_NOISE, NOISE_FREE, SimulatedFeedback, SimulatedPeople
-from torchprox.tuning import fis_gap
-from trainers.gradient import GradientConfig, GradientLearner
+from torchprox.feedback.tuning import fis_gap
+from trainers.learners.gradient import GradientConfig, GradientLearner
 
 
 def run(seed: int, noise, parameters: str, episodes: int) -> dict:

@@ -24,11 +24,11 @@ import time
 import torch
 
 from torchprox.feedback import SimulatedFeedback, SimulatedPeople
+from torchprox.feedback.tuning import TRUE_MEANS, FeedbackReward, fis_gap
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import TRUE_MEANS, FeedbackReward, fis_gap
-from trainers.config import OracleConfig
-from trainers.oracle import OracleLearner
+from trainers.learners.config import OracleConfig
+from trainers.learners.oracle import OracleLearner
 
 TRUE = torch.tensor(TRUE_MEANS, dtype=torch.float64)
 

@@ -3,12 +3,12 @@
     .venv/bin/python experiments/reward_landscape.py [--scenario NAME|FILE] [--workers 2] [--cache-dir DIR]
         [--out results/reward_landscape]
 
-SPEC asks, before any learner is judged, that the reward of eq. 4.4 (decision 9) over the state
+Before any learner is judged, check that the reward of eq. 4.4 (decision 9) over the state
 grid of decision 8 peak at the true relationship means (0.1, 0.3, 0.8) or one grid step from
-them. This script evaluates :class:`torchprox.tuning.FeedbackReward` (the visit-everyone task of
+them. This script evaluates :class:`torchprox.feedback.tuning.FeedbackReward` (the visit-everyone task of
 the `learning` scenario, or of ``--scenario``, grid-optimal robot planner, scored against thesis-truth) at every state,
 in ``--workers`` processes, memoised in the reward cache (``--cache-dir``, default
-``torchprox.tuning.default_cache_dir()``; an interrupted run resumes), and prints: the maximum and
+``torchprox.feedback.tuning.default_cache_dir()``; an interrupted run resumes), and prints: the maximum and
 its grid distance from the truth, the top ten states, the reward at the truth, at the initial
 means (0, 0.5, 1) and at the truth's 26 neighbours, and the social-map error's minimum. Writes
 ``landscape.csv`` (one row per state) under ``--out``. About 4 minutes on 2 cores when the cache is
@@ -26,9 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchprox import atomic_write_text
-from torchprox.scenarios import load_scenario
-from torchprox.tuning import (
+from torchprox.feedback.tuning import (
     INITIAL_MEANS,
     N_STATES,
     TRUE_MEANS,
@@ -38,6 +36,8 @@ from torchprox.tuning import (
     means_of,
     state_of,
 )
+from torchprox.io import atomic_write_text
+from torchprox.scenarios import load_scenario
 
 
 def main() -> None:

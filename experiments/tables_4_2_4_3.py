@@ -5,7 +5,7 @@
 
 For each group (``visit-2`` to ``visit-5`` facing into the group, and ``visit-4-outward``)
 the robot's model is learned on that group's people: by the gradient learner from their answers
-(default: 20 episodes, under the default noise of SPEC decision 17; output in
+(default: 20 episodes, under the default noise of decision 17; output in
 ``results/tables_4_2_4_3``), by the oracle that reads the hidden model (``--trainer oracle``, an
 upper bound), or by tabular Q-learning with its defaults (``--trainer q``, ``--iterations`` steps,
 seed 0, on the group's visit-task reward from noise-free people, the thesis' protocol, whose cache
@@ -27,18 +27,18 @@ from pathlib import Path
 
 import torch
 
-from torchprox import atomic_write_text
 from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
+from torchprox.feedback.tuning import means_of, set_relationship_means
+from torchprox.io import atomic_write_text
 from torchprox.planning.tasks import plan_scenario
 from torchprox.scenarios import builtin_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import means_of, set_relationship_means
-from trainers.gradient import GradientLearner
-from trainers.oracle import OracleLearner
-from trainers.tabular import QLearner
+from trainers.learners.gradient import GradientLearner
+from trainers.learners.oracle import OracleLearner
+from trainers.learners.tabular import QLearner
 
 #: Thesis Table 4.2 (people: ID initial, ID after, UD initial, UD after) and Table 4.3 (facing
-#: into / out of the centre, 4 people; the "out" row repeats Table 4.2's 3-person row, SPEC 15).
+#: into / out of the centre, 4 people; the "out" row repeats Table 4.2's 3-person row, decision 15).
 THESIS = {
     "visit-2": (5.6804, 5.7923, 0.9742, 0.2528),
     "visit-3": (5.5694, 7.6095, 1.8829, 0.2321),

@@ -5,7 +5,7 @@
 Each learner (Q, R) with each action selection (epsilon-greedy, Boltzmann), default
 ``TabularConfig`` otherwise, on the default learning scenario's reward (read from the reward
 cache that ``experiments/reward_landscape.py`` fills; ``tests/data`` holds a full one). Prints,
-per run: the final value (greedy rollout from the start, SPEC), its grid distance from the true
+per run: the final value (greedy rollout from the start), its grid distance from the true
 means, the exploration rate and the first iteration at which the learner stood on the truth.
 """
 
@@ -16,8 +16,8 @@ import time
 from pathlib import Path
 
 from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
-from torchprox.tuning import TRUE_MEANS, FeedbackReward, grid_steps, means_of, state_of
-from trainers.tabular import TabularConfig, TabularLearner
+from torchprox.feedback.tuning import TRUE_MEANS, FeedbackReward, grid_steps, means_of, state_of
+from trainers.learners.tabular import TabularConfig, TabularLearner
 
 TRUTH = state_of(TRUE_MEANS)
 

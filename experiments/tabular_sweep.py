@@ -32,7 +32,7 @@ from _sweep import cell, common_args, full_source, outcome, run_sweep
 def _run(job: tuple[str, str, dict, int, int, str]) -> tuple[str, str, float, int, float]:
     source = full_source(job[0], job[1])
     reward = source.experimenter  # the experimenter's measures; the learner gets the source
-    from trainers.tabular import TabularConfig, TabularLearner
+    from trainers.learners.tabular import TabularConfig, TabularLearner
 
     scenario, _, setting, seed, iterations, transform = job
     cfg = TabularConfig(seed=seed, reward_transform=transform, **setting)

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.interactions import read_interactions
-from torchprox.participants import (
+from torchprox.feedback.log import read_interactions
+from torchprox.feedback.participants import (
     PARTICIPANTS,
     ApproachFeedback,
     Participant,
@@ -22,10 +22,10 @@ from torchprox.participants import (
     stop_pose,
     stopping_distance,
 )
+from torchprox.feedback.tuning import set_relationship_means, state_of
 from torchprox.robot import RobotModel
-from torchprox.tuning import set_relationship_means, state_of
-from trainers.approach_study import approach_run, run_approach_study, settle_table
 from trainers.cli import main
+from trainers.runs.approach_study import approach_run, run_approach_study, settle_table
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def initial():
 def test_initial_model_roles_match_the_thesis(initial, robot):
     # Figs. 5.11, 5.12, 5.14, 5.15: outside B_i; Fig. 5.13 (person 3): inside B_p
     answers = [answer(p, stopping_distance(initial, p, robot)) for p in PARTICIPANTS]
-    assert answers == ["too far", "too far", "too close", "too far", "too far"]
+    assert answers == ["too_far", "too_far", "too_close", "too_far", "too_far"]
 
 
 def test_stopping_distance_is_measured_from_the_head_frame(initial, robot):
@@ -58,7 +58,7 @@ def test_stopping_distance_is_measured_from_the_head_frame(initial, robot):
 def test_answers_at_the_boundaries():
     p = Participant("x", 0.0, 0.5, 1.0, 2.0)
     assert [answer(p, d) for d in (0.99, 1.0, 1.5, 2.0, 2.01)] == \
-        ["too close", "comfortable", "comfortable", "comfortable", "too far"]
+        ["too_close", "comfortable", "comfortable", "comfortable", "too_far"]
     with pytest.raises(ValueError, match="distance"):
         answer(p, float("nan"))
 
@@ -137,7 +137,7 @@ def test_gradient_learner_settles_for_everyone_as_documented(robot):
         assert stopping_distance(run.model, p, robot) == pytest.approx(run.distances[-1])
         # moving the right way: the first change goes toward the band
         first_move = run.distances[1] - run.distances[0]
-        assert first_move < 0 if run.answers[0] == "too far" else first_move > 0
+        assert first_move < 0 if run.answers[0] == "too_far" else first_move > 0
 
 
 def test_q_learning_settles_for_person_1_as_documented(robot):
@@ -151,8 +151,8 @@ def test_r_learning_stays_at_a_comfortable_stop(robot):
     comfortable stop, (0.3, 0.6, 1), drew it into a +1/-1 loop with (0.2, 0.7, 1) whose values
     rose above STAY's untried 0, so it never tried staying. The study starts rho at the largest
     reward, 1, and R-learning settles at trial 52 there and stays."""
-    from torchprox.tuning import STAY
-    from trainers.tabular import RLearner, TabularConfig
+    from torchprox.feedback.tuning import STAY
+    from trainers.learners.tabular import RLearner, TabularConfig
 
     p = PARTICIPANTS[1]
     feedback = ApproachFeedback(p, robot=robot)
@@ -208,7 +208,7 @@ def test_deep_learners_update_after_every_answer(robot, kind):
 
 
 def test_learn_refuses_online_batches(tmp_path):
-    from trainers.run import LearnConfig, learn
+    from trainers.runs.learn import LearnConfig, learn
 
     with pytest.raises(ValueError, match="frames_per_batch"):
         learn(LearnConfig(trainer="dqn", out=str(tmp_path), iterations=30, options={"frames_per_batch": 1}),
@@ -231,7 +231,7 @@ def test_study_writes_json_figures_and_models(tmp_path):
     # every approach, as a feedback log: 2 learners x 2 participants x 12 trials, the answers said
     log = read_interactions(tmp_path / "feedback.csv")
     assert len(log) == 48 and [r.person for r in log[:12]] == ["person-1"] * 12
-    assert [r.answer.replace("_", " ") for r in log[:12]] == on_disk["participants"][0]["learners"]["gradient"][
+    assert [r.answer for r in log[:12]] == on_disk["participants"][0]["learners"]["gradient"][
         "answers"]
     heads = np.array([[r.head_x - r.x, r.head_y - r.y] for r in log[:12]])
     assert np.allclose(np.linalg.norm(heads, axis=1), on_disk["participants"][0]["distances"])  # head distances

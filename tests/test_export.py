@@ -99,7 +99,7 @@ def test_fll_evaluates_the_same_in_pyfuzzylite(tmp_path, fis64, inputs64):
     assert "range: 0.0 20.0" in text  # distance: [0, D_MAX]
     engine = fl.FllImporter().from_file(str(path))
     g, d, r = inputs64
-    for name, v in zip(names, (g, d, r)):
+    for name, v in zip(names, (g, d, r), strict=False):
         engine.input_variable(name).value = v
     engine.process()
     np.testing.assert_allclose(engine.output_variable("lateral_spread").value, _eval(fis64, g, d, r),
@@ -112,7 +112,7 @@ def test_fll_float32_model(tmp_path, inputs64):
     fis = tp.SocialFIS.from_preset("thesis-initial")  # float32: written values are its float32 ones
     engine = fl.FllImporter().from_file(str(tp.export_model(fis, tmp_path / "m.fll")))
     g, d, r = inputs64
-    for name, v in zip(("gender", "distance", "relationship"), (g, d, r)):
+    for name, v in zip(("gender", "distance", "relationship"), (g, d, r), strict=False):
         engine.input_variable(name).value = v
     engine.process()
     np.testing.assert_allclose(engine.output_variable("lateral_spread").value, _eval(fis, g, d, r), atol=2e-6)
@@ -195,7 +195,7 @@ def test_onnx_runs_in_onnxruntime_with_dynamic_sizes(tmp_path):
 
 
 def test_onnx_graphs_of_one_structure_are_traced_once(tmp_path, monkeypatch):
-    """issue 14: a second model of the same structure gets the traced graph with its own values (the
+    """a second model of the same structure gets the traced graph with its own values (the
     same bytes torch.onnx.export would write), a model of another structure a trace of its own."""
     import onnxruntime as ort
 
@@ -285,7 +285,7 @@ def test_model_documents_cross_processes_bit_exactly():
     m = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     doc = pickle.loads(pickle.dumps(model_to_document(m)))
     back = model_from_document(doc)
-    for (k, a), (_, b) in zip(m.state_dict().items(), back.state_dict().items()):
+    for (k, a), (_, b) in zip(m.state_dict().items(), back.state_dict().items(), strict=False):
         assert torch.equal(a, b), k
     with pytest.raises(tp.ModelFormatError, match="not a torchprox model"):
         model_from_document({"format": "other"}, source="x")
@@ -305,7 +305,7 @@ def test_written_files_get_the_usual_mode_not_mkstemps_0600(tmp_path):
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
 
 
-# ---- issue 11 item 13: the model loader lets no malformed document through
+# ---- the model loader lets no malformed document through
 
 
 def _doc(cls="SocialModel", dtype=torch.float32):

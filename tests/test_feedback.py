@@ -20,14 +20,14 @@ from hypothesis import strategies as st
 import torchprox as tp
 from torchprox import feedback as fb
 from torchprox.errors import InvalidInputError, TorchproxError
-from torchprox.interactions import ANSWERS, Interaction, InteractionLog
+from torchprox.feedback.log import ANSWERS, Interaction, InteractionLog
+from torchprox.feedback.tuning import FeedbackReward, fis_gap, set_relationship_means, state_of
 from torchprox.metrics import normalised_distance
 from torchprox.metrics import reward as eq_4_4
 from torchprox.planning.tasks import FRONT_CONE, approach_stops, plan_scenario, plan_scenario_legs, score_plan
 from torchprox.robot import RobotModel
 from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario
 from torchprox.social import PRIVATE_THRESHOLD, SocialModel
-from torchprox.tuning import FeedbackReward, fis_gap, set_relationship_means, state_of
 
 DATA = Path(__file__).parent / "data"  # the learning scenario's reward cache
 TRUE_MEANS = (0.1, 0.3, 0.8)
@@ -510,7 +510,7 @@ def test_episode_logs_one_row_per_person_at_the_asked_heads(learning):
     heads = torch.tensor([c[2] for c in chosen], dtype=torch.float64)
     with torch.no_grad():
         z = fb.stop_normalised_distance(truth, learning.people.to(torch.float64), heads).numpy()
-    for i, (r, c) in enumerate(zip(rows, chosen)):
+    for i, (r, c) in enumerate(zip(rows, chosen, strict=False)):
         assert (r.head_x, r.head_y) == c[2] and (r.stop_x, r.stop_y) == c[0] and r.stop_yaw == c[1]
         assert r.observed() == tuple(float(v) for v in learning.people[i])
         assert r.answer == ("too_close" if z[i] < 2 else "too_far" if z[i] > 3 else "comfortable")
@@ -546,7 +546,7 @@ def test_noisy_rewards_have_no_deterministic_needle(learning, noise_free_feedbac
     assert sf.interactions == 8 * n
     episodes = sf.log.episodes()
     assert len(episodes) == 8
-    for ep, r in zip(episodes, rewards):
+    for ep, r in zip(episodes, rewards, strict=False):
         assert len(ep) == n and all(row.reward == r and row.robot_state == TRUE_STATE for row in ep)
     assert [ep[0].episode for ep in episodes] == sorted({ep[0].episode for ep in episodes})
 
@@ -560,7 +560,7 @@ def test_feedback_reward_plan_is_memoised_and_is_the_plan(noisy_feedback, plan_t
     outcome, legs = got
     _same_outcome(outcome, plan_true[0])
     assert len(legs) == len(plan_true[1])
-    for (p, h), (q, k) in zip(legs, plan_true[1]):
+    for (p, h), (q, k) in zip(legs, plan_true[1], strict=False):
         assert np.array_equal(p, q) and np.array_equal(h, k)
     assert fr(TRUE_STATE).reward == eq_4_4(outcome.interaction_degree, outcome.unacceptable_degree, outcome.dl)
     assert fr(TRUE_STATE).reward == noise_free_feedback[1]

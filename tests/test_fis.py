@@ -49,7 +49,7 @@ def test_matches_scikit_fuzzy(fis64, inputs64, skfuzzy_system):
     g, d, r = (x[:60] for x in inputs64)
     ours = fis64(torch.tensor(g), torch.tensor(d), torch.tensor(r)).detach().numpy()
     ref = []
-    for gi, di, ri in zip(g, d, r):
+    for gi, di, ri in zip(g, d, r, strict=False):
         sim.input["gender"], sim.input["distance"], sim.input["relationship"] = gi, di, ri
         sim.compute()
         ref.append(sim.output["lateral_spread"])
@@ -147,7 +147,8 @@ def test_default_when_no_rule_fires():
         out = discrete_centroid(torch.zeros(3, 4), sets, grid, default=1.0, method=method)
         assert torch.equal(out, torch.ones(3))
     # underflowing memberships: relationship sets far narrower than the gap to the input
-    fis = tp.SocialFIS(relationship={k: tp.GaussianMF(m, 1e-3) for k, m in zip(("Fam", "Acq", "Str"), (0.0, 0.1, 0.2))})
+    fis = tp.SocialFIS(relationship={k: tp.GaussianMF(m, 1e-3)
+                                     for k, m in zip(("Fam", "Acq", "Str"), (0.0, 0.1, 0.2), strict=True)})
     x = torch.tensor([0.9], requires_grad=True)
     out = fis(torch.tensor([0.0]), torch.tensor([1.0]), x)
     assert out.item() == fis.default == pytest.approx(1.0)
@@ -214,7 +215,7 @@ def _fis_function(fis, inputs):
     params = tuple(p.detach().clone().requires_grad_() for _, p in fis.named_parameters())
 
     def f(*ps):
-        return functional_call(fis, dict(zip(names, ps)), inputs)
+        return functional_call(fis, dict(zip(names, ps, strict=False)), inputs)
 
     return f, params, names
 
@@ -232,7 +233,7 @@ def test_gradcheck_every_mf_parameter(method):
     assert torch.autograd.gradcheck(f, params, atol=1e-6, rtol=1e-4)
     # and each parameter really moves the output somewhere
     grads = torch.autograd.grad(f(*params).sum(), params)
-    assert all(gr.abs() > 0 for gr in grads), [n for n, gr in zip(names, grads) if gr.abs() == 0]
+    assert all(gr.abs() > 0 for gr in grads), [n for n, gr in zip(names, grads, strict=False) if gr.abs() == 0]
 
 
 def test_gradients_of_routes_agree():
@@ -243,7 +244,7 @@ def test_gradients_of_routes_agree():
         fis = tp.SocialFIS.from_preset("thesis-truth", dtype=torch.float64, method=method)
         f, params, _ = _fis_function(fis, inputs)
         grads.append(torch.autograd.grad(f(*params).sum(), params))
-    for a, b in zip(*grads):
+    for a, b in zip(*grads, strict=False):
         torch.testing.assert_close(a, b, atol=1e-10, rtol=1e-8)
 
 
@@ -292,7 +293,7 @@ def test_near_smaller_than_far(preset, g, r, near, far):
 
 
 def test_no_grad_tables_are_kept_until_an_output_set_changes():
-    """The output sets and centroid tables are reused between no-grad calls (issue 14: a planner's
+    """The output sets and centroid tables are reused between no-grad calls (a planner's
     fixed cost per call), and rebuilt when an output MF changes in place or gradients are wanted."""
     from torchprox.fis import _TABLES
 

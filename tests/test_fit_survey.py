@@ -1,4 +1,4 @@
-"""``torchprox survey`` (trainers.survey) and ``torchprox fit`` (trainers.fit): a simulated data
+"""``torchprox survey`` (trainers.runs.survey) and ``torchprox fit`` (trainers.runs.fit): a simulated data
 collection written as a feedback log, and a model learned from a log alone."""
 
 from __future__ import annotations
@@ -22,11 +22,12 @@ from torchprox.feedback import (
     search_means,
     stop_normalised_distance,
 )
-from torchprox.interactions import ANSWERS, COLUMNS, read_interactions
-from torchprox.tuning import fis_gap, set_relationship_means
+from torchprox.feedback.log import ANSWERS, COLUMNS, read_interactions
+from torchprox.feedback.tuning import fis_gap, set_relationship_means
+from torchprox.io import atomic_write_text
 from trainers.cli import main
-from trainers.fit import OUTPUTS, SUMMARY_KEYS, fit_log
-from trainers.survey import run_survey
+from trainers.runs.fit import OUTPUTS, SUMMARY_KEYS, fit_log
+from trainers.runs.survey import run_survey
 
 TRUE_MEANS = torch.tensor([0.1, 0.3, 0.8], dtype=torch.float64)
 INITIAL_MEANS = torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64)
@@ -49,16 +50,16 @@ def _boundary_answers(model: tp.SocialModel, log) -> list[str]:
 def quick_onnx(monkeypatch):
     """fit_log with a stand-in for model.onnx: the real export (torch.export) takes seconds, and
     the command-line fit of :func:`cli_fit` checks it; the tests that use this check other things."""
-    import trainers.fit
+    import trainers.runs.fit
 
-    real = trainers.fit.export_model
+    real = trainers.runs.fit.export_model
 
     def export(model, path):
         if str(path).endswith(".onnx"):
-            return tp.atomic_write_text(path, "ONNX stand-in\n")
+            return atomic_write_text(path, "ONNX stand-in\n")
         return real(model, path)
 
-    monkeypatch.setattr(trainers.fit, "export_model", export)
+    monkeypatch.setattr(trainers.runs.fit, "export_model", export)
 
 
 def _run(argv: list[str]) -> tuple[int, str]:
@@ -260,7 +261,8 @@ def test_fit_reads_a_hand_written_log_and_no_hidden_model(tmp_path, monkeypatch,
     with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)  # the csv module's defaults: \r\n line ends, minimal quoting
         writer.writerow(COLUMNS)
-        for k, ((x, y, vx, vy, heading, gender, rel), (hx, hy), answer) in enumerate(zip(people, heads, answers)):
+        for k, ((x, y, vx, vy, heading, gender, rel), (hx, hy), answer) in enumerate(zip(people, heads, answers,
+                                                                                                strict=True)):
             yaw = math.atan2(y - hy, x - hx)  # facing the person
             writer.writerow(["1", k, f"visitor {k // 5}", x, y, vx, vy, heading, gender, rel, hx, hy, yaw, hx, hy,
                              answer, "", ""])
@@ -281,7 +283,7 @@ def test_fit_reads_a_hand_written_log_and_no_hidden_model(tmp_path, monkeypatch,
 
     monkeypatch.setattr(tp.SocialModel, "from_preset", spy(model_preset))
     monkeypatch.setattr(tp.SocialFIS, "from_preset", spy(fis_preset))
-    monkeypatch.setattr("trainers.run.load_truth", no_truth)
+    monkeypatch.setattr("trainers.runs.learn.load_truth", no_truth)
     summary = fit_log(path, tmp_path / "fit", parameters="all", steps=30, progress=False)
     monkeypatch.undo()
     assert "thesis-initial" in loaded and "thesis-truth" not in loaded, loaded
@@ -298,7 +300,8 @@ def test_fit_reads_a_hand_written_log_and_no_hidden_model(tmp_path, monkeypatch,
     fitted = tp.load_model(tmp_path / "fit" / "model.json")
     assert isinstance(fitted, tp.SocialModel)
     moved = 0
-    for (name, a), b, b0 in zip(expected.fis.named_parameters(), fitted.fis.parameters(), base.fis.parameters()):
+    for (name, a), b, b0 in zip(expected.fis.named_parameters(), fitted.fis.parameters(), base.fis.parameters(),
+                                strict=True):
         torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-12, msg=name)
         moved += not torch.equal(b.detach().double(), b0.detach())
     assert moved > 3  # every parameter was free, not just the means

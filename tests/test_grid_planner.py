@@ -83,7 +83,7 @@ def test_edge_weights_equal_objective_of_each_segment(connectivity):
         ref = _reference_graph(cost, grid, 2.5, connectivity)
         m = grid_graph(cost, grid, cost_weight=2.5, connectivity=connectivity).tocoo()
         w = grid.shape[1]
-        ours = {((u // w, u % w), (v // w, v % w)): x for u, v, x in zip(m.row, m.col, m.data)}
+        ours = {((u // w, u % w), (v // w, v % w)): x for u, v, x in zip(m.row, m.col, m.data, strict=False)}
         assert set(ours) == set(ref.edges)
         for e, x in ours.items():
             assert x == pytest.approx(ref.edges[e]["weight"], rel=1e-12)
@@ -157,7 +157,7 @@ def test_wall_with_gap_goes_through_gap():
     assert res.success and math.isfinite(res.objective)
     # dense samples of the path never land in a lethal cell
     t = np.linspace(0, 1, 200)[:, None]
-    dense = np.concatenate([a + t * (b - a) for a, b in zip(res.path[:-1], res.path[1:])])
+    dense = np.concatenate([a + t * (b - a) for a, b in zip(res.path[:-1], res.path[1:], strict=False)])
     assert np.isfinite(cost_at(cost, grid, dense)).all()
     at_wall = dense[(dense[:, 0] >= 2.0) & (dense[:, 0] < 2.1)]
     assert len(at_wall) and (at_wall[:, 1] >= 3.0).all() and (at_wall[:, 1] < 3.3).all()

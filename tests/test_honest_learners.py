@@ -1,4 +1,4 @@
-"""No learner but the oracle sees the hidden model (SPEC decision 19): every learner run on a
+"""No learner but the oracle sees the hidden model (decision 19): every learner run on a
 feedback log, a file that holds no model of anyone, learns exactly what it learned from the live
 simulated people who produced the log; the oracle is the one that cannot run on a log."""
 
@@ -14,10 +14,10 @@ import torch
 
 import torchprox as tp
 from torchprox.feedback import LogFeedback, SimulatedFeedback, SimulatedPeople
-from torchprox.interactions import read_interactions, write_interactions
+from torchprox.feedback.log import read_interactions, write_interactions
 from torchprox.scenarios import visit_group
 from trainers import LEARNERS
-from trainers.learner import build_learner
+from trainers.learners.base import build_learner
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
          "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 10}}
@@ -32,12 +32,12 @@ def test_a_learner_learns_the_same_from_the_log_of_its_own_run(name, tmp_path):
     a = build_learner(name, live, seed=1, options=_TINY[name])
     seen = [a.step() for _ in range(_STEPS[name])]
     path = write_interactions(live.log, tmp_path / "feedback.csv")
-    assert len(live.log) == a.iteration * 2  # one interaction per person per episode (SPEC decision 18)
+    assert len(live.log) == a.iteration * 2  # one interaction per person per episode (decision 18)
     replay = LogFeedback(read_interactions(path), scenario=scenario)  # the file only: no model of anyone
     b = build_learner(name, replay, seed=1, options=_TINY[name])
     again = [b.step() for _ in range(_STEPS[name])]
     assert again == seen  # the same rewards, losses and answers, step by step
-    for (k, va), (_, vb) in zip(a.model.state_dict().items(), b.model.state_dict().items()):
+    for (k, va), (_, vb) in zip(a.model.state_dict().items(), b.model.state_dict().items(), strict=False):
         assert torch.equal(va, vb), k
     assert b.grid_state == a.grid_state
     assert replay.log == live.log  # it asked the log for exactly what it had asked the people
@@ -82,8 +82,8 @@ def test_no_learner_module_but_the_oracles_names_the_hidden_model():
     name that leads to the hidden model (``.truth``, ``hidden_truth()``, the white-box surrogate,
     the source's experimenter side) appears in a learner's module, except the oracle's."""
     modules = {inspect.getmodule(LEARNERS[n]) for n in LEARNERS if n != "oracle"}
-    modules.add(inspect.getmodule(__import__("trainers.env", fromlist=["TuningEnv"]).TuningEnv))
-    modules.add(inspect.getmodule(__import__("trainers.approach_study", fromlist=["x"]).ApproachGradient))
+    modules.add(inspect.getmodule(__import__("trainers.learners.env", fromlist=["TuningEnv"]).TuningEnv))
+    modules.add(inspect.getmodule(__import__("trainers.learners.approach", fromlist=["x"]).ApproachGradient))
     for mod in modules:
         tree = ast.parse(Path(mod.__file__).read_text())
         names = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}

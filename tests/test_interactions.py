@@ -1,4 +1,4 @@
-"""Feedback logs (torchprox.interactions, docs/feedback_log.md): the row and log checks, the exact
+"""Feedback logs (torchprox.feedback.log, docs/feedback_log.md): the row and log checks, the exact
 round trip through a CSV file, the atomic write, and the strict all-or-nothing reader (every
 refusal names the file, the row as a spreadsheet numbers it and the field), fuzzed with hypothesis."""
 
@@ -20,9 +20,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from torchprox import interactions as ti
 from torchprox.errors import FileFormatError, InvalidInputError
-from torchprox.interactions import (
+from torchprox.feedback import log as ti
+from torchprox.feedback.log import (
     ANSWERS,
     COLUMNS,
     LOG_VERSION,
@@ -222,7 +222,7 @@ def test_round_trip_is_exact(tmp_path):
     assert path == tmp_path / "runs" / "feedback.csv"
     back = read_interactions(path)
     assert back == log
-    for a, b in zip(back, log):
+    for a, b in zip(back, log, strict=False):
         for f in dataclasses.fields(Interaction):
             va, vb = getattr(a, f.name), getattr(b, f.name)
             assert type(va) is type(vb) and va == vb, f.name

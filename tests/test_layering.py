@@ -123,3 +123,54 @@ def test_the_private_import_rule_catches_what_it_should(tmp_path):
     assert [h.split(" ", 1)[1] for h in hits] == [
         "imports torchprox._io", "imports trainers.env._MEANS", "imports torchprox._io",
         "reads torchprox.planning.tasks._FRONT_CONE"], hits
+
+
+def _project_imports(path: Path) -> set[str]:
+    """Every project module ``path`` imports, relative imports resolved (``trainers.runs.learn``)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            module = _resolve(path, ROOT, node)
+            found.add(module)
+            found |= {f"{module}.{a.name}" for a in node.names if _is_module(ROOT, f"{module}.{a.name}")}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+    return {m for m in found if m.split(".")[0] in ("torchprox", "trainers", "experiments")}
+
+
+def test_learners_never_import_runs_or_the_cli():
+    for path in sorted((ROOT / "trainers" / "learners").rglob("*.py")):
+        bad = {m for m in _project_imports(path) if m.startswith(("trainers.runs", "trainers.cli"))}
+        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+
+
+def test_runs_never_import_the_cli():
+    for path in sorted((ROOT / "trainers" / "runs").rglob("*.py")):
+        bad = {m for m in _project_imports(path) if m.startswith("trainers.cli")}
+        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+
+
+#: What the feedback log may import from the project: the layers at or below the social model.
+_BELOW_SOCIAL = {"torchprox", "torchprox.errors", "torchprox.io", "torchprox.validate", "torchprox.membership",
+                 "torchprox.fis", "torchprox.social", "torchprox.feedback.answers"}
+
+
+def _closure(start: str) -> set[str]:
+    """``start`` and every project module it imports, transitively (module files only)."""
+    seen, todo = set(), [start]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        path = ROOT.joinpath(*m.split("."))
+        file = path.with_suffix(".py") if path.with_suffix(".py").is_file() else path / "__init__.py"
+        # the root package re-exports everything: its own imports are not the log's
+        if m != "torchprox" and file.is_file():
+            todo.extend(x for x in _project_imports(file) if x.startswith("torchprox"))
+    return seen
+
+
+def test_the_feedback_log_imports_nothing_above_the_social_model():
+    used = _closure("torchprox.feedback.log") - {"torchprox.feedback.log"}
+    assert used <= _BELOW_SOCIAL, f"torchprox.feedback.log reaches {sorted(used - _BELOW_SOCIAL)}"

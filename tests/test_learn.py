@@ -1,4 +1,4 @@
-"""`torchprox learn` (trainers.run): outputs, TensorBoard tags, checkpoints, exact resume, signals."""
+"""`torchprox learn` (trainers.runs.learn): outputs, TensorBoard tags, checkpoints, exact resume, signals."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.interactions import read_interactions
+from torchprox.feedback.log import read_interactions
 from trainers.cli import main
-from trainers.run import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
+from trainers.runs.learn import SUMMARY_KEYS, LearnConfig, learn, learning_time, read_checkpoint
 
 
 def _free(**kw) -> LearnConfig:
@@ -233,7 +233,7 @@ def test_compare_runs_every_learner_on_the_same_people(tmp_path, cache):
                                          ("seed", True), ("parameters", "some"), ("lapse", 0.6),
                                          ("probe_bearing", "front"), ("fit_steps", 0)])
 def test_bad_gradient_settings(field, value):
-    from trainers.gradient import GradientConfig
+    from trainers.learners.gradient import GradientConfig
 
     with pytest.raises(tp.InvalidInputError, match=f"GradientConfig.{field} must be"):
         GradientConfig(**{field: value})

@@ -1,4 +1,4 @@
-"""The learner protocol and the registry (trainers/learner.py): every learner is built one way and
+"""The learner protocol and the registry (trainers/learners/base.py): every learner is built one way and
 answers the same questions; the registry's names need no TorchRL."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
 from trainers import LEARNERS, Learner
-from trainers.learner import FIXED_FIELDS, build_learner, config_class, settable_fields
+from trainers.learners.base import FIXED_FIELDS, build_learner, config_class, settable_fields
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
          "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 5},
@@ -69,7 +69,7 @@ def test_unknown_names_and_settings_are_refused_naming_the_valid_ones():
 
 
 def test_the_registry_names_and_configs_load_no_torchrl():
-    code = ("import sys; from trainers import LEARNERS; from trainers.learner import config_class; "
+    code = ("import sys; from trainers import LEARNERS; from trainers.learners.base import config_class; "
             "names = list(LEARNERS); [config_class(n)() for n in names]; "
             "sys.exit(1 if 'torchrl' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

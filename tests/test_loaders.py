@@ -1,6 +1,6 @@
-"""The file loaders refuse every malformed input with a TorchproxError naming the file (issue 11,
-items 11 and 13): hypothesis over mutated valid documents, for the model, scenario and
-participants loaders, plus the participants file's targeted cases.
+"""The file loaders refuse every malformed input with a TorchproxError naming the file: hypothesis
+over mutated valid documents, for the model, scenario and participants loaders, plus the
+participants file's targeted cases.
 
 :func:`mutated_documents` is the reusable part: give it a valid document (plain JSON data, as the
 library writes it) and it yields the bytes of broken variants of it.
@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import torchprox as tp
-from torchprox.participants import PARTICIPANTS, Participant, load_participants, participants_document
+from torchprox.feedback.participants import PARTICIPANTS, Participant, load_participants, participants_document
 from torchprox.scenarios import Scenario, builtin_scenario, load_scenario
 
 # ------------------------------------------------------------------ the mutation strategy

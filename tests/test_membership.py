@@ -72,6 +72,6 @@ def test_gradcheck_every_parameter(mf):
     params = tuple(p.detach().clone().requires_grad_() for _, p in mf.named_parameters())
 
     def f(*ps):
-        return functional_call(mf, dict(zip(names, ps)), (x,))
+        return functional_call(mf, dict(zip(names, ps, strict=False)), (x,))
 
     assert torch.autograd.gradcheck(f, params)

@@ -12,7 +12,6 @@ import torch
 import torchprox as tp
 from torchprox.errors import InvalidInputError
 from torchprox.metrics import (
-    INTERACTION_THRESHOLD,
     PERSON_RADIUS,
     PRIVATE_THRESHOLD,
     ROBOT_RADIUS,
@@ -23,10 +22,10 @@ from torchprox.metrics import (
     path_length_difference,
     reward,
     social_map_error,
-    threshold_radius,
     unacceptable_degree,
     zone_fraction,
 )
+from torchprox.social import INTERACTION_THRESHOLD, threshold_radius
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Jobs on a local pool or a Ray cluster give the same results (trainers.parallel)."""
+"""Jobs on a local pool or a Ray cluster give the same results (trainers.runs.parallel)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from trainers.parallel import run_jobs
+from trainers.runs.parallel import run_jobs
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -120,7 +120,7 @@ def _strip(runs: list[dict]) -> list[dict]:
 @pytest.mark.slow
 def test_compare_on_local_ray_equals_local_processes(tmp_path):
     pytest.importorskip("ray")
-    from trainers.compare import compare
+    from trainers.runs.compare import compare
 
     cache = tmp_path / "cache"
     shutil.copytree(DATA, cache)

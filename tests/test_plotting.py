@@ -20,9 +20,9 @@ from matplotlib.text import Text
 import torchprox as tp
 from torchprox import plotting as P
 from torchprox.errors import InvalidInputError
+from torchprox.feedback.tuning import set_relationship_means
 from torchprox.planning.tasks import PlanOutcome
 from torchprox.scenarios import builtin_scenario
-from torchprox.tuning import set_relationship_means
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -1,4 +1,4 @@
-"""The reward cache of torchprox.tuning (issue 11, items 13 and 14): a strict loader that refuses
+"""The reward cache of torchprox.feedback.tuning: a strict loader that refuses
 any malformed file whole, naming the file and the field, and a fingerprint over every input the
 reward depends on. The records here are built by hand: nothing is planned."""
 
@@ -16,10 +16,10 @@ from hypothesis import strategies as st
 
 import torchprox as tp
 from torchprox import costmap, metrics
+from torchprox.feedback.tuning import _CACHE_VERSION, FeedbackReward, RewardRecord, means_of, parse_reward_cache
 from torchprox.planning import grid_planner, tasks, trrt
 from torchprox.robot import Footprint, RobotModel
 from torchprox.scenarios import visit_group
-from torchprox.tuning import _CACHE_VERSION, FeedbackReward, RewardRecord, means_of, parse_reward_cache
 
 SCENARIO = visit_group(2, "inward")
 STATES = (0, 17, 162, 665, 1330)
@@ -246,7 +246,7 @@ def test_trrt_settings_are_in_the_fingerprint(monkeypatch):
 
 
 def test_the_base_means_are_not_in_the_fingerprint():
-    from torchprox.tuning import set_relationship_means
+    from torchprox.feedback.tuning import set_relationship_means
 
     base = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     moved = set_relationship_means(base, (0.2, 0.2, 0.2))
@@ -367,7 +367,8 @@ def _check_loader(cache, data: bytes) -> None:
         return
     for s, rec in records.items():  # what loads is a whole, well-formed record
         assert isinstance(rec, RewardRecord) and 0 <= s < 1331
-        assert list(rec.means) == means_of(s).tolist() or max(abs(a - b) for a, b in zip(rec.means, means_of(s))) < 1e-9
+        assert list(rec.means) == means_of(s).tolist() or max(
+            abs(a - b) for a, b in zip(rec.means, means_of(s), strict=True)) < 1e-9
         assert all(isinstance(v, float) for v in (rec.reward, rec.interaction_degree, rec.unacceptable_degree,
                                                   rec.dl, rec.social_map_error))
         assert math.isfinite(rec.reward) and math.isfinite(rec.interaction_degree)

@@ -183,7 +183,7 @@ def _strings(node):
 
 
 def test_ros_export_is_portable(tmp_path):
-    """Issue 11.8: nothing of the exporting machine in the parameter file; map_dir prefixes the paths."""
+    """nothing of the exporting machine in the parameter file; map_dir prefixes the paths."""
     model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
     out = tmp_path / "exporting-machine-folder"
     written = export_ros(model, scenario, out, stem="m")
@@ -215,7 +215,7 @@ def test_ros_export_is_portable(tmp_path):
 
 
 def test_ros_export_does_not_overwrite_without_asking(tmp_path):
-    """Issue 11.1/11.8: a second export into the folder raises before writing; overwrite=True
+    """a second export into the folder raises before writing; overwrite=True
     replaces it (here with map_dir: the robot's folder prefixes every path)."""
     model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
     written = export_ros(model, scenario, tmp_path, stem="m")

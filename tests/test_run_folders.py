@@ -1,4 +1,4 @@
-"""Run folders and outputs: nothing lost, nothing raw (issue 11).
+"""Run folders and outputs: nothing lost, nothing raw.
 
 No command writes into another's output by default or replaces an output without --overwrite;
 a signal in any phase of learn, compare and approach gives one line and exit 128 + signum and
@@ -23,10 +23,13 @@ import torch
 
 import torchprox as tp
 from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
-from trainers import run as run_mod
+from torchprox.feedback.participants import PARTICIPANTS
+from torchprox.feedback.tuning import FeedbackReward
+from torchprox.io import read_json
 from trainers.cli import build_parser, main
-from trainers.learner import LEARNERS, build_learner
-from trainers.run import OUTPUTS, LearnConfig, learn, read_checkpoint
+from trainers.learners.base import LEARNERS, build_learner
+from trainers.runs import learn as run_mod
+from trainers.runs.learn import OUTPUTS, LearnConfig, learn, read_checkpoint
 
 
 def _free(**kw) -> LearnConfig:
@@ -118,9 +121,9 @@ def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monk
     out = tmp_path / "run"
     cmd = ["learn", "--trainer", "gradient", "--iterations", "2", "--out", str(out), "--no-progress"]
     if phase == "initial":
-        _signal_during(monkeypatch, tp.tuning.FeedbackReward, "evaluate_model", sig, after=0)
+        _signal_during(monkeypatch, FeedbackReward, "evaluate_model", sig, after=0)
     elif phase == "final":
-        _signal_during(monkeypatch, tp.tuning.FeedbackReward, "evaluate_model", sig, after=1)
+        _signal_during(monkeypatch, FeedbackReward, "evaluate_model", sig, after=1)
     elif phase == "exports":
         _signal_during(monkeypatch, run_mod, "export_model", sig, after=2)
     else:
@@ -146,10 +149,10 @@ def test_a_signal_in_any_phase_of_learn_leaves_a_resumable_folder(tmp_path, monk
 
 
 def test_approach_study_interrupted_then_resumed_equals_a_whole_one(tmp_path, monkeypatch):
-    from trainers import approach_study as ap
-    from trainers.approach_study import run_approach_study
+    from trainers.runs import approach_study as ap
+    from trainers.runs.approach_study import run_approach_study
 
-    people = tp.participants.PARTICIPANTS[:2]
+    people = PARTICIPANTS[:2]
     _signal_during(monkeypatch, ap, "approach_run", signal.SIGINT, after=1)
     with pytest.raises(tp.Interrupted, match="1 of 2 learner runs are kept") as exc:
         run_approach_study(tmp_path / "a", participants=people, trials=4, figures=False)
@@ -202,7 +205,7 @@ def test_compare_interrupted_exits_cleanly_and_resumes(tmp_path, cache):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().count("\n") == 0, err
     assert "--resume" in err and not (out / "table_4_1.md").exists()
-    from trainers.compare import compare
+    from trainers.runs.compare import compare
 
     with pytest.raises(tp.OutputExistsError, match="--resume"):  # an incomplete comparison is not run over
         compare(trainers=["q"], seeds=2, interactions=2500, noise=("free",), out=str(out), cache_dir=str(cache))
@@ -466,7 +469,7 @@ def test_summary_loader_fuzz(tmp_path, gradient_run):
     from hypothesis import HealthCheck, given, settings
     from test_loaders import mutated_documents  # tests/ is on sys.path (pytest rootdir conftest)
 
-    from trainers.run import read_summary
+    from trainers.runs.learn import read_summary
 
     valid = json.loads((gradient_run[0] / "summary.json").read_text())
     path = tmp_path / "summary.json"
@@ -484,12 +487,12 @@ def test_summary_loader_fuzz(tmp_path, gradient_run):
 
 
 def test_compare_fills_only_what_short_runs_need(tmp_path, monkeypatch, capsys):
-    from trainers.compare import compare
+    from trainers.runs.compare import compare
 
     def no_fill(self, *args, **kwargs):
         raise AssertionError("a 3-iteration comparison must not fill the 1,331 states")
 
-    monkeypatch.setattr(tp.tuning.FeedbackReward, "precompute", no_fill)
+    monkeypatch.setattr(FeedbackReward, "precompute", no_fill)
     result = compare(trainers=["q"], seeds=1, interactions=15, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
                      cache_dir=str(tmp_path / "cache"), progress=True)
     assert result["timing"]["states_computed"] == 0
@@ -509,7 +512,7 @@ def test_compare_fills_only_what_short_runs_need(tmp_path, monkeypatch, capsys):
     compare(trainers=["q"], seeds=1, interactions=15, noise=("free",), out=str(tmp_path / "cmp"), workers=1,
             cache_dir=str(tmp_path / "cache"), overwrite=True)
     assert not stray.exists() and (tmp_path / "cmp" / "notes.txt").read_text() == "mine"
-    tp.read_json(tmp_path / "cmp" / "runs.json")  # standard JSON: no Infinity
+    read_json(tmp_path / "cmp" / "runs.json")  # standard JSON: no Infinity
 
 
 def test_compare_interrupted_while_filling_keeps_the_filled_states(tmp_path, capfd):
@@ -517,7 +520,7 @@ def test_compare_interrupted_while_filling_keeps_the_filled_states(tmp_path, cap
     the cache, and no traceback from the fill's worker processes."""
     import threading
 
-    from trainers.compare import compare
+    from trainers.runs.compare import compare
 
     def send():
         deadline = time.time() + 120
@@ -529,7 +532,7 @@ def test_compare_interrupted_while_filling_keeps_the_filled_states(tmp_path, cap
     with pytest.raises(tp.Interrupted, match="while filling the reward cache") as exc:
         compare(trainers=["q"], seeds=1, out=str(tmp_path / "cmp"), workers=2, cache_dir=str(tmp_path / "cache"))
     assert exc.value.signum == signal.SIGINT
-    cache = tp.read_json(next((tmp_path / "cache").glob("reward-*.json")))
+    cache = read_json(next((tmp_path / "cache").glob("reward-*.json")))
     assert len(cache["records"]) >= 50
     err = capfd.readouterr().err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err

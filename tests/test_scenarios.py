@@ -38,7 +38,7 @@ def test_thesis_scenarios_are_there():
 
 
 def test_learning_scenario_is_identifiable():
-    """SPEC: relationships near 0, 0.3, 0.5, 0.8 and 1, both genders, near and far, oblique."""
+    """By design: relationships near 0, 0.3, 0.5, 0.8 and 1, both genders, near and far, oblique."""
     s = builtin_scenario("learning")
     rel = sorted(s.people[:, 6].tolist())
     assert rel == pytest.approx([0.0, 0.3, 0.5, 0.8, 1.0], abs=0.05)
@@ -125,7 +125,7 @@ def test_tasks_need_their_people():
         Scenario.from_dict(doc)
 
 
-# ---- issue 11 items 11 and 13: the scenario loader lets no nonsense through
+# ---- the scenario loader lets no nonsense through
 
 
 def _write(tmp_path, doc_or_text, name="room.json"):

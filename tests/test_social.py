@@ -17,7 +17,7 @@ from torchprox.social import PersonTerms
 
 def reference_cost(people: np.ndarray, points: np.ndarray, sigma_s: np.ndarray, sigma_f0: float, f_f: float, a: float):
     """ROS social_navigation_layers' proxemic-layer Gaussian, re-derived from eqs. 3.1-3.6 with
-    SPEC decisions 2 and 3: angle-based, one person and one point at a time."""
+    decisions 2 and 3: angle-based, one person and one point at a time."""
     out = np.zeros(len(points))
     for i, (x, y, vx, vy, th, _, _) in enumerate(people):
         v = math.hypot(vx, vy)
@@ -155,7 +155,8 @@ def test_gradcheck_wrt_model_parameters():
     assert names == ["parametrizations.sigma_f0.original", "parametrizations.f_f.original",
                      "parametrizations.amplitude.original"]
     params = tuple(dict(model.named_parameters())[n].detach().clone().requires_grad_() for n in names)
-    f = lambda *ps: functional_call(model, dict(zip(names, ps)), (people, points, torch.zeros(2, dtype=torch.float64)))
+    f = lambda *ps: functional_call(model, dict(zip(names, ps, strict=True)),
+                                    (people, points, torch.zeros(2, dtype=torch.float64)))
     assert torch.autograd.gradcheck(f, params)
 
 

@@ -39,7 +39,7 @@ def _scenario(task, people, start, goal, room, obstacles=()):
 
 A_PERSON = [0.0, 0.0, 0.0, 0.5, 0.5]  # after x, y: vx, vy (standing), heading (facing +x), neutral factors
 FREE = ((0.5, 1.0), (2.5, 1.0), (3.0, 2.0))  # start, goal, room (m) of a small empty cross task
-#: issue 11.9: every way a plan fails, on small scenarios (a 3 m x 2 m room plans in a fraction of a second)
+#: every way a plan fails, on small scenarios (a 3 m x 2 m room plans in a fraction of a second)
 FAILURES = {
     "start in an obstacle": (_scenario("cross", [], *FREE, (((0.3, 0.8), (0.7, 1.2)),)), {},
                              START_IN_COLLISION, "the start (0.50, 1.00) m lies in an obstacle"),
@@ -110,7 +110,7 @@ def test_plans_avoid_obstacles_and_are_seeded():
     a, b = plan_scenario(s, seed=3), plan_scenario(s, seed=3)
     assert np.array_equal(a.path, b.path)
     occ = s.occupancy()
-    pts = np.concatenate([np.linspace(p, q, 50) for p, q in zip(a.path[:-1], a.path[1:])])
+    pts = np.concatenate([np.linspace(p, q, 50) for p, q in zip(a.path[:-1], a.path[1:], strict=False)])
     assert np.isfinite(cost_at(np.where(occ, np.inf, 0.0), s.grid(), pts)).all()
 
 
@@ -122,7 +122,7 @@ def test_plan_command_writes_json_and_png(tmp_path, capsys):
                 "spl", "min_person_distance_m", "min_body_clearance_m", "space_compliance", "intimate_fraction",
                 "personal_fraction", "social_fraction", "heading_change_rad", "timings_s"):
         assert key in doc, key
-    # issue 14: where the time goes, phase by phase
+    # where the time goes, phase by phase
     assert set(doc["timings_s"]) == {"map", "inflation", "search", "smoothing", "reference", "metrics"}
     assert all(v >= 0 for v in doc["timings_s"].values()) and doc["timings_s"]["search"] > 0
     assert 0 < doc["spl"] <= 1 and doc["min_body_clearance_m"] < doc["min_person_distance_m"]
@@ -221,8 +221,9 @@ def test_a_failed_plan_command_writes_standard_json(tmp_path):
 
 
 def test_approach_stops_read_the_map_at_the_candidates_only_and_find_the_same_poses():
-    """issue 14: approach poses without making the whole map, bit for bit the poses (and the costs)
+    """approach poses without making the whole map, bit for bit the poses (and the costs)
     that the merged map gives."""
+    from torchprox.feedback.tuning import means_of, set_relationship_means
     from torchprox.planning.tasks import (
         _legs,
         _merged,
@@ -235,7 +236,6 @@ def test_approach_stops_read_the_map_at_the_candidates_only_and_find_the_same_po
     from torchprox.robot import RobotModel
     from torchprox.scenarios import random_scenario
     from torchprox.social import SocialModel
-    from torchprox.tuning import means_of, set_relationship_means
 
     robot = RobotModel(dtype=torch.float64)
     base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)

@@ -1,4 +1,4 @@
-"""DQN and actor-critic on TorchRL (trainers.deep): mechanics, measures, exact resume, settings."""
+"""DQN and actor-critic on TorchRL (trainers.learners.deep): mechanics, measures, exact resume, settings."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import torch
 from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
-from torchprox.tuning import N_ACTIONS, N_STATES
-from trainers.deep import ACConfig, DeepLearner, DQNConfig
+from torchprox.feedback.tuning import N_ACTIONS, N_STATES
+from trainers.learners.deep import ACConfig, DeepLearner, DQNConfig
 
 
 @pytest.fixture(scope="module")

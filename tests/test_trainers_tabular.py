@@ -1,4 +1,4 @@
-"""The TorchRL tuning env (trainers.env) and tabular Q- and R-learning (trainers.tabular)."""
+"""The TorchRL tuning env (trainers.learners.env) and tabular Q- and R-learning (trainers.learners.tabular)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from torchrl.envs import StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 import torchprox as tp
-from torchprox.interactions import InteractionLog
+from torchprox.feedback.log import InteractionLog
+from torchprox.feedback.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, means_of, state_of, step
 from torchprox.scenarios import visit_group
-from torchprox.tuning import N_ACTIONS, N_STATES, STAY, FeedbackReward, means_of, state_of, step
-from trainers.env import TuningEnv, transition_table
-from trainers.tabular import QLearner, TabularConfig, TabularLearner
+from trainers.learners.env import TuningEnv, transition_table
+from trainers.learners.tabular import QLearner, TabularConfig, TabularLearner
 
 TARGET = np.array([0.1, 0.3, 0.8])
 

@@ -1,4 +1,4 @@
-"""T-RRT (thesis §2.4, Algorithms 1-3, SPEC decision 11): torchprox.planning.trrt."""
+"""T-RRT (thesis §2.4, Algorithms 1-3, decision 11): torchprox.planning.trrt."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The tuning problem (thesis §4.1; SPEC decisions 8, 9, 13): torchprox.tuning."""
+"""The tuning problem (thesis §4.1; decisions 8, 9, 13): torchprox.feedback.tuning."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ import pytest
 import torch
 
 import torchprox as tp
-from torchprox.scenarios import visit_group
-from torchprox.tuning import (
+from torchprox.feedback.tuning import (
     ACTIONS,
     GRID_VALUES,
     N_ACTIONS,
@@ -19,13 +18,13 @@ from torchprox.tuning import (
     FeedbackReward,
     check_state,
     fis_gap,
-    greedy_rollout,
     grid_steps,
     means_of,
     set_relationship_means,
     state_of,
     step,
 )
+from torchprox.scenarios import visit_group
 
 
 def test_state_grid_round_trips_and_counts():
@@ -75,7 +74,7 @@ def test_set_relationship_means_copies():
     truth = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
     torch.testing.assert_close(out.fis.relationship_means, truth.fis.relationship_means)
     torch.testing.assert_close(m.fis.relationship_means, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
-    for (k, a), (_, b) in zip(out.state_dict().items(), truth.state_dict().items()):
+    for (k, a), (_, b) in zip(out.state_dict().items(), truth.state_dict().items(), strict=False):
         torch.testing.assert_close(a, b, msg=k)
 
 
@@ -155,6 +154,8 @@ def test_greedy_rollout_stops_at_stay_or_a_repeat():
     up = int(np.flatnonzero((ACTIONS == [1, 0, 0]).all(1))[0])
     q[:, up] = 1.0
     q[state_of((0.3, 0.5, 1.0)), STAY] = 2.0
+    from trainers.learners.base import greedy_rollout
+
     states = greedy_rollout(q, state_of((0.0, 0.5, 1.0)))
     assert [means_of(s)[0] for s in states] == pytest.approx([0.0, 0.1, 0.2, 0.3])
     q[:, STAY] = -1.0  # pushing Fam up at the bound repeats the state
@@ -168,7 +169,7 @@ DATA = __import__("pathlib").Path(__file__).parent / "data"
 
 
 def test_reward_landscape_peaks_at_the_true_means():
-    """SPEC: the reward at all 1,331 states of the default learning scenario has its maximum at
+    """By design: the reward at all 1,331 states of the default learning scenario has its maximum at
     the true means (0.1, 0.3, 0.8) or one grid step from them. The table is the reward cache
     written by ``experiments/reward_landscape.py --cache-dir tests/data`` (5 min on 2 cores);
     three states recomputed here check that it still matches the code."""
@@ -188,8 +189,9 @@ def test_reward_landscape_peaks_at_the_true_means():
 def test_feedback_surrogate_gradient_matches_finite_differences():
     """gradcheck by hand (the surrogate reads the model's parameters, not a function argument):
     float64 central differences of feedback_surrogate against autograd, w.r.t. the three means."""
+    from torchprox.feedback.tuning import approach_errors
     from torchprox.scenarios import builtin_scenario
-    from torchprox.tuning import approach_errors, feedback_surrogate
+    from trainers.learners.oracle import feedback_surrogate
 
     s = builtin_scenario("learning")
     truth = tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64)
@@ -198,7 +200,7 @@ def test_feedback_surrogate_gradient_matches_finite_differences():
     loss = feedback_surrogate(model, truth, s)
     grads = torch.autograd.grad(loss, means)
     h = 1e-6
-    for p, g in zip(means, grads):
+    for p, g in zip(means, grads, strict=False):
         with torch.no_grad():
             p += h
             up = float(feedback_surrogate(model, truth, s))

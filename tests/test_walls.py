@@ -1,4 +1,4 @@
-"""SPEC decision 16: the room's walls are obstacles. No path, approach pose or reference path puts
+"""decision 16: the room's walls are obstacles. No path, approach pose or reference path puts
 the robot's body (a disc of the footprint's circumscribed radius) outside the room or into a box."""
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ def test_the_gradient_learner_stops_only_where_the_body_fits():
     from torchprox.feedback import NOISE_FREE, SimulatedFeedback, SimulatedPeople
     from torchprox.planning.objective import cell_of
     from torchprox.scenarios import builtin_scenario
-    from trainers.gradient import GradientLearner
+    from trainers.learners.gradient import GradientLearner
 
     scenario = builtin_scenario("learning")
     source = SimulatedFeedback(scenario, SimulatedPeople(noise=NOISE_FREE))

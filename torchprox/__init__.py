@@ -1,15 +1,17 @@
 """torchprox: learned proxemics for human-aware robot navigation (PyTorch).
 
-The public API; implementation lives in the submodules. ``import torchprox`` needs only torch
-and numpy (never TorchRL or ``trainers``).
+The public API a user reads: the model, its maps and exports, scenarios, the robot and the
+planners; the implementation lives in the submodules, and the feedback side (answers, simulated
+people, the log, the fit) in :mod:`torchprox.feedback`. ``import torchprox`` needs torch, numpy,
+scipy and pytorch-kinematics only (never TorchRL, socialforce, onnx or the ``trainers`` package).
 """
 
-from ._io import atomic_path, atomic_write_text, read_json
 from .costmap import Grid, merge_static, social_cost_map, to_ros_costmap
 from .errors import (
     FileFormatError,
     Interrupted,
     InvalidInputError,
+    MissingExtraError,
     ModelFormatError,
     OutputExistsError,
     TorchproxError,
@@ -17,6 +19,18 @@ from .errors import (
 from .export import export_model, load_model
 from .fis import MamdaniFIS, Rule, discrete_centroid
 from .membership import GaussianMF, MembershipFunction, SigmoidMF
+from .planning import (
+    GridPlanResult,
+    PlanOutcome,
+    TRRTConfig,
+    TRRTResult,
+    plan_grid,
+    plan_scenario,
+    plan_trrt,
+    plan_trrt_batch,
+)
+from .robot import Footprint, RobotModel, default_robot
+from .scenarios import Scenario, builtin_scenario, load_scenario
 from .social import (
     D_MAX,
     HALL_INTIMATE,
@@ -37,8 +51,10 @@ __version__ = "0.1.0"
 
 __all__ = [
     "D_MAX", "HALL_INTIMATE", "HALL_PERSONAL", "HALL_SOCIAL", "PEOPLE_COLUMNS", "PRESETS", "PRIVATE_THRESHOLD",
-    "TABLE_3_1", "FileFormatError", "GaussianMF", "Grid", "Interrupted", "InvalidInputError", "MamdaniFIS",
-    "MembershipFunction", "ModelFormatError", "OutputExistsError", "People", "PersonTerms", "Rule", "SigmoidMF",
-    "SocialFIS", "SocialModel", "TorchproxError", "atomic_path", "atomic_write_text", "discrete_centroid",
-    "export_model", "load_model", "merge_static", "private_boundary", "read_json", "social_cost_map", "to_ros_costmap",
+    "TABLE_3_1", "FileFormatError", "Footprint", "GaussianMF", "Grid", "GridPlanResult", "Interrupted",
+    "InvalidInputError", "MamdaniFIS", "MembershipFunction", "MissingExtraError", "ModelFormatError",
+    "OutputExistsError", "People", "PersonTerms", "PlanOutcome", "RobotModel", "Rule", "Scenario", "SigmoidMF",
+    "SocialFIS", "SocialModel", "TRRTConfig", "TRRTResult", "TorchproxError", "builtin_scenario", "default_robot",
+    "discrete_centroid", "export_model", "load_model", "load_scenario", "merge_static", "plan_grid", "plan_scenario",
+    "plan_trrt", "plan_trrt_batch", "private_boundary", "social_cost_map", "to_ros_costmap",
 ]

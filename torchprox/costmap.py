@@ -137,7 +137,7 @@ def social_cost_map(
             leading dimension.
         people: (..., N, 7) people tensor (see :class:`SocialModel`); leading dims are scenes.
         robot: (..., 2) floor point (x, y) m of the robot's head frame per scene, from which the
-            perception range is measured (SPEC decision 14).
+            perception range is measured (decision 14).
         grid: the :class:`Grid`.
         valid: optional (..., N) bool mask of real people (scenes padded to the same N).
         cutoff: optional cost below which a cell is set to 0 (like ROS' proxemic layer cutoff).

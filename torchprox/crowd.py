@@ -48,7 +48,7 @@ import numpy as np
 import torch
 
 from .costmap import Grid, social_cost_map
-from .errors import InvalidInputError
+from .errors import InvalidInputError, require_extra
 from .metrics import (
     COMPLIANCE_RADIUS,
     INTIMATE_BAND,
@@ -57,19 +57,18 @@ from .metrics import (
     trajectory_normalised_distance,
 )
 from .planning.grid_planner import plan_grid
-from .planning.objective import cell_of
+from .planning.objective import DEFAULT_COST_WEIGHT, cell_of
+from .planning.planners import PLANNERS
 from .planning.tasks import lethal_cells
-from .planning.trrt import TRRTConfig, plan_trrt
+from .planning.trrt import TRRTConfig
 from .scenarios import MIN_CLEARANCE, CrowdSettings, Scenario
 from .social import SocialModel
 from .validate import FieldChecks, brief, check_choice, check_instance, check_int, check_number
 
-__all__ = ["BASELINE_MODELS", "PLANNERS", "RECORD_KEYS", "CostModel", "Episode", "NoSocialCost", "PepperLimits",
+__all__ = ["BASELINE_MODELS", "RECORD_KEYS", "CostModel", "Episode", "NoSocialCost", "PepperLimits",
            "SocialCost", "cost_model", "footprint_distance", "optimal_length", "run_episode", "step_min_distance",
            "time_to_collision"]
 
-#: The planners the loop replans with.
-PLANNERS = ("grid", "trrt")
 #: The cost models every comparison names (besides model files and presets).
 BASELINE_MODELS = ("none", "ros-proxemic", "thesis-initial")
 #: The keys of an episode's record (``episodes.json``), in order.
@@ -136,7 +135,7 @@ class SocialCost:
         self.model = check_instance("model", model, SocialModel)
 
     def cost_map(self, people: torch.Tensor, head: torch.Tensor, grid: Grid) -> np.ndarray:
-        """(H, W) social cost of ``people`` seen from ``head`` (SPEC decision 14)."""
+        """(H, W) social cost of ``people`` seen from ``head`` (decision 14)."""
         if not len(people):
             return np.zeros(grid.shape)
         m = self.model
@@ -304,7 +303,8 @@ class _Crowd:
     """The people's side of the loop: socialforce's simulator over the present people and the robot."""
 
     def __init__(self, scenario: Scenario, settings: CrowdSettings, rng: np.random.Generator) -> None:
-        import socialforce  # the maintained social-force package (docs/crowd.md says why this one)
+        # the maintained social-force package (docs/crowd.md says why this one)
+        socialforce = require_extra("socialforce", "crowd", "the walking people of torchprox.crowd")
 
         self.scenario = scenario
         people = scenario.people.numpy()
@@ -516,7 +516,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         model: the :class:`CostModel` the robot plans with (:func:`cost_model` makes one).
         name: the model's name in the record.
         seed: the episode's seed: the people's jittered starts and speeds, and T-RRT's samples.
-        planner: ``"grid"`` (grid-optimal, default) or ``"trrt"``.
+        planner: a name of :data:`~torchprox.planning.PLANNERS`: ``"grid"`` (grid-optimal, default)
+            or ``"trrt"``.
         robot: the :class:`~torchprox.robot.RobotModel` (footprint, head; default the shipped one).
         truth: the people's true model, for ID and UD only (default ``thesis-truth``); no planner
             sees it.
@@ -560,7 +561,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         >>> ep.record["collision"], round(ep.record["path_length_m"], 1) <= 0.55 * 5.0
         (False, True)
     """
-    from .robot import RobotModel
+    from .robot import RobotModel, default_robot
 
     check_instance("scenario", scenario, Scenario)
     if scenario.task != "cross" or scenario.goal is None:
@@ -569,12 +570,13 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     if not callable(getattr(model, "cost_map", None)):
         raise InvalidInputError(f"model: must have cost_map(people, head, grid) (a torchprox.crowd.CostModel), "
                                 f"got {brief(model)}")
-    check_choice("planner", planner, PLANNERS)
+    check_choice("planner", planner, tuple(PLANNERS))
+    chosen = PLANNERS[planner]
     seed = check_int("seed", seed, at_least=0)
     if not isinstance(name, str) or not name:
         raise InvalidInputError(f"name: must be a non-empty string, got {brief(name)}")
     settings = scenario.crowd or CrowdSettings()
-    robot = RobotModel(dtype=torch.float64) if robot is None else check_instance("robot", robot, RobotModel)
+    robot = default_robot() if robot is None else check_instance("robot", robot, RobotModel)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else \
         check_instance("truth", truth, SocialModel)
     limits = PepperLimits() if limits is None else check_instance("limits", limits, PepperLimits)
@@ -636,15 +638,11 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
             blocked[r0, c0] = static[r0, c0]
             merged[blocked] = np.inf
             replans += 1
-            if planner == "grid":
-                res = plan_grid(merged, grid, pos, goal)
+            ok, new_path = False, None
+            if math.isfinite(merged[r0, c0]) and merged[cell_of(goal, grid)[:2]] <= chosen.max_cost(trrt_config):
+                res = chosen.plan(merged, grid, pos, goal, config=trrt_config, seed=trrt_rng,
+                                  cost_weight=DEFAULT_COST_WEIGHT)
                 ok, new_path = res.success, res.path
-            else:
-                goal_cell = merged[cell_of(goal, grid)[:2]]
-                ok, new_path = False, None
-                if math.isfinite(merged[r0, c0]) and goal_cell <= trrt_config.c_max:
-                    tres = plan_trrt(merged, grid, pos, goal, config=trrt_config, seed=trrt_rng)
-                    ok, new_path = tres.success, tres.path
             if ok:
                 path = np.asarray(new_path, dtype=np.float64)
                 plans.append((k * dt, path))

@@ -6,8 +6,11 @@ argument and the problem, so callers can catch ``ValueError`` without knowing to
 
 from __future__ import annotations
 
-__all__ = ["FileFormatError", "Interrupted", "InvalidInputError", "ModelFormatError", "OutputExistsError",
-           "TorchproxError"]
+import importlib
+from types import ModuleType
+
+__all__ = ["FileFormatError", "Interrupted", "InvalidInputError", "MissingExtraError", "ModelFormatError",
+           "OutputExistsError", "TorchproxError", "require_extra"]
 
 
 class TorchproxError(Exception):
@@ -44,3 +47,21 @@ class Interrupted(TorchproxError):
 
     def __reduce__(self):  # crosses process boundaries (compare's workers) with its signal
         return (type(self), (str(self), self.signum))
+
+
+class MissingExtraError(TorchproxError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message names the
+    feature, the missing package and the extra that installs it (``pip install 'torchprox[X]'``)."""
+
+
+def require_extra(module: str, extra: str, feature: str, package: str | None = None) -> ModuleType:
+    """Import and return ``module``, or raise :class:`MissingExtraError` saying that ``feature``
+    needs the optional extra ``extra`` (``[learn]``: TorchRL, tensordict and TensorBoard;
+    ``[crowd]``: socialforce; ``[onnx]``: onnx, onnxscript and onnxruntime; ``[all]``: every one).
+    ``package``: the PyPI name to report (default: the module's top-level name)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:
+        name = package or module.split(".")[0]
+        raise MissingExtraError(f"{feature} needs the optional package {name!r}, which is not installed: "
+                                f"pip install 'torchprox[{extra}]' (or 'torchprox[all]')") from e

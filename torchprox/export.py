@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from ._io import atomic_write_text, atomic_write_with, read_json
-from .errors import FileFormatError, InvalidInputError, ModelFormatError, TorchproxError
+from .errors import FileFormatError, InvalidInputError, ModelFormatError, TorchproxError, require_extra
 from .fis import MAX_RESOLUTION, MamdaniFIS
+from .io import atomic_write_text, atomic_write_with, read_json
 from .membership import MF_KINDS, check_mf_spec
 from .social import D_MAX, SocialFIS, SocialModel
 from .validate import brief, check_instance, check_number, finite_real
@@ -104,7 +104,7 @@ def _to_document(model: SocialFIS | SocialModel) -> dict[str, Any]:
 def load_model(path: str | os.PathLike) -> SocialFIS | SocialModel:
     """Rebuild a model written by ``export_model(model, "....json")``, bit-exactly.
 
-    The file is read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON without
+    The file is read strictly (:func:`torchprox.io.read_json`: UTF-8, standard JSON without
     ``NaN``/``Infinity``, at most 64 MiB) and checked field by field (:func:`model_from_document`).
 
     Raises:
@@ -261,7 +261,7 @@ def _check_fis_spec(src: str, path: str, spec: Any) -> dict[str, Any]:
         raise _err(src, f"{path}.inputs", f"must be a list of the {len(names)} input variables {names}, "
                                           f"got {_kind(inputs)}")
     out_inputs = []
-    for i, (var, name) in enumerate(zip(inputs, names)):
+    for i, (var, name) in enumerate(zip(inputs, names, strict=False)):
         field = f"{path}.inputs[{i}]"
         _keys(src, field, var, _VARIABLE_FIELDS)
         if var["name"] != name:
@@ -305,13 +305,14 @@ def _check_terms(src: str, field: str, var: str, terms: Any) -> dict[str, Any]:
                 raise ModelFormatError(
                     f"{where}.slope: must be {'> 0' if sign > 0 else '< 0'} ({term} is a "
                     f"{'rising' if sign > 0 else 'falling'} sigmoid; its direction is fixed), got {values[1]!r}")
-        checked[term] = {"type": kind, **dict(zip(_MF_FIELDS[kind], values))}
+        checked[term] = {"type": kind, **dict(zip(_MF_FIELDS[kind], values, strict=False))}
     return checked
 
 
 def _same_structure(src: str, path: str, doc: dict[str, Any], built: dict[str, Any]) -> None:
     """Names, ranges, units and rules of a checked FIS spec must be the ones the built SocialFIS has."""
-    pairs = [(f"{path}.inputs[{i}]", d, b) for i, (d, b) in enumerate(zip(doc["inputs"], built["inputs"]))]
+    pairs = [(f"{path}.inputs[{i}]", d, b)
+             for i, (d, b) in enumerate(zip(doc["inputs"], built["inputs"], strict=False))]
     pairs.append((f"{path}.output", doc["output"], built["output"]))
     for field, d, b in pairs:
         for key in ("range", "unit"):
@@ -321,7 +322,7 @@ def _same_structure(src: str, path: str, doc: dict[str, Any], built: dict[str, A
     if len(rules) != len(want):
         raise _err(src, f"{path}.rules", f"a SocialFIS has the {len(want)} rules of Table 3.1 "
                                          f"(torchprox.TABLE_3_1), got {len(rules)} rules")
-    for i, (r, w) in enumerate(zip(rules, want)):
+    for i, (r, w) in enumerate(zip(rules, want, strict=False)):
         if not _equal(r, w):
             raise _err(src, f"{path}.rules[{i}]", f"must be {w} (rule {i + 1} of Table 3.1: a SocialFIS's rules "
                                                   f"are fixed, not read from the file), got {brief(r)}")
@@ -334,7 +335,7 @@ def _equal(a: Any, b: Any) -> bool:
     if isinstance(a, dict) and isinstance(b, dict):
         return list(a) == list(b) and all(_equal(a[k], b[k]) for k in a)
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=False))
     if isinstance(a, (int, float)) and isinstance(b, (int, float)):
         return a == b
     return type(a) is type(b) and a == b
@@ -383,7 +384,7 @@ def _spec_matches_state(src: str, field: str, doc: Any, built: Any, rtol: float)
         for k, v in built.items():
             _spec_matches_state(src, f"{field}.{k}", doc[k], v, rtol)
     elif isinstance(built, list):
-        for i, (d, b) in enumerate(zip(doc, built)):
+        for i, (d, b) in enumerate(zip(doc, built, strict=False)):
             _spec_matches_state(src, f"{field}[{i}]", d, b, rtol)
     elif isinstance(built, float) and not isinstance(doc, bool) and isinstance(doc, (int, float)):
         d = float(doc)
@@ -412,7 +413,7 @@ def _ranges(fis: MamdaniFIS) -> list[tuple[str, float, float]]:
 
 
 def _rule_text(fis: MamdaniFIS, rule) -> str:
-    cond = " and ".join(f"{n} is {t}" for n, t in zip(fis.input_names, rule.antecedents))
+    cond = " and ".join(f"{n} is {t}" for n, t in zip(fis.input_names, rule.antecedents, strict=False))
     return f"if {cond} then {fis.output_variable.name} is {rule.consequent}"
 
 
@@ -422,7 +423,7 @@ def to_fll(fis: MamdaniFIS) -> str:
     input gets the range ``[0, D_MAX]`` (fuzzylite does not lock inputs to their range)."""
     spec = fis.spec()
     lines = ["Engine: torchprox_social", "  description: torchprox SocialFIS (thesis Table 3.1)"]
-    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
+    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"], strict=False):
         lines += [f"InputVariable: {name}", "  enabled: true", f"  range: {_num(lo)} {_num(hi)}",
                   "  lock-range: false"]
         lines += [f"  term: {t} {_fl_term(s)}" for t, s in var["terms"].items()]
@@ -469,7 +470,7 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
         raise ModelFormatError(f"scikit-fuzzy export: unsupported membership function {term['type']!r}")
 
     antecedents = []
-    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
+    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"], strict=False):
         a = ctrl.Antecedent(np.linspace(lo, hi, max(2, round((hi - lo) / input_step) + 1)), name)
         for term, s in var["terms"].items():
             a[term] = mf(a.universe, s)
@@ -481,7 +482,7 @@ def to_skfuzzy(fis: MamdaniFIS, *, input_step: float = 5e-4):
     rules = []
     for r in spec["rules"]:
         cond = antecedents[0][r["if"][0]]
-        for a, term in zip(antecedents[1:], r["if"][1:]):
+        for a, term in zip(antecedents[1:], r["if"][1:], strict=False):
             cond = cond & a[term]
         rules.append(ctrl.Rule(cond, consequent[r["then"]]))
     return ctrl.ControlSystem(rules)
@@ -506,7 +507,7 @@ def to_fcl(fis: MamdaniFIS) -> str:
            "FUNCTION_BLOCK torchprox_social", "", "VAR_INPUT"]
     out += [f"  {v.name} : REAL;" for v in fis.input_variables]
     out += ["END_VAR", "", "VAR_OUTPUT", f"  {o['name']} : REAL;", "END_VAR", ""]
-    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"]):
+    for (name, lo, hi), var in zip(_ranges(fis), spec["inputs"], strict=False):
         out += [f"FUZZIFY {name}", f"  RANGE := ({_num(lo)} .. {_num(hi)});"]
         out += [f"  TERM {t} := {_fl_term(s)};" for t, s in var["terms"].items()]
         out += ["END_FUZZIFY", ""]
@@ -621,7 +622,8 @@ def _agrees(proto, m: SocialModel) -> bool:
 
 def _export_onnx(model: SocialModel, path: Path) -> Path:
     # float32 graph with the dense centroid (ONNX has no searchsorted; N is small there anyway)
-    from onnxscript import optimizer
+    require_extra("onnx", "onnx", "ONNX export")
+    optimizer = require_extra("onnxscript.optimizer", "onnx", "ONNX export")
 
     m = copy.deepcopy(model).float().cpu().eval()
     m.fis.method = "dense"

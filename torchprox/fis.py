@@ -1,6 +1,6 @@
 """A differentiable Mamdani fuzzy inference system (thesis §2.2, eqs. 2.3-2.4).
 
-Inference (SPEC decision 10): a rule's firing strength is the ``min`` of its antecedent
+Inference (decision 10): a rule's firing strength is the ``min`` of its antecedent
 memberships (AND); each rule clips its output set at that strength (``min`` implication); the
 clipped sets are aggregated by ``max``; the crisp output is the centroid (eq. 2.4) of the
 aggregate, computed on the midpoint grid ``y_j = lo + (j + 1/2) (hi - lo) / J``, ``j = 0..J-1``,
@@ -157,7 +157,7 @@ class _Centroid:
 
 
 class MamdaniFIS(nn.Module):
-    """A Mamdani FIS with one output, rules held as data (eqs. 2.3-2.4, SPEC decision 10).
+    """A Mamdani FIS with one output, rules held as data (eqs. 2.3-2.4, decision 10).
 
     Args:
         inputs: ordered mapping ``input name -> (Variable, {term name: MF})``.
@@ -211,7 +211,7 @@ class MamdaniFIS(nn.Module):
             if len(r.antecedents) != len(self.input_names):
                 raise InvalidInputError(f"rule {r} must name one term per input {self.input_names}")
             row = []
-            for var, term in zip(self.input_names, r.antecedents):
+            for var, term in zip(self.input_names, r.antecedents, strict=False):
                 terms = list(self._terms(var))
                 if term not in terms:
                     raise InvalidInputError(f"rule {r}: {var!r} has no term {term!r} (terms: {terms})")
@@ -251,7 +251,7 @@ class MamdaniFIS(nn.Module):
     def memberships(self, *xs: torch.Tensor) -> list[torch.Tensor]:
         """Per input, the (..., T_v) memberships of its terms (after validation and casting)."""
         return [torch.stack([mf(x) for mf in self._terms(n).values()], -1)
-                for n, x in zip(self.input_names, self._prepare(xs))]
+                for n, x in zip(self.input_names, self._prepare(xs), strict=False)]
 
     def firing_strengths(self, *xs: torch.Tensor) -> torch.Tensor:
         """(..., R) rule firing strengths: min of antecedent memberships (eq. 2.3)."""
@@ -272,7 +272,7 @@ class MamdaniFIS(nn.Module):
         if tracing() or flat[0].numel() <= _CHUNK:
             return centroid(self._levels(*flat)).reshape(shape)
         # Blocks keep every (block, ...) temporary cache-resident (experiments/bench_fis.py).
-        blocks = zip(*(x.split(_CHUNK) for x in flat))
+        blocks = zip(*(x.split(_CHUNK) for x in flat), strict=False)
         return torch.cat([centroid(self._levels(*b)) for b in blocks]).reshape(shape)
 
     def _tables(self) -> tuple[torch.Tensor, torch.Tensor, _Centroid]:
@@ -307,7 +307,7 @@ class MamdaniFIS(nn.Module):
         return self._clip_levels(self._rule_strengths(xs))
 
     def _rule_strengths(self, xs) -> list[torch.Tensor]:
-        mus = [[mf(x) for mf in self._terms(n).values()] for n, x in zip(self.input_names, xs)]
+        mus = [[mf(x) for mf in self._terms(n).values()] for n, x in zip(self.input_names, xs, strict=False)]
         strengths = []
         for row in self._antecedent_rows:
             w = mus[0][row[0]]
@@ -346,7 +346,7 @@ class MamdaniFIS(nn.Module):
             raise InvalidInputError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(xs)}")
         dtype, device = self.dtype, self.device
         out = []
-        for var, x in zip(self.input_variables, xs):
+        for var, x in zip(self.input_variables, xs, strict=False):
             t = as_float_tensor(var.name, x, dtype, device)
             check_range(var.name, t, var.lo, var.hi, var.unit)
             out.append(t)

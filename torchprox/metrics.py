@@ -1,11 +1,11 @@
-"""Social-navigation measures of a path against the people's hidden true model (SPEC "Simulation
+"""Social-navigation measures of a path against the people's hidden true model (the simulation
 protocol"; thesis §4.1.3, Figs. 4.6-4.8; Hall's zones, §2.1.1).
 
 Every measure is defined once, in ``docs/metrics.md``; the docstrings below use the same symbols.
 
 * Person ``i``'s own true cost ``f_i(x) = A exp(-(beta_fr + beta_la))`` (eq. 3.2, one person,
   not the sum of eq. 3.1), with the spreads of the true :class:`~torchprox.social.SocialModel`
-  and the perception range measured from ``robot_start`` (SPEC decision 14).
+  and the perception range measured from ``robot_start`` (decision 14).
 * Normalised distance ``r_i(x) = sqrt(-2 ln(f_i(x) / A))``: the distance from the person in
   units of their own spreads, ``r_i^2 = (d_front / sigma_f)^2 + (d_side / sigma_s)^2``
   (``sigma_f`` the front or back spread by the side of the person ``x`` is on). Computed from
@@ -35,13 +35,12 @@ import torch
 
 from .errors import InvalidInputError
 from .planning.objective import midpoint_samples
-from .social import PRIVATE_THRESHOLD, People, PersonTerms, SocialModel, validate_people
+from .social import INTERACTION_THRESHOLD, PRIVATE_THRESHOLD, People, PersonTerms, SocialModel, validate_people
 from .validate import as_array, as_number, as_path, as_point, check_instance
 
 __all__ = [
     "COMPLIANCE_RADIUS",
     "DEFAULT_STEP",
-    "INTERACTION_THRESHOLD",
     "INTIMATE_BAND",
     "PERSONAL_BAND",
     "PERSON_RADIUS",
@@ -60,16 +59,10 @@ __all__ = [
     "reward",
     "social_map_error",
     "spl",
-    "threshold_radius",
     "trajectory_normalised_distance",
     "unacceptable_degree",
     "zone_fraction",
 ]
-
-#: Quality-interaction threshold ``tau_i`` as a fraction of the amplitude ``A``: the interaction
-#: boundary ``B_i`` is where a person's own true cost falls to ``tau_i A``, three spreads out
-#: (``sqrt(-2 ln tau_i) = 3``), outside the private boundary ``B_p`` (two spreads, ``tau_p``).
-INTERACTION_THRESHOLD = math.exp(-4.5)
 
 #: Body radius ``rho_person`` of a person (m): half a typical adult shoulder width (~0.4 m).
 PERSON_RADIUS = 0.2
@@ -78,7 +71,7 @@ PERSON_RADIUS = 0.2
 ROBOT_RADIUS = 0.25
 #: Longest sub-segment ``h`` (m) of the midpoint rule for path integrals (UD, intrusion length).
 DEFAULT_STEP = 0.01
-#: Default ``eps`` of the reward (SPEC decision 9).
+#: Default ``eps`` of the reward (decision 9).
 REWARD_EPS = 1e-3
 #: Outer radii (m, from a person's centre) of HuNavSim's proxemic bands: intimate below 0.45 m,
 #: personal 0.45-1.2 m, social 1.2-3.6 m (Hall's zones as HuNavSim's evaluator rounds them).
@@ -87,16 +80,6 @@ PERSONAL_BAND = 1.2
 SOCIAL_BAND = 3.6
 #: Radius (m) of ``space_compliance``: the fraction of the path within 0.5 m of a person's centre.
 COMPLIANCE_RADIUS = 0.5
-
-
-def threshold_radius(threshold) -> float | np.ndarray:
-    """Normalised distance ``r = sqrt(-2 ln tau)`` at which ``f_i = tau A`` (2 for
-    :data:`PRIVATE_THRESHOLD`, 3 for :data:`INTERACTION_THRESHOLD`); ``threshold`` in (0, 1)."""
-    t = np.asarray(threshold, dtype=np.float64)
-    if not (np.isfinite(t).all() and (t > 0).all() and (t < 1).all()):
-        raise InvalidInputError(f"threshold must be in (0, 1) (a fraction of the amplitude A), got {threshold!r}")
-    r = np.sqrt(-2.0 * np.log(t))
-    return float(r) if r.ndim == 0 else r
 
 
 @dataclass(frozen=True)
@@ -311,7 +294,7 @@ def normalised_distance(points, people, robot_start, true_model: SocialModel) ->
 def trajectory_normalised_distance(points, people, references, true_model: SocialModel) -> np.ndarray:
     """``r_i`` (T, N) of the robot at ``points`` (T, 2) to people who move: at step ``t`` the people
     ``people[t]`` ((T, N, 7)) and the perception range measured from ``references[t]`` ((T, 2),
-    the floor point under the robot's head then; SPEC decision 14). What the closed loop
+    the floor point under the robot's head then; decision 14). What the closed loop
     (:mod:`torchprox.crowd`) scores its trajectories with; for a fixed scene it equals
     :func:`normalised_distance` one step at a time."""
     pts = as_array("points", points)
@@ -455,7 +438,7 @@ def spl(success: bool, length_m: float, optimal_length_m: float) -> float:
 
 
 def path_length_difference(length_estimated: float, length_optimal: float) -> float:
-    """``dL = L_est - L_opt`` (m; eq. 4.4, SPEC decision 9): the length of the path planned on
+    """``dL = L_est - L_opt`` (m; eq. 4.4, decision 9): the length of the path planned on
     the estimated map minus that of the grid-optimal path on the true map. ``L_est`` may be
     ``inf`` (no path found), ``L_opt`` must be finite."""
     le = as_array("length_estimated", length_estimated)
@@ -469,7 +452,7 @@ def path_length_difference(length_estimated: float, length_optimal: float) -> fl
 
 def reward(interaction_degree: float, unacceptable_degree: float, dl: float, *, k1: float = 1.0, k2: float = 1.0,
            k3: float = 1.0, eps: float = REWARD_EPS) -> float:
-    """``R = k1 ID / (k2 UD + k3 |dL| + eps)`` (eq. 4.4 with SPEC decision 9's ``|dL|`` and
+    """``R = k1 ID / (k2 UD + k3 |dL| + eps)`` (eq. 4.4 with decision 9's ``|dL|`` and
     ``eps``). ``UD`` or ``|dL|`` may be ``inf`` (a failed plan: ``R = 0`` unless its weight is 0);
     a zero weight drops its term."""
     vals = {}
@@ -540,7 +523,7 @@ def evaluate_path(
         path: (P, 2) polyline in metres (numpy or torch), P >= 1.
         people: (N, 7) people (numpy, torch or :class:`~torchprox.social.People`).
         robot_start: (2,) robot position when the map was made (start of the plan or leg): the
-            true model's perception range is measured from it (SPEC decision 14).
+            true model's perception range is measured from it (decision 14).
         true_model: the people's hidden :class:`~torchprox.social.SocialModel` (typically
             ``SocialModel.from_preset("thesis-truth")``).
         step: longest sub-segment ``h`` of the midpoint rule for UD and intrusion lengths (m).

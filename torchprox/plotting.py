@@ -25,9 +25,9 @@ from typing import Any
 
 import torch
 
-from ._io import atomic_write_with
 from .costmap import Grid, social_cost_map
 from .errors import InvalidInputError
+from .io import atomic_write_with
 from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
 
 __all__ = [
@@ -200,8 +200,8 @@ def _mf_figure(entries: Sequence[tuple[SocialFIS, str, str]], title: str):
         if hit:
             label_fis = hit[0]
             break
-    for ax, (var, panel_title, xlabel) in zip(axes.flat, _MF_PANELS):
-        for fis, role, lab in entries:
+    for ax, (var, panel_title, xlabel) in zip(axes.flat, _MF_PANELS, strict=False):
+        for fis, role, _lab in entries:
             st = _MF_STYLES[role]
             x, terms = _mf_universe(fis, var)
             with torch.no_grad():
@@ -309,7 +309,7 @@ def plot_personal_space_panels(model: SocialModel):
     ]
     titles = ["(a) gender (acquaintances, far)", "(b) perception range (women, acquaintances)",
               "(c) relationship (men, far)"]
-    for j, (ax, panel, t) in enumerate(zip(axes, panels, titles)):
+    for j, (ax, panel, t) in enumerate(zip(axes, panels, titles, strict=False)):
         for person, color, label in panel:
             _boundary(ax, model, person, robot, color, f"private boundary: {label}")
         boundaries = ax.get_legend_handles_labels()[0]
@@ -374,7 +374,7 @@ def plot_learning_maps(scenario, initial: SocialModel | None, learned: SocialMod
     from .metrics import social_map_error
 
     plt = _plt()
-    panels = [(m, lab) for m, lab in zip((initial, learned, truth), labels) if m is not None]
+    panels = [(m, lab) for m, lab in zip((initial, learned, truth), labels, strict=False) if m is not None]
     if not panels:
         raise InvalidInputError("plot_learning_maps needs at least one of initial, learned, truth")
     grid = scenario.grid()
@@ -389,7 +389,7 @@ def plot_learning_maps(scenario, initial: SocialModel | None, learned: SocialMod
     fig, axes = plt.subplots(1, n, figsize=(min(4.2 * n + 1.3, 13.5), 4.2 * h / w + 1.3), squeeze=False,
                              layout="constrained")
     arrow = 0.07 * max(grid.extent[1] - grid.extent[0], grid.extent[3] - grid.extent[2])
-    for j, (ax, c, (m, lab)) in enumerate(zip(axes[0], maps, panels)):
+    for j, (ax, c, (_m, lab)) in enumerate(zip(axes[0], maps, panels, strict=False)):
         im = ax.imshow(c.numpy(), origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0, vmax=vmax)
         _draw_obstacles(ax, scenario.obstacles, label=j == 0)
         _draw_people(ax, scenario.people, arrow=arrow, label=j == 0)
@@ -457,7 +457,7 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
     rows, cols = (1, n) if n <= 3 else (2, 2)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 0.5, 3.6 * rows + 0.3), squeeze=False,
                              layout="constrained")
-    for ax, k in zip(axes.flat, present):
+    for ax, k in zip(axes.flat, present, strict=False):
         title, ylabel, log = LEARNING_CURVES[k]
         pts = sorted((float(h["iteration"]), float(h[k])) for h in history if k in h and h[k] is not None)
         xs, ys = [p[0] for p in pts], [p[1] for p in pts]
@@ -588,7 +588,7 @@ def plot_approach(name: str, b_p: float, b_i: float, runs: dict[str, list[float]
     everything = [v for d in runs.values() for v in d] + [b_p, b_i]
     lo, hi = min(everything), max(everything)
     pad = 0.08 * (hi - lo + 1e-9)
-    for j, (ax, (learner, d)) in enumerate(zip(axes[:, 0], runs.items())):
+    for j, (ax, (learner, d)) in enumerate(zip(axes[:, 0], runs.items(), strict=False)):
         first = j == 0
         ax.axhspan(b_p, b_i, color="tab:green", alpha=0.1, lw=0,
                    label="between B_p and B_i (acceptable)" if first else "_nolegend_")

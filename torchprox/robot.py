@@ -1,4 +1,4 @@
-"""The robot: its base footprint and head frame, from a URDF (SPEC decision 14).
+"""The robot: its base footprint and head frame, from a URDF (decision 14).
 
 :class:`RobotModel` reads a URDF with ``pytorch_kinematics.build_chain_from_urdf`` (by default the
 Pepper-sized description shipped as ``torchprox/data/robot.urdf``) and gives what the social model
@@ -20,12 +20,13 @@ is written in torch, so gradients reach the base pose, the head angles and the t
 
 ``pytorch_kinematics`` is imported on first use, not when this module is imported.
 
-Units are SI (SPEC decision 1): metres and radians.
+Units are SI (decision 1): metres and radians.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import threading
@@ -46,6 +47,7 @@ __all__ = [
     "DEFAULT_FACE_HEIGHT",
     "Footprint",
     "RobotModel",
+    "default_robot",
     "default_urdf_path",
     "head_chain",
     "load_chain",
@@ -233,7 +235,7 @@ def _half_extents(geometry, rot: torch.Tensor, link: str) -> torch.Tensor:
 
 
 class RobotModel:
-    """A mobile robot's base footprint and head frame, from a URDF (SPEC decision 14).
+    """A mobile robot's base footprint and head frame, from a URDF (decision 14).
 
     Args:
         urdf: path or URDF text (see :func:`read_urdf`); None loads the shipped Pepper-sized robot
@@ -460,12 +462,12 @@ class RobotModel:
 
     def head_floor_position(self, base_pose, head_angles=None) -> torch.Tensor:
         """Floor point (..., 2) ``[x m, y m]`` under the head frame's origin: the ``robot``
-        argument of :class:`~torchprox.SocialModel` (SPEC decision 14). For Pepper-like heads it
+        argument of :class:`~torchprox.SocialModel` (decision 14). For Pepper-like heads it
         does not depend on the head angles (the origin is on both head axes)."""
         return self.head_pose(base_pose, head_angles)[..., :2, 3]
 
     def start_head_position(self, scenario) -> torch.Tensor:
-        """The floor point under the head frame with the base at a scenario's start (SPEC decision
+        """The floor point under the head frame with the base at a scenario's start (decision
         14): where the perception range of the scenario's first map is measured from.
 
         Args:
@@ -484,7 +486,7 @@ class RobotModel:
 
     def distance_to(self, base_pose, target_xy) -> torch.Tensor:
         """Floor distance (...,) m from the head's floor point (zero head angles) to
-        ``target_xy`` (..., 2) m: the perception range ``r_d`` of SPEC decision 14."""
+        ``target_xy`` (..., 2) m: the perception range ``r_d`` of decision 14."""
         head = self.head_floor_position(base_pose)
         target = self._tensor("target_xy", target_xy, 2, "x m, y m")
         self._lead(base_pose=head.shape[:-1], target_xy=target.shape[:-1])
@@ -521,3 +523,13 @@ class RobotModel:
         lim = self._limits
         return torch.stack([torch.clamp(head_yaw, lim[0, 0], lim[0, 1]),
                             torch.clamp(head_pitch, lim[1, 0], lim[1, 1])], dim=-1)
+
+
+@functools.cache
+def default_robot() -> RobotModel:
+    """The shipped robot (Pepper, :func:`default_urdf_path`) in float64 on the CPU: the robot every
+    function that takes ``robot: RobotModel | None`` uses for None.
+
+    One instance, built once and shared by those callers: read it, do not move it in place
+    (:meth:`RobotModel.to` changes the object); build ``RobotModel()`` for a copy of your own."""
+    return RobotModel(dtype=torch.float64)

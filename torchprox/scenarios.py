@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from ._io import atomic_write_text, read_json
 from .costmap import MAX_GRID_CELLS, Grid, grid_cells
 from .errors import FileFormatError, InvalidInputError
+from .io import atomic_write_text, read_json
 from .metrics import PERSON_RADIUS, ROBOT_RADIUS
 from .social import PEOPLE_COLUMNS, validate_people
 from .validate import brief, finite_real
@@ -232,6 +232,18 @@ class Scenario:
     crowd: CrowdSettings | None = None
 
     def __post_init__(self) -> None:
+        """Check every field, in file order, naming the field of the first problem found."""
+        self._check_labels()
+        w, h = self._check_room()
+        self._check_people(w, h)
+        self._check_task()
+        self._check_obstacles()
+        self._check_walks(w, h)
+        if self.crowd is not None and not isinstance(self.crowd, CrowdSettings):
+            raise InvalidInputError(f"crowd: must be a torchprox.scenarios.CrowdSettings or None, "
+                                    f"got {brief(self.crowd)}")
+
+    def _check_labels(self) -> None:
         if not isinstance(self.name, str) or not 0 < len(self.name) <= MAX_NAME_LENGTH:
             raise InvalidInputError(f"name: must be a non-empty string of at most {MAX_NAME_LENGTH} characters, "
                                     f"got {brief(self.name)}")
@@ -239,6 +251,9 @@ class Scenario:
             raise InvalidInputError(f"description: must be a string, got {brief(self.description)}")
         if self.task not in TASKS:
             raise InvalidInputError(f"task: must be one of {TASKS}, got {brief(self.task)}")
+
+    def _check_room(self) -> tuple[float, float]:
+        """The room's (width, height) m, checked with its resolution and the robot's yaw."""
         w, h = _pair("room", self.room)
         if not (w > 0 and h > 0):
             raise InvalidInputError(f"room: must be a positive (width, height) in metres, got {self.room!r}")
@@ -253,6 +268,10 @@ class Scenario:
                                     "(torchprox.costmap.MAX_GRID_CELLS)")
         if finite_real(self.yaw) is None:
             raise InvalidInputError(f"robot.yaw: must be a finite angle in rad, got {brief(self.yaw)}")
+        return w, h
+
+    def _check_people(self, w: float, h: float) -> None:
+        """The people, inside the room, and the robot's start and goal clear of their bodies."""
         if not isinstance(self.people, torch.Tensor) or self.people.dim() != 2:
             raise InvalidInputError(f"people: must be an (N, 7) tensor, got {brief(self.people)}")
         if len(self.people) > MAX_PEOPLE:
@@ -277,12 +296,16 @@ class Scenario:
                         f"{label}: ({px:g}, {py:g}) m is {d:.3g} m from the centre of people[{i}]: the robot (radius "
                         f"{ROBOT_RADIUS} m) would stand inside their body (radius {PERSON_RADIUS} m); keep it at "
                         f"least {MIN_CLEARANCE:g} m away (torchprox.scenarios.MIN_CLEARANCE)")
+
+    def _check_task(self) -> None:
         if self.task == "cross" and self.goal is None:
             raise InvalidInputError("robot.goal: a 'cross' scenario needs a goal")
         if self.task == "visit" and len(self.people) == 0:
             raise InvalidInputError("people: a 'visit' scenario needs at least one person to visit")
         if self.task == "approach" and len(self.people) != 1:
             raise InvalidInputError(f"people: an 'approach' scenario has exactly one person, got {len(self.people)}")
+
+    def _check_obstacles(self) -> None:
         if len(self.obstacles) > MAX_OBSTACLES:
             raise InvalidInputError(f"obstacles: {len(self.obstacles)} boxes, more than the {MAX_OBSTACLES:,}-box "
                                     "limit (torchprox.scenarios.MAX_OBSTACLES)")
@@ -292,6 +315,8 @@ class Scenario:
             (x0, y0), (x1, y1) = _pair(f"obstacles[{i}].min", box[0]), _pair(f"obstacles[{i}].max", box[1])
             if not (x1 > x0 and y1 > y0):
                 raise InvalidInputError(f"obstacles[{i}]: obstacle box must have max > min, got {box!r}")
+
+    def _check_walks(self, w: float, h: float) -> None:
         if not isinstance(self.walks, tuple):
             raise InvalidInputError(f"walks: must be a tuple with one Walk or None per person, "
                                     f"got {brief(self.walks)}")
@@ -315,9 +340,6 @@ class Scenario:
                 if not walk.waypoints and not float(torch.linalg.vector_norm(self.people[i, 2:4])) > 0:
                     raise InvalidInputError(f"people[{i}]: a walk without waypoints walks on along the person's "
                                             "velocity (vx, vy), which is zero: give waypoints or a velocity")
-        if self.crowd is not None and not isinstance(self.crowd, CrowdSettings):
-            raise InvalidInputError(f"crowd: must be a torchprox.scenarios.CrowdSettings or None, "
-                                    f"got {brief(self.crowd)}")
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -372,7 +394,7 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The file-format document (``docs/scenarios.md``): version 2 when :attr:`walking`, else
         version 1 (the same document as before version 2 existed)."""
-        people = [dict(zip(PEOPLE_COLUMNS, map(float, row))) for row in self.people.tolist()]
+        people = [dict(zip(PEOPLE_COLUMNS, map(float, row), strict=False)) for row in self.people.tolist()]
         for i, walk in enumerate(self.walks):
             if walk is not None:
                 people[i].update(walk.to_dict())
@@ -540,7 +562,7 @@ def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """A built-in scenario by name (see :data:`BUILTIN_SCENARIOS`) or a scenario file
-    (``docs/scenarios.md``), read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON
+    (``docs/scenarios.md``), read strictly (:func:`torchprox.io.read_json`: UTF-8, standard JSON
     without ``NaN``/``Infinity``, at most 64 MiB) and checked field by field
     (:meth:`Scenario.from_dict`).
 
@@ -628,7 +650,7 @@ def _approach() -> Scenario:
 
 
 def _learning() -> Scenario:
-    # SPEC: relationships near 0, 0.3, 0.5, 0.8, 1; both genders; near (< 3 m) and far from the
+    # By design: relationships near 0, 0.3, 0.5, 0.8, 1; both genders; near (< 3 m) and far from the
     # start; met at oblique angles (headings about 45-60 deg off the line from the robot)
     spots = [(2.6, 2.4, 0.0, 0.0), (4.6, 1.4, 1.0, 0.3), (7.2, 2.6, 0.0, 0.5), (3.4, 5.6, 1.0, 0.8),
              (7.0, 6.0, 0.0, 1.0)]

@@ -1,6 +1,6 @@
 """The fuzzy social model of thesis ch. 3: ``SocialFIS`` (§3.3.3) and ``SocialModel`` (§3.2-3.3).
 
-Units are SI (SPEC decision 1): metres, seconds, radians. Costs are dimensionless, with the
+Units are SI (decision 1): metres, seconds, radians. Costs are dimensionless, with the
 amplitude ``A`` at a lone person's centre.
 """
 
@@ -12,6 +12,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, cast
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils import parametrize
@@ -26,6 +27,7 @@ __all__ = [
     "HALL_INTIMATE",
     "HALL_PERSONAL",
     "HALL_SOCIAL",
+    "INTERACTION_THRESHOLD",
     "PEOPLE_COLUMNS",
     "PRESETS",
     "PRIVATE_THRESHOLD",
@@ -35,6 +37,7 @@ __all__ = [
     "SocialFIS",
     "SocialModel",
     "private_boundary",
+    "threshold_radius",
 ]
 
 #: Hall's zone borders (thesis §2.1.1), metres from a person's centre.
@@ -46,6 +49,22 @@ HALL_SOCIAL = 3.70
 #: boundary ``B_p`` is where a person's true cost falls to ``PRIVATE_THRESHOLD * A``. With
 #: ``exp(-2)`` it lies at two standard deviations along each axis (:func:`private_boundary`).
 PRIVATE_THRESHOLD = math.exp(-2.0)
+
+#: Quality-interaction threshold ``tau_i`` as a fraction of the amplitude ``A``: the interaction
+#: boundary ``B_i`` is where a person's own true cost falls to ``tau_i A``, three spreads out
+#: (``sqrt(-2 ln tau_i) = 3``), outside the private boundary ``B_p`` (two spreads, ``tau_p``).
+INTERACTION_THRESHOLD = math.exp(-4.5)
+
+
+def threshold_radius(threshold) -> float | np.ndarray:
+    """Normalised distance ``r = sqrt(-2 ln tau)`` at which ``f_i = tau A`` (2 for
+    :data:`PRIVATE_THRESHOLD`, 3 for :data:`INTERACTION_THRESHOLD`); ``threshold`` in (0, 1)."""
+    t = np.asarray(threshold, dtype=np.float64)
+    if not (np.isfinite(t).all() and (t > 0).all() and (t < 1).all()):
+        raise InvalidInputError(f"threshold must be in (0, 1) (a fraction of the amplitude A), got {threshold!r}")
+    r = np.sqrt(-2.0 * np.log(t))
+    return float(r) if r.ndim == 0 else r
+
 
 #: Documented upper end of the ``distance`` input's range in FLL/FCL exports (metres). The model
 #: itself takes any non-negative distance; fuzzylite does not lock inputs to their range either.
@@ -81,13 +100,13 @@ TABLE_3_1: tuple[Rule, ...] = tuple(
     ]
 )
 
-# Output sets (SPEC decision 5): each mean is the lateral spread whose private boundary
+# Output sets (decision 5): each mean is the lateral spread whose private boundary
 # (2 sigma, PRIVATE_THRESHOLD) lands on the Hall-derived distance named beside it.
 _OUTPUT_BOUNDARIES = {"NPA": HALL_INTIMATE, "FPA": 0.85, "SA": HALL_PERSONAL, "PA": 2.0}
 _OUTPUT_SD = 0.06
 _OUTPUT_RANGE = (0.0, 1.5)
 
-#: Preset relationship means (Fam, Acq, Str) and sd (SPEC decision 7, thesis §4.3.1).
+#: Preset relationship means (Fam, Acq, Str) and sd (decision 7, thesis §4.3.1).
 PRESETS: dict[str, dict[str, Any]] = {
     "thesis-initial": {"relationship_means": (0.0, 0.5, 1.0), "relationship_sd": 0.15},
     "thesis-truth": {"relationship_means": (0.1, 0.3, 0.8), "relationship_sd": 0.15},
@@ -104,10 +123,11 @@ def _default_terms(relationship_means=PRESETS["thesis-initial"]["relationship_me
                    relationship_sd=PRESETS["thesis-initial"]["relationship_sd"]):
     f64 = torch.float64  # cast to the FIS dtype once, after construction
     gender = {"M": SigmoidMF(0.5, -10.0, dtype=f64), "Fe": SigmoidMF(0.5, 10.0, dtype=f64)}
-    # SPEC decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.
+    # decision 1: the thesis' c = 300 cm, a = +-0.35 /cm, in metres.
     distance = {"Near": SigmoidMF(3.0, -35.0, dtype=f64), "Far": SigmoidMF(3.0, 35.0, dtype=f64)}
     relationship = {
-        n: GaussianMF(m, relationship_sd, dtype=f64) for n, m in zip(("Fam", "Acq", "Str"), relationship_means)
+        n: GaussianMF(m, relationship_sd, dtype=f64)
+        for n, m in zip(("Fam", "Acq", "Str"), relationship_means, strict=False)
     }
     spread = {
         n: GaussianMF(private_boundary_inverse(b), _OUTPUT_SD, dtype=f64) for n, b in _OUTPUT_BOUNDARIES.items()
@@ -126,7 +146,7 @@ _DIRECTION = {-1.0: "falling", 1.0: "rising"}
 class SocialFIS(MamdaniFIS):
     """The Mamdani FIS of thesis §3.3.3: lateral spread ``sigma_s`` (m) from social factors.
 
-    Inputs (SPEC decision 6, eqs. 3.7-3.9):
+    Inputs (decision 6, eqs. 3.7-3.9):
         ``gender`` r_g in [0, 1] (0 male, 1 female, or P(female)); sigmoid sets M (falling) and
         Fe (rising) at 0.5. ``distance`` r_d >= 0 m, the perception range (decision 14); sigmoid
         sets Near (falling) and Far (rising) at 3 m, steepness 35 /m (decision 1).
@@ -208,7 +228,7 @@ class SocialFIS(MamdaniFIS):
 
     @classmethod
     def from_preset(cls, name: str, **kwargs: Any) -> SocialFIS:
-        """``"thesis-initial"`` or ``"thesis-truth"`` (SPEC decision 7); kwargs go to ``__init__``."""
+        """``"thesis-initial"`` or ``"thesis-truth"`` (decision 7); kwargs go to ``__init__``."""
         p = _check_preset(name)
         _, _, rel, _ = _default_terms(p["relationship_means"], p["relationship_sd"])
         return cls(relationship=rel, **kwargs)
@@ -313,7 +333,7 @@ class PersonTerms(NamedTuple):
     ``k_*`` are the exponent coefficients ``1 / (2 sigma^2)`` (1/m^2): person i's own cost at a
     point ``front`` m ahead of them along their heading and ``side`` m to their left is
     ``A exp(-(k_f front^2 + k_lat side^2))`` with ``k_f = k_front`` where ``front > 0``, else
-    ``k_back`` (eqs. 3.2-3.4, SPEC decision 3).
+    ``k_back`` (eqs. 3.2-3.4, decision 3).
 
     A NamedTuple, so that ``torch.compile`` and the ONNX export trace through it; fields are read
     by name (``terms.sigma_s``) and replaced with ``terms._replace(sigma_s=..., k_lat=...)``.
@@ -374,7 +394,7 @@ class SocialModel(nn.Module):
 
     For person i at ``(x_i, y_i)`` with heading ``theta_i`` and speed ``v_i = |(vx, vy)|``
     (eq. 3.5), a point at offset ``d`` and bearing ``theta`` costs
-    ``f_i = A exp(-(beta_fr + beta_la))`` (eq. 3.2, sum per SPEC decision 2) with
+    ``f_i = A exp(-(beta_fr + beta_la))`` (eq. 3.2, sum per decision 2) with
     ``beta_fr = (d cos(theta - theta_i))^2 / (2 sigma_f^2)`` (eq. 3.3) and
     ``beta_la = (d sin(theta - theta_i))^2 / (2 sigma_s^2)`` (eqs. 3.4, 3.11);
     ``sigma_f = sigma_f0 (1 + f_f v_i)`` in front, ``sigma_f0`` behind (eq. 3.6, decision 3);
@@ -470,7 +490,7 @@ class SocialModel(nn.Module):
     def from_preset(
         cls, name: str, *, resolution: int = 1000, method: str = "sorted", dtype=None, device=None, **kwargs: Any
     ) -> SocialModel:
-        """A model with the :class:`SocialFIS` of a preset (SPEC decision 7, thesis §4.3.1).
+        """A model with the :class:`SocialFIS` of a preset (decision 7, thesis §4.3.1).
 
         Args:
             name: ``"thesis-initial"`` or ``"thesis-truth"``: the same model but for the
@@ -527,7 +547,7 @@ class SocialModel(nn.Module):
         Args:
             people: (..., N, 7) people (:meth:`check_people`).
             robot: (..., 2) floor point (x, y) m of the robot's head frame, from which each
-                person's perception range ``r_d`` is measured (SPEC decision 14).
+                person's perception range ``r_d`` is measured (decision 14).
 
         Returns:
             :class:`PersonTerms`, every field (..., N): position, heading cosine and sine,

@@ -274,7 +274,7 @@ def broadcast(names: tuple[str, ...], *tensors: torch.Tensor) -> list[torch.Tens
     try:
         return list(torch.broadcast_tensors(*tensors))
     except RuntimeError:
-        shapes = ", ".join(f"{n}{tuple(t.shape)}" for n, t in zip(names, tensors))
+        shapes = ", ".join(f"{n}{tuple(t.shape)}" for n, t in zip(names, tensors, strict=False))
         raise InvalidInputError(f"shapes do not broadcast: {shapes}") from None
 
 

@@ -1,28 +1,19 @@
-"""Learners on top of :mod:`torchprox` (thesis ch. 4).
+"""Learners and runs on top of :mod:`torchprox` (thesis ch. 4 and 5).
 
-This package depends on torchprox's public names only, never the reverse:
+This package depends on torchprox's public names only, never the reverse, and within it runs
+import learners, never the other way:
 
-* :mod:`trainers.learner`: the learner protocol (:class:`Learner`) and the registry of learners
-  by name (:data:`LEARNERS`), which every command reads;
-* :mod:`trainers.config`: the learners' settings (TorchRL-free);
-* :mod:`trainers.env`: the tuning problem as a TorchRL environment (``TuningEnv``);
-* :mod:`trainers.tabular`: tabular Q-learning and R-learning (Algorithms 4, 5);
-* :mod:`trainers.deep`: DQN and actor-critic built from TorchRL (Algorithms 7, 6);
-* :mod:`trainers.gradient`: the maximum-likelihood fit of people's answers (the default learner);
-* :mod:`trainers.oracle`: gradient descent on a surrogate that reads the hidden model (a
-  white-box upper bound, impossible with real people);
-* :mod:`trainers.approach_study`: the approach study (thesis §5.2), ``torchprox approach``;
-* :mod:`trainers.run`: one learning run as ``torchprox learn`` runs it (TensorBoard,
-  checkpoints, resume);
-* :mod:`trainers.compare`: every learner on the same people over seeds and noise levels,
-  ``torchprox compare`` (and Table 4.1 in the thesis' protocol);
-* :mod:`trainers.fit`: a model from a feedback log alone, ``torchprox fit``;
-* :mod:`trainers.survey`: a simulated data collection, ``torchprox survey``.
+* :mod:`trainers.learners`: the learners and their registry :data:`LEARNERS` (tabular Q and R,
+  TorchRL DQN and actor-critic, the gradient learner, the labelled oracle, the approach study's
+  gradient learner), their settings and the TorchRL environment;
+* :mod:`trainers.runs`: what the commands run (``learn``, ``compare``, ``fit``, ``survey``,
+  ``approach``, ``crowd``), the one output-folder protocol, workers and interrupts;
+* :mod:`trainers.cli`: the ``torchprox`` command line, above both.
 
 Every learner is given a feedback source (:mod:`torchprox.feedback`) and never the people's
-hidden model (SPEC decision 19, docs/model.md §6).
+hidden model (decision 19, docs/decisions.md).
 """
 
-from .learner import LEARNERS, Learner
+from trainers.learners import LEARNERS, Learner
 
 __all__ = ["LEARNERS", "Learner"]

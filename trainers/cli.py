@@ -3,8 +3,8 @@
 It sits above both layers: the model and planning commands (``render``, ``plan``, ``scenarios``,
 ``export``) use :mod:`torchprox`, the learning ones (``learn``, ``compare``, ``approach``) use
 :mod:`trainers`. Defaults and help of the learning commands are read from their config dataclasses
-and function signatures (:class:`~trainers.run.LearnConfig`, :mod:`trainers.config`,
-:func:`~trainers.compare.compare`, :func:`~trainers.approach_study.run_approach_study`) and the learner
+and function signatures (:class:`~trainers.runs.learn.LearnConfig`, :mod:`trainers.learners.config`,
+:func:`~trainers.runs.compare.compare`, :func:`~trainers.runs.approach_study.run_approach_study`) and the learner
 names from :data:`trainers.LEARNERS`, so they cannot drift. Nothing here imports TorchRL until a
 command needs it, so ``torchprox --help`` stays quick.
 """
@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from torchprox.errors import InvalidInputError
+from torchprox.planning import PLANNERS
 
 __all__ = ["main"]
 
@@ -103,8 +104,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
     import torch
 
-    from torchprox import atomic_write_text
     from torchprox.export import load_model
+    from torchprox.io import atomic_write_text
     from torchprox.planning.tasks import plan_scenario
     from torchprox.plotting import plot_plan, save_figure
     from torchprox.robot import RobotModel
@@ -165,7 +166,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_learn(args: argparse.Namespace) -> int:
     import json
 
-    from .run import LearnConfig, learn, quiet_torchrl
+    from trainers.runs.learn import LearnConfig, learn, quiet_torchrl
 
     quiet_torchrl()
     options = {}
@@ -219,8 +220,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare
-    from .run import quiet_torchrl
+    from trainers.runs.compare import compare
+    from trainers.runs.learn import quiet_torchrl
 
     quiet_torchrl()
     result = compare(trainers=[t for t in args.trainers.split(",") if t], seeds=args.seeds,
@@ -244,7 +245,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_crowd(args: argparse.Namespace) -> int:
-    from .crowd import run_crowd
+    from trainers.runs.crowd_episodes import run_crowd
 
     result = run_crowd(scenario=args.scenario, models=tuple(m for m in args.models.split(",") if m),
                        episodes=args.episodes, seed=args.seed, out=args.out, planner=args.planner,
@@ -296,10 +297,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_approach(args: argparse.Namespace) -> int:
-    from torchprox.participants import PARTICIPANTS, load_participants
-
-    from .approach_study import run_approach_study, settle_table
-    from .run import quiet_torchrl
+    from torchprox.feedback.participants import PARTICIPANTS, load_participants
+    from trainers.runs.approach_study import run_approach_study, settle_table
+    from trainers.runs.learn import quiet_torchrl
 
     quiet_torchrl()
     participants = PARTICIPANTS if args.participants is None else load_participants(args.participants)
@@ -317,7 +317,7 @@ def _cmd_approach(args: argparse.Namespace) -> int:
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
-    from .fit import fit_log
+    from trainers.runs.fit import fit_log
 
     summary = fit_log(args.log, args.out, parameters=args.parameters, base=args.base, steps=args.steps,
                       overwrite=args.overwrite, progress=not args.no_progress)
@@ -339,7 +339,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 
 def _cmd_survey(args: argparse.Namespace) -> int:
-    from .survey import FEEDBACK, SURVEY, run_survey
+    from trainers.runs.survey import FEEDBACK, SURVEY, run_survey
 
     defaults = _defaults(run_survey)
     if args.noise_free and (args.noise != defaults["noise"] or args.flip != defaults["flip"]):
@@ -364,13 +364,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     from torchprox import __version__
     from torchprox.social import PRESETS, SocialModel
-
-    from .approach_study import run_approach_study
-    from .compare import compare
-    from .config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
-    from .crowd import run_crowd
-    from .learner import LEARNERS, READS_HIDDEN_MODEL, config_class
-    from .run import LearnConfig
+    from trainers.learners.base import LEARNERS, READS_HIDDEN_MODEL, config_class
+    from trainers.learners.config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
+    from trainers.runs.approach_study import run_approach_study
+    from trainers.runs.compare import compare
+    from trainers.runs.crowd_episodes import run_crowd
+    from trainers.runs.learn import LearnConfig
 
     parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
                                      "for human-aware navigation.")
@@ -449,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "figures (LearnConfig.figures: a batch run's matplotlib time, about 8 s)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting: a field of "
                    + "; ".join(f"{cls} for {', '.join(names)}" for cls, names in configs.items())
-                   + " (trainers.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "
+                   + " (trainers.learners.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "
                    "--set exploration=boltzmann; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
@@ -501,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: %(default)s)")
     p.add_argument("--seed", type=_int_at_least(0), default=crowd["seed"], help="the first episode's seed; episode "
                    "e has seed SEED + e for every model (default: %(default)s)")
-    p.add_argument("--planner", choices=("grid", "trrt"), default=crowd["planner"], help="(default: %(default)s)")
+    p.add_argument("--planner", choices=tuple(PLANNERS), default=crowd["planner"], help="(default: %(default)s)")
     p.add_argument("--out", default=crowd["out"], metavar="DIR", help="(default: %(default)s)")
     p.add_argument("--workers", type=_int_at_least(1), default=crowd["workers"], help="processes (default: "
                    "%(default)s)")
@@ -515,11 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
     study: dict[str, Any] = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
-                       "each participant, hears 'too close', 'comfortable' or 'too far', updates its model of that "
+                       "each participant, hears too_close, comfortable or too_far, updates its model of that "
                        "person and approaches again. Writes DIR/approach.json, DIR/NAME.png per participant and "
                        "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
-                   '"relationship", "B_p", "B_i"}, ...]} (default: the five documented in torchprox.participants)')
+                   '"relationship", "B_p", "B_i"}, ...]} (default: the five built-in participants)')
     p.add_argument("--trainer", nargs="+", default=list(study["learners"]),
                    choices=[n for n in learners if n not in READS_HIDDEN_MODEL],
                    help="one or more learners; the first fills approach.json's top-level distances "
@@ -535,8 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "participants, trials and seed): finished learner runs are kept")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_approach)
-    from .fit import PARAMETERS, fit_log
-    from .survey import run_survey
+    from trainers.runs.fit import PARAMETERS, fit_log
+    from trainers.runs.survey import run_survey
 
     fit_defaults: dict[str, Any] = _defaults(fit_log)
     p = sub.add_parser("fit", help="learn a model from a feedback log alone (no simulation, no hidden model)",

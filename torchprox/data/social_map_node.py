@@ -24,7 +24,7 @@ names of STEM ``model``):
         heading (rad), gender (0 man .. 1 woman), relationship (0 family .. 1 stranger).
     map_topic: where the OccupancyGrid goes (the social layer's ``map_topic``).
     head_frame, map_frame: TF frames; the perception range is measured from the head frame's
-        floor point (torchprox SPEC decision 14).
+        floor point (torchprox decision 14).
     amplitude: the model's cost that maps to costmap_2d's 252.
     publish_rate_hz: how often to publish (Hz).
 

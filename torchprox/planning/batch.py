@@ -238,7 +238,7 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         edge_max = seg.max_cost(rows, near, q_new)
         c_i = node_cost[rows, k]
         c_j = seg.at(rows, q_new[:, 0], q_new[:, 1])
-        # transitionTest (Algorithm 2 with SPEC decision 11)
+        # transitionTest (Algorithm 2 with decision 11)
         go = np.isfinite(edge_max) & ~(c_j > c_max) & ~(edge_max > np.maximum(c_max, c_i))
         rows, k, d, q_new, c_i, c_j = rows[go], k[go], d[go], q_new[go], c_i[go], c_j[go]
         uphill = c_j > c_i

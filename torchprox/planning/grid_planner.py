@@ -3,7 +3,7 @@
 :func:`plan_grid` returns the polyline of cell centres (with the exact start and goal as its end
 points) that minimises ``J = L + w * integral c ds`` (:func:`~torchprox.planning.objective.objective`)
 among all polylines whose segments are the graph's moves. It is the reference ``L_opt`` of the
-reward's ``dL`` (SPEC decision 9) and the yardstick any sampling planner (T-RRT) is compared with.
+reward's ``dL`` (decision 9) and the yardstick any sampling planner (T-RRT) is compared with.
 
 Graph
     Nodes are the grid's cells (node ``row * W + col``); lethal cells (``cost == inf``) have no

@@ -114,7 +114,7 @@ def objective(path, cost, grid: Grid, cost_weight: float = DEFAULT_COST_WEIGHT) 
 
 def inflate_obstacles(occupancy, grid: Grid, radius: float, *, walls: bool = True) -> np.ndarray:
     """(H, W) bool lethal cells of a disc-shaped robot body of ``radius`` metres (the footprint's
-    circumscribed radius) among the obstacles ``occupancy`` (H, W) on ``grid`` (SPEC decision 16).
+    circumscribed radius) among the obstacles ``occupancy`` (H, W) on ``grid`` (decision 16).
 
     Cells are squares, and an occupied cell is the whole of its square. A cell is lethal when it is
     occupied, or when its square comes closer than ``radius`` to an occupied cell's square, or

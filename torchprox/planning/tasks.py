@@ -3,9 +3,9 @@ true model (thesis §3.4 cross the room, §4.3 visit everyone, §5.2 approach on
 
 For every leg (the whole path for ``cross``; one leg per person for ``visit`` and ``approach``)
 the estimated social map is made with the perception range measured from the leg's start, at
-the floor point under the robot's head frame (SPEC decision 14), merged with the static map
+the floor point under the robot's head frame (decision 14), merged with the static map
 whose obstacles, and the room's walls, are inflated by the robot footprint's circumscribed
-radius (:func:`lethal_cells`, SPEC decision 16: no path, pose or reference path puts the body
+radius (:func:`lethal_cells`, decision 16: no path, pose or reference path puts the body
 outside the room or into an obstacle). T-RRT plans the
 leg; the grid-optimal planner plans the same leg on the same map and objective (the quality
 bar); the grid-optimal planner on the *true* map, through approach poses chosen from the true
@@ -60,7 +60,8 @@ from ..social import PRIVATE_THRESHOLD, SocialModel
 from ..validate import check_choice, check_instance, check_int, check_number
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
-from .trrt import TRRTConfig, TRRTResult, plan_trrt
+from .planners import PLANNERS, Planner
+from .trrt import TRRTConfig, TRRTResult
 
 __all__ = [
     "APPROACH_RADIUS",
@@ -86,7 +87,7 @@ __all__ = [
 #: Normalised distance ``r`` of an approach pose (between B_p at 2 and B_i at 3).
 APPROACH_RADIUS = 2.5
 #: Half-angle (rad) of the cone in front of a person, about their heading, where approach poses
-#: are looked for first: 75 degrees (module docstring). :func:`~torchprox.tuning.approach_errors`
+#: are looked for first: 75 degrees (module docstring). :func:`~torchprox.feedback.tuning.approach_errors`
 #: clips its bearings to it.
 FRONT_CONE = math.radians(75.0)
 
@@ -217,7 +218,7 @@ def _json_safe(x):
 
 
 def lethal_cells(scenario: Scenario, robot=None) -> np.ndarray:
-    """(H, W) bool cells of ``scenario.grid()`` where the robot's base may not stand (SPEC decision
+    """(H, W) bool cells of ``scenario.grid()`` where the robot's base may not stand (decision
     16): :func:`~torchprox.planning.objective.inflate_obstacles` of the cells the obstacle boxes
     and the space beyond the room overlap (:meth:`~torchprox.scenarios.Scenario.occupancy` with
     ``cover=True``), with the walls, by the footprint's circumscribed radius. Every point of a free
@@ -228,10 +229,10 @@ def lethal_cells(scenario: Scenario, robot=None) -> np.ndarray:
         scenario: the :class:`~torchprox.scenarios.Scenario`.
         robot: the :class:`~torchprox.robot.RobotModel` (default: the shipped robot).
     """
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     check_instance("scenario", scenario, Scenario)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     return inflate_obstacles(scenario.occupancy(cover=True), scenario.grid(),
                              float(robot.footprint().circumscribed_radius), walls=True)
 
@@ -250,12 +251,12 @@ def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=
     social cost (default ``thesis-initial``) with the perception range measured from the floor
     point under the head frame (decision 14), ``inf`` in the obstacles inflated by the robot
     footprint's circumscribed radius. The first leg of :func:`plan_scenario` plans on this map."""
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
     check_instance("model", model, SocialModel)
     check_instance("scenario", scenario, Scenario)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     inflated = lethal_cells(scenario, robot)
     if position is None and yaw is None:
         head = robot.start_head_position(scenario)
@@ -274,7 +275,7 @@ def approach_pose(model: SocialModel, scenario: Scenario, person: int, head, mer
         scenario: the :class:`~torchprox.scenarios.Scenario`; ``person`` indexes its people.
         person: index of the person to approach.
         head: (2,) floor point (x, y) m of the robot's head frame, where the perception range is
-            measured from (SPEC decision 14).
+            measured from (decision 14).
         merged: (H, W) the estimated merged map the robot plans on (:func:`planning_map`).
         robot_xy: (x, y) m of the robot's base: the nearest free candidate wins.
 
@@ -403,13 +404,13 @@ def approach_stops(scenario: Scenario, model: SocialModel, *, robot=None) -> lis
     Raises:
         InvalidInputError: a ``cross`` scenario (it has nobody to approach), or a bad argument.
     """
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     check_instance("scenario", scenario, Scenario)
     check_instance("model", model, SocialModel)
     if scenario.task == "cross":
         raise InvalidInputError("a 'cross' scenario approaches nobody: approach_stops needs a visit or approach task")
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     inflated = lethal_cells(scenario, robot)
     out = []
     for start, goal, _, person, _ in _legs(model, scenario, robot, inflated, _visit_order(scenario, scenario.start),
@@ -456,7 +457,7 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
         ``(outcome, scored)``: the :class:`PlanOutcome`, and for each leg that was planned its
         ``(path (P, 2) m, head floor point (2,) m at the leg's start)``, what :func:`score_plan`
         scores the same plan against another truth with (a simulated person's noisy trial)."""
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     model = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if model is None else model
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
@@ -464,13 +465,14 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     check_instance("truth", truth, SocialModel)
     check_int("seed", seed)
     check_instance("scenario", scenario, Scenario)
-    check_choice("planner", planner, ("trrt", "grid"))
+    check_choice("planner", planner, tuple(PLANNERS))
+    chosen = PLANNERS[planner]
     if true_optimal_length_m is not None:
         true_optimal_length_m = check_number("true_optimal_length_m", true_optimal_length_m, lo=0.0, finite=False,
                                              what="a length >= 0 (m; inf: the truth leaves no plan)")
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     grid = scenario.grid()
     occupancy = scenario.occupancy(cover=True, beyond_room=False)  # the boxes alone: the failure's words
     radius = float(robot.footprint().circumscribed_radius)
@@ -505,19 +507,21 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
             optimal_cost += math.inf
             t_leg = time.perf_counter()
             continue
-        failure = _blocked(merged, grid, occupancy, radius, start, goal, planner, config)
+        failure = _blocked(merged, grid, occupancy, radius, start, goal, chosen, config)
         ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight) if _inside(grid, start, goal) else \
             GridPlanResult(np.empty((0, 2)), False, math.inf, math.inf, 0.0)
         res = None
         if failure is None:  # the same calls, in the same order, as before failures were reported
-            res = plan_trrt(merged, grid, start, goal, config=config, seed=rng) if planner == "trrt" else ref
+            # a deterministic planner plans what the reference (the grid optimum of this map) is
+            res = chosen.plan(merged, grid, start, goal, config=config, seed=rng, cost_weight=cost_weight) \
+                if chosen.seeded else ref
             if not res.success:
-                failure = _why(merged, grid, radius, start, goal, planner, config, res)
+                failure = _why(merged, grid, radius, start, goal, chosen, config, res)
         ok = res is not None and bool(res.success)
         waypoints.append(goal)
         legs.append({"start": list(start), "goal": list(goal), "person": person, "success": ok,
                      "cost": res.objective if res is not None and ok else None, "optimal_cost": ref.objective,
-                     "iterations": res.iterations if planner == "trrt" and isinstance(res, TRRTResult) else None,
+                     "iterations": res.iterations if isinstance(res, TRRTResult) else None,
                      "seconds": res.seconds if res is not None else 0.0, "failure_kind": None, "failure_reason": None})
         if failure is not None:
             failures.append((failure[0], f"{failure[0]}: {where}: {failure[1]}"))
@@ -609,12 +613,12 @@ def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *,
     Returns:
         The length in metres; ``inf`` when the truth leaves a person no approach pose.
     """
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     check_instance("scenario", scenario, Scenario)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
     check_instance("truth", truth, SocialModel)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     return _true_length(scenario, truth, robot, lethal_cells(scenario, robot), _visit_order(scenario, scenario.start),
                         float(cost_weight))
 
@@ -650,11 +654,11 @@ def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialMo
     """
     import dataclasses
 
-    from ..robot import RobotModel
+    from ..robot import default_robot
 
     check_instance("truth", truth, SocialModel)
     check_instance("scenario", scenario, Scenario)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     inflated = lethal_cells(scenario, robot)
     order = _visit_order(scenario, scenario.start)
     score = _score(scenario, scored, truth, robot, inflated, order, float(cost_weight))
@@ -669,11 +673,11 @@ def _inside(grid, *points) -> bool:
     return all(bool(cell_of(np.asarray(p, dtype=np.float64), grid)[2]) for p in points)
 
 
-def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, start, goal, planner: str,
+def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, start, goal, planner: Planner,
              config: TRRTConfig) -> tuple[str, str] | None:
     """(kind, details) when the leg cannot be planned at all: its start or goal in collision
     (lethal on ``merged``: an obstacle inflated by ``radius`` m, or off the grid), or, for
-    T-RRT, a goal costing more than ``c_max``; else None. The conditions under which
+    a cost-bounded planner (T-RRT), a goal costing more than ``c_max``; else None. The conditions under which
     :func:`plan_trrt` would raise (and :func:`plan_grid` fail) on the leg."""
     for kind, label, p in ((START_IN_COLLISION, "start", start), (GOAL_IN_COLLISION, "goal", goal)):
         row, col, inside = cell_of(np.asarray(p, dtype=np.float64), grid)
@@ -683,9 +687,9 @@ def _blocked(merged: np.ndarray, grid, occupancy: np.ndarray, radius: float, sta
                           f"y in [{y_min:g}, {y_max:g}) m)")
         if not math.isfinite(float(merged[row, col])):
             return kind, f"the {label} {_xy(p)} lies {_what_blocks(occupancy, grid, radius, int(row), int(col))}"
-    if planner == "trrt":
+    if planner.cost_bounded:
         c_goal = float(cost_at(merged, grid, np.asarray(goal, dtype=np.float64)))
-        if c_goal > config.c_max:
+        if c_goal > planner.max_cost(config):
             return NO_PATH_UNDER_C_MAX, (f"the goal {_xy(goal)} itself costs {c_goal:.3g} > c_max = "
                                          f"{config.c_max:g} (TRRTConfig.c_max)")
     return None
@@ -704,7 +708,7 @@ def _what_blocks(occupancy: np.ndarray, grid, radius: float, row: int, col: int)
             f"fits there")
 
 
-def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: str, config: TRRTConfig,
+def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: Planner, config: TRRTConfig,
          res) -> tuple[str, str]:
     """(kind, details) of a planner's failure on a leg whose start and goal are free (module
     docstring, Failures): 4-connected components of the finite cells, then of the cells costing
@@ -715,7 +719,7 @@ def _why(merged: np.ndarray, grid, radius: float, start, goal, planner: str, con
     sr, sc, gr, gc = int(r0), int(c0), int(r1), int(c1)
     finite = np.isfinite(merged)
     labels, _ = ndimage.label(finite)
-    if planner != "trrt" or labels[sr, sc] != labels[gr, gc]:
+    if not planner.cost_bounded or labels[sr, sc] != labels[gr, gc]:
         return NO_COLLISION_FREE_PATH, (f"the obstacles, inflated by the robot footprint's circumscribed radius "
                                         f"({radius:.2f} m), separate the start {_xy(start)} from the goal {_xy(goal)}")
     c_max = float(config.c_max)

@@ -8,8 +8,8 @@ Algorithm 3 the refinement control (at most about ``rho_T`` of the nodes refine 
 
 Decisions (each in full, with its reasons, in ``docs/trrt.md``):
 
-* the new node's cost and its edge's cells are tested against ``c_max`` (SPEC decision 11);
-* ``T`` never falls below ``temperature_floor`` (SPEC decision 11);
+* the new node's cost and its edge's cells are tested against ``c_max`` (decision 11);
+* ``T`` never falls below ``temperature_floor`` (decision 11);
 * costs are compared raw, in cost units, as in the thesis (``cost_per_metre``: the slope form);
 * edges are checked exactly on the grid (:class:`Segments`), stricter than the objective;
 * smoothing is shortcuts, perturbation, shortcuts, none raising ``J`` (:func:`smooth_path`).
@@ -38,7 +38,7 @@ __all__ = ["MAX_HALF_WIDTH", "Segments", "TRRTConfig", "TRRTResult", "check_goal
 #: Largest half-width, in waypoints, of one perturbation move (smoothing pass 2, ``docs/trrt.md``):
 #: a move shifts up to ``2 * MAX_HALF_WIDTH + 1`` consecutive waypoints.
 MAX_HALF_WIDTH = 4
-#: The former name, read by ``torchprox.tuning`` until it reads :data:`MAX_HALF_WIDTH`.
+#: The former name, read by ``torchprox.feedback.tuning`` until it reads :data:`MAX_HALF_WIDTH`.
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class TRRTConfig:
         n_fail_max: maximum number of consecutive rejections ``nFail_max`` (int >= 0). Default 10
             (OMPL's former ``max_states_failed``): ``T`` doubles after 12 consecutive uphill refusals.
         c_max: maximum cost ``c_max`` (> 0; ``inf`` disables the test). A node whose own cost
-            exceeds it, or whose edge crosses a cell that does, is refused (SPEC decision 11).
+            exceeds it, or whose edge crosses a cell that does, is refused (decision 11).
             Default 0.95: just under a person's peak ``A = 1`` (with sigma 0.8 m, the refused disc
             has radius 0.26 m); the private boundary costs ``exp(-2) = 0.135``. Smoothing never
             creates a segment through a cell above it.
@@ -323,7 +323,7 @@ def check_point(name: str, value, cost: np.ndarray, grid: Grid) -> np.ndarray:
 
 
 def check_goal_cost(name: str, goal: np.ndarray, cost: np.ndarray, grid: Grid, config: TRRTConfig) -> float:
-    """The cost of the goal's cell, which must be at most ``config.c_max`` (SPEC decision 11: no
+    """The cost of the goal's cell, which must be at most ``config.c_max`` (decision 11: no
     node above ``c_max`` passes the transition test, so such a goal could never be reached).
 
     Args:
@@ -506,7 +506,7 @@ def finish_plan(cost: np.ndarray, grid: Grid, config: TRRTConfig, start: np.ndar
 
 def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None,
               seed: int | np.random.Generator | None = 0) -> TRRTResult:
-    """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, SPEC decision 11;
+    """Plan a path from ``start`` to ``goal`` with T-RRT (thesis Algorithms 1-3, decision 11;
     ``docs/trrt.md``).
 
     Args:
@@ -609,7 +609,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         if not math.isfinite(edge_max):
             continue
         c_i, c_j = float(costs[k]), seg.at(q_new[0], q_new[1])
-        # transitionTest (Algorithm 2 with SPEC decision 11: the new node's cost, and the cells of its
+        # transitionTest (Algorithm 2 with decision 11: the new node's cost, and the cells of its
         # edge, against c_max)
         if c_j > c_max or edge_max > max(c_max, c_i):
             continue
@@ -645,7 +645,8 @@ def _perturb(path: np.ndarray, c: np.ndarray, grid: Grid, seg: Segments, config:
     """Random waypoint moves that lower the objective (``docs/trrt.md``, Smoothing pass 2)."""
     step, c_max, w, iters = float(config.step), float(config.c_max), config.cost_weight, config.perturb_iterations
     pieces = sub_segments(np.linalg.norm(np.diff(path, axis=0), axis=1), step)
-    p = np.concatenate([a + (b - a) * (np.arange(n)[:, None] / n) for a, b, n in zip(path[:-1], path[1:], pieces)]
+    p = np.concatenate([a + (b - a) * (np.arange(n)[:, None] / n) for a, b, n in
+                        zip(path[:-1], path[1:], pieces, strict=False)]
                        + [path[-1:]])
     if len(p) < 3:
         return p

@@ -1,15 +1,15 @@
 """Every learner on the same simulated people, over seeds and noise levels: ``torchprox compare``.
 
-The honest comparison (SPEC decisions 17-19). Every learner learns from the same people (the
+The honest comparison (decisions 17-19). Every learner learns from the same people (the
 hidden model ``thesis-truth`` or ``truth``), noise-free and under the default noise (10 % on the
 boundaries, 5 % flipped answers), for ``seeds`` seeds each; the budget is counted in
 *interactions* (one person approached once; an RL iteration or a gradient episode on the
-five-person task costs five, SPEC decision 18). Each run is :func:`trainers.run.learn`, in a process
-pool or on a Ray cluster (:mod:`trainers.parallel`), one torch thread per process, in
+five-person task costs five, decision 18). Each run is :func:`trainers.runs.learn.learn`, in a process
+pool or on a Ray cluster (:mod:`trainers.runs.parallel`), one torch thread per process, in
 ``out/<trainer>-<noise>-seed<k>/``. Per run, measured by the experimenter with the hidden model
 (no learner sees these):
 
-- ``fis_gap_ratio``: :func:`torchprox.tuning.fis_gap` of the final model over the initial one (the
+- ``fis_gap_ratio``: :func:`torchprox.feedback.tuning.fis_gap` of the final model over the initial one (the
   lateral spread's mean error over the whole input space);
 - ``held_out_map_error``: :func:`torchprox.feedback.held_out_map_error`, the social-map error on
   20 scenes drawn from the population, none of them seen in learning (x 1e-3);
@@ -46,21 +46,22 @@ import time
 from pathlib import Path
 from typing import Any
 
-from torchprox import atomic_write_text
-from torchprox.errors import InvalidInputError, OutputExistsError
+from torchprox.errors import InvalidInputError
+from torchprox.feedback.tuning import N_STATES, TRUE_MEANS, FeedbackReward, default_cache_dir, state_of
+from torchprox.io import atomic_write_text
 from torchprox.scenarios import load_scenario
-from torchprox.tuning import N_STATES, TRUE_MEANS, FeedbackReward, default_cache_dir, state_of
 from torchprox.validate import check_int, check_names
-
-from .interrupts import Stop, interrupts_raise, signal_name
-from .learner import LEARNERS
-from .parallel import run_jobs
-from .run import OUTPUTS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
+from trainers.learners.base import LEARNERS
+from trainers.runs.folders import RunFolder
+from trainers.runs.interrupts import Stop, interrupts_raise, signal_name
+from trainers.runs.learn import OUTPUTS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
+from trainers.runs.parallel import run_jobs
+from trainers.runs.tensorboard import summary_writer
 
 __all__ = ["NOISE_LEVELS", "THESIS_TABLE_4_1", "compare"]
 
 #: Thesis Table 4.1: learning time (iterations), converged social-map error (x 1e-3), reward
-#: error, exploration rate (%) (SPEC "Results to set beside the thesis").
+#: error, exploration rate (%) (the measures the thesis reports).
 THESIS_TABLE_4_1 = {
     "q": (2390, 2.2723, 4.486, 26.96),
     "r": (2112, 7.6772, 8.160, 28.09),
@@ -84,8 +85,7 @@ def _one(config: LearnConfig) -> dict[str, Any]:
 
     from torchprox import SocialModel, load_model
     from torchprox.feedback import held_out_map_error
-
-    from .run import load_truth, read_checkpoint
+    from trainers.runs.learn import load_truth, read_checkpoint
 
     torch.set_num_threads(1)
     quiet_torchrl()  # its INFO lines would reach the terminal
@@ -120,8 +120,8 @@ def _stays_below(curve: list[tuple[int, float]], level: float) -> int | None:
 
 def _check_resumable(out_dir: Path, settings: dict[str, Any], folders: list[Path]) -> None:
     """``resume`` continues only the same comparison, and only run folders that are runs."""
-    from torchprox import read_json
     from torchprox.errors import FileFormatError
+    from torchprox.io import read_json
 
     path = out_dir / "comparison.json"
     if path.exists():
@@ -177,7 +177,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
     table rows and the per-run summaries.
 
     Args:
-        trainers: names of :data:`~trainers.learner.LEARNERS`.
+        trainers: names of :data:`~trainers.learners.base.LEARNERS`.
         seeds: seeds 0 .. seeds-1 of each learner (of its people too: the same people for every learner).
         interactions: the budget of every learner in interactions (None: each learner's default,
             100 for gradient and 25,000, the thesis' 5,000 iterations, for the RL learners).
@@ -209,26 +209,19 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
     out_dir = Path(out)
     folders = {(t, z, k): out_dir / f"{t}-{z}-seed{k}" for t in trainers for z in noise for k in range(seeds)}
     runs_here = sorted(f for f in out_dir.glob("*-seed*") if f.is_dir() and any((f / n).exists() for n in OUTPUTS))
-    held = [out_dir / n for n in COMPARE_OUTPUTS if (out_dir / n).exists()] + runs_here
-    if (out_dir / "tb").exists():
-        held.append(out_dir / "tb")
-    if held and not (overwrite or resume):
-        more = " and more" if len(held) > 1 else ""
-        raise OutputExistsError(f"{out_dir} already holds a comparison ({held[0]}{more}): pass --resume to complete "
-                                "it, --overwrite to start it afresh, or choose another --out")
+    # the comparison's own files and every run folder of an earlier one: all of it is deleted by
+    # overwrite before any work, so that an interrupted fresh start is visibly incomplete
+    outputs = (*COMPARE_OUTPUTS, "tb", *(f.name for f in runs_here))
+    RunFolder(out_dir, "a comparison", outputs, summary="compare.json", resumable=True).claim(
+        overwrite=overwrite, resume=resume)
     settings = {"format": "torchprox.compare", "version": 2, "trainers": list(trainers), "seeds": seeds,
                 "interactions": interactions, "noise": list(noise), "scenario": scenario, "truth": truth}
     if resume:
         _check_resumable(out_dir, settings, list(folders.values()))
-    if overwrite:  # all of it, before any work: an interrupted fresh start is then visibly incomplete
-        import shutil
-
-        for p in held:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
     atomic_write_text(out_dir / "comparison.json", json.dumps(settings, indent=1) + "\n")
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
     t0 = time.perf_counter()
-    from .run import load_truth
+    from trainers.runs.learn import load_truth
 
     reward = FeedbackReward(task, truth=load_truth(truth), cache_dir=cache)  # the noise-free runs' cache
     cold = N_STATES - len(reward)
@@ -278,7 +271,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
     finally:
         if bar is not None:
             bar.close()
-    for c, sm in zip(configs, summaries):
+    for c, sm in zip(configs, summaries, strict=False):
         sm["noise_level"] = next(z for z, v in NOISE_LEVELS.items() if v == (c.noise, c.flip))
     rows = []
     for t in trainers:
@@ -334,7 +327,8 @@ def _table_4_1(trainers, runs: list[dict[str, Any]], truth_reward: float) -> lis
             "social_map_error_1e-3": _fmt([sm["social_map_error_final"] for sm in mine], 1e3, 4),
             "reward_error": _fmt([abs(sm["reward_final"] - truth_reward) / abs(truth_reward) for sm in mine]),
             "exploration_rate_pct": _fmt(rate, digits=2),
-            "max_mean_distance": _fmt([max(abs(a - b) for a, b in zip(sm["means_final"], TRUE_MEANS)) for sm in mine]),
+            "max_mean_distance": _fmt([max(abs(a - b) for a, b in zip(sm["means_final"], TRUE_MEANS, strict=True))
+                                       for sm in mine]),
             "thesis (time, error 1e-3, reward error, rate %)": THESIS_TABLE_4_1.get(t) or "n/a",
         })
     return rows
@@ -354,7 +348,6 @@ def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> 
     """The FIS gap ratio's median over the seeds against interactions: a PNG and TensorBoard."""
     import matplotlib
     import numpy as np
-    from torch.utils.tensorboard import SummaryWriter
 
     from torchprox.plotting import save_figure
 
@@ -362,7 +355,7 @@ def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> 
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(noise), figsize=(5.5 * len(noise), 4.0), squeeze=False, layout="constrained")
-    for ax, z in zip(axes[0], noise):
+    for ax, z in zip(axes[0], noise, strict=False):
         for t in trainers:
             runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
             if not runs or getattr(LEARNERS[t], "reads_hidden_model", False):
@@ -370,8 +363,8 @@ def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> 
             grid = sorted({n for sm in runs for n, _ in sm["gap_curve"]})
             med = [float(np.median([_at(sm["gap_curve"], n) for sm in runs])) for n in grid]
             ax.plot(grid, med, label=t)
-            with SummaryWriter(str(out_dir / "tb" / f"{t}-{z}")) as w:
-                for n, v in zip(grid, med):
+            with summary_writer(out_dir / "tb" / f"{t}-{z}") as w:
+                for n, v in zip(grid, med, strict=False):
                     w.add_scalar("fis_gap_ratio/median", v, n)
         for level in (0.5, 0.2):
             ax.axhline(level, color="0.6", lw=0.8, ls="--")

@@ -1,6 +1,6 @@
 """The tuning problem of thesis §4.1: the relationship means as a state, people's feedback as reward.
 
-State grid (SPEC decisions 8 and 13)
+State grid (decisions 8 and 13, docs/decisions.md)
     The state is the three relationship means ``(mu_Fam, mu_Acq, mu_Str)`` of the
     :class:`~torchprox.social.SocialFIS` (eq. 4.2), each on the grid ``0.0, 0.1, ..., 1.0``:
     ``11**3 = 1331`` states, numbered ``i_Fam * 121 + i_Acq * 11 + i_Str``. An action moves every
@@ -9,7 +9,7 @@ State grid (SPEC decisions 8 and 13)
     leaves that mean at the bound. The means may cross (``mu_Fam > mu_Str`` is a state like any
     other). ``1331 * 27 = 35,937`` state-action pairs (the thesis counts 27,000).
 
-Reward (eq. 4.4, SPEC decision 9)
+Reward (eq. 4.4, decision 9)
     :class:`FeedbackReward` sets the means into a copy of the robot's model, runs the scenario's
     task with :func:`~torchprox.planning.tasks.plan_scenario` and scores it against the people's
     true model: ``R = k1 ID / (k2 UD + k3 |dL| + eps)`` (:func:`~torchprox.metrics.reward`). The
@@ -52,38 +52,40 @@ from typing import Any, cast
 import numpy as np
 import torch
 
-from ._io import atomic_write_text, parse_json, read_json
-from .costmap import social_cost_map
-from .errors import FileFormatError, InvalidInputError
-from .export import model_from_document, model_to_document
-from .metrics import REWARD_EPS, reward, social_map_error
-from .planning.objective import DEFAULT_COST_WEIGHT
-from .scenarios import Scenario, builtin_scenario
-from .social import PRESETS, PersonTerms, SocialModel
-from .validate import check_choice, check_instance, check_int, check_number, finite_real
+from ..costmap import social_cost_map
+from ..errors import FileFormatError, InvalidInputError
+from ..export import model_from_document, model_to_document
+from ..io import atomic_write_text, parse_json, read_json
+from ..metrics import REWARD_EPS, reward, social_map_error
+from ..planning.objective import DEFAULT_COST_WEIGHT
+from ..planning.planners import PLANNERS
+from ..scenarios import Scenario, builtin_scenario
+from ..social import PRESETS, PersonTerms, SocialModel
+from ..validate import check_choice, check_instance, check_int, check_number, finite_real
+from .log import N_STATES
 
 __all__ = ["ACTIONS", "GRID_VALUES", "INITIAL_MEANS", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY",
            "TRUE_MEANS", "FeedbackReward",
-           "RewardRecord", "approach_errors", "check_state", "default_cache_dir", "feedback_surrogate", "fis_gap",
-           "greedy_rollout", "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of",
+           "RewardRecord", "approach_errors", "check_state", "default_cache_dir", "fis_gap",
+           "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
 RELATIONSHIP_TERMS = ("Fam", "Acq", "Str")
-#: The learners' start (Fam, Acq, Str): the robot's ``thesis-initial`` preset (SPEC decision 7).
+#: The learners' start (Fam, Acq, Str): the robot's ``thesis-initial`` preset (decision 7).
 INITIAL_MEANS: tuple[float, ...] = tuple(PRESETS["thesis-initial"]["relationship_means"])
-#: The simulated people's hidden means: the ``thesis-truth`` preset (SPEC decision 7).
+#: The simulated people's hidden means: the ``thesis-truth`` preset (decision 7).
 TRUE_MEANS: tuple[float, ...] = tuple(PRESETS["thesis-truth"]["relationship_means"])
 #: The values each mean takes (decision 8).
 GRID_VALUES = np.round(np.arange(11) * 0.1, 10)
-N_STATES = 11**3
+assert len(GRID_VALUES) ** 3 == N_STATES  # the log's robot_state indexes this grid
 #: (27, 3) int: the grid steps (-1, 0, +1) each action applies to (mu_Fam, mu_Acq, mu_Str).
 ACTIONS = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=np.int64)
 N_ACTIONS = len(ACTIONS)
 #: The action that leaves every mean where it is.
 STAY = 13
 _CACHE_FORMAT = "torchprox.reward-cache"
-#: 2: the fingerprint hashes the robot, the approach, grid and metrics constants too (issue 11).
+#: 2: the fingerprint hashes the robot, the approach, grid and metrics constants too.
 _CACHE_VERSION = 2
 #: The fields of a cached record, in :class:`RewardRecord`'s order.
 _RECORD_FIELDS = ("means", "reward", "interaction_degree", "unacceptable_degree", "dl", "social_map_error",
@@ -148,7 +150,7 @@ def set_relationship_means(model: SocialModel, means) -> SocialModel:
         raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
     out = copy.deepcopy(model)
     with torch.no_grad():
-        for term, mu in zip(RELATIONSHIP_TERMS, m.tolist()):
+        for term, mu in zip(RELATIONSHIP_TERMS, m.tolist(), strict=False):
             out.fis.inputs["relationship"][term].mean.fill_(mu)
     return out
 
@@ -177,7 +179,7 @@ def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> to
     Raises:
         InvalidInputError: bad ``people`` or ``robot``.
     """
-    from .planning.tasks import APPROACH_RADIUS, FRONT_CONE
+    from ..planning.tasks import APPROACH_RADIUS, FRONT_CONE
 
     people = model.check_people(people)
     robot = torch.as_tensor(robot, dtype=model.dtype, device=model.device)
@@ -210,18 +212,6 @@ def fis_gap(model: SocialModel, truth: SocialModel, *, samples: int = 100_000, m
         a = model.fis(gender, max_distance * distance, relation).to(torch.float64)
         b = truth.fis(gender, max_distance * distance, relation).to(torch.float64)
     return float((a - b).abs().mean())
-
-
-def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
-    """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, every person seen from the
-    scenario's start (not from each leg's start, nor from the head frame's floor point, 3.8 cm
-    behind the base centre on the shipped robot): the oracle's differentiable stand-in for eq. 4.4's
-    reward (docs/learning.md §5). It READS THE HIDDEN MODEL: a signed, continuous error no person
-    can report, so only the oracle, a white-box upper bound, uses it. Zero when the estimated
-    spread along each bearing is the true one; it is a model of the feedback, not the planned task
-    itself."""
-    robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)
-    return approach_errors(model, truth, scenario.people.to(model.dtype), robot).pow(2).mean()
 
 
 def default_cache_dir() -> Path:
@@ -262,7 +252,7 @@ class FeedbackReward:
     """The reward of §4.1.3 at any relationship means, memoised per grid state (module docstring).
 
     Args:
-        scenario: the task to simulate (default: the built-in ``learning`` scenario, SPEC's
+        scenario: the task to simulate (default: the built-in ``learning`` scenario, the
             default learning scenario).
         truth: the people's hidden model (default ``thesis-truth``).
         base: the robot's model whose relationship means are replaced (default ``thesis-initial``;
@@ -299,7 +289,7 @@ class FeedbackReward:
         self.base = SocialModel.from_preset("thesis-initial", dtype=torch.float64) if base is None else base
         check_instance("truth", self.truth, SocialModel)
         check_instance("base", self.base, SocialModel)
-        check_choice("planner", planner, ("grid", "trrt"))
+        check_choice("planner", planner, tuple(PLANNERS))
         seed = check_int("seed", seed, at_least=0)
         reward(1.0, 0.0, 0.0, k1=k1, k2=k2, k3=k3, eps=eps)  # checks the weights, naming a bad one
         self.planner, self.seed = planner, seed
@@ -347,8 +337,8 @@ class FeedbackReward:
         The numeric literals inside the planner and the metrics (the approach candidates' 0.05
         cost limit and their count, the objective's quarter-cell sub-segments, the inflation
         tolerance) are not parameters: the library's version stands for them."""
-        from . import __version__, costmap, metrics
-        from .planning import grid_planner, tasks, trrt
+        from .. import __version__, costmap, metrics
+        from ..planning import grid_planner, tasks, trrt
 
         base = model_to_document(self.base)
         base["state"] = {k: v for k, v in base["state"].items()
@@ -358,7 +348,7 @@ class FeedbackReward:
                 for t in term["terms"].values():
                     t.pop("mean", None)
         trrt_cfg = None
-        if self.planner == "trrt":
+        if PLANNERS[self.planner].seeded:  # the T-RRT settings and the seeds matter
             trrt_cfg = {"config": {k: _plain(v) for k, v in asdict(self._trrt_config()).items()},
                         "max_half_width": trrt.MAX_HALF_WIDTH}
         connectivity = _kw_default(tasks.plan_grid, "connectivity")
@@ -389,7 +379,7 @@ class FeedbackReward:
 
     def _trrt_config(self):
         """The T-RRT settings the planner is given (defaults, with this problem's cost weight)."""
-        from .planning.trrt import TRRTConfig
+        from ..planning.trrt import TRRTConfig
 
         return TRRTConfig(cost_weight=self.cost_weight)
 
@@ -441,7 +431,7 @@ class FeedbackReward:
     def bound(self) -> float:
         """The largest reward eq. 4.4 can give on this scenario, ``k1 * N / eps`` (dimensionless):
         each of the N people adds at most 1 to ID, and UD and ``|dL|`` are never negative. RL
-        learners divide by it to see rewards in [0, 1] (``trainers.env``'s ``"bound"`` scale)."""
+        learners divide by it to see rewards in [0, 1] (``trainers.learners.env``'s ``"bound"`` scale)."""
         return self.weights["k1"] * int(self.scenario.people.shape[0]) / self.weights["eps"]
 
     # ------------------------------------------------------------------ evaluation
@@ -468,7 +458,7 @@ class FeedbackReward:
         """``(PlanOutcome, scored legs)`` of :func:`~torchprox.planning.tasks.plan_scenario_legs`
         for a grid state, memoised in memory (also memoising the state's record): what a noisy
         trial rescores (:func:`~torchprox.planning.tasks.score_plan`) without planning again."""
-        from .planning.tasks import plan_scenario_legs
+        from ..planning.tasks import plan_scenario_legs
 
         s = check_state(state)
         got = self._plans.get(s)
@@ -485,7 +475,7 @@ class FeedbackReward:
     def evaluate_model(self, model: SocialModel, *, seed: int = 0) -> RewardRecord:
         """Plan the task with ``model`` as the robot's model and score it (not memoised; for a
         model whose other parameters were learned too, such as the gradient trainer's)."""
-        from .planning.tasks import plan_scenario_legs
+        from ..planning.tasks import plan_scenario_legs
 
         check_instance("model", model, SocialModel)
         out, _ = plan_scenario_legs(self.scenario, model, truth=self.truth, seed=seed, planner=self.planner,
@@ -496,7 +486,7 @@ class FeedbackReward:
     def true_optimal_length(self) -> float:
         """``L_opt`` of the scenario against the truth (m; :func:`~torchprox.planning.tasks.true_optimal_length`):
         the same for every state, so planned once and kept."""
-        from .planning.tasks import true_optimal_length
+        from ..planning.tasks import true_optimal_length
 
         if self._true_length is None:
             self._true_length = true_optimal_length(self.scenario, self.truth, robot=self.robot,
@@ -598,7 +588,7 @@ def _default_robot():
     """(URDF text, RobotModel) of the shipped robot in float64: the robot of the reward's plans
     (``plan_scenario``'s default robot, passed explicitly so that the fingerprint hashes the one
     used)."""
-    from .robot import RobotModel, read_urdf
+    from ..robot import RobotModel, read_urdf
 
     text = read_urdf(None)
     return text, RobotModel(text, dtype=torch.float64)
@@ -766,27 +756,3 @@ def _worker_init(spec: dict[str, Any]) -> None:
 def _worker_eval(state: int) -> tuple[int, RewardRecord]:
     assert _WORKER is not None
     return state, _WORKER(state)
-
-
-def greedy_rollout(q_values: np.ndarray, start: int, *, max_steps: int = 50) -> list[int]:
-    """States visited by the greedy policy of ``q_values`` (1331, 27) from ``start``: at most
-    ``max_steps`` steps, stopping when the greedy action is :data:`STAY` or a state repeats
-    (SPEC's "final value"). Returns the states, ``start`` first; the last is the final value.
-    Where :data:`STAY` ties with the best action (an unvisited row of a table that starts flat)
-    the rollout stops: staying is the choice that claims nothing (``argmax`` alone would pick
-    action 0, all three means down, on every flat row); other ties go to the lowest index."""
-    q = np.asarray(q_values, dtype=np.float64)
-    if q.shape != (N_STATES, N_ACTIONS):
-        raise InvalidInputError(f"q_values must have shape ({N_STATES}, {N_ACTIONS}), got {q.shape}")
-    states = [check_state(start)]
-    for _ in range(max_steps):
-        row = q[states[-1]]
-        a = int(np.argmax(row))
-        if a == STAY or row[STAY] == row[a]:
-            break
-        nxt = step(states[-1], a)
-        if nxt in states:
-            break
-        states.append(nxt)
-    return states
-

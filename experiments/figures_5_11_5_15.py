@@ -1,6 +1,6 @@
 """The approach study (thesis §5.2, Figs. 5.11-5.15): trials to settle per participant and learner.
 
-    .venv/bin/python experiments/approach_study.py [--trials 100] [--seeds 5] [--out results/approach]
+    .venv/bin/python experiments/figures_5_11_5_15.py [--trials 100] [--seeds 5] [--out results/approach]
         [--workers 2 | --ray ADDRESS] [--reach]
 
 Runs ``torchprox approach --trainer gradient q r dqn ac`` once per seed (``OUT/seed-K/``; the gradient
@@ -31,7 +31,7 @@ def _one(job: tuple[str, int, int]) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from trainers.approach_study import run_approach_study
+    from trainers.runs.approach_study import run_approach_study
 
     out, seed, trials = job
     return run_approach_study(out, learners=("gradient", *RL), trials=trials, seed=seed,
@@ -42,9 +42,9 @@ def _reach() -> None:
     import numpy as np
     import torch
 
-    from torchprox.participants import PARTICIPANTS, ApproachFeedback
+    from torchprox.feedback.participants import PARTICIPANTS, ApproachFeedback
+    from torchprox.feedback.tuning import N_STATES
     from torchprox.robot import RobotModel
-    from torchprox.tuning import N_STATES
 
     robot = RobotModel(dtype=torch.float64)
     print("| participant | nearest stop m | farthest stop m | states in [B_p, B_i] |")
@@ -67,7 +67,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.reach:
         return _reach()
-    from trainers.parallel import run_jobs
+    from trainers.runs.parallel import run_jobs
 
     docs = run_jobs(_one, [(str(args.out / f"seed-{k}"), k, args.trials) for k in range(args.seeds)],
                     workers=args.workers, ray=args.ray)

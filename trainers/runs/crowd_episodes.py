@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from torchprox import atomic_write_text, read_json
-from torchprox.errors import FileFormatError, InvalidInputError, OutputExistsError
+from torchprox.errors import FileFormatError, InvalidInputError
+from torchprox.io import atomic_write_text, read_json
 from torchprox.validate import check_choice, check_int
-
-from .parallel import run_jobs
+from trainers.runs.folders import RunFolder
+from trainers.runs.parallel import run_jobs
+from trainers.runs.tensorboard import summary_writer
 
 __all__ = ["MEASURES", "run_crowd", "summarise"]
 
@@ -162,18 +163,17 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
         InvalidInputError, FileFormatError: bad arguments; ``resume`` with other settings.
         Interrupted: SIGINT or SIGTERM arrived (what finished is kept; ``resume=True`` goes on).
     """
-    from torchprox.crowd import PLANNERS, cost_model, optimal_length
+    from torchprox.crowd import cost_model, optimal_length
+    from torchprox.planning import PLANNERS
     from torchprox.scenarios import load_scenario
 
     check_int("episodes", episodes, at_least=1)
     check_int("seed", seed, at_least=0)
     check_int("workers", workers, at_least=1)
-    check_choice("planner", planner, PLANNERS)
+    check_choice("planner", planner, tuple(PLANNERS))
     models = tuple(models)
     if not models or len(set(models)) != len(models):
         raise InvalidInputError(f"models: give one or more distinct models, got {list(models)}")
-    if overwrite and resume:
-        raise InvalidInputError("resume and overwrite exclude each other")
     names = [cost_model(m)[0] for m in models]  # every model loads before any work
     if len(set(names)) != len(names):
         raise InvalidInputError(f"models: two models have the same name ({names}); rename a model file")
@@ -185,6 +185,12 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     path = out_dir / "episodes.json"
     config = {"scenario": sc.to_dict(), "models": list(models), "planner": planner, "seed": seed}
     done: list[dict[str, Any]] = []
+    # the records are the marker: a resume goes on from them, or starts a run in an empty folder
+    held = RunFolder(out_dir, "a crowd run", (*_FILES, "figures", "tb"), summary="table.md", resumable=True).claim(
+        overwrite=overwrite, resume=resume)
+    if resume and held and not path.exists():
+        raise InvalidInputError(f"--resume: {out_dir} holds no episodes.json (it holds {', '.join(held)}); "
+                                "--overwrite starts the run afresh")
     if path.exists() and resume:
         doc = read_json(path, "episodes file")
         if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
@@ -197,19 +203,12 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
                                                  and isinstance(r.get("seed"), int) for r in kept):
             raise FileFormatError(f"{path}: 'episodes' must be a list of records with a model and a seed")
         done = kept
-    elif any((out_dir / f).exists() for f in _FILES) and not overwrite:
-        raise OutputExistsError(f"{out_dir} holds a crowd run: pass --overwrite to replace it or --resume to go on")
-    elif overwrite:  # nothing of an earlier run may mix with this one's
-        for f in _FILES:
-            (out_dir / f).unlink(missing_ok=True)
-        for old in (out_dir / "figures").glob("*-seed-*.png"):
-            old.unlink()
     have = {(r["model"], r["seed"]) for r in done}
     l_opt = optimal_length(sc)
     fig_dir = out_dir / "figures"
     jobs = [{"scenario": sc.to_dict(), "model": m, "seed": s, "planner": planner, "optimal_length_m": l_opt,
              "figure": str(fig_dir / f"{n}-seed-{s}.png") if figures else None}
-            for m, n in zip(models, names) for s in range(seed, seed + episodes) if (n, s) not in have]
+            for m, n in zip(models, names, strict=False) for s in range(seed, seed + episodes) if (n, s) not in have]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -243,12 +242,9 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
                                                                                             _csv(rows))]
     if tensorboard:
         import shutil
-
-        from torch.utils.tensorboard import SummaryWriter
-
         shutil.rmtree(out_dir / "tb", ignore_errors=True)  # every record is written afresh each time
         for n in names:
-            with SummaryWriter(str(out_dir / "tb" / n)) as w:
+            with summary_writer(out_dir / "tb" / n) as w:
                 for r in (r for r in done if r["model"] == n):
                     for key in ("success", "collision", *MEASURES):
                         if r[key] is not None:

@@ -155,7 +155,7 @@ def _worker_init(stop) -> None:
 
 
 def _run_one(fn, job):
-    from .interrupts import Stop, interrupts_raise
+    from trainers.runs.interrupts import Stop, interrupts_raise
 
     try:
         with interrupts_raise():  # a signal stops this job (a learn run checkpoints first)

@@ -1,29 +1,15 @@
-"""Learners of the approach study (thesis §5.2; :mod:`torchprox.participants`) and ``torchprox approach``.
+"""Learners of the approach study (thesis §5.2; :mod:`torchprox.feedback.participants`) and ``torchprox approach``.
 
 Every learner starts each participant from ``thesis-initial``'s relationship means (0, 0.5, 1),
 approaches, hears the answer, updates the means of its model of that person, and approaches
 again, for a fixed number of trials (one trial = one approach = one answer). The run is
 deterministic given the seed.
 
-``gradient`` (default): signed gradient steps through the differentiable model
-    The stop lies at ``d(theta) = 2.5 s(phi; sigma_f, sigma_s(theta))`` from the person along the
-    chosen bearing ``phi`` (eqs. 3.3-3.4 and the FIS, eqs. 2.3-2.4; the same expression as
-    :func:`torchprox.tuning.approach_errors`), differentiable in the means ``theta``. "Too far"
-    asks for a smaller ``d``, "too close" for a larger one, "comfortable" for no change. The
-    learner takes the step that changes ``d`` by ``-/+ eta`` metres to first order,
-    ``theta <- clip(theta -/+ eta g / |g|^2, 0, 1)`` with ``g = dd/dtheta`` (each mean moving at
-    most 0.25; a mean at 0 or 1 that the step would push past it is left out of ``g``, a
-    projected gradient), and adapts ``eta`` as Rprop does (Riedmiller & Braun 1993): times 1.2
-    after an answer in the same direction as the last (at most 0.5 m), times 0.5 after a
-    reversal, from 0.2 m. The answer gives only a direction, so the step size has to be searched
-    for; halving on a reversal brackets the band like a bisection. The robot knows where it
-    stopped, though not where the person's boundaries are: when a step moved the stop the wrong
-    way (the linear step overshot a curved stretch), it goes back to where that step started
-    and tries half of it (a backtracking line search), and halves ``eta``.
-
-``q``, ``r``: tabular Q- and R-learning of ``trainers.tabular`` on the relationship-means grid
-    The env is :class:`~trainers.env.TuningEnv` on the participant's
-    :class:`~torchprox.participants.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
+``gradient`` (default): :class:`~trainers.learners.approach.ApproachGradient`, signed gradient steps
+    through the differentiable model (its module docstring says how).
+``q``, ``r``: tabular Q- and R-learning of ``trainers.learners.tabular`` on the relationship-means grid
+    The env is :class:`~trainers.learners.env.TuningEnv` on the participant's
+    :class:`~torchprox.feedback.participants.ApproachFeedback` (reward +1 "comfortable", -1 otherwise,
     ``reward_transform="raw"``), continuing (``episode_length=None``): every answer moves the
     next approach. ``epsilon = 0``: the robot does not try random distances on a person. An
     untried action (Q = 0) ranks above a tried one that drew a -1 unless the state it led to
@@ -34,7 +20,7 @@ deterministic given the seed.
     stop gained value every round, above the untried STAY, and the robot never stayed
     (docs/approach.md). It then takes the same approaches as Q-learning in all 25 documented runs.
 
-``dqn``, ``ac``: DQN and actor-critic of ``trainers.deep`` (TorchRL) on the same env
+``dqn``, ``ac``: DQN and actor-critic of ``trainers.learners.deep`` (TorchRL) on the same env
     One episode as long as the run and one frame per collected batch (``frames_per_batch=1``),
     so that every answer updates the learner before the next approach, one-hot state inputs and
     the raw +1/-1 reward. DQN: one replay update per answer once 8 are stored (batches of 32),
@@ -50,20 +36,17 @@ Each learner's model of each person is the one it used for its last approach.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
-from torchprox import atomic_write_text
 from torchprox.errors import InvalidInputError
 from torchprox.export import export_model
-from torchprox.interactions import Interaction, InteractionLog, write_interactions
-from torchprox.participants import (
+from torchprox.feedback.log import Interaction, InteractionLog, write_interactions
+from torchprox.feedback.participants import (
     ANSWERS,
     PARTICIPANTS,
     ApproachFeedback,
@@ -72,14 +55,14 @@ from torchprox.participants import (
     approach_scenario,
     settled_trial,
 )
-from torchprox.planning.tasks import APPROACH_RADIUS
+from torchprox.feedback.tuning import set_relationship_means
+from torchprox.io import atomic_write_text
+from torchprox.robot import default_robot
 from torchprox.social import SocialModel
-from torchprox.tuning import INITIAL_MEANS, RELATIONSHIP_TERMS, set_relationship_means
 from torchprox.validate import check_choice, check_int, check_names
 
-__all__ = ["ApproachGradient", "ApproachRun", "approach_run", "run_approach_study", "settle_table"]
+__all__ = ["ApproachRun", "approach_run", "run_approach_study", "settle_table"]
 
-_ETA0, _ETA_MAX, _GROW, _SHRINK, _MAX_MOVE = 0.2, 0.5, 1.2, 0.5, 0.25
 
 
 @dataclass
@@ -87,11 +70,11 @@ class ApproachRun:
     """One learner on one participant.
 
     Attributes:
-        learner: a name of :data:`~trainers.learner.LEARNERS`.
+        learner: a name of :data:`~trainers.learners.base.LEARNERS`.
         distances: stopping distance (m) of every trial; ``distances[0]`` is the initial model's.
         answers: the participant's answer to each.
         means: (trials, 3) the relationship means of each trial's model.
-        settled_trial: :func:`torchprox.participants.settled_trial`, or None.
+        settled_trial: :func:`torchprox.feedback.participants.settled_trial`, or None.
         model: the learner's model of the person (its last approach's).
         seconds: wall time.
         poses: (trials, 3) ``(x m, y m, yaw rad)`` of the robot's base at each stop.
@@ -111,130 +94,21 @@ class ApproachRun:
                 "settled_trial": self.settled_trial, "seconds": self.seconds, "poses": self.poses}
 
 
-def _base() -> SocialModel:
-    return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-
-
-class ApproachGradient:
-    """The ``gradient`` learner of the study (module docstring) on one participant's
-    :class:`~torchprox.participants.ApproachFeedback`: signed, Rprop-sized steps of the relationship
-    means along the gradient of the stop distance. One :meth:`step` is one approach, its answer
-    and the update after it.
-
-    Args:
-        feedback: the participant's feedback (its ``base``, ``participant`` and ``robot``).
-    """
-
-    grid_state = None  # the means move continuously
-    walk_state = None
-    exploration_rate = None
-    done = False
-    batch = 1
-
-    def __init__(self, feedback: ApproachFeedback) -> None:
-        self.feedback = feedback
-        self.theta = np.array(INITIAL_MEANS, dtype=np.float64)
-        self.eta, self.last = _ETA0, 0
-        # the best stop so far under the current answer: (means, stop m, the step taken from there)
-        self.anchor: tuple[np.ndarray, float, np.ndarray] | None = None
-        self.iteration = 0
-        self._made: tuple[SocialModel, tuple[float, float, float], ApproachRecord] | None = None
-
-    @property
-    def model(self) -> SocialModel:
-        """The base model with the current means (the model of the next approach)."""
-        return set_relationship_means(self.feedback.base, self.theta)
-
-    def approach(self) -> ApproachRecord:
-        """The approach the current model makes: its means, stop distance (m) and the answer."""
-        return self._approach()[2]
-
-    def _approach(self) -> tuple[SocialModel, tuple[float, float, float], ApproachRecord]:
-        if self._made is None:
-            model = self.model
-            pose, rec = self.feedback.approach_with(model)
-            self._made = model, pose, ApproachRecord(means=tuple(self.theta.tolist()), distance=rec.distance,
-                                                     answer=rec.answer, reward=rec.reward, pose=rec.pose)
-        return self._made
-
-    def step(self) -> dict[str, float]:
-        """Approach with the current model, hear the answer, and update the means."""
-        model, pose, rec = self._approach()
-        self._made = None
-        self.iteration += 1
-        sign = {"too far": 1, "too close": -1, "comfortable": 0}[rec.answer]
-        d = rec.distance
-        theta, anchor = self.theta, self.anchor
-        if sign == 0:
-            self.last, self.anchor = 0, None
-        elif sign == self.last and anchor is not None and sign * (d - anchor[1]) >= 0:
-            # the last step did not move the stop the way asked (the linear step overshot):
-            # back to where it started, half as far along the same direction
-            move = 0.5 * anchor[2]
-            self.eta *= _SHRINK
-            self.anchor = (anchor[0], anchor[1], move)
-            self.theta = np.clip(anchor[0] + move, 0.0, 1.0)
-        else:
-            if self.last:
-                self.eta = min(self.eta * _GROW, _ETA_MAX) if sign == self.last else self.eta * _SHRINK
-            self.last = sign
-            g = _distance_gradient(model, self.feedback, pose)
-            # projected gradient: a mean at a bound that the step would push past it cannot move,
-            # so leave it out of the step (else the normalised step is spent on it and nothing moves)
-            ahead = -sign * g
-            g = np.where(((theta <= 0.0) & (ahead < 0)) | ((theta >= 1.0) & (ahead > 0)), 0.0, g)
-            norm2 = float(g @ g)
-            if norm2 >= 1e-12:  # else the means no longer move the stop: nothing to step along
-                move = np.clip(-sign * self.eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
-                self.anchor = (theta.copy(), d, move)
-                self.theta = np.clip(theta + move, 0.0, 1.0)
-        return {"distance/m": d, "reward/env": rec.reward}
-
-    def state_dict(self) -> dict[str, Any]:
-        """The means, the step size and the search's memory (plain data and numpy arrays)."""
-        return {"theta": self.theta.copy(), "eta": self.eta, "last": self.last, "iteration": self.iteration,
-                "anchor": None if self.anchor is None else [self.anchor[0].copy(), self.anchor[1],
-                                                             self.anchor[2].copy()]}
-
-    def load_state_dict(self, sd: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`'s output."""
-        self.theta = np.array(sd["theta"], dtype=np.float64)
-        self.eta, self.last, self.iteration = float(sd["eta"]), int(sd["last"]), int(sd["iteration"])
-        a = sd["anchor"]
-        self.anchor = None if a is None else (np.array(a[0], dtype=np.float64), float(a[1]),
-                                              np.array(a[2], dtype=np.float64))
-        self._made = None
-
-
-def _distance_gradient(model: SocialModel, feedback: ApproachFeedback, pose) -> np.ndarray:
-    """``dd/dtheta``: the gradient in the means of the pose-level stop distance ``2.5 s(phi)``
-    along the bearing of ``pose`` (:func:`torchprox.participants.stop_pose`; module docstring)."""
-    scenario = feedback.scenario
-    x, y, _ = pose
-    people = scenario.people.to(torch.float64)
-    head = feedback.robot.start_head_position(scenario)
-    params = [model.fis.inputs["relationship"][t].mean for t in RELATIONSHIP_TERMS]
-    terms = model.person_terms(people, head.detach())
-    phi = math.atan2(y - float(people[0, 1]), x - float(people[0, 0])) - float(people[0, 4])
-    d = APPROACH_RADIUS * terms.spread_along(phi)[0]
-    grads = torch.autograd.grad(d, params, allow_unused=True)
-    return np.array([0.0 if v is None else float(v) for v in grads])
-
-
 def approach_run(participant: Participant, learner: str = "gradient", *, trials: int = 100, seed: int = 0,
                  robot=None) -> ApproachRun:
-    """Learner ``learner`` (a name of :data:`~trainers.learner.LEARNERS`) on one participant for
+    """Learner ``learner`` (a name of :data:`~trainers.learners.base.LEARNERS`) on one participant for
     ``trials`` approaches (module docstring): the learner's ``online`` form, one approach per step.
     The first approach is the initial model's; each learner's model of the person is the one of its
     last approach."""
     import logging
 
-    from .learner import LEARNERS
+    from trainers.learners.base import LEARNERS
 
     check_int("trials", trials, at_least=1)
     check_choice("learner", learner, tuple(LEARNERS))
     t0 = time.perf_counter()
-    feedback = ApproachFeedback(participant, base=_base(), robot=robot)
+    base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    feedback = ApproachFeedback(participant, base=base, robot=robot)
     cls = LEARNERS[learner]  # imports TorchRL for the RL learners, which sets its logger's level
     torchrl_log = logging.getLogger("torchrl")
     level = torchrl_log.level
@@ -284,30 +158,27 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         OutputExistsError: ``out`` holds a study and neither flag was given.
         Interrupted: SIGINT or SIGTERM arrived; the finished runs are kept for ``resume``.
     """
-    import shutil
     import sys
 
-    from torchprox import read_json
-    from torchprox.errors import FileFormatError, Interrupted, OutputExistsError
-
-    from .interrupts import Stop, interrupts_raise, signal_name
-    from .learner import LEARNERS
+    from torchprox.errors import FileFormatError, Interrupted
+    from torchprox.io import read_json
+    from trainers.learners.base import LEARNERS
+    from trainers.runs.folders import RunFolder
+    from trainers.runs.interrupts import Stop, interrupts_raise, signal_name
 
     out = Path(out)
     learners = check_names("learners", learners, LEARNERS)
     participants = tuple(participants)
     if not participants or not all(isinstance(p, Participant) for p in participants):
-        raise InvalidInputError("participants must be a non-empty sequence of torchprox.participants.Participant")
+        raise InvalidInputError("participants must be a non-empty sequence of Participant "
+                                "(torchprox.feedback.participants)")
     if len({p.name for p in participants}) != len(participants):
         raise InvalidInputError(f"participant names must be unique, got {[p.name for p in participants]}")
     check_int("trials", trials, at_least=1)
     check_int("seed", seed, at_least=0)
-    if overwrite and resume:
-        raise InvalidInputError("resume and overwrite exclude each other")
-    held = [n for n in ("approach.json", "partial", "models", "feedback.csv") if (out / n).exists()]
-    if held and not (overwrite or resume):
-        raise OutputExistsError(f"{out} already holds an approach study ({', '.join(held)}): pass --resume to "
-                                "complete it, --overwrite to start it afresh, or choose another --out")
+    folder = RunFolder(out, "an approach study", ("approach.json", "partial", "models", "feedback.csv"),
+                       summary="approach.json", resumable=True)
+    folder.claim(overwrite=overwrite, resume=resume)
     units = [(p, k) for p in participants for k in learners]
 
     def partial_path(p: Participant, k: str) -> Path:
@@ -345,13 +216,8 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         for p, k in units:
             if partial_path(p, k).exists():
                 done[(p.name, k)] = read_partial(p, k)
-    if overwrite:
-        for n in held:
-            shutil.rmtree(out / n) if (out / n).is_dir() else (out / n).unlink()
-    (out / "approach.json").unlink(missing_ok=True)  # resuming: incomplete until the end
-    from torchprox.robot import RobotModel
-
-    robot = RobotModel(dtype=torch.float64)
+    folder.mark_incomplete()  # resuming: incomplete until the end
+    robot = default_robot()
     bar = None
     if progress:
         from tqdm import tqdm
@@ -402,8 +268,8 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
 def study_log(participants, learners, runs: dict[tuple[str, str], dict[str, Any]], robot) -> InteractionLog:
     """Every approach of a study as a feedback log (``feedback.csv``): learner by learner,
     participant by participant, one episode per trial, the participant as the robot observes them
-    (:func:`~torchprox.participants.approach_scenario`), the stop and its head floor point, and
-    the answer (§5.2.2's words as the log's codes: ``too close`` is ``too_close``). The log does not
+    (:func:`~torchprox.feedback.participants.approach_scenario`), the stop and its head floor point, and
+    the answer (the log's answers). The log does not
     say which learner made an approach: any of them is an interaction with the person."""
     log = InteractionLog()
     episode = 0
@@ -412,12 +278,12 @@ def study_log(participants, learners, runs: dict[tuple[str, str], dict[str, Any]
             run = runs[(p.name, k)]
             person = [float(v) for v in approach_scenario(p).people[0].tolist()]
             rows = []
-            for (x, y, yaw), a in zip(run["poses"], run["answers"]):
+            for (x, y, yaw), a in zip(run["poses"], run["answers"], strict=False):
                 head = robot.head_floor_position(torch.tensor([x, y, yaw], dtype=torch.float64)).tolist()
                 px, py, vx, vy, heading, gender, rel = person
                 rows.append(Interaction(episode=episode, person=p.name, x=px, y=py, vx=vx, vy=vy, heading=heading,
                                         gender=gender, relationship=rel, stop_x=x, stop_y=y, stop_yaw=yaw,
-                                        head_x=head[0], head_y=head[1], answer=a.replace(" ", "_")))
+                                        head_x=head[0], head_y=head[1], answer=a))
                 episode += 1
             log.extend(rows)
     return log

@@ -30,7 +30,7 @@ __all__ = [
     "field_docs",
 ]
 
-#: The tuning env's reward scales (:mod:`trainers.env`).
+#: The tuning env's reward scales (:mod:`trainers.learners.env`).
 REWARD_TRANSFORMS = ("bound", "log1p", "raw")
 #: The tabular learners' action selections.
 EXPLORATIONS = ("epsilon", "boltzmann")
@@ -79,14 +79,14 @@ def _episode_checks(c: FieldChecks, cfg: Any) -> None:
 
 @dataclass(frozen=True)
 class TabularConfig:
-    """Settings of :class:`~trainers.tabular.TabularLearner` (one source of defaults).
+    """Settings of :class:`~trainers.learners.tabular.TabularLearner` (one source of defaults).
 
     Attributes:
         algorithm: ``"q"`` (Algorithm 4) or ``"r"`` (Algorithm 5).
         alpha: learning rate ``alpha`` in (0, 1]. Default 1.0, chosen for the thesis' noise-free
             protocol, where rewards and transitions are deterministic and a full step loses
             nothing to noise (docs/learning.md §4.5 gives the sweep behind the defaults; under
-            the default noise of SPEC decision 17 the defaults have not been swept).
+            the default noise of decision 17 the defaults have not been swept).
         gamma: discount ``gamma`` in [0, 1) (Q-learning only). Default 0.9.
         beta: average-reward step ``beta`` in (0, 1] (R-learning only). Default 0.01.
         rho_init: the average reward ``rho`` at the start (R-learning only; a finite number).
@@ -103,11 +103,11 @@ class TabularConfig:
             (docs/learning.md §4.5).
         episode_length: steps after which the means go back to the start state (int >= 1), or
             None for one continuing trajectory. Default 30. The final value is a greedy rollout
-            *from the start* (SPEC), and one continuing trajectory leaves the start region for
+            *from the start*, and one continuing trajectory leaves the start region for
             good after a few steps, so its table entries there are barely learned (on a smooth
             single-peak reward, 60,000 continuing steps still rolled out the wrong way).
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`); the env given to the learner must use it.
+            (:mod:`trainers.learners.env`); the env given to the learner must use it.
         seed: the generator's seed (int >= 0). Default 0.
     """
 
@@ -164,11 +164,11 @@ class DQNConfig(_Episodes):
         episode_length: steps per episode, from the start state. Default 30.
         frames_per_batch: frames collected between updates; None (default): one whole episode,
             ``episode_length``. Fewer lets updates come within an episode: the approach study
-            (``trainers.approach_study``) collects 1 frame per batch from one long episode, so that every
+            (``trainers.runs.approach_study``) collects 1 frame per batch from one long episode, so that every
             answer updates the learner before the next approach. ``torchprox learn`` keeps the
             default, under which a checkpoint falls between episodes and resumes exactly.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`).
+            (:mod:`trainers.learners.env`).
         seed: torch's seed. Default 0.
     """
 
@@ -234,7 +234,7 @@ class ACConfig(_Episodes):
         frames_per_batch: frames collected between updates, as :class:`DQNConfig`'s. Default None
             (one episode).
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
-            (:mod:`trainers.env`).
+            (:mod:`trainers.learners.env`).
         seed: torch's seed. Default 0.
     """
 
@@ -269,7 +269,7 @@ class ACConfig(_Episodes):
 
 @dataclass(frozen=True)
 class GradientConfig:
-    """Settings of :class:`~trainers.gradient.GradientLearner`: the maximum-likelihood fit of the
+    """Settings of :class:`~trainers.learners.gradient.GradientLearner`: the maximum-likelihood fit of the
     people's answers (one source of defaults).
 
     Attributes:
@@ -323,7 +323,7 @@ class GradientConfig:
 
 @dataclass(frozen=True)
 class OracleConfig:
-    """Settings of :class:`~trainers.oracle.OracleLearner`, the white-box upper bound that reads the
+    """Settings of :class:`~trainers.learners.oracle.OracleLearner`, the white-box upper bound that reads the
     hidden model (impossible with real people).
 
     Attributes:

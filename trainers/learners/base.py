@@ -2,9 +2,9 @@
 
 Every learner is a class built the same way, ``cls(problem, config)``: ``problem`` is what it learns
 from, a feedback source (:class:`~torchprox.feedback.FeedbackSource`: live simulated people or a
-log replayed, never the people's hidden model, SPEC decision 19), or one participant's
-:class:`~torchprox.participants.ApproachFeedback` in the approach study, and ``config`` an instance of
-its ``Config`` dataclass (:mod:`trainers.config`). ``torchprox learn``, ``torchprox compare``,
+log replayed, never the people's hidden model, decision 19), or one participant's
+:class:`~torchprox.feedback.participants.ApproachFeedback` in the approach study, and ``config`` an instance of
+its ``Config`` dataclass (:mod:`trainers.learners.config`). ``torchprox learn``, ``torchprox compare``,
 ``torchprox approach``, the CLI's choices and the experiments all read :data:`LEARNERS`; adding a
 learner is one class and one entry there (docs/learning.md, "Adding a learner").
 
@@ -19,18 +19,21 @@ import importlib
 from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
-from torchprox.errors import InvalidInputError
-from torchprox.social import SocialModel
+import numpy as np
 
-from .config import ACConfig, DQNConfig, GradientConfig, OracleConfig, TabularConfig
+from torchprox.errors import InvalidInputError, MissingExtraError
+from torchprox.feedback.tuning import N_ACTIONS, N_STATES, STAY, check_state, step
+from torchprox.social import SocialModel
+from trainers.learners.config import ACConfig, DQNConfig, GradientConfig, OracleConfig, TabularConfig
 
 __all__ = ["FIXED_FIELDS", "LEARNERS", "READS_HIDDEN_MODEL", "Learner", "build_learner", "config_class",
+           "greedy_rollout",
            "settable_fields"]
 
 
 @runtime_checkable
 class Learner(Protocol):
-    """What every learner implements (one iteration is one reward evaluation or optimiser step, SPEC).
+    """What every learner implements (one iteration is one reward evaluation or optimiser step).
 
     Class attributes:
         Config: the settings dataclass, built as ``Config(seed=..., **options)`` by
@@ -44,9 +47,9 @@ class Learner(Protocol):
         done: whether it stopped by its own rule (convergence; always False for the RL learners).
         batch: iterations per :meth:`step` (1, or an episode's frames for DQN and actor-critic).
         model: its current answer, a :class:`~torchprox.social.SocialModel`: for the RL learners
-            the model at the end of their greedy rollout (SPEC's final value).
+            the model at the end of their greedy rollout (final value).
         exploration_rate: the fraction of state-action pairs tried (eq. 4.16), or None.
-        grid_state: the state index (:mod:`torchprox.tuning`) of ``model`` when it lies on the
+        grid_state: the state index (:mod:`torchprox.feedback.tuning`) of ``model`` when it lies on the
             grid of relationship means, else None: the run then reads its reward from the memo.
         walk_state: the state the learner's exploring walk stands on (the RL learners; its
             reward is logged as ``*/visited``, and in the approach study it is the approach made),
@@ -68,9 +71,9 @@ class Learner(Protocol):
     @classmethod
     def online(cls, feedback: Any, *, trials: int, seed: int) -> Learner:
         """This learner set to learn online from one participant's ``feedback``
-        (:class:`~torchprox.participants.ApproachFeedback`; the approach study): one step is one
+        (:class:`~torchprox.feedback.participants.ApproachFeedback`; the approach study): one step is one
         approach. A learner whose :attr:`walk_state` is None has an ``approach()`` method giving
-        the :class:`~torchprox.participants.ApproachRecord` of the approach it makes next."""
+        the :class:`~torchprox.feedback.participants.ApproachRecord` of the approach it makes next."""
         ...
 
     @classmethod
@@ -121,13 +124,13 @@ FIXED_FIELDS = ("seed", "algorithm")
 
 # name -> (the class, as "module:attribute", imported on first use; its Config)
 _ENTRIES: dict[str, tuple[str, type]] = {
-    "q": ("trainers.tabular:QLearner", TabularConfig),
-    "r": ("trainers.tabular:RLearner", TabularConfig),
-    "dqn": ("trainers.deep:DQNLearner", DQNConfig),
-    "ac": ("trainers.deep:ACLearner", ACConfig),
-    "gradient": ("trainers.gradient:GradientLearner", GradientConfig),
-    # reads the hidden model: a white-box upper bound, impossible with real people (SPEC decision 19)
-    "oracle": ("trainers.oracle:OracleLearner", OracleConfig),
+    "q": ("trainers.learners.tabular:QLearner", TabularConfig),
+    "r": ("trainers.learners.tabular:RLearner", TabularConfig),
+    "dqn": ("trainers.learners.deep:DQNLearner", DQNConfig),
+    "ac": ("trainers.learners.deep:ACLearner", ACConfig),
+    "gradient": ("trainers.learners.gradient:GradientLearner", GradientConfig),
+    # reads the hidden model: a white-box upper bound, impossible with real people (decision 19)
+    "oracle": ("trainers.learners.oracle:OracleLearner", OracleConfig),
 }
 
 
@@ -141,7 +144,15 @@ class _Registry(Mapping[str, "type[Learner]"]):
         if name not in self._entries:
             raise InvalidInputError(f"unknown learner {name!r}; known learners: {', '.join(self._entries)}")
         module, attribute = self._entries[name][0].split(":")
-        cls: type[Learner] = getattr(importlib.import_module(module), attribute)
+        try:
+            imported = importlib.import_module(module)
+        except ImportError as e:  # TorchRL or tensordict missing: say which extra brings them
+            missing = (e.name or "").split(".")[0]
+            if missing not in ("torchrl", "tensordict"):
+                raise
+            raise MissingExtraError(f"the {name!r} learner needs the optional package {missing!r}, which is not "
+                                    "installed: pip install 'torchprox[learn]' (or 'torchprox[all]')") from e
+        cls: type[Learner] = getattr(imported, attribute)
         return cls
 
     def __iter__(self) -> Iterator[str]:
@@ -162,7 +173,7 @@ class _Registry(Mapping[str, "type[Learner]"]):
 #: through the differentiable model).
 LEARNERS: Mapping[str, type[Learner]] = _Registry(_ENTRIES)
 #: The learners that read the people's hidden model (white-box upper bounds, impossible with real
-#: people; SPEC decision 19): labelled so in every table, help text and doc, and left out where
+#: people; decision 19): labelled so in every table, help text and doc, and left out where
 #: only the people's answers exist (a log, the approach study).
 READS_HIDDEN_MODEL = ("oracle",)
 
@@ -196,3 +207,26 @@ def build_learner(name: str, problem: Any, *, seed: int = 0, options: Mapping[st
                                 f"--trainer {name} ({config_class(name).__name__}); valid: {', '.join(valid)}")
     cls = LEARNERS[name]
     return cls(problem, cls.configure(seed, options))
+
+
+def greedy_rollout(q_values: np.ndarray, start: int, *, max_steps: int = 50) -> list[int]:
+    """States visited by the greedy policy of ``q_values`` (1331, 27) from ``start``: at most
+    ``max_steps`` steps, stopping when the greedy action is :data:`STAY` or a state repeats
+    (the "final value" of a tabular run). Returns the states, ``start`` first; the last is the final value.
+    Where :data:`STAY` ties with the best action (an unvisited row of a table that starts flat)
+    the rollout stops: staying is the choice that claims nothing (``argmax`` alone would pick
+    action 0, all three means down, on every flat row); other ties go to the lowest index."""
+    q = np.asarray(q_values, dtype=np.float64)
+    if q.shape != (N_STATES, N_ACTIONS):
+        raise InvalidInputError(f"q_values must have shape ({N_STATES}, {N_ACTIONS}), got {q.shape}")
+    states = [check_state(start)]
+    for _ in range(max_steps):
+        row = q[states[-1]]
+        a = int(np.argmax(row))
+        if a == STAY or row[STAY] == row[a]:
+            break
+        nxt = step(states[-1], a)
+        if nxt in states:
+            break
+        states.append(nxt)
+    return states

@@ -23,13 +23,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from torchprox import atomic_write_text
-from torchprox.errors import OutputExistsError
 from torchprox.feedback import POPULATION, Noise, SimulatedPeople, survey
-from torchprox.interactions import ANSWERS, COLUMNS, LOG_VERSION, write_interactions
+from torchprox.feedback.log import ANSWERS, COLUMNS, LOG_VERSION, write_interactions
+from torchprox.io import atomic_write_text
 from torchprox.validate import check_int
-
-from .run import load_truth
+from trainers.runs.folders import RunFolder
+from trainers.runs.learn import load_truth
 
 __all__ = ["FEEDBACK", "OUTPUTS", "SURVEY", "SURVEY_FORMAT", "run_survey"]
 
@@ -82,12 +81,8 @@ def run_survey(out: str | os.PathLike, *, people: int, trials: int, seed: int = 
     settings = Noise(noise, flip)  # checks both
     hidden = load_truth(truth)
     target = Path(os.fspath(out))
-    present = [name for name in OUTPUTS if (target / name).exists()]
-    if present and not overwrite:
-        raise OutputExistsError(f"{target} already holds a survey ({', '.join(present)}): pass --overwrite to "
-                                "replace it, or choose another --out")
+    RunFolder(target, "a survey", OUTPUTS, summary=SURVEY).claim(overwrite=overwrite)
     log = survey(SimulatedPeople(hidden, noise=settings, seed=seed), n_people=people, trials=trials, seed=seed)
-    (target / SURVEY).unlink(missing_ok=True)  # until the new one is written, the folder reads as incomplete
     write_interactions(log, target / FEEDBACK)
     doc: dict[str, Any] = {
         "format": SURVEY_FORMAT, "version": 1, "people": people, "trials": trials, "seed": seed,

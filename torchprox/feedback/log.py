@@ -4,7 +4,7 @@ One row is one *interaction*: one approach of one person in one episode, with wh
 observed of the person (position, velocity, heading, gender, relationship), where the robot
 stopped (base pose and the floor point of its head frame), the person's answer (one of
 :data:`ANSWERS`) and, optionally, the episode's scalar reward (eq. 4.4) and the robot's own RL
-grid state (:mod:`torchprox.tuning`). A log holds only what a robot observes and what a person
+grid state (:mod:`torchprox.feedback.tuning`). A log holds only what a robot observes and what a person
 says: never a true spread, boundary or parameter of the person's hidden model.
 
 * :class:`Interaction`: one row, validated field by field;
@@ -33,17 +33,17 @@ from typing import Any, overload
 
 import torch
 
-from ._io import atomic_write_text
-from .errors import FileFormatError, InvalidInputError
-from .tuning import N_STATES
-from .validate import brief, check_choice, check_instance, check_int, check_number
+from ..errors import FileFormatError, InvalidInputError
+from ..io import atomic_write_text
+from ..validate import brief, check_choice, check_instance, check_int, check_number
+from .answers import ANSWERS
 
-__all__ = ["ANSWERS", "COLUMNS", "LOG_VERSION", "MAX_LOG_BYTES", "MAX_PERSON_LENGTH", "Interaction", "InteractionLog",
-           "parse_interactions", "read_interactions", "write_interactions"]
+__all__ = ["COLUMNS", "LOG_VERSION", "MAX_LOG_BYTES", "MAX_PERSON_LENGTH", "N_STATES", "Interaction", "InteractionLog",
+           "interaction_at_stop", "parse_interactions", "read_interactions", "write_interactions"]
 
-#: A person's answers to an approach, as written in the ``answer`` column; their codes
-#: (:attr:`Interaction.answer_code`, :meth:`InteractionLog.answer_codes`) are 0, 1, 2 in this order.
-ANSWERS = ("too_close", "comfortable", "too_far")
+#: The states of the RL grid that a row's ``robot_state`` indexes (decision 8: 11 values for each
+#: of the three relationship means, :mod:`torchprox.feedback.tuning`).
+N_STATES = 11**3
 
 #: The version of the log format this module writes and reads (the ``version`` column).
 LOG_VERSION = 1
@@ -130,7 +130,7 @@ class Interaction:
         answer: one of :data:`ANSWERS`.
         reward: the episode's scalar reward (eq. 4.4, dimensionless, finite, >= 0), or None.
         robot_state: the robot's RL grid state of its model in that episode (an int in
-            ``[0, 1331)``, :data:`torchprox.tuning.N_STATES`), or None.
+            ``[0, 1331)``, :data:`N_STATES`), or None.
 
     Every number must be a finite real (Python or numpy; a bool is refused); floats are stored as
     ``float`` and ints as ``int``.
@@ -417,6 +417,19 @@ def _float_dtype(dtype: Any) -> torch.dtype:
     return dtype
 
 
+def interaction_at_stop(episode: int, person_id: str, person, stop, yaw: float, head, answer: str,
+                        reward: float | None = None, robot_state: int | None = None) -> Interaction:
+    """The :class:`Interaction` of one approach: ``person`` (7,) as the robot observed it
+    (:data:`~torchprox.social.PEOPLE_COLUMNS`), the base ``stop`` (x, y) m and ``yaw`` rad, the
+    head floor point ``head`` (x, y) m, the ``answer`` and, for an RL episode, its ``reward`` and
+    ``robot_state``. Validated as every :class:`Interaction` is."""
+    x, y, vx, vy, heading, gender, rel = (float(v) for v in person)
+    return Interaction(episode=episode, person=person_id, x=x, y=y, vx=vx, vy=vy, heading=heading, gender=gender,
+                       relationship=rel, stop_x=float(stop[0]), stop_y=float(stop[1]), stop_yaw=float(yaw),
+                       head_x=float(head[0]), head_y=float(head[1]), answer=answer, reward=reward,
+                       robot_state=robot_state)
+
+
 def write_interactions(log: InteractionLog, path: str | os.PathLike) -> Path:
     """Write ``log`` to ``path`` as a feedback log (:meth:`InteractionLog.to_csv`, UTF-8 without a
     BOM), atomically: the file is whole or not there (an existing file is replaced whole).
@@ -517,7 +530,7 @@ def _parse_row(cells: list[str], row: int, source: str, rules: _Rules) -> Intera
         blank = " (a blank line)" if not cells else ""
         raise FileFormatError(f"{where}: expected {len(COLUMNS)} cells, got {len(cells)}{blank}")
     values: dict[str, Any] = {}
-    for column, cell in zip(COLUMNS, cells):
+    for column, cell in zip(COLUMNS, cells, strict=False):
         try:
             values[column] = _parse_cell(column, cell)
         except ValueError:
@@ -567,5 +580,5 @@ def read_interactions(path: str | os.PathLike) -> InteractionLog:
         raise FileFormatError(f"{p}: cannot read the feedback log: {exc}") from None
     if size > limit or len(data) > limit:
         raise FileFormatError(f"{p}: the feedback log is larger than the {limit:,}-byte limit "
-                              f"(torchprox.interactions.MAX_LOG_BYTES)")
+                              f"(torchprox.feedback.log.MAX_LOG_BYTES)")
     return parse_interactions(data, source=str(p))

@@ -57,12 +57,12 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import torch
 
-from ._io import atomic_path, atomic_write_text
-from .costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, social_cost_map, to_ros_costmap
-from .errors import InvalidInputError, OutputExistsError
-from .scenarios import Scenario
-from .social import SocialModel
-from .validate import check_bool, check_instance
+from ..costmap import INSCRIBED_OBSTACLE, LETHAL_OBSTACLE, social_cost_map, to_ros_costmap
+from ..errors import InvalidInputError, OutputExistsError
+from ..io import atomic_path, atomic_write_text
+from ..scenarios import Scenario
+from ..social import SocialModel
+from ..validate import check_bool, check_instance
 
 __all__ = ["FREE_THRESH", "MAP_MODE", "MAX_SOCIAL_COST", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros",
            "map_yaml", "nav2_costs_from_pgm", "nav2_layer_params", "obstacle_image", "read_pgm", "ros_cost_image",
@@ -86,13 +86,13 @@ def _check_model(model) -> SocialModel:
 
 def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.ndarray:
     """(H, W) uint8 image, row 0 at the top: the scenario's social costs seen from its start
-    (perception range from the head frame's floor point, SPEC decision 14) in ``costmap_2d``
+    (perception range from the head frame's floor point, decision 14) in ``costmap_2d``
     values capped at :data:`MAX_SOCIAL_COST`, its obstacles lethal (254)."""
-    from .robot import RobotModel
+    from ..robot import default_robot
 
     _check_model(model)
     check_instance("scenario", scenario, Scenario)
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     head = robot.start_head_position(scenario)
     with torch.no_grad():
         cost = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), scenario.grid())
@@ -269,7 +269,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
             first one, before anything is written.
 
     Returns the paths written."""
-    from .export import export_model
+    from ..export import export_model
 
     names = ros_export_names(stem)
     if map_dir is not None:
@@ -285,7 +285,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                 raise OutputExistsError(f"{str(out / name)!r} already exists; pass --overwrite (overwrite=True) "
                                         f"to replace it and the rest of the ros export")
     image = ros_cost_image(model, scenario, robot=robot)
-    node_source = Path(__file__).resolve().parent / "data" / "social_map_node.py"
+    node_source = Path(__file__).resolve().parent.parent / "data" / "social_map_node.py"
     onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node = names
     params = nav2_layer_params(model, _robot_path(map_dir, onnx), _robot_path(map_dir, map_yaml_name))
     written = [export_model(model, out / onnx),

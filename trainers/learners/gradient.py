@@ -1,9 +1,9 @@
 """The gradient learner: the FIS fitted to people's answers by maximum likelihood, plain torch.
 
-It sees only what a robot with real people would (SPEC decision 19): the people as it observes
+It sees only what a robot with real people would (decision 19): the people as it observes
 them, where it stopped, and their answers. One *iteration* is one episode: the robot approaches
-every person of the scenario once (N interactions, SPEC decision 18), stopping where its current
-model puts the normalised distance :attr:`~trainers.config.GradientConfig.probe_z` (default 3, the
+every person of the scenario once (N interactions, decision 18), stopping where its current
+model puts the normalised distance :attr:`~trainers.learners.config.GradientConfig.probe_z` (default 3, the
 interaction boundary B_i) at the configured bearing (default the sides of the front cone, where
 the lateral spread acts); the people answer; the learner then refits its model to every answer so
 far (:func:`torchprox.feedback.fit_answers`: an ordinal probit model of the answer given the
@@ -30,14 +30,13 @@ import torch
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource, LogFeedback, SimulatedFeedback, fit_answers, search_means, stop_for
-from torchprox.interactions import Interaction, InteractionLog
-from torchprox.participants import ApproachFeedback
+from torchprox.feedback.log import Interaction, InteractionLog
+from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.tuning import RELATIONSHIP_TERMS
 from torchprox.planning.objective import cell_of
 from torchprox.planning.tasks import FRONT_CONE, lethal_cells
-from torchprox.tuning import RELATIONSHIP_TERMS
 from torchprox.validate import check_instance
-
-from .config import PARAMETER_SETS, GradientConfig
+from trainers.learners.config import PARAMETER_SETS, GradientConfig
 
 __all__ = ["PARAMETER_SETS", "GradientConfig", "GradientLearner"]
 
@@ -46,13 +45,13 @@ SEARCH_EVERY = 5
 
 
 class GradientLearner:
-    """Maximum likelihood of the answers (module docstring); a :class:`~trainers.learner.Learner`.
+    """Maximum likelihood of the answers (module docstring); a :class:`~trainers.learners.base.Learner`.
 
     Args:
         problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback`, live simulated
             people, or :class:`~torchprox.feedback.LogFeedback`, a log replayed): its ``base``
             model is copied and tuned; its ``scenario`` gives the people and the robot's start.
-        config: a :class:`~trainers.config.GradientConfig`.
+        config: a :class:`~trainers.learners.config.GradientConfig`.
     """
 
     Config: ClassVar[type] = GradientConfig
@@ -99,8 +98,8 @@ class GradientLearner:
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int):
         """The gradient learner of the approach study, on one participant's answers
-        (:class:`trainers.approach_study.ApproachGradient`)."""
-        from .approach_study import ApproachGradient
+        (:class:`trainers.learners.approach.ApproachGradient`)."""
+        from trainers.learners.approach import ApproachGradient
 
         return ApproachGradient(feedback)
 
@@ -142,7 +141,7 @@ class GradientLearner:
 
     def _fitting_stop(self, person: torch.Tensor, bearing: float):
         """The stop at ``bearing``, or where the base would stand in a lethal cell (a wall or an
-        obstacle within the footprint's radius: the robot's own map, SPEC decision 16), the first
+        obstacle within the footprint's radius: the robot's own map, decision 16), the first
         that fits of the mirror bearing and then bearings closer to the person's front (5/6, 4/6,
         ... 0 of it, either side); None if none fits. Without a scenario the design bearing as it is."""
         z, offset = self.config.probe_z, self._head_offset
@@ -184,7 +183,7 @@ class GradientLearner:
             triple, nll = search_means(self.model, self.data, sd=c.answer_sd, lapse=c.lapse)
             if nll < self._nll():
                 with torch.no_grad():
-                    for term, v in zip(RELATIONSHIP_TERMS, triple):
+                    for term, v in zip(RELATIONSHIP_TERMS, triple, strict=False):
                         self.model.fis.inputs["relationship"][term].mean.fill_(v)
         fit = fit_answers(self.model, self.data, parameters=c.parameters, prior=self.initial, prior_sd=c.prior_sd,
                           sd=c.answer_sd, lapse=c.lapse, steps=c.fit_steps, lr=c.lr)
@@ -218,7 +217,7 @@ class GradientLearner:
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
-        from torchprox.interactions import parse_interactions
+        from torchprox.feedback.log import parse_interactions
 
         if sd.get("config") != asdict(self.config):
             raise InvalidInputError("checkpoint was written with another GradientConfig: "

@@ -1,6 +1,8 @@
 """The file boundary: atomic writes, so that a reader never sees a half-written file
-(``torchprox.atomic_path``, ``torchprox.atomic_write_text``), and one strict JSON reader for every
-document torchprox reads (``torchprox.read_json``)."""
+(:func:`atomic_path`, :func:`atomic_write_text`, :func:`atomic_write_with`), and one strict JSON
+reader for every document torchprox reads (:func:`read_json`, :func:`parse_json`).
+
+Every file torchprox writes goes through these; the command-line program's runs use them too."""
 
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import FileFormatError, InvalidInputError
+
+__all__ = ["MAX_JSON_BYTES", "atomic_path", "atomic_write_text", "atomic_write_with", "parse_json", "read_json"]
 
 #: The largest JSON document :func:`read_json` reads, in bytes (64 MiB: a full reward cache is
 #: about 1 MB, a model document a few kB).

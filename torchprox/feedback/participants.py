@@ -2,21 +2,21 @@
 
 A robot approaches one person at a time, stops at the approach pose its model of that person
 gives, and asks how that felt. Each simulated participant (:class:`Participant`) carries two
-private boundaries in metres, measured from their centre (SPEC "Simulation protocol"; §5.2.2):
+private boundaries in metres, measured from their centre (the simulation protocol, docs/decisions.md 17; §5.2.2):
 the private boundary ``B_p`` and the quality-interaction boundary ``B_i > B_p``. The robot
 never sees them; it sees only the answer (:func:`answer`):
 
-* ``"comfortable"`` when it stopped at ``B_p <= d <= B_i``;
-* ``"too far"`` when ``d > B_i`` (the thesis' "hardly noticeable response": the estimated
+* ``comfortable`` when it stopped at ``B_p <= d <= B_i``;
+* ``too_far`` when ``d > B_i`` (the thesis' "hardly noticeable response": the estimated
   interaction area reaches past the person's);
-* ``"too close"`` when ``d < B_p`` (discomfort: the estimated private area falls short of theirs).
+* ``too_close`` when ``d < B_p`` (discomfort: the estimated private area falls short of theirs).
 
 Geometry (:func:`approach_scenario`)
     The person stands at (6, 4) m in a 10 x 8 m room, the robot starts at (1, 4) m facing them,
     and the person's heading is turned 0.9 rad (52 degrees) away from the robot, as in the
     default learning scenario: the lateral spread, which the fuzzy model sets, acts only off a
     person's axis (eq. 3.4). Their distance from the robot's start (5 m, ``Far``) is the
-    perception range (SPEC decision 14).
+    perception range (decision 14).
 
 Stopping distance (:func:`stopping_distance`)
     The robot's approach pose is :func:`~torchprox.planning.tasks.approach_pose` on its estimated
@@ -30,10 +30,10 @@ Stopping distance (:func:`stopping_distance`)
 What the robot learns
     The three relationship means ``(mu_Fam, mu_Acq, mu_Str)`` of its own copy of the model for
     that person (eq. 4.2; every other parameter stays), so each person ends with a personal
-    model (:func:`set_relationship_means`). "Too far" and "too close" name which boundary the
+    model (:func:`set_relationship_means`). ``too_far`` and ``too_close`` name which boundary the
     estimate missed; in this model both estimated boundaries follow from the same spreads
     (normalised distances 2 and 3), so the answer sets the direction of a change of the same
-    parameters. The learners are in ``trainers.approach_study``.
+    parameters. The learners are in ``trainers.runs.approach_study``.
 
 Settling (:func:`settled_trial`)
     ``distances[0]`` is the initial model's stop; the study has *settled* at the first trial
@@ -52,18 +52,18 @@ from typing import Any
 import numpy as np
 import torch
 
-from ._io import read_json
-from .errors import FileFormatError, InvalidInputError
-from .scenarios import Scenario
-from .social import SocialModel
-from .validate import brief, check_instance, check_number, finite_real
+from ..errors import FileFormatError, InvalidInputError
+from ..io import read_json
+from ..robot import default_robot
+from ..scenarios import Scenario
+from ..social import SocialModel
+from ..validate import brief, check_instance, check_number, finite_real
+from .answers import ANSWERS, answer_code
 
-__all__ = ["ANSWERS", "MAX_NAME_LENGTH", "MAX_PARTICIPANTS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord",
+__all__ = ["MAX_NAME_LENGTH", "MAX_PARTICIPANTS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord",
            "Participant", "answer", "approach_scenario", "head_distance", "load_participants", "participants_document",
            "settled_trial", "stop_pose", "stopping_distance"]
 
-#: The three answers of §5.2.2, in the order "too close", "comfortable", "too far".
-ANSWERS = ("too close", "comfortable", "too far")
 
 #: The longest participant name, in characters (names become file names).
 MAX_NAME_LENGTH = 64
@@ -169,7 +169,7 @@ PARTICIPANTS: tuple[Participant, ...] = (
 def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
     """Read a participants file: ``{"participants": [{"name", "gender", "relationship", "B_p",
     "B_i"}, ...]}`` (boundaries in metres; at least one and at most :data:`MAX_PARTICIPANTS`
-    entries, names unique), read strictly (:func:`torchprox.read_json`: UTF-8, standard JSON
+    entries, names unique), read strictly (:func:`torchprox.io.read_json`: UTF-8, standard JSON
     without ``NaN``/``Infinity``, at most 64 MiB).
 
     Raises:
@@ -190,7 +190,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
     entries = doc["participants"]
     if not isinstance(entries, list) or not 0 < len(entries) <= MAX_PARTICIPANTS:
         raise FileFormatError(f"{p}: participants: must be a list of 1 to {MAX_PARTICIPANTS:,} participants "
-                              f"(torchprox.participants.MAX_PARTICIPANTS), got {brief(entries)}")
+                              f"(torchprox.feedback.participants.MAX_PARTICIPANTS), got {brief(entries)}")
     people = tuple(Participant.from_dict(d, source=f"{p}: participants[{i}]") for i, d in enumerate(entries))
     names = [q.name for q in people]
     if len(set(names)) != len(names):
@@ -202,11 +202,7 @@ def load_participants(path: str | os.PathLike) -> tuple[Participant, ...]:
 def answer(participant: Participant, distance: float) -> str:
     """The participant's answer (one of :data:`ANSWERS`) to a stop ``distance`` m from them."""
     d = check_number("distance", distance, lo=0, what="a finite number >= 0 (m)")
-    if d < participant.b_p:
-        return "too close"
-    if d > participant.b_i:
-        return "too far"
-    return "comfortable"
+    return ANSWERS[int(answer_code(d, participant.b_p, participant.b_i))]
 
 
 def approach_scenario(participant: Participant) -> Scenario:
@@ -223,10 +219,9 @@ def approach_scenario(participant: Participant) -> Scenario:
 def stop_pose(model: SocialModel, participant: Participant, robot=None) -> tuple[float, float, float]:
     """``(x m, y m, yaw rad)``: where ``model`` makes the robot stop next to ``participant``
     (module docstring), turned to face them."""
-    from .planning.tasks import approach_pose, planning_map
-    from .robot import RobotModel
+    from ..planning.tasks import approach_pose, planning_map
 
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     scenario = approach_scenario(participant)
     merged = planning_map(scenario, model, robot=robot)
     head = robot.start_head_position(scenario)
@@ -241,9 +236,7 @@ def stopping_distance(model: SocialModel, participant: Participant, robot=None) 
     """Floor distance (m) from ``participant``'s centre to the robot's head frame when ``model``
     makes it stop (:func:`stop_pose`; ``robot`` a :class:`~torchprox.robot.RobotModel`, default
     the shipped one)."""
-    from .robot import RobotModel
-
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     return head_distance(stop_pose(model, participant, robot), robot)
 
 
@@ -251,9 +244,7 @@ def head_distance(pose, robot=None) -> float:
     """Floor distance (m) from the study's person (at (6, 4) m, :func:`approach_scenario`) to the
     floor point under the robot's head frame at base ``pose`` ``(x m, y m, yaw rad)``: the
     stopping distance of a :func:`stop_pose`."""
-    from .robot import RobotModel
-
-    robot = RobotModel(dtype=torch.float64) if robot is None else robot
+    robot = default_robot() if robot is None else robot
     pose = torch.as_tensor(pose, dtype=torch.float64)
     return float(robot.distance_to(pose, torch.tensor(_PERSON_XY, dtype=torch.float64)))
 
@@ -279,8 +270,8 @@ class ApproachRecord:
 
 class ApproachFeedback:
     """A participant's answers as a reward over the relationship-means grid of
-    :mod:`torchprox.tuning`, for the reinforcement learners (``trainers.env.TuningEnv`` takes it
-    in place of a :class:`~torchprox.tuning.FeedbackReward`).
+    :mod:`torchprox.feedback.tuning`, for the reinforcement learners (``trainers.learners.env.TuningEnv`` takes it
+    in place of a :class:`~torchprox.feedback.tuning.FeedbackReward`).
 
     ``feedback(state)`` is the :class:`ApproachRecord` of an approach with those means set into
     ``base`` (default ``thesis-initial``), memoised per state: the approach is deterministic, so
@@ -288,14 +279,12 @@ class ApproachFeedback:
     """
 
     def __init__(self, participant: Participant, *, base: SocialModel | None = None, robot=None) -> None:
-        from .robot import RobotModel
-
         self._participant = check_instance("participant", participant, Participant)
         #: what the robot observes: the participant's position, heading, gender and relationship
         self.scenario = approach_scenario(participant)
         self.base = check_instance("base", SocialModel.from_preset("thesis-initial", dtype=torch.float64)
                                    if base is None else base, SocialModel)
-        self.robot = RobotModel(dtype=torch.float64) if robot is None else robot
+        self.robot = default_robot() if robot is None else robot
         self._records: dict[int, ApproachRecord] = {}
 
     @property
@@ -340,7 +329,7 @@ class ApproachFeedback:
 
     def hidden_participant(self) -> Participant:
         """The participant with their hidden boundaries: the experimenter's (to score a run), never
-        a learner's (SPEC decision 19)."""
+        a learner's (decision 19)."""
         return self._participant
 
 

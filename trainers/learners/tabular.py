@@ -1,11 +1,11 @@
 """Tabular Q-learning (thesis Algorithm 4) and R-learning (Algorithm 5), written plainly.
 
-Both learn a (1331, 27) table ``Q`` over the states and actions of :mod:`torchprox.tuning`,
-stepping one :class:`~trainers.env.TuningEnv` (batch size ``()``) from the start state, back to
+Both learn a (1331, 27) table ``Q`` over the states and actions of :mod:`torchprox.feedback.tuning`,
+stepping one :class:`~trainers.learners.env.TuningEnv` (batch size ``()``) from the start state, back to
 it every ``episode_length`` steps (the task itself has no terminal state, §4.2.2; see
-:class:`TabularConfig`). One *iteration* is one environment step (one reward evaluation, SPEC).
+:class:`TabularConfig`). One *iteration* is one environment step (one reward evaluation).
 
-Q-learning (Algorithm 4, eq. 4.6, with SPEC decision 12's corrections)
+Q-learning (Algorithm 4, eq. 4.6, with decision 12's corrections)
     ``Q(s, a) += alpha * (r + gamma * max_a' Q(s', a') - Q(s, a))``: the thesis omits ``gamma``
     in Algorithm 4 and writes ``s_t`` for ``s_{t+1}`` in eq. 4.6; ``r`` is the reward of the new
     means ``s'``.
@@ -23,7 +23,7 @@ R-learning (Algorithm 5, eqs. 4.7-4.8; Schwartz 1993, decision 12)
     average reward: optimism for the average-reward task, as an optimistic ``q_init`` is for a
     discounted one) makes every ``r - rho <= 0`` at first, so that tried values fall below the
     untried ones until ``rho`` has come down to what the learner actually gets; the approach
-    study (``trainers.approach_study``) does this.
+    study (``trainers.runs.approach_study``) does this.
 
 Action selection
     ``"epsilon"`` (the thesis): a uniformly random action with probability ``epsilon``, else a
@@ -31,8 +31,8 @@ Action selection
     Ties among greedy actions are broken uniformly at random (the table starts at ``q_init``
     everywhere; breaking ties by index would always pick action 0).
 
-Measures (SPEC): the exploration rate is the fraction of the 35,937 state-action pairs taken at
-least once; the final value is :func:`torchprox.tuning.greedy_rollout` of ``Q`` from the start.
+Measures: the exploration rate is the fraction of the 35,937 state-action pairs taken at
+least once; the final value is :func:`~trainers.learners.base.greedy_rollout` of ``Q`` from the start.
 :meth:`TabularLearner.state_dict` holds everything needed to resume bit-for-bit (the table,
 ``rho``, the visit counts, the generator's state, the current state and iteration).
 """
@@ -49,26 +49,26 @@ from tensordict import TensorDict
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
-from torchprox.participants import ApproachFeedback
+from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.tuning import N_ACTIONS, N_STATES, means_of, set_relationship_means
 from torchprox.social import SocialModel
-from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance
-
-from .config import DEFAULT_ITERATIONS, EXPLORATIONS, TabularConfig
-from .env import TuningEnv
+from trainers.learners.base import greedy_rollout
+from trainers.learners.config import DEFAULT_ITERATIONS, EXPLORATIONS, TabularConfig
+from trainers.learners.env import TuningEnv
 
 __all__ = ["EXPLORATIONS", "QLearner", "RLearner", "TabularConfig", "TabularLearner"]
 
 
 class TabularLearner:
-    """Q- or R-learning (module docstring), as ``config.algorithm`` says; a :class:`~trainers.learner.Learner`.
+    """Q- or R-learning (module docstring), as ``config.algorithm`` says; a :class:`~trainers.learners.base.Learner`.
 
     Args:
         problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback`, live people, or
             :class:`~torchprox.feedback.LogFeedback`, a log replayed), or a
-            participant's :class:`~torchprox.participants.ApproachFeedback`; the learner steps a
-            :class:`~trainers.env.TuningEnv` over it with the config's ``reward_transform``.
-        config: a :class:`~trainers.config.TabularConfig`.
+            participant's :class:`~torchprox.feedback.participants.ApproachFeedback`; the learner steps a
+            :class:`~trainers.learners.env.TuningEnv` over it with the config's ``reward_transform``.
+        config: a :class:`~trainers.learners.config.TabularConfig`.
     """
 
     Config: ClassVar[type] = TabularConfig
@@ -98,7 +98,7 @@ class TabularLearner:
 
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> TabularLearner:
-        """This learner set to learn online from one participant (``trainers.approach_study``): one
+        """This learner set to learn online from one participant (``trainers.runs.approach_study``): one
         continuing walk (``episode_length=None``), no random approaches (``epsilon = 0``), the
         raw +1/-1 reward, and R-learning's ``rho`` from the largest reward (Q-learning ignores it),
         so that tried moves start below the untried ones."""
@@ -196,7 +196,7 @@ class TabularLearner:
         return float((self.visits > 0).sum()) / (N_STATES * N_ACTIONS)
 
     def final_state(self) -> int:
-        """The greedy rollout's last state from the env's start (SPEC's final value)."""
+        """The greedy rollout's last state from the env's start (final value)."""
         return greedy_rollout(self.q, self.env.start)[-1]
 
     def state_dict(self) -> dict[str, Any]:

@@ -1,11 +1,11 @@
 """One learning run, as ``torchprox learn`` runs it: :func:`learn`.
 
 A run tunes the robot's model (``thesis-initial``) on a scenario's simulated people (hidden
-model ``thesis-truth`` or ``truth``; noise ``noise`` and ``flip``, SPEC decision 17) with one
+model ``thesis-truth`` or ``truth``; noise ``noise`` and ``flip``, decision 17) with one
 learner, which is given a :class:`~torchprox.feedback.SimulatedFeedback` source and nothing else
-(SPEC decision 19), and writes to ``out``:
+(decision 19), and writes to ``out``:
 
-* ``feedback.csv``: every interaction of the run (:mod:`torchprox.interactions`), rewritten
+* ``feedback.csv``: every interaction of the run (:mod:`torchprox.feedback.log`), rewritten
   atomically with each checkpoint, so that the run can be refitted offline (``torchprox fit``);
 
 * ``tb/``: TensorBoard events under fixed tag namespaces: ``reward/`` (R of eq. 4.4), ``social_map_error/``,
@@ -34,12 +34,12 @@ learner, which is given a :class:`~torchprox.feedback.SimulatedFeedback` source 
   a foreign ``checkpoint.pt`` cannot run code; anything else is refused with
   :class:`~torchprox.errors.FileFormatError`.
 
-Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.tabular`), ``"dqn"`` and ``"ac"``
-(:mod:`trainers.deep`, TorchRL; they step in whole episodes, so their iteration count is rounded
+Trainers: ``"q"`` and ``"r"`` (:mod:`trainers.learners.tabular`), ``"dqn"`` and ``"ac"``
+(:mod:`trainers.learners.deep`, TorchRL; they step in whole episodes, so their iteration count is rounded
 up to a whole number of episodes, 30 steps each by default: 100 asked run 120, and the run says
 so), all 5,000 iterations by default (5 interactions each on the default scenario);
-``"gradient"`` (:mod:`trainers.gradient`, the maximum-likelihood fit of the answers, 20 episodes
-of 5 interactions by default); ``"oracle"`` (:mod:`trainers.oracle`, READS THE HIDDEN MODEL, an
+``"gradient"`` (:mod:`trainers.learners.gradient`, the maximum-likelihood fit of the answers, 20 episodes
+of 5 interactions by default); ``"oracle"`` (:mod:`trainers.learners.oracle`, READS THE HIDDEN MODEL, an
 upper bound: stops by itself at convergence, at most 100 steps, and asks nobody).
 """
 
@@ -48,7 +48,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
 import sys
 import time
@@ -59,17 +58,19 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchprox import atomic_path, atomic_write_text, export_model, read_json
-from torchprox.errors import FileFormatError, Interrupted, InvalidInputError, OutputExistsError
+from torchprox import export_model
+from torchprox.errors import FileFormatError, Interrupted, InvalidInputError
 from torchprox.feedback import Noise, SimulatedFeedback, SimulatedPeople
-from torchprox.interactions import InteractionLog, read_interactions, write_interactions
+from torchprox.feedback.log import InteractionLog, read_interactions, write_interactions
+from torchprox.feedback.tuning import FeedbackReward, default_cache_dir, fis_gap, state_of
+from torchprox.io import atomic_path, atomic_write_text, read_json
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
-from torchprox.tuning import FeedbackReward, default_cache_dir, fis_gap, state_of
 from torchprox.validate import FieldChecks, check_choice, check_instance
-
-from .interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
-from .learner import LEARNERS, build_learner
+from trainers.learners.base import LEARNERS, build_learner
+from trainers.runs.folders import RunFolder, check_writable
+from trainers.runs.interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
+from trainers.runs.tensorboard import summary_writer
 
 __all__ = [
     "OUTPUTS",
@@ -106,7 +107,7 @@ class LearnConfig:
     """One learning run (``torchprox learn``'s options).
 
     Attributes:
-        trainer: a name of :data:`~trainers.learner.LEARNERS`.
+        trainer: a name of :data:`~trainers.learners.base.LEARNERS`.
         scenario: a built-in scenario's name or a scenario file (a visit or approach task).
         iterations: iterations in total, across resumes; None: the learner's default (the
             gradient learner may stop earlier, at convergence; dqn and ac round up to whole
@@ -118,14 +119,14 @@ class LearnConfig:
             checkpoint, TensorBoard events, summary, models, figures) are deleted first; without
             it that is an error, so that no run is lost by accident.
         checkpoint_every: iterations between checkpoints (>= 1).
-        cache_dir: the reward cache's folder (None: :func:`torchprox.tuning.default_cache_dir`,
+        cache_dir: the reward cache's folder (None: :func:`torchprox.feedback.tuning.default_cache_dir`,
             ``$TORCHPROX_CACHE`` else ``~/.cache/torchprox``); the RL learners must be able to
             write there.
-        options: the learner's settings: fields of its ``Config`` (:mod:`trainers.config`;
-            :func:`~trainers.learner.settable_fields`).
+        options: the learner's settings: fields of its ``Config`` (:mod:`trainers.learners.config`;
+            :func:`~trainers.learners.base.settable_fields`).
         truth: the simulated people's hidden model: a model file (``.json``, a SocialModel), or
-            None for ``thesis-truth``. No learner but ``oracle`` reads it (SPEC decision 19).
-        noise: sd of the log of each trial's factor on the people's boundaries (SPEC decision 17;
+            None for ``thesis-truth``. No learner but ``oracle`` reads it (decision 19).
+        noise: sd of the log of each trial's factor on the people's boundaries (decision 17;
             default 0.10; 0 with ``flip`` 0 is noise-free).
         flip: probability that a person's answer is replaced by a neighbouring one (default 0.05).
         figures: draw ``maps.png``, ``memberships.png``, ``curves.png`` and the ``mf/plot``
@@ -200,7 +201,7 @@ def load_truth(path: str | None) -> SocialModel:
 
 
 def learning_time(curve, final: float | None = None, iterations=None) -> int:
-    """SPEC's learning time, in iterations: the first iteration after which ``curve`` stays within
+    """learning time, in iterations: the first iteration after which ``curve`` stays within
     5 % of ``|initial - final|`` of its final value. ``curve[k]`` is the value after iteration
     ``iterations[k]`` (default ``k``; ``curve[0]`` the initial one, at iteration 0), so a curve
     recorded once per episode gives its answer in iterations, not episodes. ``final`` defaults
@@ -500,39 +501,10 @@ def read_summary(path: str | os.PathLike, config: LearnConfig | None = None) -> 
     return doc
 
 
-def _check_writable(folder: Path, what: str) -> None:
-    """Fail now, naming ``what``, if ``folder`` cannot be created or written (before a run writes anything)."""
-    import tempfile
-
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
-            pass
-    except OSError as exc:
-        raise InvalidInputError(f"{what} {str(folder)!r} is not writable: {exc.strerror or exc}") from None
-
-
-def _claim(out: Path, config: LearnConfig) -> None:
-    """Refuse an ``out`` that holds a run unless resuming or overwriting; with ``overwrite``,
-    delete that run's files (:data:`OUTPUTS`) and nothing else."""
-    present = [name for name in OUTPUTS if (out / name).exists()]
-    if config.resume:
-        if not (out / _CHECKPOINT).exists():
-            extra = f" (it holds {', '.join(present)}: a run that failed before its first checkpoint; " \
-                    "--overwrite starts it afresh)" if present else ""
-            raise InvalidInputError(f"--resume: {out} holds no checkpoint ({_CHECKPOINT}){extra}; "
-                                    "start the run without --resume")
-        return
-    if present and not config.overwrite:
-        listed = ", ".join(present[:3]) + (f" and {len(present) - 3} more" if len(present) > 3 else "")
-        raise OutputExistsError(f"{out} already holds a run ({listed}): pass --resume to continue it, "
-                                "--overwrite to start it afresh, or choose another --out")
-    # summary.json first, checkpoint.pt last: stopped half-way, the folder is still an
-    # incomplete run that --resume (or --overwrite again) takes
-    order = sorted(present, key=lambda n: (n != _SUMMARY, n == _CHECKPOINT))
-    for name in order:
-        p = out / name
-        shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+def run_folder(out: str | os.PathLike) -> RunFolder:
+    """The output folder of a learning run (:mod:`trainers.runs.folders`): :data:`OUTPUTS`,
+    ``summary.json`` written last, resumable from ``checkpoint.pt``."""
+    return RunFolder(Path(out), "a run", OUTPUTS, summary=_SUMMARY, resumable=True, marker=_CHECKPOINT)
 
 
 def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
@@ -570,8 +542,6 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
 
 
 def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[str, Any]:
-    from torch.utils.tensorboard import SummaryWriter
-
     from torchprox.plotting import plot_model_memberships
 
     def say(msg: str) -> None:
@@ -585,14 +555,14 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     cache_dir = Path(default_cache_dir() if config.cache_dir is None else config.cache_dir)
     uses_cache = LEARNERS[config.trainer].uses_reward_cache
     if uses_cache:
-        _check_writable(cache_dir, "the reward cache folder (--cache-dir)")
+        check_writable(cache_dir, "the reward cache folder (--cache-dir)")
     people = SimulatedPeople(truth, noise=Noise(config.noise, config.flip), seed=config.seed)
     source = SimulatedFeedback(scenario, people, base=base, cache_dir=cache_dir if uses_cache else None)
     reward = source.experimenter  # the experimenter's measurements; the learner gets the source only
     learner = build_learner(config.trainer, source, seed=config.seed, options=config.options)
     asked = config.iterations or learner.default_iterations(learner.config)
     iterations = learner.planned(learner.config, asked)
-    _claim(out, config)
+    run_folder(out).claim(overwrite=config.overwrite, resume=config.resume)
 
     history: list[dict[str, float]] = []
     wall_before = 0.0
@@ -628,7 +598,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     # the checkpoint at iteration T holds step T's events: purge only what came after it (all of
     # them when it is the set-up checkpoint at 0, whose step-0 events are rewritten below)
     purge = (start_iteration + 1 if start_iteration else 0) if config.resume else None
-    writer = SummaryWriter(str(out / "tb"), purge_step=purge)
+    writer = summary_writer(out / "tb", purge_step=purge)
     try:
         if start_iteration == 0:
             writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)

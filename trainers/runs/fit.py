@@ -33,7 +33,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -41,8 +40,8 @@ from typing import Any
 
 import torch
 
-from torchprox import atomic_write_text, export_model
-from torchprox.errors import InvalidInputError, OutputExistsError
+from torchprox import export_model
+from torchprox.errors import InvalidInputError
 from torchprox.feedback import (
     answer_log_likelihood,
     fit_answers,
@@ -50,12 +49,14 @@ from torchprox.feedback import (
     search_means,
     stop_normalised_distance,
 )
-from torchprox.interactions import ANSWERS, InteractionLog, read_interactions
+from torchprox.feedback.log import ANSWERS, InteractionLog, read_interactions
+from torchprox.feedback.tuning import set_relationship_means
+from torchprox.io import atomic_write_text
 from torchprox.social import SocialModel
-from torchprox.tuning import set_relationship_means
 from torchprox.validate import check_choice, check_int, check_number
-
-from .run import load_social_model
+from trainers.runs.folders import RunFolder
+from trainers.runs.learn import load_social_model
+from trainers.runs.tensorboard import summary_writer
 
 __all__ = ["CHUNK", "OUTPUTS", "PARAMETERS", "SUMMARY_KEYS", "fit_log", "load_base"]
 
@@ -75,7 +76,7 @@ SUMMARY_KEYS = ("log", "interactions", "episodes", "answers", "parameters", "bas
 def load_base(path: str | os.PathLike | None) -> SocialModel:
     """The robot's starting model: ``thesis-initial`` (float64) for None, else the
     :class:`~torchprox.social.SocialModel` of a model file, in float64
-    (:func:`trainers.run.load_social_model`).
+    (:func:`trainers.runs.learn.load_social_model`).
 
     Raises:
         InvalidInputError: the file holds a SocialFIS alone (a fit needs a whole model).
@@ -108,21 +109,6 @@ def _mf_scalars(model: SocialModel) -> dict[str, float]:
                 if k != "type":
                     out[f"mf/{var['name']}/{term}/{k}"] = float(v)
     return out
-
-
-def _claim(out: Path, overwrite: bool) -> None:
-    """Refuse an ``out`` that holds a fit's files unless ``overwrite``; with it, delete exactly
-    those (summary.json first, so that a folder stopped half-way reads as incomplete)."""
-    if out.exists() and not out.is_dir():
-        raise InvalidInputError(f"--out {str(out)!r} is a file, not a folder")
-    present = [name for name in OUTPUTS if (out / name).exists() or (out / name).is_symlink()]
-    if present and not overwrite:
-        listed = ", ".join(present[:3]) + (f" and {len(present) - 3} more" if len(present) > 3 else "")
-        raise OutputExistsError(f"{out} already holds a fit ({listed}): pass --overwrite to replace it, or choose "
-                                "another --out")
-    for name in present:
-        p = out / name
-        shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
 def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str = "means",
@@ -158,8 +144,6 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
         InvalidInputError: an empty log, a bad setting, or an ``out`` that is a file or cannot be written.
         OutputExistsError: ``out`` holds an earlier fit's files and ``overwrite`` is False.
     """
-    from torch.utils.tensorboard import SummaryWriter
-
     from torchprox.plotting import plot_model_memberships, save_figure
 
     def say(msg: str) -> None:
@@ -176,7 +160,8 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     if not len(records):
         raise InvalidInputError(f"{log_path}: the feedback log holds no interactions (a header alone): nothing to fit")
     base_model = load_base(base)
-    _claim(out, overwrite)  # only after the inputs are known to be good: a bad log deletes nothing
+    # only after the inputs are known to be good: a bad log deletes nothing
+    RunFolder(out, "a fit", OUTPUTS, summary=_SUMMARY).claim(overwrite=overwrite)
 
     nll_initial = _nll(base_model, records)
     say(f"searching the relationship means on a grid for a start ({len(records)} answers) ...")
@@ -192,7 +177,7 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
                 "base": "thesis-initial" if base is None else os.fspath(base), "steps": steps,
                 "prior_sd": prior_sd, "chunk": CHUNK}
     out.mkdir(parents=True, exist_ok=True)
-    writer = SummaryWriter(str(out / "tb"))
+    writer = summary_writer(out / "tb")
     bar = None
     nll_final = nll_start
     try:

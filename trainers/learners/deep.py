@@ -1,10 +1,10 @@
 """DQN (thesis Algorithm 7) and actor-critic (Algorithm 6) on the tuning problem, built from TorchRL.
 
-Both act in a :class:`~trainers.env.TuningEnv` cut into episodes of ``episode_length`` steps from
+Both act in a :class:`~trainers.learners.env.TuningEnv` cut into episodes of ``episode_length`` steps from
 the start state (:class:`torchrl.envs.StepCounter`), collected by a :class:`torchrl.collectors.Collector`
 one whole episode per batch (``frames_per_batch = episode_length``, unless the config's
 ``frames_per_batch`` asks for fewer). One *iteration* is one
-environment step (SPEC), so a learner advances by one batch (``episode_length`` iterations by
+environment step, so a learner advances by one batch (``episode_length`` iterations by
 default) per :meth:`DeepLearner.step`; a run's iteration count is rounded up to whole batches. The networks
 see a one-hot state (``inputs="onehot"``, DQN's default) or the means (``"means"``, 3 floats,
 actor-critic's default).
@@ -30,7 +30,7 @@ Actor-critic (Algorithm 6, TD(0) critic of eq. 4.10)
     (``exploration="epsilon"``, Algorithm 6's line 1).
 
 Measures: the exploration rate counts distinct (state, action) pairs in the collected data; the
-final value is :func:`torchprox.tuning.greedy_rollout` of the learned action values (DQN's
+final value is :func:`~trainers.learners.base.greedy_rollout` of the learned action values (DQN's
 Q-values, or the actor's logits) at all 1,331 states. :meth:`DeepLearner.state_dict` holds the
 networks, target network, optimisers, exploration schedule, replay buffer, visit counts,
 iteration and torch's generator state. Batches are whole episodes that start with a reset, so a
@@ -51,13 +51,13 @@ from torch import nn
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
-from torchprox.participants import ApproachFeedback
+from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.tuning import N_ACTIONS, N_STATES, means_of, set_relationship_means
 from torchprox.social import SocialModel
-from torchprox.tuning import N_ACTIONS, N_STATES, greedy_rollout, means_of, set_relationship_means
 from torchprox.validate import check_instance
-
-from .config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
-from .env import STATE_MEANS, TuningEnv
+from trainers.learners.base import greedy_rollout
+from trainers.learners.config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
+from trainers.learners.env import STATE_MEANS, TuningEnv
 
 __all__ = ["ACConfig", "ACLearner", "BoltzmannModule", "DQNConfig", "DQNLearner", "DeepLearner"]
 
@@ -101,13 +101,13 @@ class _Encode(nn.Module):
 
 class DeepLearner:
     """DQN or actor-critic on a :class:`~torchrl.envs.TransformedEnv` of the tuning env (module
-    docstring), as the config's type says; a :class:`~trainers.learner.Learner`.
+    docstring), as the config's type says; a :class:`~trainers.learners.base.Learner`.
 
     Args:
         problem: a feedback source (:class:`~torchprox.feedback.SimulatedFeedback` or
             :class:`~torchprox.feedback.LogFeedback`), or a participant's
-            :class:`~torchprox.participants.ApproachFeedback` (the approach study).
-        config: a :class:`~trainers.config.DQNConfig` or an :class:`~trainers.config.ACConfig`.
+            :class:`~torchprox.feedback.participants.ApproachFeedback` (the approach study).
+        config: a :class:`~trainers.learners.config.DQNConfig` or an :class:`~trainers.learners.config.ACConfig`.
 
     :attr:`last_batch` is the batch the latest :meth:`step` collected (a TensorDict of its
     transitions, ``("next", "state")`` among them).
@@ -310,7 +310,7 @@ class DeepLearner:
             return self.actor.module[0](td)["logits"].double().numpy()
 
     def final_state(self) -> int:
-        """The greedy rollout's last state from the start (SPEC's final value)."""
+        """The greedy rollout's last state from the start (final value)."""
         return greedy_rollout(self.action_values(), self.start)[-1]
 
     @property
@@ -336,7 +336,7 @@ class DeepLearner:
             raise InvalidInputError(f"checkpoint was written with another {type(self.config).__name__}: "
                                     f"{sd.get('config')} != {asdict(self.config)}")
         self.loss.load_state_dict(sd["loss"])
-        for o, s in zip(self.optimizers, sd["optimizers"]):
+        for o, s in zip(self.optimizers, sd["optimizers"], strict=False):
             o.load_state_dict(s)
         self.visits = np.array(sd["visits"], dtype=np.int64)
         self.iteration = int(sd["iteration"])
@@ -352,13 +352,13 @@ class DeepLearner:
 
 
 class DQNLearner(DeepLearner):
-    """DQN (Algorithm 7): :class:`DeepLearner` with a :class:`~trainers.config.DQNConfig`."""
+    """DQN (Algorithm 7): :class:`DeepLearner` with a :class:`~trainers.learners.config.DQNConfig`."""
 
     Config = DQNConfig
 
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> DQNLearner:
-        """DQN set to learn online from one participant (``trainers.approach_study``): one episode as
+        """DQN set to learn online from one participant (``trainers.runs.approach_study``): one episode as
         long as the run, one frame per batch (every answer updates it before the next approach),
         one-hot states, the raw +1/-1 reward, one replay update per answer once 8 are stored
         (batches of 32), ε from 0.5 to 0 over the first half of the trials, ``tau = 0.05``."""
@@ -368,7 +368,7 @@ class DQNLearner(DeepLearner):
 
 
 class ACLearner(DeepLearner):
-    """Actor-critic (Algorithm 6): :class:`DeepLearner` with an :class:`~trainers.config.ACConfig`."""
+    """Actor-critic (Algorithm 6): :class:`DeepLearner` with an :class:`~trainers.learners.config.ACConfig`."""
 
     Config = ACConfig
 

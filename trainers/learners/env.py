@@ -1,19 +1,19 @@
 """The tuning problem of thesis §4.1 as a TorchRL environment: :class:`TuningEnv`.
 
-State, actions and reward are :mod:`torchprox.tuning`'s: the three relationship means on the
-grid of SPEC decision 8 (1,331 states), 27 actions moving each mean by -0.1, 0 or +0.1 (a mean
+State, actions and reward are :mod:`torchprox.feedback.tuning`'s: the three relationship means on the
+grid of decision 8 (1,331 states), 27 actions moving each mean by -0.1, 0 or +0.1 (a mean
 pushed past a bound stays there, decision 13), and the reward of eq. 4.4 / decision 9 of one
 episode with the people on the new means, ``R(s_{t+1})``, from a feedback source
 (:class:`~torchprox.feedback.SimulatedFeedback`: the people answer at the task's approach poses and
-the episode is scored against that episode's noisy boundaries, SPEC decision 17; noise-free, the
+the episode is scored against that episode's noisy boundaries, decision 17; noise-free, the
 thesis' deterministic value, memoised per state in the source's
-:class:`~torchprox.tuning.FeedbackReward`, which the env never sees). Each step is one episode,
-N interactions on an N-person task (SPEC decision 18).
+:class:`~torchprox.feedback.tuning.FeedbackReward`, which the env never sees). Each step is one episode,
+N interactions on an N-person task (decision 18).
 
 The task has no terminal state (the thesis calls it continuing, §4.2.2): ``done`` and
 ``terminated`` are always False; wrap the env in :class:`torchrl.envs.StepCounter` to cut it
 into episodes. ``reset`` puts the means back to the start state (default ``thesis-initial``'s
-(0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
+(0, 0.5, 1), :data:`torchprox.feedback.tuning.INITIAL_MEANS`).
 
 Reward scale (decision 9 lets RL learners normalise the reward; say how)
     R ranges over 0 .. ``k1 N / eps`` for N people (the source's ``bound``): on the default
@@ -52,11 +52,10 @@ from torchrl.envs import EnvBase
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
-from torchprox.participants import ApproachFeedback
-from torchprox.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
+from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
 from torchprox.validate import check_choice, is_int
-
-from .config import REWARD_TRANSFORMS
+from trainers.learners.config import REWARD_TRANSFORMS
 
 __all__ = ["REWARD_TRANSFORMS", "STATE_MEANS", "TuningEnv", "transition_table"]
 
@@ -79,11 +78,12 @@ class TuningEnv(EnvBase):
             :class:`~torchprox.feedback.SimulatedFeedback`, live simulated people, each reward one
             episode with them and its answers logged, noise-free the thesis' deterministic
             protocol; or :class:`~torchprox.feedback.LogFeedback`, a log replayed), or a
-            participant's :class:`~torchprox.participants.ApproachFeedback` (the approach study,
-            §5.2, memoised per state). A :class:`~torchprox.tuning.FeedbackReward` is refused: it
-            holds the hidden model (SPEC decision 19). A source's reset costs no episode: its
+            participant's :class:`~torchprox.feedback.participants.ApproachFeedback` (the approach study,
+            §5.2, memoised per state). A :class:`~torchprox.feedback.tuning.FeedbackReward` is refused: it
+            holds the hidden model (decision 19). A source's reset costs no episode: its
             ``raw_reward`` is 0.
-        start: start state index, or means on the grid (default (0, 0.5, 1), :data:`torchprox.tuning.INITIAL_MEANS`).
+        start: start state index, or means on the grid (default (0, 0.5, 1),
+            :data:`torchprox.feedback.tuning.INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).
@@ -96,12 +96,12 @@ class TuningEnv(EnvBase):
                  reward_transform: str = "bound", batch_size=(), device=None) -> None:
         if isinstance(reward, FeedbackReward):
             raise InvalidInputError("a FeedbackReward holds the people's hidden model, which no learner may see "
-                                    "(SPEC decision 19): give the env a feedback source, "
+                                    "(decision 19): give the env a feedback source, "
                                     "torchprox.feedback.SimulatedFeedback (noise=NOISE_FREE for the thesis' "
                                     "deterministic protocol) or LogFeedback")
         if not isinstance(reward, (FeedbackSource, ApproachFeedback)):
             raise InvalidInputError(f"reward must be a feedback source (torchprox.feedback.SimulatedFeedback or "
-                                    f"LogFeedback) or a torchprox.participants.ApproachFeedback, got "
+                                    f"LogFeedback) or a torchprox.feedback.participants.ApproachFeedback, got "
                                     f"{type(reward).__name__}")
         #: whether rewards are a function of the state (memoised), or a new episode per call
         self.memoised = isinstance(reward, ApproachFeedback)

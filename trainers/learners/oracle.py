@@ -1,10 +1,10 @@
 """The ``oracle``: a white-box upper bound that READS THE HIDDEN MODEL (impossible with real people).
 
 It tunes the relationship means (or every MF parameter) by gradient descent on
-:func:`torchprox.tuning.feedback_surrogate`, which evaluates the people's true spreads: a signed,
-continuous error no person can report (SPEC decision 19). It is kept only to show how far a
+:func:`feedback_surrogate`, which evaluates the people's true spreads: a signed,
+continuous error no person can report (decision 19). It is kept only to show how far a
 learner could get if it could see inside people's heads, and is labelled so in every table, help
-text and doc; the gradient learner that learns from answers alone is :mod:`trainers.gradient`.
+text and doc; the gradient learner that learns from answers alone is :mod:`trainers.learners.gradient`.
 
 One *iteration* is one optimiser step; it costs no interaction (it asks nobody). Each step
 evaluates the surrogate (the mean squared error, in the people's own true spreads, of where the
@@ -29,25 +29,26 @@ import torch
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import SimulatedFeedback
-from torchprox.participants import ApproachFeedback
-from torchprox.tuning import RELATIONSHIP_TERMS, feedback_surrogate
+from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.tuning import RELATIONSHIP_TERMS, approach_errors
+from torchprox.scenarios import Scenario
+from torchprox.social import SocialModel
 from torchprox.validate import check_instance
+from trainers.learners.config import OracleConfig
 
-from .config import OracleConfig
-
-__all__ = ["OracleConfig", "OracleLearner"]
+__all__ = ["OracleConfig", "OracleLearner", "feedback_surrogate"]
 
 
 class OracleLearner:
     """Gradient descent on the white-box surrogate (module docstring: it reads the hidden model);
-    a :class:`~trainers.learner.Learner`.
+    a :class:`~trainers.learners.base.Learner`.
 
     Args:
         problem: live simulated people, a :class:`~torchprox.feedback.SimulatedFeedback`: its
             ``base`` model (copied) is tuned on its ``scenario`` against
             :meth:`~torchprox.feedback.SimulatedFeedback.hidden_truth`. A log has no hidden model
             to read: a :class:`~torchprox.feedback.LogFeedback` is refused.
-        config: an :class:`~trainers.config.OracleConfig`.
+        config: an :class:`~trainers.learners.config.OracleConfig`.
     """
 
     Config: ClassVar[type] = OracleConfig
@@ -147,3 +148,15 @@ class OracleLearner:
         self.optimizer.load_state_dict(sd["optimizer"])
         self.iteration = int(sd["iteration"])
         self.loss = float(sd["loss"])
+
+
+def feedback_surrogate(model: SocialModel, truth: SocialModel, scenario: Scenario) -> torch.Tensor:
+    """Scalar ``mean_i (r_i - 2.5)^2`` of :func:`approach_errors`, every person seen from the
+    scenario's start (not from each leg's start, nor from the head frame's floor point, 3.8 cm
+    behind the base centre on the shipped robot): the oracle's differentiable stand-in for eq. 4.4's
+    reward (docs/learning.md §5). It READS THE HIDDEN MODEL: a signed, continuous error no person
+    can report, so only the oracle, a white-box upper bound, uses it. Zero when the estimated
+    spread along each bearing is the true one; it is a model of the feedback, not the planned task
+    itself."""
+    robot = torch.tensor(scenario.start, dtype=model.dtype, device=model.device)
+    return approach_errors(model, truth, scenario.people.to(model.dtype), robot).pow(2).mean()
