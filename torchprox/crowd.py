@@ -58,7 +58,7 @@ from .metrics import (
 )
 from .planning.grid_planner import plan_grid
 from .planning.objective import DEFAULT_COST_WEIGHT, cell_of
-from .planning.planners import PLANNERS
+from .planning.planners import PLANNERS, Planner
 from .planning.tasks import lethal_cells
 from .planning.trrt import TRRTConfig
 from .scenarios import MIN_CLEARANCE, CrowdSettings, Scenario
@@ -626,28 +626,14 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     for k in range(n_steps):
         if k % replan_every == 0:
             people_now = crowd.tensor()
-            head = head_of(pos, yaw)
-            try:
-                merged = np.array(model.cost_map(people_now, head, grid), dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"model {name!r}: cost_map did not give a float (H, W) array: {exc}") from None
-            if merged.shape != grid.shape or np.isnan(merged).any() or (merged < 0).any():
-                raise InvalidInputError(f"model {name!r}: cost_map gave shape {merged.shape} or NaN/negative costs")
-            blocked = static | _body_mask(xs, ys, people_now[:, :2].numpy(), body)
-            r0, c0, _ = cell_of(pos, grid)
-            blocked[r0, c0] = static[r0, c0]
-            merged[blocked] = np.inf
+            merged = _planning_map(model, name, people_now, head_of(pos, yaw), grid, static,
+                                   _body_mask(xs, ys, people_now[:, :2].numpy(), body), pos)
             replans += 1
-            ok, new_path = False, None
-            if math.isfinite(merged[r0, c0]) and merged[cell_of(goal, grid)[:2]] <= chosen.max_cost(trrt_config):
-                res = chosen.plan(merged, grid, pos, goal, config=trrt_config, seed=trrt_rng,
-                                  cost_weight=DEFAULT_COST_WEIGHT)
-                ok, new_path = res.success, res.path
-            if ok:
-                path = np.asarray(new_path, dtype=np.float64)
+            path = _replan(chosen, merged, grid, pos, goal, trrt_config, trrt_rng)
+            if path is not None:
                 plans.append((k * dt, path))
             else:
-                path, failed = None, failed + 1
+                failed += 1
         new_vel = _follow(path, pos, vel, limits, dt)
         here = np.flatnonzero(crowd.present & ~crowd.standing)  # the plan keeps off those who stand
         new_vel = _guard(pos, vel, new_vel, crowd.pos[here], crowd.vel[here], limits, dt)
@@ -663,12 +649,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         if len(idx):
             d = step_min_distance(pos, new_pos, q0[idx], crowd.pos[idx])
             min_dist = min(min_dist, float(d.min()))
-            for f in (0.0, 0.25, 0.5, 0.75, 1.0):
-                pose = np.array([*(pos + f * (new_pos - pos)), yaw + f * math.remainder(new_yaw - yaw, 2 * math.pi)])
-                centres = q0[idx] + f * (crowd.pos[idx] - q0[idx])
-                if (footprint_distance(centres, pose, box) < PERSON_RADIUS).any():
-                    hit = True
-                    break
+            hit = _collides(pos, new_pos, yaw, new_yaw, q0[idx], crowd.pos[idx], box)
         pos, vel, yaw = new_pos, new_vel, new_yaw
         idx = np.flatnonzero(crowd.present)
         min_ttc = min(min_ttc, time_to_collision(crowd.pos[idx] - pos, crowd.vel[idx] - vel))
@@ -687,6 +668,60 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
 
     t_arr, robot_arr = np.asarray(times), np.asarray(poses)
     people_arr, present_arr = np.asarray(ppl).reshape(len(times), n, 4), np.asarray(present).reshape(len(times), n)
+    record = _episode_record(name, seed, t_arr, robot_arr, people_arr, present_arr, np.asarray(full_people),
+                             np.asarray(heads), truth, dt, l_opt, end, min_dist, min_ttc)
+    record.update({"scenario": scenario.name, "planner": planner, "end": end, "steps": len(times) - 1,
+                   "replans": replans, "failed_plans": failed, "wall_s": time.perf_counter() - wall0})
+    return Episode(record, t_arr, robot_arr, people_arr, present_arr, plans)
+
+
+def _planning_map(model: CostModel, name: str, people: torch.Tensor, head: torch.Tensor, grid: Grid,
+                  static: np.ndarray, bodies: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """(H, W) the map a replan plans on: ``model``'s costs with the static lethal cells and the
+    people's ``bodies`` (lethal discs) set to inf, except the robot's own cell at ``pos`` unless
+    static (it stands there)."""
+    try:
+        merged = np.array(model.cost_map(people, head, grid), dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"model {name!r}: cost_map did not give a float (H, W) array: {exc}") from None
+    if merged.shape != grid.shape or np.isnan(merged).any() or (merged < 0).any():
+        raise InvalidInputError(f"model {name!r}: cost_map gave shape {merged.shape} or NaN/negative costs")
+    blocked = static | bodies
+    r0, c0, _ = cell_of(pos, grid)
+    blocked[r0, c0] = static[r0, c0]
+    merged[blocked] = np.inf
+    return merged
+
+
+def _replan(planner: Planner, merged: np.ndarray, grid: Grid, pos: np.ndarray, goal: np.ndarray,
+            config: TRRTConfig, rng: np.random.Generator) -> np.ndarray | None:
+    """The new (K, 2) m path from ``pos`` to ``goal`` on ``merged``, or None where ``planner``
+    finds none (or cannot start: the robot's cell lethal, or the goal above its cost bound)."""
+    r0, c0, _ = cell_of(pos, grid)
+    if not (math.isfinite(merged[r0, c0]) and merged[cell_of(goal, grid)[:2]] <= planner.max_cost(config)):
+        return None
+    res = planner.plan(merged, grid, pos, goal, config=config, seed=rng, cost_weight=DEFAULT_COST_WEIGHT)
+    return np.asarray(res.path, dtype=np.float64) if res.success else None
+
+
+def _collides(pos: np.ndarray, new_pos: np.ndarray, yaw: float, new_yaw: float, q0: np.ndarray, q1: np.ndarray,
+              box: tuple[float, float, float, float]) -> bool:
+    """Whether a person's body disc (:data:`PERSON_RADIUS`) touches the footprint rectangle ``box``
+    during a step of the robot from (``pos``, ``yaw``) to (``new_pos``, ``new_yaw``) while the people
+    move from ``q0`` (P, 2) m to ``q1``: five samples along the step, both moving linearly."""
+    for f in (0.0, 0.25, 0.5, 0.75, 1.0):
+        pose = np.array([*(pos + f * (new_pos - pos)), yaw + f * math.remainder(new_yaw - yaw, 2 * math.pi)])
+        if (footprint_distance(q0 + f * (q1 - q0), pose, box) < PERSON_RADIUS).any():
+            return True
+    return False
+
+
+def _episode_record(name: str, seed: int, t_arr: np.ndarray, robot_arr: np.ndarray, people_arr: np.ndarray,
+                    present_arr: np.ndarray, full_people: np.ndarray, heads: np.ndarray, truth: SocialModel,
+                    dt: float, l_opt: float, end: str, min_dist: float, min_ttc: float) -> dict[str, Any]:
+    """The field's measures of one episode (module docstring), keyed as :data:`RECORD_KEYS`."""
+    times = t_arr
+    n = people_arr.shape[1]
     xy = robot_arr[:, :2]
     step_len = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     length = float(step_len.sum())
@@ -701,7 +736,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     else:
         mean_jerk = 0.0
     if n:
-        r = trajectory_normalised_distance(xy, np.asarray(full_people), np.asarray(heads), truth)
+        r = trajectory_normalised_distance(xy, full_people, heads, truth)
         r = np.where(present_arr, r, np.inf)
         interaction = float(np.clip(3.0 - r.min(axis=0), 0.0, 1.0).sum())
         ds = np.concatenate([[0.0], step_len])
@@ -722,8 +757,6 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         "intimate_time_fraction": float((nearest < INTIMATE_BAND).mean()),
         "personal_time_fraction": float(((nearest >= INTIMATE_BAND) & (nearest < PERSONAL_BAND)).mean()),
         "mean_jerk": mean_jerk, "interaction_degree": interaction, "unacceptable_degree": unacceptable,
-        "scenario": scenario.name, "planner": planner, "end": end, "steps": len(times) - 1, "replans": replans,
-        "failed_plans": failed, "wall_s": time.perf_counter() - wall0,
     }
-    return Episode(record, t_arr, robot_arr, people_arr, present_arr, plans)
+    return record
 

@@ -360,21 +360,24 @@ def _cmd_survey(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    import dataclasses
-
+    """The ``torchprox`` parser: one sub-parser per command, each added by its ``_add_*`` function."""
     from torchprox import __version__
-    from torchprox.social import PRESETS, SocialModel
-    from trainers.learners.base import LEARNERS, READS_HIDDEN_MODEL, config_class
-    from trainers.learners.config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
-    from trainers.runs.approach_study import run_approach_study
-    from trainers.runs.compare import compare
-    from trainers.runs.crowd_episodes import run_crowd
-    from trainers.runs.learn import LearnConfig
 
     parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
                                      "for human-aware navigation.")
     parser.add_argument("--version", action="version", version=f"torchprox {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_add_render, _add_scenarios, _add_plan, _add_learn, _add_compare, _add_crowd, _add_approach, _add_fit,
+                _add_survey, _add_export):
+        add(sub)
+    return parser
+
+
+def _add_render(sub: Any) -> None:
+    """Add ``torchprox render``."""
+
+    from torchprox.social import PRESETS, SocialModel
+
     p = sub.add_parser("render", help="render the demo scenario's social cost map, the MF figures "
                        "(Fig. 3.5, 3.6) and export the model", description="Render the built-in demo "
                        "scenario's social cost map, the membership functions (Fig. 3.5) and personal-space "
@@ -387,12 +390,26 @@ def build_parser() -> argparse.ArgumentParser:
                    "output universe (default: %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier render in --out")
     p.set_defaults(func=_cmd_render)
+
+
+def _add_scenarios(sub: Any) -> None:
+    """Add ``torchprox scenarios``."""
+
+
+
     p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in "
                        "scenarios (name, task, people, room, description); --export writes each as a scenario "
                        "file, the format `plan --scenario FILE` reads.")
     p.add_argument("--export", metavar="DIR", help="also write each scenario to DIR/NAME.json")
     p.add_argument("--overwrite", action="store_true", help="replace scenario files already in DIR")
     p.set_defaults(func=_cmd_scenarios)
+
+
+def _add_plan(sub: Any) -> None:
+    """Add ``torchprox plan``."""
+
+
+
     p = sub.add_parser("plan", help="plan a scenario's task with T-RRT and score it", description="Plan a "
                        "scenario's task (cross, visit everyone, approach) with T-RRT on the model's estimated "
                        "social map, beside the grid-optimal planner on the same map and objective, and score the "
@@ -405,6 +422,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier plan.json and plan.png in DIR")
     p.set_defaults(func=_cmd_plan)
+
+
+def _add_learn(sub: Any) -> None:
+    """Add ``torchprox learn``."""
+    import dataclasses
+
+    from trainers.learners.base import LEARNERS, config_class
+    from trainers.learners.config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
+    from trainers.runs.learn import LearnConfig
+
     learners = list(LEARNERS)
     learn_defaults = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
     learn_docs = field_docs(LearnConfig)
@@ -452,6 +479,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set exploration=boltzmann; repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
+
+
+def _add_compare(sub: Any) -> None:
+    """Add ``torchprox compare``."""
+
+    from trainers.runs.compare import compare
+
     cmp: dict[str, Any] = _defaults(compare)
     p = sub.add_parser("compare", help="run every learner on the same simulated people, over seeds and noise levels",
                        description="Run `learn` for each learner, noise level and seed in parallel processes (one "
@@ -485,6 +519,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "'local' (a Ray instance on this machine), 'auto' (the cluster this machine joined) or "
                    "'ray://HOST:10001'; needs pip install 'torchprox[ray]' (the cache is filled locally first)")
     p.set_defaults(func=_cmd_compare)
+
+
+def _add_crowd(sub: Any) -> None:
+    """Add ``torchprox crowd``."""
+
+    from trainers.runs.crowd_episodes import run_crowd
+
     crowd: dict[str, Any] = _defaults(run_crowd)
     p = sub.add_parser("crowd", help="closed-loop episodes among walking people: each cost model on the same seeds",
                        description="Drive the robot through a scene whose people walk (social force), replanning on "
@@ -511,6 +552,15 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--resume", action="store_true", help="finish an interrupted run in DIR (same settings)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_crowd)
+
+
+def _add_approach(sub: Any) -> None:
+    """Add ``torchprox approach``."""
+
+    from trainers.learners.base import LEARNERS, READS_HIDDEN_MODEL
+    from trainers.runs.approach_study import run_approach_study
+
+    learners = list(LEARNERS)
     study: dict[str, Any] = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
@@ -534,8 +584,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "participants, trials and seed): finished learner runs are kept")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_approach)
+
+
+def _add_fit(sub: Any) -> None:
+    """Add ``torchprox fit``."""
+
+
     from trainers.runs.fit import PARAMETERS, fit_log
-    from trainers.runs.survey import run_survey
 
     fit_defaults: dict[str, Any] = _defaults(fit_log)
     p = sub.add_parser("fit", help="learn a model from a feedback log alone (no simulation, no hidden model)",
@@ -559,6 +614,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "there, such as a feedback.csv, are kept)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_fit)
+
+
+def _add_survey(sub: Any) -> None:
+    """Add ``torchprox survey``."""
+
+
+    from trainers.runs.survey import run_survey
+
     survey_defaults: dict[str, Any] = _defaults(run_survey)
     survey_docs = {"truth": "the people's hidden model: a model .json file holding a SocialModel (default: "
                    "thesis-truth)",
@@ -581,6 +644,13 @@ def build_parser() -> argparse.ArgumentParser:
     _people_options(p, survey_docs, survey_defaults)
     p.add_argument("--overwrite", action="store_true", help="replace an earlier survey.json and feedback.csv in DIR")
     p.set_defaults(func=_cmd_survey)
+
+
+def _add_export(sub: Any) -> None:
+    """Add ``torchprox export``."""
+
+
+
     p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
                        description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
                        "--format ros writes what a ROS 2 stack loads without torchprox: map_server maps of the "
@@ -598,7 +668,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace files an earlier export wrote in DIR")
     p.set_defaults(func=_cmd_export)
-    return parser
 
 
 def _sigterm(signum, _frame):

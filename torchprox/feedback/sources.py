@@ -96,7 +96,6 @@ class SimulatedFeedback:
         self._episode = 0
         self._stops: dict[int, list] = {}
         self._plans: dict[int, tuple] = {}
-        self._lethal: np.ndarray | None = None
 
     # the experimenter's side (the learn loop), never a learner's ---------------------------
     @property
@@ -167,9 +166,7 @@ class SimulatedFeedback:
         obstacles inflated by its footprint: what the robot's own map tells it, not feedback)."""
         from ..planning.tasks import lethal_cells
 
-        if self._lethal is None:
-            self._lethal = lethal_cells(self.scenario, self.robot)
-        return self._lethal
+        return lethal_cells(self.scenario, self.robot)
 
     def reward(self, state: int) -> float:
         from ..planning.tasks import approach_stops, score_plan

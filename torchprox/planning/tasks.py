@@ -61,6 +61,7 @@ from ..validate import check_choice, check_instance, check_int, check_number
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .planners import PLANNERS, Planner
+from .static_map import static_map
 from .trrt import TRRTConfig, TRRTResult
 
 __all__ = [
@@ -228,20 +229,19 @@ def lethal_cells(scenario: Scenario, robot=None) -> np.ndarray:
     Args:
         scenario: the :class:`~torchprox.scenarios.Scenario`.
         robot: the :class:`~torchprox.robot.RobotModel` (default: the shipped robot).
-    """
-    from ..robot import default_robot
 
-    check_instance("scenario", scenario, Scenario)
-    robot = default_robot() if robot is None else robot
-    return inflate_obstacles(scenario.occupancy(cover=True), scenario.grid(),
-                             float(robot.footprint().circumscribed_radius), walls=True)
+    Returns:
+        The read-only ``lethal`` array of :func:`~torchprox.planning.static_map.static_map`, built
+        once per room, obstacle set and footprint.
+    """
+    return static_map(scenario, robot).lethal
 
 
 def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated: np.ndarray) -> np.ndarray:
     grid = scenario.grid()
     with torch.no_grad():
         social = social_cost_map(model, scenario.people.to(model.dtype), head.to(model.dtype), grid)
-    return merge_static(social.double().cpu(), torch.from_numpy(inflated)).numpy()
+    return merge_static(social.double().cpu(), torch.tensor(inflated)).numpy()
 
 
 def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=None, position=None,
@@ -473,11 +473,10 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     config = TRRTConfig(cost_weight=cost_weight) if config is None else config
     cost_weight = config.cost_weight  # one objective for T-RRT and both grid plans
     robot = default_robot() if robot is None else robot
-    grid = scenario.grid()
-    occupancy = scenario.occupancy(cover=True, beyond_room=False)  # the boxes alone: the failure's words
-    radius = float(robot.footprint().circumscribed_radius)
     t_inflate = time.perf_counter()
-    inflated = lethal_cells(scenario, robot)
+    static = static_map(scenario, robot)
+    grid, inflated, radius = static.grid, static.lethal, static.radius
+    occupancy = static.boxes  # the boxes alone: the failure's words
     timings = dict.fromkeys(("map", "inflation", "search", "smoothing", "reference", "metrics"), 0.0)
     timings["inflation"] = time.perf_counter() - t_inflate
     order = _visit_order(scenario, scenario.start)

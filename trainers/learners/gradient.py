@@ -78,7 +78,6 @@ class GradientLearner:
             self._robot.head_floor_position(torch.zeros(3, dtype=torch.float64)).tolist()
         self._head_offset = (float(head[0]), float(head[1]))
         self._side = 1.0
-        self._lethal: np.ndarray | None = None
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> GradientConfig:
@@ -165,9 +164,7 @@ class GradientLearner:
         scenario = self.problem.scenario
         if scenario is None:
             return None
-        if self._lethal is None:
-            self._lethal = lethal_cells(scenario, self._robot)
-        return self._lethal
+        return lethal_cells(scenario, self._robot)
 
     # ------------------------------------------------------------------------------ learning
     def step(self) -> dict[str, float]:

@@ -160,8 +160,7 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     """
     import sys
 
-    from torchprox.errors import FileFormatError, Interrupted
-    from torchprox.io import read_json
+    from torchprox.errors import Interrupted
     from trainers.learners.base import LEARNERS
     from trainers.runs.folders import RunFolder
     from trainers.runs.interrupts import Stop, interrupts_raise, signal_name
@@ -184,38 +183,11 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     def partial_path(p: Participant, k: str) -> Path:
         return out / "partial" / k / f"{p.name}.json"
 
-    def read_partial(p: Participant, k: str) -> dict[str, Any]:
-        path = partial_path(p, k)
-        doc = read_json(path, "approach study partial run")
-        mine = {"participant": p.to_dict(), "trials": trials, "seed": seed, "learner": k}
-        if not isinstance(doc, dict) or {key: doc.get(key) for key in mine} != mine:
-            raise FileFormatError(f"{path}: a run of another study (participant, trials, seed or learner differ "
-                                  f"from {mine}); --overwrite starts afresh")
-        run = doc.get("run")
-        numbers = (int, float)
-        ok = (isinstance(run, dict) and isinstance(run.get("distances"), list) and len(run["distances"]) == trials
-              and all(isinstance(d, numbers) and not isinstance(d, bool) for d in run["distances"])
-              and isinstance(run.get("answers"), list) and len(run["answers"]) == trials
-              and all(a in ANSWERS for a in run["answers"])
-              and isinstance(run.get("means"), list) and len(run["means"]) == trials
-              and all(isinstance(m, list) and len(m) == 3 for m in run["means"])
-              and (run.get("settled_trial") is None or (isinstance(run.get("settled_trial"), int)
-                                                        and not isinstance(run["settled_trial"], bool)))
-              and isinstance(run.get("seconds"), numbers)
-              and isinstance(run.get("poses"), list) and len(run["poses"]) == trials
-              and all(isinstance(q, list) and len(q) == 3 and all(isinstance(v, numbers) and not isinstance(v, bool)
-                                                                  for v in q) for q in run["poses"]))
-        if not ok:
-            raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers, means and poses, "
-                                  "the settled trial and the seconds; delete the file to rerun that learner")
-        assert isinstance(run, dict)  # checked above
-        return run
-
     done: dict[tuple[str, str], dict[str, Any]] = {}
     if resume:  # check every finished run before touching anything
         for p, k in units:
             if partial_path(p, k).exists():
-                done[(p.name, k)] = read_partial(p, k)
+                done[(p.name, k)] = _read_partial(partial_path(p, k), p, k, trials, seed)
     folder.mark_incomplete()  # resuming: incomplete until the end
     robot = default_robot()
     bar = None
@@ -263,6 +235,38 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
         if bar is not None:
             bar.close()
     return doc
+
+
+def _read_partial(path: Path, p: Participant, k: str, trials: int, seed: int) -> dict[str, Any]:
+    """The finished run of learner ``k`` on ``p`` that an interrupted study kept at ``path``, checked
+    to be of this study (participant, trials, seed, learner) and whole."""
+    from torchprox.errors import FileFormatError
+    from torchprox.io import read_json
+
+    doc = read_json(path, "approach study partial run")
+    mine = {"participant": p.to_dict(), "trials": trials, "seed": seed, "learner": k}
+    if not isinstance(doc, dict) or {key: doc.get(key) for key in mine} != mine:
+        raise FileFormatError(f"{path}: a run of another study (participant, trials, seed or learner differ "
+                              f"from {mine}); --overwrite starts afresh")
+    run = doc.get("run")
+    numbers = (int, float)
+    ok = (isinstance(run, dict) and isinstance(run.get("distances"), list) and len(run["distances"]) == trials
+          and all(isinstance(d, numbers) and not isinstance(d, bool) for d in run["distances"])
+          and isinstance(run.get("answers"), list) and len(run["answers"]) == trials
+          and all(a in ANSWERS for a in run["answers"])
+          and isinstance(run.get("means"), list) and len(run["means"]) == trials
+          and all(isinstance(m, list) and len(m) == 3 for m in run["means"])
+          and (run.get("settled_trial") is None or (isinstance(run.get("settled_trial"), int)
+                                                    and not isinstance(run["settled_trial"], bool)))
+          and isinstance(run.get("seconds"), numbers)
+          and isinstance(run.get("poses"), list) and len(run["poses"]) == trials
+          and all(isinstance(q, list) and len(q) == 3 and all(isinstance(v, numbers) and not isinstance(v, bool)
+                                                              for v in q) for q in run["poses"]))
+    if not ok:
+        raise FileFormatError(f"{path}: field 'run': must hold {trials} distances, answers, means and poses, "
+                              "the settled trial and the seconds; delete the file to rerun that learner")
+    assert isinstance(run, dict)  # checked above
+    return run
 
 
 def study_log(participants, learners, runs: dict[tuple[str, str], dict[str, Any]], robot) -> InteractionLog:

@@ -43,6 +43,7 @@ import json
 import statistics
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -228,27 +229,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
     rl = [t for t in trainers if LEARNERS[t].uses_reward_cache] if "free" in noise else []
     # each RL iteration plans at most two states it has not seen (the step's and the greedy end's)
     bound = sum(seeds * (2 * planned_iterations(t, _budget(t, interactions, n_people)) + 2) for t in rl)
-    fill = bool(rl) and cold > 0 and bound >= cold
-    computed = 0
-    if fill:
-        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; filling the {cold} missing "
-            f"with {workers} worker{'s' if workers > 1 else ''} (each takes a fraction of a second; the bar shows the "
-            "rate and time left; Ctrl-C keeps what is filled)")
-        bar = _bar(progress, cold, "reward cache", "state")
-        try:
-            with interrupts_raise():
-                reward.precompute(workers=workers, progress=(lambda d, n: bar.update(d - bar.n)) if bar else None)
-        except (Stop, KeyboardInterrupt) as exc:
-            signum = getattr(exc, "signum", 2)
-            raise Interrupted(f"{signal_name(signum)} while filling the reward cache: {len(reward)} of {N_STATES} "
-                              f"states are kept in {reward.cache_path}; rerun to fill the rest", signum) from None
-        finally:
-            if bar is not None:
-                bar.close()
-        computed = cold
-    elif rl and cold:
-        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the noise-free runs need "
-            f"at most {bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
+    computed = _fill_cache(reward, rl, cold, bound, workers, progress, say)
     fill_seconds = time.perf_counter() - t0
     truth_reward = reward(state_of(TRUE_MEANS)).reward
     reward.save()
@@ -273,20 +254,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
             bar.close()
     for c, sm in zip(configs, summaries, strict=False):
         sm["noise_level"] = next(z for z, v in NOISE_LEVELS.items() if v == (c.noise, c.flip))
-    rows = []
-    for t in trainers:
-        oracle = bool(getattr(LEARNERS[t], "reads_hidden_model", False))
-        for z in noise:
-            runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
-            rows.append({
-                "learner": t + (" (reads the hidden model)" if oracle else ""), "noise": z, "seeds": len(runs),
-                "interactions": _median([sm["interactions"] for sm in runs]),
-                "fis_gap_ratio": _median([sm["fis_gap_ratio"] for sm in runs]),
-                "held_out_map_error_1e-3": _median([1e3 * sm["held_out_map_error"] for sm in runs]),
-                "interactions_to_50pct": _median([sm["interactions_to_50pct"] for sm in runs]),
-                "interactions_to_20pct": _median([sm["interactions_to_20pct"] for sm in runs]),
-                "too_close_answers": _median([sm["too_close_answers"] for sm in runs]),
-            })
+    rows = _rows(trainers, noise, summaries)
     header = list(rows[0])
     written = [atomic_write_text(out_dir / "comparison.csv", _csv(header, rows)),
                atomic_write_text(out_dir / "comparison.md", _md(header, rows))]
@@ -305,6 +273,52 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
     written.append(atomic_write_text(out_dir / "compare.json", json.dumps(timing, indent=1) + "\n"))
     return {"rows": rows, "thesis_rows": thesis_rows, "runs": summaries, "reward_truth": truth_reward,
             "written": [str(p) for p in written], "markdown": _md(header, rows), "timing": timing}
+
+
+def _fill_cache(reward: FeedbackReward, rl: list[str], cold: int, bound: int, workers: int, progress: bool,
+                say: Callable[[str], None]) -> int:
+    """Fill the noise-free reward cache with ``workers`` processes when the RL runs ``rl`` may plan
+    more of the ``cold`` missing states (at most ``bound``) than there are; returns how many were
+    computed (0 when the runs plan the states they reach themselves)."""
+    if bool(rl) and cold > 0 and bound >= cold:
+        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; filling the {cold} missing "
+            f"with {workers} worker{'s' if workers > 1 else ''} (each takes a fraction of a second; the bar shows the "
+            "rate and time left; Ctrl-C keeps what is filled)")
+        bar = _bar(progress, cold, "reward cache", "state")
+        try:
+            with interrupts_raise():
+                reward.precompute(workers=workers, progress=(lambda d, n: bar.update(d - bar.n)) if bar else None)
+        except (Stop, KeyboardInterrupt) as exc:
+            signum = getattr(exc, "signum", 2)
+            raise Interrupted(f"{signal_name(signum)} while filling the reward cache: {len(reward)} of {N_STATES} "
+                              f"states are kept in {reward.cache_path}; rerun to fill the rest", signum) from None
+        finally:
+            if bar is not None:
+                bar.close()
+        return cold
+    if rl and cold:
+        say(f"reward cache {reward.cache_path}: {len(reward)} of {N_STATES} states known; the noise-free runs need "
+            f"at most {bound} new ones, fewer than the {cold} missing, so each run plans the states it reaches itself")
+    return 0
+
+
+def _rows(trainers: Sequence[str], noise: Sequence[str], summaries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``comparison.md``'s rows: per learner and noise level, the medians over the seeds."""
+    rows = []
+    for t in trainers:
+        oracle = bool(getattr(LEARNERS[t], "reads_hidden_model", False))
+        for z in noise:
+            runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
+            rows.append({
+                "learner": t + (" (reads the hidden model)" if oracle else ""), "noise": z, "seeds": len(runs),
+                "interactions": _median([sm["interactions"] for sm in runs]),
+                "fis_gap_ratio": _median([sm["fis_gap_ratio"] for sm in runs]),
+                "held_out_map_error_1e-3": _median([1e3 * sm["held_out_map_error"] for sm in runs]),
+                "interactions_to_50pct": _median([sm["interactions_to_50pct"] for sm in runs]),
+                "interactions_to_20pct": _median([sm["interactions_to_20pct"] for sm in runs]),
+                "too_close_answers": _median([sm["too_close_answers"] for sm in runs]),
+            })
+    return rows
 
 
 _TABLE_4_1_NOTE = ("Thesis Table 4.1 in the thesis' own protocol: noise-free simulated people. The grid planner "

@@ -135,6 +135,34 @@ def _csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _resumed(path: Path, config: dict[str, Any]) -> list[dict[str, Any]]:
+    """The records an interrupted run of the same ``config`` kept in ``path`` (``episodes.json``)."""
+    doc = read_json(path, "episodes file")
+    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
+        raise FileFormatError(f"{path}: not a torchprox crowd run")
+    if doc.get("config") != config:
+        raise InvalidInputError(f"{path}: resume needs the same scenario, models, planner and seed as the "
+                                "interrupted run")
+    kept = doc.get("episodes")
+    if not isinstance(kept, list) or not all(isinstance(r, dict) and isinstance(r.get("model"), str)
+                                             and isinstance(r.get("seed"), int) for r in kept):
+        raise FileFormatError(f"{path}: 'episodes' must be a list of records with a model and a seed")
+    return kept
+
+
+def _write_tensorboard(folder: Path, names: list[str], done: list[dict[str, Any]]) -> None:
+    """Every record's measures under ``folder/MODEL`` (step = seed), written afresh."""
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)  # every record is written afresh each time
+    for n in names:
+        with summary_writer(folder / n) as w:
+            for r in (r for r in done if r["model"] == n):
+                for key in ("success", "collision", *MEASURES):
+                    if r[key] is not None:
+                        w.add_scalar(f"crowd/{key}", float(r[key]), r["seed"])
+
+
 def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("none", "ros-proxemic", "thesis-initial"),
               episodes: int = 10, seed: int = 0, out: str = "results/crowd", planner: str = "grid", workers: int = 1,
               figures: bool = True, tensorboard: bool = False, overwrite: bool = False, resume: bool = False,
@@ -192,17 +220,7 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
         raise InvalidInputError(f"--resume: {out_dir} holds no episodes.json (it holds {', '.join(held)}); "
                                 "--overwrite starts the run afresh")
     if path.exists() and resume:
-        doc = read_json(path, "episodes file")
-        if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-            raise FileFormatError(f"{path}: not a torchprox crowd run")
-        if doc.get("config") != config:
-            raise InvalidInputError(f"{path}: resume needs the same scenario, models, planner and seed as the "
-                                    "interrupted run")
-        kept = doc.get("episodes")
-        if not isinstance(kept, list) or not all(isinstance(r, dict) and isinstance(r.get("model"), str)
-                                                 and isinstance(r.get("seed"), int) for r in kept):
-            raise FileFormatError(f"{path}: 'episodes' must be a list of records with a model and a seed")
-        done = kept
+        done = _resumed(path, config)
     have = {(r["model"], r["seed"]) for r in done}
     l_opt = optimal_length(sc)
     fig_dir = out_dir / "figures"
@@ -241,13 +259,6 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     written = [path, atomic_write_text(out_dir / "table.md", markdown), atomic_write_text(out_dir / "table.csv",
                                                                                             _csv(rows))]
     if tensorboard:
-        import shutil
-        shutil.rmtree(out_dir / "tb", ignore_errors=True)  # every record is written afresh each time
-        for n in names:
-            with summary_writer(out_dir / "tb" / n) as w:
-                for r in (r for r in done if r["model"] == n):
-                    for key in ("success", "collision", *MEASURES):
-                        if r[key] is not None:
-                            w.add_scalar(f"crowd/{key}", float(r[key]), r["seed"])
+        _write_tensorboard(out_dir / "tb", names, done)
         written.append(out_dir / "tb")
     return {"records": done, "rows": rows, "markdown": markdown, "written": written}

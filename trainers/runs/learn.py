@@ -542,8 +542,6 @@ def learn(config: LearnConfig, *, progress: bool = True) -> dict[str, Any]:
 
 
 def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[str, Any]:
-    from torchprox.plotting import plot_model_memberships
-
     def say(msg: str) -> None:
         if progress:
             print(msg, file=sys.stderr, flush=True)
@@ -602,57 +600,10 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     try:
         if start_iteration == 0:
             writer.add_text("config", "```\n" + json.dumps(resolved, indent=1, default=str) + "\n```", 0)
-            if config.figures:
-                writer.add_figure("mf/plot", plot_model_memberships(base.fis, None, truth.fis), 0)
-            for k, v in _mf_scalars(base).items():
-                writer.add_scalar(k, v, 0)
+            _log_model(writer, base, truth, 0, figure=config.figures, learned=None)
         state["phase"] = "training"
-        flag: dict[str, int] = {}
-        last_checkpoint = start_iteration
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it",
-                       leave=False, file=sys.stderr)
-        known0 = len(reward)
-        gaps: dict[int, float] = {}
-        continuous = learner.grid_state is None  # a learner's kind: its MFs move off the grid, logged every step
-        try:
-            with signals_to_flag(flag):
-                while not _finished(learner, iterations):
-                    before = learner.iteration
-                    stepped = learner.step()
-                    scalars = {**stepped, **_measures(reward, learner, gaps, _finished(learner, iterations)),
-                               "feedback/interactions": float(len(source.log)),
-                               "feedback/too_close_total": float(source.log.count("too_close"))}
-                    it = learner.iteration
-                    history.append({"iteration": it, **scalars})
-                    for k, v in scalars.items():
-                        if math.isfinite(v):
-                            writer.add_scalar(k, v, it)
-                    if continuous:
-                        for k, v in _mf_scalars(learner.model).items():
-                            writer.add_scalar(k, v, it)
-                    if bar is not None:
-                        bar.update(it - before)
-                        if uses_cache:
-                            bar.set_postfix_str(f"{len(reward) - known0} new rewards planned", refresh=False)
-                    if "signal" in flag:
-                        _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
-                                         source)
-                        state["saved"] = it
-                        writer.flush()
-                        raise Interrupted(f"{signal_name(flag['signal'])} at iteration {it}: checkpoint written to "
-                                          f"{out / _CHECKPOINT}; rerun with --resume to continue", flag["signal"])
-                    if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
-                        last_checkpoint = it
-                        _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
-                                         source)
-                        state["saved"] = it
-        finally:
-            if bar is not None:
-                bar.close()
+        _train(config, learner, source, reward, writer, history, state, iterations=iterations,
+               start_iteration=start_iteration, wall_before=wall_before, t0=t0, progress=progress)
         wall = wall_before + time.perf_counter() - t0
         _save_checkpoint(out, config, learner, history, wall, source)
         state["saved"] = learner.iteration
@@ -663,34 +614,9 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
         say("evaluating the learned model on the task ...")
         final_model = learner.model
         final = reward.evaluate_model(final_model)
-        for k, v in _mf_scalars(final_model).items():
-            writer.add_scalar(k, v, learner.iteration)
-        if config.figures:
-            writer.add_figure("mf/plot", plot_model_memberships(base.fis, final_model.fis, truth.fis),
-                              learner.iteration)
-        curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
-        at = [0] + [h["iteration"] for h in history]
-        summary = {
-            "trainer": config.trainer, "seed": config.seed, "scenario": scenario.name, "iterations": learner.iteration,
-            "iterations_asked": asked, "learning_time": learning_time(curve, final.social_map_error, at),
-            "learning_time_unit": "iterations",
-            "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
-            "reward_initial": initial.reward, "reward_final": final.reward,
-            "exploration_rate": learner.exploration_rate,
-            "interaction_degree_initial": initial.interaction_degree,
-            "interaction_degree_final": final.interaction_degree,
-            "unacceptable_degree_initial": initial.unacceptable_degree,
-            "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
-            "means_initial": list(initial.means), "means_final": list(final.means), 
-            "means_true": truth.fis.relationship_means.tolist(),
-            "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(final_model, truth),
-            "wall_seconds": wall, "reward_cache": str(reward.cache_path) if uses_cache else None,
-            "interactions": len(source.log), "too_close_answers": source.log.count("too_close"),
-            "noise": {"boundary_sd": config.noise, "flip": config.flip}, "truth": config.truth or "thesis-truth",
-            "reads_hidden_model": bool(getattr(LEARNERS[config.trainer], "reads_hidden_model", False)),
-        }
-        if learner.grid_state is not None:
-            summary["final_state"] = state_of(final.means)
+        _log_model(writer, base, truth, learner.iteration, figure=config.figures, learned=final_model)
+        summary = _summary(config, scenario, learner, truth, base, initial, final, history, asked=asked, wall=wall,
+                           cache=str(reward.cache_path) if uses_cache else None, log=source.log)
         writer.add_hparams({"trainer": config.trainer, "seed": config.seed,
                             **{k: v for k, v in asdict(learner.config).items() if isinstance(v, (int, float, str))}},
                            {"hparam/social_map_error_final": final.social_map_error,
@@ -710,6 +636,107 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     written.insert(0, atomic_write_text(out / _SUMMARY, text + "\n"))
     summary["written"] = [str(p) for p in written]
     return summary
+
+
+def _train(config: LearnConfig, learner, source: SimulatedFeedback, reward: FeedbackReward, writer,
+           history: list[dict[str, float]], state: dict[str, Any], *, iterations: int, start_iteration: int,
+           wall_before: float, t0: float, progress: bool) -> None:
+    """Step ``learner`` until it has run ``iterations``: every step's scalars into ``history`` and
+    TensorBoard, a checkpoint every ``checkpoint_every`` iterations, and on SIGINT or SIGTERM a
+    checkpoint and :class:`~torchprox.errors.Interrupted` (``--resume`` goes on from it)."""
+    out = Path(config.out)
+    uses_cache = LEARNERS[config.trainer].uses_reward_cache
+    flag: dict[str, int] = {}
+    last_checkpoint = start_iteration
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=iterations, initial=start_iteration, desc=f"learn {config.trainer}", unit="it",
+                   leave=False, file=sys.stderr)
+    known0 = len(reward)
+    gaps: dict[int, float] = {}
+    continuous = learner.grid_state is None  # a learner's kind: its MFs move off the grid, logged every step
+    try:
+        with signals_to_flag(flag):
+            while not _finished(learner, iterations):
+                before = learner.iteration
+                stepped = learner.step()
+                scalars = {**stepped, **_measures(reward, learner, gaps, _finished(learner, iterations)),
+                           "feedback/interactions": float(len(source.log)),
+                           "feedback/too_close_total": float(source.log.count("too_close"))}
+                it = learner.iteration
+                history.append({"iteration": it, **scalars})
+                for k, v in scalars.items():
+                    if math.isfinite(v):
+                        writer.add_scalar(k, v, it)
+                if continuous:
+                    for k, v in _mf_scalars(learner.model).items():
+                        writer.add_scalar(k, v, it)
+                if bar is not None:
+                    bar.update(it - before)
+                    if uses_cache:
+                        bar.set_postfix_str(f"{len(reward) - known0} new rewards planned", refresh=False)
+                if "signal" in flag:
+                    _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
+                                     source)
+                    state["saved"] = it
+                    writer.flush()
+                    raise Interrupted(f"{signal_name(flag['signal'])} at iteration {it}: checkpoint written to "
+                                      f"{out / _CHECKPOINT}; rerun with --resume to continue", flag["signal"])
+                if it // config.checkpoint_every > last_checkpoint // config.checkpoint_every:
+                    last_checkpoint = it
+                    _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
+                                     source)
+                    state["saved"] = it
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _summary(config: LearnConfig, scenario, learner, truth: SocialModel, base: SocialModel, initial, final,
+             history: list[dict[str, float]], *, asked: int, wall: float, cache: str | None,
+             log: InteractionLog) -> dict[str, Any]:
+    """``summary.json``'s content (:data:`SUMMARY_KEYS` and the rest): the experimenter's measures
+    of the initial and the learned model (``initial``, ``final``:
+    :class:`~torchprox.feedback.tuning.RewardRecord`)."""
+    curve = [initial.social_map_error] + [h["social_map_error/E"] for h in history]
+    at = [0] + [h["iteration"] for h in history]
+    summary = {
+        "trainer": config.trainer, "seed": config.seed, "scenario": scenario.name, "iterations": learner.iteration,
+        "iterations_asked": asked, "learning_time": learning_time(curve, final.social_map_error, at),
+        "learning_time_unit": "iterations",
+        "social_map_error_initial": initial.social_map_error, "social_map_error_final": final.social_map_error,
+        "reward_initial": initial.reward, "reward_final": final.reward,
+        "exploration_rate": learner.exploration_rate,
+        "interaction_degree_initial": initial.interaction_degree,
+        "interaction_degree_final": final.interaction_degree,
+        "unacceptable_degree_initial": initial.unacceptable_degree,
+        "unacceptable_degree_final": final.unacceptable_degree, "dl_initial": initial.dl, "dl_final": final.dl,
+        "means_initial": list(initial.means), "means_final": list(final.means), 
+        "means_true": truth.fis.relationship_means.tolist(),
+        "fis_gap_initial": fis_gap(base, truth), "fis_gap_final": fis_gap(learner.model, truth),
+        "wall_seconds": wall, "reward_cache": cache,
+        "interactions": len(log), "too_close_answers": log.count("too_close"),
+        "noise": {"boundary_sd": config.noise, "flip": config.flip}, "truth": config.truth or "thesis-truth",
+        "reads_hidden_model": bool(getattr(LEARNERS[config.trainer], "reads_hidden_model", False)),
+    }
+    if learner.grid_state is not None:
+        summary["final_state"] = state_of(final.means)
+    return summary
+
+
+def _log_model(writer, base: SocialModel, truth: SocialModel, step: int, *, figure: bool,
+               learned: SocialModel | None) -> None:
+    """TensorBoard at ``step``: every MF parameter of ``learned`` (of ``base`` when None) and,
+    with ``figure``, the membership functions of base, learned and truth."""
+    from torchprox.plotting import plot_model_memberships
+
+    for k, v in _mf_scalars(base if learned is None else learned).items():
+        writer.add_scalar(k, v, step)
+    if figure:
+        writer.add_figure("mf/plot", plot_model_memberships(base.fis, None if learned is None else learned.fis,
+                                                            truth.fis), step)
 
 
 def json_safe(obj: Any) -> Any:
