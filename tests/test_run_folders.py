@@ -77,7 +77,7 @@ def test_render_has_its_own_default_folder_and_never_overwrites(tmp_path, capsys
     capsys.readouterr()
     assert main(["render", "--out", str(tmp_path), "--resolution", "60"]) == 2
     err = capsys.readouterr().err
-    assert "exist" in err and "--overwrite" in err and err.count("\n") == 1
+    assert "already holds a render" in err and "--overwrite" in err and err.count("\n") == 1
     assert (tmp_path / "model.json").read_bytes() == before  # (--overwrite writes: test_cli's render test)
 
 

@@ -3,7 +3,11 @@
 The public API a user reads: the model, its maps and exports, scenarios, the robot and the
 planners; the implementation lives in the submodules, and the feedback side (answers, simulated
 people, the log, the fit) in :mod:`torchprox.feedback`. ``import torchprox`` needs torch, numpy,
-scipy and pytorch-kinematics only (never TorchRL, socialforce, onnx or the ``trainers`` package).
+scipy and pytorch-kinematics only (never TorchRL, socialforce, onnx or the ``trainers`` package);
+a feature whose optional extra is missing raises :class:`MissingExtraError` naming it.
+
+Docstrings cite the thesis' equations (``eq. 3.6``) and the project's design decisions by number
+(``decision 17``), each written out in docs/decisions.md.
 """
 
 from .costmap import Grid, merge_static, social_cost_map, to_ros_costmap

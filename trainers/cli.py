@@ -23,15 +23,12 @@ from torchprox.planning import PLANNERS
 __all__ = ["main"]
 
 
-def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
-    """No command replaces an existing output without ``--overwrite``: refuse before any work."""
-    from torchprox.errors import OutputExistsError
+def _claim(out: Path, what: str, names: list[str], overwrite: bool) -> None:
+    """No command replaces an existing output without ``--overwrite``, and none starts on a folder it
+    cannot write: the runs' one protocol (:class:`~trainers.runs.folders.RunFolder`), before any work."""
+    from trainers.runs.folders import RunFolder
 
-    present = [n for n in names if (out / n).exists()]
-    if present and not overwrite:
-        what = f"{out / present[0]} and {len(present) - 1} more files exist" if len(present) > 1 else \
-            f"{out / present[0]} exists"
-        raise OutputExistsError(f"{what}: pass --overwrite to replace, or choose another --out")
+    RunFolder(out, what, tuple(names)).claim(overwrite=overwrite)
 
 
 def _int_at_least(low: int):
@@ -67,8 +64,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from torchprox.social import PRIVATE_THRESHOLD, SocialModel
 
     out = Path(args.out)
-    _refuse_existing(out, ["cost_map.png", "memberships.png", "personal_space.png", "cost_map_ros.pgm",
-                           "model.json", "model.fll", "model.fcl", "model.onnx"], args.overwrite)
+    _claim(out, "a render", ["cost_map.png", "memberships.png", "personal_space.png", "cost_map_ros.pgm",
+                             "model.json", "model.fll", "model.fcl", "model.onnx"], args.overwrite)
     t0 = time.perf_counter()
     model = SocialModel.from_preset(args.preset, resolution=args.resolution)
     scene = builtin_scenario("demo")
@@ -108,12 +105,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from torchprox.io import atomic_write_text
     from torchprox.planning.tasks import plan_scenario
     from torchprox.plotting import plot_plan, save_figure
-    from torchprox.robot import RobotModel
+    from torchprox.robot import default_robot
     from torchprox.scenarios import load_scenario
     from torchprox.social import SocialModel
 
     out = Path(args.out)
-    _refuse_existing(out, ["plan.json", "plan.png"], args.overwrite)
+    _claim(out, "a plan", ["plan.json", "plan.png"], args.overwrite)
     scenario = load_scenario(args.scenario)
     if args.model:
         model = load_model(args.model)
@@ -123,7 +120,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     else:
         model = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64)
-    robot = RobotModel(dtype=torch.float64)
+    robot = default_robot()
     outcome = plan_scenario(scenario, model, truth=truth, seed=args.seed, robot=robot)
     head = robot.start_head_position(scenario)
     doc = outcome.to_json(scenario.start, scenario.goal)
@@ -153,7 +150,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario, save_scenario
 
     if args.export:
-        _refuse_existing(Path(args.export), [f"{name}.json" for name in BUILTIN_SCENARIOS], args.overwrite)
+        _claim(Path(args.export), "scenario files", [f"{name}.json" for name in BUILTIN_SCENARIOS], args.overwrite)
     for name in BUILTIN_SCENARIOS:
         s = builtin_scenario(name)
         people = f"{len(s.people)} {'person' if len(s.people) == 1 else 'people'}"
@@ -289,7 +286,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     else:
         if args.scenario is not None:
             raise InvalidInputError("--scenario applies to --format ros only")
-        _refuse_existing(out, [f"{stem}.{args.format}"], args.overwrite)
+        _claim(out, "an export", [f"{stem}.{args.format}"], args.overwrite)
         written = [export_model(model, out / f"{stem}.{args.format}")]
     for p in written:
         print(f"wrote {p}")

@@ -61,7 +61,7 @@ from ..validate import check_choice, check_instance, check_int, check_number
 from .grid_planner import GridPlanResult, plan_grid
 from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .planners import PLANNERS, Planner
-from .static_map import static_map
+from .static_map import StaticMap, static_map
 from .trrt import TRRTConfig, TRRTResult
 
 __all__ = [
@@ -475,8 +475,7 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     robot = default_robot() if robot is None else robot
     t_inflate = time.perf_counter()
     static = static_map(scenario, robot)
-    grid, inflated, radius = static.grid, static.lethal, static.radius
-    occupancy = static.boxes  # the boxes alone: the failure's words
+    inflated = static.lethal
     timings = dict.fromkeys(("map", "inflation", "search", "smoothing", "reference", "metrics"), 0.0)
     timings["inflation"] = time.perf_counter() - t_inflate
     order = _visit_order(scenario, scenario.start)
@@ -506,16 +505,7 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
             optimal_cost += math.inf
             t_leg = time.perf_counter()
             continue
-        failure = _blocked(merged, grid, occupancy, radius, start, goal, chosen, config)
-        ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight) if _inside(grid, start, goal) else \
-            GridPlanResult(np.empty((0, 2)), False, math.inf, math.inf, 0.0)
-        res = None
-        if failure is None:  # the same calls, in the same order, as before failures were reported
-            # a deterministic planner plans what the reference (the grid optimum of this map) is
-            res = chosen.plan(merged, grid, start, goal, config=config, seed=rng, cost_weight=cost_weight) \
-                if chosen.seeded else ref
-            if not res.success:
-                failure = _why(merged, grid, radius, start, goal, chosen, config, res)
+        res, ref, failure = _plan_leg(chosen, merged, static, start, goal, config, rng, cost_weight)
         ok = res is not None and bool(res.success)
         waypoints.append(goal)
         legs.append({"start": list(start), "goal": list(goal), "person": person, "success": ok,
@@ -662,6 +652,28 @@ def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialMo
     order = _visit_order(scenario, scenario.start)
     score = _score(scenario, scored, truth, robot, inflated, order, float(cost_weight))
     return dataclasses.replace(outcome, **_score_fields(score, outcome.success, outcome.length_m))
+
+
+def _plan_leg(planner: Planner, merged: np.ndarray, static: StaticMap, start, goal, config: TRRTConfig,
+              rng: np.random.Generator, cost_weight: float) -> tuple[Any, GridPlanResult, tuple[str, str] | None]:
+    """One leg on ``merged``: ``(result or None, the grid optimum of the same map, failure)``.
+
+    ``failure`` is ``(kind, details)`` when the leg cannot be planned at all (:func:`_blocked`: the
+    result is then None) or the planner found no path (:func:`_why`), else None. A deterministic
+    planner's result is the grid optimum itself (it plans exactly that); a seeded one draws from
+    ``rng`` only when the leg can be planned, so the legs' random streams are those of the calls
+    made."""
+    grid = static.grid
+    failure = _blocked(merged, grid, static.boxes, static.radius, start, goal, planner, config)
+    ref = plan_grid(merged, grid, start, goal, cost_weight=cost_weight) if _inside(grid, start, goal) else \
+        GridPlanResult(np.empty((0, 2)), False, math.inf, math.inf, 0.0)
+    res = None
+    if failure is None:
+        res = planner.plan(merged, grid, start, goal, config=config, seed=rng, cost_weight=cost_weight) \
+            if planner.seeded else ref
+        if not res.success:
+            failure = _why(merged, grid, static.radius, start, goal, planner, config, res)
+    return res, ref, failure
 
 
 def _xy(p) -> str:
