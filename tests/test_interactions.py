@@ -54,8 +54,8 @@ def sample_log() -> InteractionLog:
     return InteractionLog([
         row(episode=0, person="p1", x=0.1 + 0.2, heading=1 / 3, answer="too_far", reward=0.30000000000000004,
             robot_state=65),
-        row(episode=0, person='Smith, "Ann"', x=-0.0, y=1e-300, vx=123456789.12345679, gender=0.0, head_x=2.5,
-            head_y=-1e16, answer="too_close", reward=0.30000000000000004, robot_state=65),
+        row(episode=0, person='Smith, "Ann"', x=-0.0, y=1e-300, vx=9.999999999999998, gender=0.0, stop_x=2.54,
+            stop_y=0.0, head_x=2.5, head_y=-1e-16, answer="too_close", reward=0.30000000000000004, robot_state=65),
         row(episode=1, person="p1", stop_yaw=-7.5, answer="comfortable"),
         row(episode=4, person="José", relationship=1.0, answer="comfortable"),
     ])
@@ -127,7 +127,8 @@ def test_interaction_refuses_a_bad_field(field, value):
 
 def test_interaction_accepts_the_edges():
     assert row(person="x" * 64, gender=0, relationship=1, reward=0.0, robot_state=0).robot_state == 0
-    assert row(robot_state=1330, heading=1e300, stop_yaw=-1e300).robot_state == 1330
+    assert row(robot_state=1330, heading=1000.0, stop_yaw=-1000.0, vx=10.0, vy=-10.0).robot_state == 1330
+    assert row(x=6.0, head_x=6.0 - 20.0, stop_x=6.0 - 20.0).head_x == -14.0  # exactly the farthest head point
     assert row(person="a b,c\"d é").person == "a b,c\"d é"
     assert row(head_x=6.0 + 1e-6, head_y=4.0).head_x == 6.0 + 1e-6  # exactly the smallest distance
 
@@ -136,6 +137,27 @@ def test_interaction_accepts_the_edges():
 def test_interaction_refuses_a_head_on_the_person(hx, hy):
     with pytest.raises(InvalidInputError, match=r"Interaction\.head_x, head_y: .*at least 1e-06 m"):
         row(head_x=hx, head_y=hy)
+
+
+@pytest.mark.parametrize(("changes", "field", "words"), [
+    ({"x": 1e200}, "x", "expected a number in [-1000, 1000] (m), got '1e+200'"),
+    ({"stop_y": -1e308}, "stop_y", "expected a number in [-1000, 1000] (m)"),
+    ({"vx": 55.0}, "vx", "expected a number in [-10, 10] (m/s)"),
+    ({"heading": 1e300}, "heading", "expected a number in [-1000, 1000] (rad)"),
+    ({"head_x": 6.0 + 1e6}, "head_x", "expected a number in [-1000, 1000] (m)"),
+    ({"head_x": 6.0 + 25.0, "stop_x": 6.0 + 25.0}, "head_x", "at most 20 m from the person's (x, y)"),
+    ({"head_x": 4.5, "stop_x": 1.0}, "head_x", "at most 2 m from the robot's base"),
+])
+def test_read_refuses_numbers_no_room_holds(changes, field, words):
+    """Finite but absurd: a coordinate past 1 km, a sprint's speed exceeded, a head point far from the
+    person or from the robot's base. Refused by file, row and field, before any fit."""
+    good = InteractionLog([row(), row(episode=1)]).to_csv()
+    rows = csv_rows(good)
+    for k, v in changes.items():
+        rows[2][COLUMNS.index(k)] = repr(v)
+    message = refusal(to_text(rows))
+    assert message.startswith(f"runs/x/feedback.csv: row 3, field {field!r}: "), message
+    assert words in message, message
 
 
 # ------------------------------------------------------------------ InteractionLog
@@ -154,7 +176,7 @@ def test_log_access_and_tensors():
     assert people[1].tolist() == list(log[1].observed())
     assert log.people(torch.float32).dtype == torch.float32
     heads = log.heads()
-    assert heads.shape == (4, 2) and heads.dtype == torch.float64 and heads[1].tolist() == [2.5, -1e16]
+    assert heads.shape == (4, 2) and heads.dtype == torch.float64 and heads[1].tolist() == [2.5, -1e-16]
     codes = log.answer_codes()
     assert codes.dtype == torch.int64 and codes.tolist() == [2, 0, 1, 1]
     with pytest.raises(InvalidInputError, match="dtype"):
@@ -231,7 +253,7 @@ def test_round_trip_is_exact(tmp_path):
     text = path.read_text(encoding="utf-8")
     lines = text.split("\n")
     assert lines[0] == HEADER and lines[-1] == "" and "\r" not in text
-    assert lines[2].startswith('1,0,"Smith, ""Ann""",-0.0,1e-300,123456789.12345679,')
+    assert lines[2].startswith('1,0,"Smith, ""Ann""",-0.0,1e-300,9.999999999999998,')
     assert lines[1].split(",")[16:] == ["0.30000000000000004", "65"]
     assert lines[3].endswith(",comfortable,,")  # empty reward and robot_state cells
     assert back[2].reward is None and back[2].robot_state is None
@@ -315,20 +337,20 @@ GOOD = sample_log().to_csv()  # rows 2-5; row 3 is 'Smith, "Ann"'
     (2, "person", " p1", "expected a text id"),
     (2, "person", "p\x07", "expected a text id"),
     (2, "person", "p" * 65, "expected a text id"),
-    (2, "x", "nan", "expected a finite number (m), got 'nan'"),
-    (2, "x", "NaN", "expected a finite number (m)"),
-    (2, "y", "inf", "expected a finite number (m)"),
-    (2, "y", "-Infinity", "expected a finite number (m)"),
-    (2, "vx", "1e999", "expected a finite number (m/s), got '1e999'"),
-    (2, "vy", "", "expected a finite number (m/s), got ''"),
-    (2, "heading", "1_0", "expected a finite number (rad)"),
-    (2, "heading", "0x10", "expected a finite number (rad)"),
-    (2, "heading", "١", "expected a finite number (rad)"),  # an Arabic-Indic digit, which float() reads
+    (2, "x", "nan", "expected a number in [-1000, 1000] (m), got 'nan'"),
+    (2, "x", "NaN", "expected a number in [-1000, 1000] (m)"),
+    (2, "y", "inf", "expected a number in [-1000, 1000] (m)"),
+    (2, "y", "-Infinity", "expected a number in [-1000, 1000] (m)"),
+    (2, "vx", "1e999", "expected a number in [-10, 10] (m/s), got '1e999'"),
+    (2, "vy", "", "expected a number in [-10, 10] (m/s), got ''"),
+    (2, "heading", "1_0", "expected a number in [-1000, 1000] (rad)"),
+    (2, "heading", "0x10", "expected a number in [-1000, 1000] (rad)"),
+    (2, "heading", "١", "expected a number in [-1000, 1000] (rad)"),  # an Arabic-Indic digit, which float() reads
     (2, "gender", "1.5", "expected a finite number in [0, 1], got '1.5'"),
     (2, "relationship", "-0.1", "expected a finite number in [0, 1]"),
-    (2, "stop_x", "abc", "expected a finite number (m)"),
-    (2, "stop_yaw", "nan", "expected a finite number (rad)"),
-    (2, "head_y", "", "expected a finite number (m)"),
+    (2, "stop_x", "abc", "expected a number in [-1000, 1000] (m)"),
+    (2, "stop_yaw", "nan", "expected a number in [-1000, 1000] (rad)"),
+    (2, "head_y", "", "expected a number in [-1000, 1000] (m)"),
     (5, "reward", "-1", "expected empty or a finite number >= 0, got '-1'"),
     (5, "reward", "nan", "expected empty or a finite number >= 0"),
     (5, "reward", " ", "expected empty or a finite number >= 0"),

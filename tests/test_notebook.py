@@ -22,3 +22,6 @@ def test_tour_notebook_executes(tmp_path):
     assert "T-RRT: success True" in text and "onnxruntime vs torch" in text
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.get("output_type") == "error"]
     assert not errors
+    # every figure shows: the four of torchprox.plotting and the reader's own pyplot one
+    images = [c for c in nb.cells if c.cell_type == "code" and any("image/png" in o.get("data", {}) for o in c.outputs)]
+    assert len(images) >= 5, [c.source.splitlines()[0] for c in images]

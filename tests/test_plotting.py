@@ -325,3 +325,27 @@ def test_plot_approach_one_legend_and_units(tmp_path):
     _render(fig, tmp_path, "approach")
     empty = P.plot_approach("P0", 0.9, 1.6, {})
     check_readable(empty)
+
+
+def test_plotting_leaves_the_backend_and_pyplot_alone(tmp_path):
+    """A library never sets the backend: a user's own backend (svg here) and pyplot's figures stay
+    theirs after torchprox draws and saves."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; before = matplotlib.get_backend()\n"
+            "import matplotlib.pyplot as plt\n"
+            "import torchprox as tp\n"
+            "from torchprox import plotting as P\n"
+            "m = tp.SocialModel.from_preset('thesis-initial')\n"
+            "fig = P.plot_memberships(m.fis)\n"
+            "P.save_figure(fig, 'm.png')\n"
+            "assert matplotlib.get_backend() == before, (before, matplotlib.get_backend())\n"
+            "assert plt.get_fignums() == [], plt.get_fignums()\n"
+            "print(before)\n")
+    env = {**os.environ, "MPLBACKEND": "svg"}
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         check=False, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "svg" and (tmp_path / "m.png").read_bytes()[:8] == PNG_MAGIC

@@ -400,7 +400,8 @@ def test_words_name_the_option_and_the_unit(tmp_path, capsys, cache):
                  "--cache-dir", str(cache), "--set", "hidden=[8]"]) == 0
     captured = capsys.readouterr()
     assert "30 iterations (5 asked, rounded up to whole episodes)" in captured.out
-    assert "learning time" in captured.out and " iterations," in captured.out.split("learning time")[1]
+    assert "learning time" in captured.out  # said as what it means: when the social-map error settled
+    assert "settled within 5 % of its final value at iteration" in captured.out or "never left 5 %" in captured.out
     assert "[torchrl]" not in captured.err and "INFO" not in captured.err
 
 

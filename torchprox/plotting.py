@@ -51,22 +51,26 @@ _LEGEND_FONT = 9.5
 _COST_LABEL = "social cost (dimensionless, 0 = none, A = at a person's centre)"
 
 
-def _plt():
-    import matplotlib
+def _figure(**kwargs):
+    """A :class:`matplotlib.figure.Figure` of its own: not pyplot's, so drawing leaves pyplot's
+    state and the backend as the user has them (a notebook displays the returned figure; a
+    script saves it with :func:`save_figure`)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return Figure(**kwargs)
 
-    return plt
+
+def _subplots(*shape: int, figsize: tuple[float, float], layout: str | None = "constrained", **kwargs):
+    """``(figure, axes)`` as ``pyplot.subplots`` makes them, on a :func:`_figure`."""
+    fig = _figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(*shape, **kwargs)
 
 
 def save_figure(fig, path: str | os.PathLike, dpi: int = 120) -> Path:
-    """Save ``fig`` as PNG atomically and close it."""
-    plt = _plt()
-    try:
-        return atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight"))
-    finally:
-        plt.close(fig)
+    """Save ``fig`` (a matplotlib Figure) as a PNG at ``path``, atomically; returns the path.
+    pyplot's state is not touched: the figures this module draws are not pyplot's, and are freed
+    like any object once nothing refers to them."""
+    return atomic_write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight"))
 
 
 # ---------------------------------------------------------------------------------------- scenes
@@ -191,9 +195,7 @@ def _mf_figure(entries: Sequence[tuple[SocialFIS, str, str]], title: str):
     (roles: keys of :data:`_MF_STYLES`); term names are written in the term's colour above the
     peak of the top-most model's curve; one figure legend tells the models apart."""
     from matplotlib.lines import Line2D
-
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(11.5, 8.2), layout="constrained")
+    fig, axes = _subplots(2, 2, figsize=(11.5, 8.2), layout="constrained")
     label_fis = entries[-1][0]
     for role in ("learned", "truth", "initial"):  # term names go on the learned curve if there is one
         hit = [f for f, r, _ in entries if r == role]
@@ -294,8 +296,7 @@ def plot_personal_space_panels(model: SocialModel):
     the robot, (c) a familiar person and a stranger; x and y in metres. Grey dots are men, white
     dots women, arrows the heading, the green square the robot; each panel's legend names its
     two boundaries, the figure legend the markers."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.7), layout="constrained")
+    fig, axes = _subplots(1, 3, figsize=(13.5, 3.7), layout="constrained")
     robot = [0.0, 0.0]
     # columns: x, y, vx, vy, heading, gender, relationship
     # Table 3.1 gives strangers of either gender the same set, so gender shows on acquaintances
@@ -339,9 +340,8 @@ def plot_cost_map(cost: torch.Tensor, grid: Grid, people: torch.Tensor | None = 
     people (grey dot man, white dot woman, arrow heading), the robot (green square) and
     optionally the contour ``cost = threshold`` (cyan, e.g. the private boundary;
     ``threshold_label`` names it in the legend). The legend sits under the map."""
-    plt = _plt()
     h, w = grid.shape
-    fig, ax = plt.subplots(figsize=(8.5, 8.5 * h / w + 1.3), layout="constrained")
+    fig, ax = _subplots(figsize=(8.5, 8.5 * h / w + 1.3), layout="constrained")
     c = cost.detach().cpu().double().numpy()
     im = ax.imshow(c, origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0)
     _colorbar(fig, im, ax, _COST_LABEL)
@@ -372,8 +372,6 @@ def plot_learning_maps(scenario, initial: SocialModel | None, learned: SocialMod
     dot man, white dot woman, arrow heading), the robot's start (green square), the goal and the
     obstacles if the scenario has them; one legend under the panels names them."""
     from .metrics import social_map_error
-
-    plt = _plt()
     panels = [(m, lab) for m, lab in zip((initial, learned, truth), labels, strict=False) if m is not None]
     if not panels:
         raise InvalidInputError("plot_learning_maps needs at least one of initial, learned, truth")
@@ -386,7 +384,7 @@ def plot_learning_maps(scenario, initial: SocialModel | None, learned: SocialMod
     vmax = max(float(m.amplitude.detach()) for m, _ in panels)
     n = len(panels)
     h, w = grid.shape
-    fig, axes = plt.subplots(1, n, figsize=(min(4.2 * n + 1.3, 13.5), 4.2 * h / w + 1.3), squeeze=False,
+    fig, axes = _subplots(1, n, figsize=(min(4.2 * n + 1.3, 13.5), 4.2 * h / w + 1.3), squeeze=False,
                              layout="constrained")
     arrow = 0.07 * max(grid.extent[1] - grid.extent[0], grid.extent[3] - grid.extent[2])
     for j, (ax, c, (_m, lab)) in enumerate(zip(axes[0], maps, panels, strict=False)):
@@ -436,7 +434,6 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
     logged only at some iterations (the gradient trainer's R, every 10 steps) are drawn at those
     iterations, with markers; other tags are ignored. An empty history (no iteration run) gives
     one panel that says so instead of failing. Each line's legend gives its TensorBoard tag."""
-    plt = _plt()
     history = list(history)
     wanted = list(LEARNING_CURVES) if keys is None else list(keys)
     unknown = [k for k in wanted if k not in LEARNING_CURVES]
@@ -444,7 +441,7 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
         raise InvalidInputError(f"unknown learning-curve keys {unknown}; known: {list(LEARNING_CURVES)}")
     present = [k for k in wanted if any(k in h and h[k] is not None for h in history)]
     if not present:
-        fig, ax = plt.subplots(figsize=(6.5, 3.6), layout="constrained")
+        fig, ax = _subplots(figsize=(6.5, 3.6), layout="constrained")
         why = "no iterations run" if not history else "none of " + ", ".join(wanted) + " logged"
         ax.text(0.5, 0.5, why, ha="center", va="center", fontsize=14, transform=ax.transAxes)
         ax.set_xticks([])
@@ -455,7 +452,7 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
         return fig
     n = len(present)
     rows, cols = (1, n) if n <= 3 else (2, 2)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 0.5, 3.6 * rows + 0.3), squeeze=False,
+    fig, axes = _subplots(rows, cols, figsize=(4.2 * cols + 0.5, 3.6 * rows + 0.3), squeeze=False,
                              layout="constrained")
     for ax, k in zip(axes.flat, present, strict=False):
         title, ylabel, log = LEARNING_CURVES[k]
@@ -495,15 +492,13 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
     (green), the grid-optimal path (blue dashed), the waypoints (red stars), the start (green
     square) and the goal if any; the legend sits under the map."""
     from .metrics import normalised_distance
-
-    plt = _plt()
     grid = scenario.grid()
     people = scenario.people.to(model.dtype)
     robot = torch.as_tensor(robot_xy, dtype=model.dtype)
     with torch.no_grad():
         est = social_cost_map(model, people, robot, grid)
     h, w = grid.shape
-    fig, ax = plt.subplots(figsize=(9, 9 * h / w + 1.6), layout="constrained")
+    fig, ax = _subplots(figsize=(9, 9 * h / w + 1.6), layout="constrained")
     im = ax.imshow(est.double().cpu().numpy(), origin="lower", extent=grid.extent, cmap="magma_r", vmin=0.0)
     _colorbar(fig, im, ax, "estimated " + _COST_LABEL)
     _draw_obstacles(ax, scenario.obstacles)
@@ -544,10 +539,9 @@ def plot_episode(scenario, episode):
     line with dots every second (the last, larger, where they were at the end), the obstacles
     (hatched), the start (green square), the goal (blue ring), and a red cross where a collision
     ended it; the title gives the model, seed, how it ended and ID/UD."""
-    plt = _plt()
     grid = scenario.grid()
     h, w = grid.shape
-    fig, ax = plt.subplots(figsize=(9, max(3.2, 9 * h / w + 1.4)), layout="constrained")
+    fig, ax = _subplots(figsize=(9, max(3.2, 9 * h / w + 1.4)), layout="constrained")
     rec = episode.record
     t, xy = episode.times, episode.robot[:, :2]
     rate = max(1, round(1.0 / (t[1] - t[0]))) if len(t) > 1 else 1
@@ -581,9 +575,8 @@ def plot_approach(name: str, b_p: float, b_i: float, runs: dict[str, list[float]
     ``runs`` (``{learner: distances}``, one panel each; trial 0 is the initial model's stop)
     against the participant's quality-interaction boundary ``B_i`` (green) and private boundary
     ``B_p`` (red), the band between them shaded; one legend above the panels."""
-    plt = _plt()
     rows = max(len(runs), 1)
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 1.6 + 2.0 * rows), sharex=True, squeeze=False,
+    fig, axes = _subplots(rows, 1, figsize=(8, 1.6 + 2.0 * rows), sharex=True, squeeze=False,
                              layout="constrained")
     everything = [v for d in runs.values() for v in d] + [b_p, b_i]
     lo, hi = min(everything), max(everything)

@@ -12,6 +12,7 @@ command needs it, so ``torchprox --help`` stays quick.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -160,6 +161,13 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _settled(iteration: int) -> str:
+    """The learning time (thesis Table 4.1) in words a user can act on."""
+    if iteration == 0:
+        return "the social-map error never left 5 % of its final value (learning time 0: nothing to settle)"
+    return f"the social-map error settled within 5 % of its final value at iteration {iteration} (learning time)"
+
+
 def _cmd_learn(args: argparse.Namespace) -> int:
     import json
 
@@ -199,7 +207,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     ran = summary["iterations"]
     note = f" ({asked} asked, rounded up to whole episodes)" if asked is not None and ran > asked else ""
     print(f"{args.trainer} on {summary['scenario']}, seed {args.seed}: {ran} iterations{note}, "
-          f"learning time {summary['learning_time']} iterations, {summary['wall_seconds']:.1f} s"
+          f"{_settled(summary['learning_time'])}, {summary['wall_seconds']:.1f} s"
           + ("" if summary["exploration_rate"] is None else f", exploration rate {summary['exploration_rate']:.4f}"))
     print(f"{summary['interactions']} interactions with the simulated people, {summary['too_close_answers']} of them "
           "answered too_close" + ("; this learner READS THE HIDDEN MODEL (an upper bound, impossible with real "
@@ -212,7 +220,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         print(f"reward cache: {summary['reward_cache']}")
     for p in summary["written"]:
         print(f"wrote {p}")
-    print(f"TensorBoard: .venv/bin/tensorboard --logdir {Path(args.out) / 'tb'}")
+    print(f"TensorBoard: .venv/bin/tensorboard --logdir {shlex.quote(str(Path(args.out) / 'tb'))}")
     return 0
 
 
@@ -331,7 +339,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
           f"; mean NLL {summary['nll_initial']:.4f} -> {summary['nll_final']:.4f} nats per answer")
     for p in summary["written"]:
         print(f"wrote {p}")
-    print(f"TensorBoard: .venv/bin/tensorboard --logdir {Path(args.out) / 'tb'}")
+    print(f"TensorBoard: .venv/bin/tensorboard --logdir {shlex.quote(str(Path(args.out) / 'tb'))}")
     return 0
 
 
@@ -360,8 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``torchprox`` parser: one sub-parser per command, each added by its ``_add_*`` function."""
     from torchprox import __version__
 
-    parser = argparse.ArgumentParser(prog="torchprox", description=__doc__.splitlines()[0] + " Learned proxemics "
-                                     "for human-aware navigation.")
+    parser = argparse.ArgumentParser(prog="torchprox", description="Learned proxemics for human-aware robot "
+                                     "navigation: a fuzzy model of people's personal space, its social cost maps, "
+                                     "planners, learners and exports for robots. Each command's --help says more.")
     parser.add_argument("--version", action="version", version=f"torchprox {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_render, _add_scenarios, _add_plan, _add_learn, _add_compare, _add_crowd, _add_approach, _add_fit,

@@ -38,7 +38,8 @@ from ..io import atomic_write_text
 from ..validate import brief, check_choice, check_instance, check_int, check_number
 from .answers import ANSWERS
 
-__all__ = ["COLUMNS", "LOG_VERSION", "MAX_LOG_BYTES", "MAX_PERSON_LENGTH", "N_STATES", "Interaction", "InteractionLog",
+__all__ = ["COLUMNS", "LOG_VERSION", "MAX_ANGLE_RAD", "MAX_COORDINATE_M", "MAX_HEAD_DISTANCE_M", "MAX_HEAD_OFFSET_M",
+           "MAX_LOG_BYTES", "MAX_PERSON_LENGTH", "MAX_SPEED_M_S", "N_STATES", "Interaction", "InteractionLog",
            "interaction_at_stop", "parse_interactions", "read_interactions", "write_interactions"]
 
 #: The states of the RL grid that a row's ``robot_state`` indexes (decision 8: 11 values for each
@@ -60,17 +61,35 @@ MAX_PERSON_LENGTH = 64
 
 #: The smallest floor distance (m) between the person and the robot's head point at a stop.
 _MIN_HEAD_DISTANCE = 1e-6
+#: The largest |coordinate| (m) of a position in a log (a person, a stop, a head point): a map of a
+#: building or a campus, 2 km across; a larger value is a unit or export error, not a room.
+MAX_COORDINATE_M = 1000.0
+#: The largest |vx|, |vy| (m/s) of an observed person: a sprint.
+MAX_SPEED_M_S = 10.0
+#: The largest |angle| (rad) of a heading or a yaw: any number of turns a tracker may accumulate.
+MAX_ANGLE_RAD = 1000.0
+#: The farthest (m) the robot's head point may be from the person at a stop: the perception
+#: range's documented end (:data:`~torchprox.social.D_MAX`); a person does not judge a robot farther off.
+MAX_HEAD_DISTANCE_M = 20.0
+#: The farthest (m) the head point may be from the robot's base at its stop (a robot's head is
+#: over its base: 3.8 cm behind its centre on the shipped robot).
+MAX_HEAD_OFFSET_M = 2.0
 
 # The float fields, in COLUMNS order: (check_number's bounds, the description that both Interaction's
 # and the reader's messages use); _WHAT describes every column (``version`` is the file's, not an Interaction's).
-_M, _MS, _RAD = "a finite number (m)", "a finite number (m/s)", "a finite number (rad)"
+_M = f"a number in [-{MAX_COORDINATE_M:g}, {MAX_COORDINATE_M:g}] (m)"
+_MS = f"a number in [-{MAX_SPEED_M_S:g}, {MAX_SPEED_M_S:g}] (m/s)"
+_RAD = f"a number in [-{MAX_ANGLE_RAD:g}, {MAX_ANGLE_RAD:g}] (rad)"
+_XY = {"lo": -MAX_COORDINATE_M, "hi": MAX_COORDINATE_M}
+_V = {"lo": -MAX_SPEED_M_S, "hi": MAX_SPEED_M_S}
+_A = {"lo": -MAX_ANGLE_RAD, "hi": MAX_ANGLE_RAD}
 _UNIT = "a finite number in [0, 1]"
 _PERSON_WHAT = (f"a text id of 1 to {MAX_PERSON_LENGTH} characters, without control characters or leading or "
                 "trailing whitespace")
 _FLOAT_FIELDS: dict[str, tuple[dict[str, Any], str]] = {
-    "x": ({}, _M), "y": ({}, _M), "vx": ({}, _MS), "vy": ({}, _MS), "heading": ({}, _RAD),
+    "x": (_XY, _M), "y": (_XY, _M), "vx": (_V, _MS), "vy": (_V, _MS), "heading": (_A, _RAD),
     "gender": ({"lo": 0.0, "hi": 1.0}, _UNIT), "relationship": ({"lo": 0.0, "hi": 1.0}, _UNIT),
-    "stop_x": ({}, _M), "stop_y": ({}, _M), "stop_yaw": ({}, _RAD), "head_x": ({}, _M), "head_y": ({}, _M),
+    "stop_x": (_XY, _M), "stop_y": (_XY, _M), "stop_yaw": (_A, _RAD), "head_x": (_XY, _M), "head_y": (_XY, _M),
 }
 _WHAT = {
     "version": f"the log version {LOG_VERSION}",
@@ -102,12 +121,22 @@ def _person_ok(value: str) -> bool:
             and not any(unicodedata.category(c) in _BAD_CATEGORIES for c in value))
 
 
-def _head_problem(x: float, y: float, head_x: float, head_y: float) -> str | None:
+def _head_problem(x: float, y: float, head_x: float, head_y: float, stop_x: float, stop_y: float) -> str | None:
+    """What is wrong with where the head point lies (None: nothing): off the person, within the
+    perception range of them, and over the robot's base."""
     d = math.hypot(head_x - x, head_y - y)
-    if d >= _MIN_HEAD_DISTANCE:
-        return None
-    return (f"the head point (head_x, head_y) = ({head_x!r}, {head_y!r}) must be at least {_MIN_HEAD_DISTANCE:g} m "
-            f"from the person's (x, y) = ({x!r}, {y!r}), got a distance of {d!r} m")
+    at = f"the head point (head_x, head_y) = ({head_x!r}, {head_y!r})"
+    if d < _MIN_HEAD_DISTANCE:
+        return (f"{at} must be at least {_MIN_HEAD_DISTANCE:g} m from the person's (x, y) = ({x!r}, {y!r}), got a "
+                f"distance of {d!r} m")
+    if d > MAX_HEAD_DISTANCE_M:
+        return (f"{at} must be at most {MAX_HEAD_DISTANCE_M:g} m from the person's (x, y) = ({x!r}, {y!r}), got a "
+                f"distance of {d:.6g} m")
+    offset = math.hypot(head_x - stop_x, head_y - stop_y)
+    if offset > MAX_HEAD_OFFSET_M:
+        return (f"{at} must be at most {MAX_HEAD_OFFSET_M:g} m from the robot's base at (stop_x, stop_y) = "
+                f"({stop_x!r}, {stop_y!r}), got {offset:.6g} m")
+    return None
 
 
 @dataclass(frozen=True)
@@ -118,15 +147,17 @@ class Interaction:
         episode: the episode (int >= 0; numpy ints are accepted and stored as int).
         person: the person's text id (1 to :data:`MAX_PERSON_LENGTH` characters, no control
             characters, no leading or trailing whitespace).
-        x, y: the person's observed position (m, world frame).
-        vx, vy: the person's observed velocity (m/s, world frame).
-        heading: the person's observed heading (rad, any finite value).
+        x, y: the person's observed position (m, world frame; at most :data:`MAX_COORDINATE_M` in
+            magnitude, as every position here).
+        vx, vy: the person's observed velocity (m/s, world frame; at most :data:`MAX_SPEED_M_S`).
+        heading: the person's observed heading (rad; at most :data:`MAX_ANGLE_RAD` in magnitude).
         gender: 0 (male) .. 1 (female), or a detector's probability.
         relationship: 0 (family) .. 1 (stranger).
         stop_x, stop_y: the robot's base position at the stop (m).
-        stop_yaw: the robot's heading at the stop (rad, any finite value).
+        stop_yaw: the robot's heading at the stop (rad; at most :data:`MAX_ANGLE_RAD`).
         head_x, head_y: the floor point of the robot's head frame at the stop (m): the point the
-            person judges the distance to; at least 1e-6 m from ``(x, y)``.
+            person judges the distance to; 1e-6 m to :data:`MAX_HEAD_DISTANCE_M` from ``(x, y)``
+            and at most :data:`MAX_HEAD_OFFSET_M` from the base ``(stop_x, stop_y)``.
         answer: one of :data:`ANSWERS`.
         reward: the episode's scalar reward (eq. 4.4, dimensionless, finite, >= 0), or None.
         robot_state: the robot's RL grid state of its model in that episode (an int in
@@ -195,7 +226,7 @@ class Interaction:
                                              at_most=N_STATES - 1, what=f"None or an int in [0, {N_STATES})"))
             except InvalidInputError as exc:
                 raise fail("robot_state", exc) from None
-        problem = _head_problem(self.x, self.y, self.head_x, self.head_y)
+        problem = _head_problem(self.x, self.y, self.head_x, self.head_y, self.stop_x, self.stop_y)
         if problem is not None:
             raise _field_error(f"Interaction.head_x, head_y: {problem}", "head_x", problem)
 

@@ -219,7 +219,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
                 "interactions": interactions, "noise": list(noise), "scenario": scenario, "truth": truth}
     if resume:
         _check_resumable(out_dir, settings, list(folders.values()))
-    atomic_write_text(out_dir / "comparison.json", json.dumps(settings, indent=1) + "\n")
+    settings_path = atomic_write_text(out_dir / "comparison.json", json.dumps(settings, indent=1) + "\n")
     cache = str(default_cache_dir() if cache_dir is None else cache_dir)
     t0 = time.perf_counter()
     from trainers.runs.learn import load_truth
@@ -256,7 +256,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
         sm["noise_level"] = next(z for z, v in NOISE_LEVELS.items() if v == (c.noise, c.flip))
     rows = _rows(trainers, noise, summaries)
     header = list(rows[0])
-    written = [atomic_write_text(out_dir / "comparison.csv", _csv(header, rows)),
+    written = [settings_path, atomic_write_text(out_dir / "comparison.csv", _csv(header, rows)),
                atomic_write_text(out_dir / "comparison.md", _md(header, rows))]
     thesis_rows = _table_4_1(trainers, [sm for sm in summaries if sm["noise_level"] == "free"], truth_reward)
     if thesis_rows:
@@ -360,15 +360,13 @@ def _md(header: list[str], rows: list[dict[str, Any]]) -> str:
 
 def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> list[Path]:
     """The FIS gap ratio's median over the seeds against interactions: a PNG and TensorBoard."""
-    import matplotlib
     import numpy as np
+    from matplotlib.figure import Figure
 
     from torchprox.plotting import save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(noise), figsize=(5.5 * len(noise), 4.0), squeeze=False, layout="constrained")
+    fig = Figure(figsize=(5.5 * len(noise), 4.0), layout="constrained")  # not pyplot's: its state stays the user's
+    axes = fig.subplots(1, len(noise), squeeze=False)
     for ax, z in zip(axes[0], noise, strict=False):
         for t in trainers:
             runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]

@@ -215,14 +215,8 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
             bar.close()
         writer.close()
     say("writing the fitted model (.json, .fll, .fcl, .onnx) and memberships.png ...")
-    try:
-        written = [export_model(model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
-    except BaseException:
-        import matplotlib.pyplot as plt
-
-        plt.close(figure)
-        raise
-    written.append(save_figure(figure, out / "memberships.png"))  # closes the figure
+    written = [export_model(model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
+    written.append(save_figure(figure, out / "memberships.png"))
     summary: dict[str, Any] = {
         "log": str(log_path), "interactions": len(records), "episodes": len(records.episodes()),
         "answers": {a: records.count(a) for a in ANSWERS}, "parameters": parameters, "base": settings["base"],
