@@ -42,7 +42,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import torch
@@ -64,6 +64,9 @@ from .planning.trrt import TRRTConfig
 from .scenarios import MIN_CLEARANCE, CrowdSettings, Scenario
 from .social import SocialModel
 from .validate import FieldChecks, brief, check_choice, check_instance, check_int, check_number
+
+if TYPE_CHECKING:
+    from .robot import RobotModel
 
 __all__ = ["BASELINE_MODELS", "RECORD_KEYS", "CostModel", "Episode", "NoSocialCost", "PepperLimits",
            "SocialCost", "cost_model", "footprint_distance", "optimal_length", "run_episode", "step_min_distance",
@@ -202,7 +205,7 @@ class Episode:
     plans: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
 
-def optimal_length(scenario: Scenario, robot=None) -> float:
+def optimal_length(scenario: Scenario, robot: RobotModel | None = None) -> float:
     """SPL's ``L_opt`` (m): the shortest collision-free length from the scenario's start to within
     ``goal_tolerance_m`` of its goal past the walls and boxes alone: the grid planner's shortest
     path (cost weight 0, on :func:`~torchprox.planning.tasks.lethal_cells`), string-pulled through
@@ -505,7 +508,7 @@ def _turn(yaw: float, rate: float, vel: np.ndarray, limits: PepperLimits, dt: fl
 
 
 def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", seed: int = 0, planner: str = "grid",
-                robot=None, truth: SocialModel | None = None, limits: PepperLimits | None = None,
+                robot: RobotModel | None = None, truth: SocialModel | None = None, limits: PepperLimits | None = None,
                 trrt_config: TRRTConfig | None = None, optimal_length_m: float | None = None) -> Episode:
     """Drive the robot from the scenario's start to its goal among its walking people (module
     docstring), replanning with ``model``'s social map, and score the episode.

@@ -47,7 +47,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -59,6 +59,9 @@ from ..scenarios import Scenario
 from ..social import SocialModel
 from ..validate import brief, check_instance, check_number, finite_real
 from .answers import ANSWERS, answer_code
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
 
 __all__ = ["MAX_NAME_LENGTH", "MAX_PARTICIPANTS", "PARTICIPANTS", "ApproachFeedback", "ApproachRecord",
            "Participant", "answer", "approach_scenario", "head_distance", "load_participants", "participants_document",
@@ -216,7 +219,8 @@ def approach_scenario(participant: Participant) -> Scenario:
                     room=_ROOM, description=f"§5.2 approach study: {participant.name}, met obliquely")
 
 
-def stop_pose(model: SocialModel, participant: Participant, robot=None) -> tuple[float, float, float]:
+def stop_pose(model: SocialModel, participant: Participant,
+              robot: RobotModel | None = None) -> tuple[float, float, float]:
     """``(x m, y m, yaw rad)``: where ``model`` makes the robot stop next to ``participant``
     (module docstring), turned to face them."""
     from ..planning.tasks import approach_pose, planning_map
@@ -232,7 +236,7 @@ def stop_pose(model: SocialModel, participant: Participant, robot=None) -> tuple
     return goal[0], goal[1], yaw
 
 
-def stopping_distance(model: SocialModel, participant: Participant, robot=None) -> float:
+def stopping_distance(model: SocialModel, participant: Participant, robot: RobotModel | None = None) -> float:
     """Floor distance (m) from ``participant``'s centre to the robot's head frame when ``model``
     makes it stop (:func:`stop_pose`; ``robot`` a :class:`~torchprox.robot.RobotModel`, default
     the shipped one)."""
@@ -240,7 +244,7 @@ def stopping_distance(model: SocialModel, participant: Participant, robot=None) 
     return head_distance(stop_pose(model, participant, robot), robot)
 
 
-def head_distance(pose, robot=None) -> float:
+def head_distance(pose, robot: RobotModel | None = None) -> float:
     """Floor distance (m) from the study's person (at (6, 4) m, :func:`approach_scenario`) to the
     floor point under the robot's head frame at base ``pose`` ``(x m, y m, yaw rad)``: the
     stopping distance of a :func:`stop_pose`."""
@@ -278,7 +282,8 @@ class ApproachFeedback:
     asking again gives the same answer. :attr:`bound` is 1, the largest reward.
     """
 
-    def __init__(self, participant: Participant, *, base: SocialModel | None = None, robot=None) -> None:
+    def __init__(self, participant: Participant, *, base: SocialModel | None = None,
+                 robot: RobotModel | None = None) -> None:
         self._participant = check_instance("participant", participant, Participant)
         #: what the robot observes: the participant's position, heading, gender and relationship
         self.scenario = approach_scenario(participant)

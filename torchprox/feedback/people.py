@@ -33,7 +33,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -43,6 +43,9 @@ from ..social import SocialModel
 from ..validate import FieldChecks, check_choice, check_instance, check_int
 from .answers import ANSWERS, INTERACTION_RADIUS, PRIVATE_RADIUS, answer_code, head_offset, stop_normalised_distance
 from .log import InteractionLog, interaction_at_stop
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
 
 __all__ = ["DEFAULT_NOISE", "NOISE_FREE", "POPULATION", "Noise", "SimulatedPeople", "draw_people",
            "held_out_map_error", "survey", "survey_bearing", "survey_step"]
@@ -181,7 +184,8 @@ def survey_step(distance: float, step: float, last: int, answer: str) -> tuple[f
     return min(hi, max(lo, distance + move * step)), step, move
 
 
-def survey(people: SimulatedPeople, *, n_people: int, trials: int, seed: int = 0, robot=None) -> InteractionLog:
+def survey(people: SimulatedPeople, *, n_people: int, trials: int, seed: int = 0,
+           robot: RobotModel | None = None) -> InteractionLog:
     """A simulated data collection (``torchprox survey``): ``n_people`` people drawn from the
     population, each approached ``trials`` times along the survey's staircase (module docstring);
     each trial is an

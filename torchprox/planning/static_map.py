@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +17,9 @@ from ..costmap import Grid
 from ..scenarios import Scenario
 from ..validate import check_instance
 from .objective import inflate_obstacles
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
 
 __all__ = ["StaticMap", "static_map"]
 
@@ -50,7 +54,7 @@ _KEPT: dict[tuple, StaticMap] = {}
 _LOCK = threading.Lock()
 
 
-def static_map(scenario: Scenario, robot=None) -> StaticMap:
+def static_map(scenario: Scenario, robot: RobotModel | None = None) -> StaticMap:
     """The :class:`StaticMap` of ``scenario`` for ``robot`` (a :class:`~torchprox.robot.RobotModel`;
     default the shipped robot), built on first use and kept (at most :data:`MAX_KEPT`), keyed by
     the room, its resolution, the obstacle boxes and the footprint's circumscribed radius: all it

@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -63,6 +63,9 @@ from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
 from .planners import PLANNERS, Planner
 from .static_map import StaticMap, static_map
 from .trrt import TRRTConfig, TRRTResult
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
 
 __all__ = [
     "APPROACH_RADIUS",
@@ -218,7 +221,7 @@ def _json_safe(x):
     return x
 
 
-def lethal_cells(scenario: Scenario, robot=None) -> np.ndarray:
+def lethal_cells(scenario: Scenario, robot: RobotModel | None = None) -> np.ndarray:
     """(H, W) bool cells of ``scenario.grid()`` where the robot's base may not stand (decision
     16): :func:`~torchprox.planning.objective.inflate_obstacles` of the cells the obstacle boxes
     and the space beyond the room overlap (:meth:`~torchprox.scenarios.Scenario.occupancy` with
@@ -244,8 +247,8 @@ def _merged(model: SocialModel, scenario: Scenario, head: torch.Tensor, inflated
     return merge_static(social.double().cpu(), torch.tensor(inflated)).numpy()
 
 
-def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot=None, position=None,
-                 yaw: float | None = None) -> np.ndarray:
+def planning_map(scenario: Scenario, model: SocialModel | None = None, *, robot: RobotModel | None = None,
+                 position=None, yaw: float | None = None) -> np.ndarray:
     """(H, W) float64 merged map on ``scenario.grid()`` that the robot plans on from ``position``
     (x, y m; default the scenario's start) facing ``yaw`` (rad; default the scenario's): ``model``'s
     social cost (default ``thesis-initial``) with the perception range measured from the floor
@@ -384,8 +387,8 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
         head = _head_at(robot, pos, yaw)
 
 
-def approach_stops(scenario: Scenario, model: SocialModel, *, robot=None) -> list[tuple[int, tuple[float, float], float,
-                                                                                     np.ndarray]]:
+def approach_stops(scenario: Scenario, model: SocialModel, *, robot: RobotModel | None = None,
+                   ) -> list[tuple[int, tuple[float, float], float, np.ndarray]]:
     """Where the robot stops at each person of a visit or approach task when it plans with
     ``model``: the approach poses of :func:`plan_scenario`'s legs, without planning the paths
     between them (the poses do not depend on the paths: each is chosen from the map seen from the
@@ -424,7 +427,7 @@ def approach_stops(scenario: Scenario, model: SocialModel, *, robot=None) -> lis
 
 
 def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
-                  seed: int = 0, config: TRRTConfig | None = None, robot=None,
+                  seed: int = 0, config: TRRTConfig | None = None, robot: RobotModel | None = None,
                   cost_weight: float = DEFAULT_COST_WEIGHT, planner: str = "trrt") -> PlanOutcome:
     """Plan ``scenario``'s task on ``model``'s estimated map (default ``thesis-initial``), score it
     against ``truth`` (default ``thesis-truth``): :func:`plan_scenario_legs`' outcome alone."""
@@ -433,7 +436,7 @@ def plan_scenario(scenario: Scenario, model: SocialModel | None = None, *, truth
 
 
 def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, truth: SocialModel | None = None,
-                       seed: int = 0, config: TRRTConfig | None = None, robot=None,
+                       seed: int = 0, config: TRRTConfig | None = None, robot: RobotModel | None = None,
                        cost_weight: float = DEFAULT_COST_WEIGHT, planner: str = "trrt",
                        true_optimal_length_m: float | None = None,
                        ) -> tuple[PlanOutcome, list[tuple[np.ndarray, np.ndarray]]]:
@@ -590,7 +593,7 @@ def _true_length(scenario: Scenario, truth: SocialModel, robot, inflated: np.nda
     return true_len
 
 
-def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *, robot=None,
+def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *, robot: RobotModel | None = None,
                         cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
     """``L_opt`` of ``scenario``'s task (m): the grid-optimal plan on ``truth``'s map (default
     ``thesis-truth``) through the true approach poses, what ``dL`` is measured against (decision 9).
@@ -623,7 +626,7 @@ def _score_fields(score: dict[str, Any], success: bool, length: float) -> dict[s
             "social_fraction": frac("social"), "space_compliance": frac("compliance")}
 
 
-def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialModel, *, robot=None,
+def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialModel, *, robot: RobotModel | None = None,
                cost_weight: float = DEFAULT_COST_WEIGHT) -> PlanOutcome:
     """The same plan (:func:`plan_scenario_legs`' ``outcome`` and ``scored`` legs) scored against
     another ``truth``: ID, UD, the minimum distance, the band fractions and ``L_opt`` (so ``dL``)

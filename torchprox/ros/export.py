@@ -53,6 +53,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path, PurePosixPath
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -63,6 +64,9 @@ from ..io import atomic_path, atomic_write_text
 from ..scenarios import Scenario
 from ..social import SocialModel
 from ..validate import check_bool, check_instance
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
 
 __all__ = ["FREE_THRESH", "MAP_MODE", "MAX_SOCIAL_COST", "OCCUPIED_THRESH", "SOCIAL_MAP_TOPIC", "export_ros",
            "map_yaml", "nav2_costs_from_pgm", "nav2_layer_params", "obstacle_image", "read_pgm", "ros_cost_image",
@@ -84,7 +88,7 @@ def _check_model(model) -> SocialModel:
     return check_instance("model", model, SocialModel, what="a SocialModel (the ros export needs one)")
 
 
-def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot=None) -> np.ndarray:
+def ros_cost_image(model: SocialModel, scenario: Scenario, *, robot: RobotModel | None = None) -> np.ndarray:
     """(H, W) uint8 image, row 0 at the top: the scenario's social costs seen from its start
     (perception range from the head frame's floor point, decision 14) in ``costmap_2d``
     values capped at :data:`MAX_SOCIAL_COST`, its obstacles lethal (254)."""
@@ -247,7 +251,7 @@ def _robot_path(map_dir: str | None, name: str) -> str:
 
 
 def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *, stem: str = "model",
-               robot=None, map_dir: str | None = None, overwrite: bool = False) -> list[Path]:
+               robot: RobotModel | None = None, map_dir: str | None = None, overwrite: bool = False) -> list[Path]:
     """Write, in ``out`` (the names of :func:`ros_export_names`):
 
     * ``<stem>.onnx``: the model's cost function;
