@@ -240,6 +240,49 @@ def test_the_crowd_command_writes_its_files_and_resumes(tmp_path):
         [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]
 
 
+@pytest.mark.parametrize("after", [1, 3])
+def test_a_sigint_with_two_workers_keeps_every_finished_episode(tmp_path, after):
+    """Ctrl-C during ``torchprox crowd --workers 2`` once ``after`` episodes have finished (a real
+    SIGINT to the command's process): every finished episode is in episodes.json, and --resume runs
+    only the rest (the kept records come back untouched, wall_s included)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = save_scenario(_short("crowd-group", 2.0), tmp_path / "short.json")
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "trainers.cli", "crowd", "--scenario", str(path), "--models", "none,ros-proxemic",
+            "--episodes", "4", "--workers", "2", "--out", str(out), "--no-progress", "--no-figures"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    records = out / "episodes.json"
+    deadline = time.monotonic() + 240
+    count = 0
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            count = len(json.loads(records.read_text())["episodes"])
+        except (FileNotFoundError, ValueError):
+            count = 0
+        if count >= after:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, f"the run ended before {after} episodes: {proc.communicate()}"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    kept = json.loads(records.read_text())["episodes"]
+    assert len(kept) >= after and "kept in" in err and "--resume" in err, err
+    assert (proc.returncode, len(kept)) != (130, 8), "nothing was left to interrupt"
+    resumed = subprocess.run(args + ["--resume"], capture_output=True, text=True, env=env, timeout=300, check=False)
+    assert resumed.returncode == 0, resumed.stderr
+    final = json.loads(records.read_text())["episodes"]
+    assert sorted((r["model"], r["seed"]) for r in final) == sorted((m, k) for m in ("none", "ros-proxemic")
+                                                                    for k in range(4))
+    assert all(r in final for r in kept)  # untouched: kept, not run again
+
+
 _coord = st.floats(-5.0, 5.0, allow_nan=False)
 
 

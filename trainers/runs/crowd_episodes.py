@@ -8,9 +8,9 @@ Files in ``out`` (all written atomically; ``docs/crowd.md``):
 
 * ``episodes.json``: ``{"format": "torchprox.crowd", "version": 1, "config": {...}, "episodes":
   [record, ...]}``, one record per episode (keys :data:`torchprox.crowd.RECORD_KEYS` and a few
-  more), sorted by model then seed. It is rewritten after every batch of ``4 x workers``
-  episodes, so an interrupted run keeps every finished batch (the batch it was in is lost) and
-  ``resume=True`` runs only the rest (the config must match).
+  more), sorted by model then seed. It is rewritten atomically as each episode finishes, in
+  whichever worker, so an interrupted run keeps every finished episode (only those still running
+  are lost) and ``resume=True`` runs only the rest (the config must match).
 * ``table.md`` (a row per measure, a column per model) and ``table.csv`` (a row per model): the
   success, collision and timeout rates and the mean, sd and median of every measure (over
   successful episodes for ``time_to_goal_s``).
@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from torchprox.errors import FileFormatError, InvalidInputError
+from torchprox.errors import FileFormatError, Interrupted, InvalidInputError
 from torchprox.io import atomic_write_text, read_json
 from torchprox.validate import check_choice, check_int
 from trainers.runs.folders import RunFolder
+from trainers.runs.interrupts import signal_name
 from trainers.runs.parallel import run_jobs
 from trainers.runs.tensorboard import summary_writer
 
@@ -240,14 +241,21 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
         doc = {"format": _FORMAT, "version": 1, "config": config, "episodes": records}
         atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
-    chunk = max(4, 4 * workers)
+    kept = len(done)
+
+    def keep(_index: int, record: dict[str, Any]) -> None:
+        """Every finished episode into episodes.json at once, whatever the workers: an interrupt
+        then loses only the episodes that were still running."""
+        done.append(record)
+        save(done)
+
     try:
-        for k in range(0, len(jobs), chunk):
-            batch = jobs[k:k + chunk]
-            records = run_jobs(_job, batch, workers=workers,
-                               progress=(lambda d, t: bar.update(1)) if bar is not None else None)
-            done.extend(records)
-            save(done)
+        run_jobs(_job, jobs, workers=workers, on_result=keep,
+                 progress=(lambda d, t: bar.update(1)) if bar is not None else None)
+    except Interrupted as exc:
+        raise Interrupted(f"{signal_name(exc.signum)}: {len(done) - kept} of the {len(jobs)} episodes of this run "
+                          f"finished and are kept in {path} with the {kept} kept before; rerun with --resume to run "
+                          "the rest", exc.signum) from None
     finally:
         if bar is not None:
             bar.close()

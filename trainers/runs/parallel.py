@@ -47,7 +47,8 @@ T = TypeVar("T")
 
 def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, ray: str | None = None,
              runtime_env: dict[str, Any] | None = None,
-             progress: Callable[[int, int], None] | None = None) -> list[T]:
+             progress: Callable[[int, int], None] | None = None,
+             on_result: Callable[[int, T], None] | None = None) -> list[T]:
     """``[fn(job) for job in jobs]``, computed in parallel.
 
     Args:
@@ -57,6 +58,9 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
         ray: a Ray address (module docstring), or None for the local pool.
         runtime_env: Ray's ``runtime_env`` for ``ray.init`` (with ``ray`` only).
         progress: called as ``progress(done, total)`` each time a job finishes (local runs).
+        on_result: called as ``on_result(index, result)`` in this process as soon as job
+            ``index`` has finished (local runs), before any later signal can stop the call: a
+            caller that keeps each result there loses none of the finished ones to an interrupt.
 
     Returns:
         The results, in the order of ``jobs``.
@@ -73,12 +77,14 @@ def run_jobs(fn: Callable[[Any], T], jobs: Sequence[Any], *, workers: int = 1, r
             raise InvalidInputError("runtime_env applies to Ray only (give ray=ADDRESS)")
         if workers == 1 or len(jobs) <= 1:
             results = []
-            for j in jobs:
+            for i, j in enumerate(jobs):
                 results.append(fn(j))
+                if on_result:
+                    on_result(i, results[-1])
                 if progress:
                     progress(len(results), len(jobs))
             return results
-        return _pool_map(fn, jobs, min(workers, len(jobs)), progress)
+        return _pool_map(fn, jobs, min(workers, len(jobs)), progress, on_result)
     if not isinstance(ray, str) or not ray:
         raise InvalidInputError(f"ray must be an address such as 'local', 'auto' or 'ray://HOST:10001', got {ray!r}")
     _check_reachable(ray)
@@ -170,7 +176,7 @@ def _run_one(fn, job):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
+def _pool_map(fn, jobs: list[Any], workers: int, progress, on_result=None) -> list[Any]:
     """``[fn(j) for j in jobs]`` on ``workers`` spawned processes (module docstring).
 
     Signals reach this process only (the workers are in their own process group) and are
@@ -241,7 +247,11 @@ def _pool_map(fn, jobs: list[Any], workers: int, progress) -> list[Any]:
                         stopping = True
                         stop_workers()
                     continue
-                if progress and not isinstance(results[i], (Interrupted, _Skipped)):
+                if isinstance(results[i], (Interrupted, _Skipped)):
+                    continue
+                if on_result:
+                    on_result(i, results[i])
+                if progress:
                     progress(sum(not isinstance(v, (Interrupted, _Skipped)) for v in results.values()), len(jobs))
     finally:
         # after a kill, concurrent.futures may never settle the killed jobs' futures (its manager
