@@ -23,6 +23,7 @@ from .answers import (
     answer_code,
     answer_log_likelihood,
     answer_probabilities,
+    base_under_head,
     head_offset,
     stop_for,
     stop_normalised_distance,
@@ -55,8 +56,8 @@ from .sources import FeedbackSource, LogFeedback, SimulatedFeedback, StopChooser
 __all__ = [
     "ANSWERS", "COLUMNS", "DEFAULT_NOISE", "INTERACTION_RADIUS", "LOG_VERSION", "NOISE_FREE", "POPULATION",
     "PRIVATE_RADIUS", "FeedbackSource", "Interaction", "InteractionLog", "LogFeedback", "Noise", "SimulatedFeedback",
-    "SimulatedPeople", "StopChooser", "answer_code", "answer_log_likelihood", "answer_probabilities", "draw_people",
-    "fit_answers", "free_parameters", "head_offset", "held_out_map_error", "interaction_at_stop",
-    "parse_interactions", "read_interactions", "search_means", "stop_for", "stop_normalised_distance", "survey",
-    "survey_bearing", "survey_step", "write_interactions",
+    "SimulatedPeople", "StopChooser", "answer_code", "answer_log_likelihood", "answer_probabilities",
+    "base_under_head", "draw_people", "fit_answers", "free_parameters", "head_offset", "held_out_map_error",
+    "interaction_at_stop", "parse_interactions", "read_interactions", "search_means", "stop_for",
+    "stop_normalised_distance", "survey", "survey_bearing", "survey_step", "write_interactions",
 ]

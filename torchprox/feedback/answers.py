@@ -33,7 +33,7 @@ from ..social import INTERACTION_THRESHOLD, PRIVATE_THRESHOLD, SocialModel, thre
 from ..validate import check_number
 
 __all__ = ["ANSWERS", "INTERACTION_RADIUS", "PRIVATE_RADIUS", "answer_code", "answer_log_likelihood",
-           "answer_probabilities", "head_offset", "stop_for", "stop_normalised_distance"]
+           "answer_probabilities", "base_under_head", "head_offset", "stop_for", "stop_normalised_distance"]
 
 #: The three answers, in code order 0, 1, 2 (a feedback log's ``answer`` column).
 ANSWERS = ("too_close", "comfortable", "too_far")
@@ -147,9 +147,15 @@ def stop_for(model: SocialModel, person, bearing: float, z: float, *, head_offse
             d = z * float(spread.spread_along(bearing)[0, 0])
     yaw = math.atan2(-uy, -ux)
     hx, hy = px + d * ux, py + d * uy
+    return base_under_head((hx, hy), yaw, head_offset), yaw, (hx, hy)
+
+
+def base_under_head(head, yaw: float, head_offset=(0.0, 0.0)) -> tuple[float, float]:
+    """``(x, y)`` m of the robot's base at heading ``yaw`` (rad) that puts its head floor point,
+    ``head_offset`` (2,) m in the base frame (:func:`head_offset`), on ``head`` (2,) m."""
     ox, oy = float(head_offset[0]), float(head_offset[1])
-    bx, by = hx - (ox * math.cos(yaw) - oy * math.sin(yaw)), hy - (ox * math.sin(yaw) + oy * math.cos(yaw))
-    return (bx, by), yaw, (hx, hy)
+    hx, hy = float(head[0]), float(head[1])
+    return hx - (ox * math.cos(yaw) - oy * math.sin(yaw)), hy - (ox * math.sin(yaw) + oy * math.cos(yaw))
 
 
 def head_offset(robot) -> tuple[float, float]:

@@ -35,6 +35,7 @@ import torch
 
 from ..errors import FileFormatError, InvalidInputError
 from ..io import atomic_write_text
+from ..social import D_MAX
 from ..validate import brief, check_choice, check_instance, check_int, check_number
 from .answers import ANSWERS
 
@@ -70,7 +71,7 @@ MAX_SPEED_M_S = 10.0
 MAX_ANGLE_RAD = 1000.0
 #: The farthest (m) the robot's head point may be from the person at a stop: the perception
 #: range's documented end (:data:`~torchprox.social.D_MAX`); a person does not judge a robot farther off.
-MAX_HEAD_DISTANCE_M = 20.0
+MAX_HEAD_DISTANCE_M = D_MAX
 #: The farthest (m) the head point may be from the robot's base at its stop (a robot's head is
 #: over its base: 3.8 cm behind its centre on the shipped robot).
 MAX_HEAD_OFFSET_M = 2.0

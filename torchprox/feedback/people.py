@@ -41,7 +41,15 @@ import torch
 from ..robot import default_robot
 from ..social import SocialModel
 from ..validate import FieldChecks, check_choice, check_instance, check_int
-from .answers import ANSWERS, INTERACTION_RADIUS, PRIVATE_RADIUS, answer_code, head_offset, stop_normalised_distance
+from .answers import (
+    ANSWERS,
+    INTERACTION_RADIUS,
+    PRIVATE_RADIUS,
+    answer_code,
+    base_under_head,
+    head_offset,
+    stop_normalised_distance,
+)
 from .log import InteractionLog, interaction_at_stop
 
 if TYPE_CHECKING:
@@ -201,7 +209,7 @@ def survey(people: SimulatedPeople, *, n_people: int, trials: int, seed: int = 0
     trials = check_int("trials", trials, at_least=1)
     rng = np.random.default_rng(check_int("seed", seed, at_least=0))
     robot = default_robot() if robot is None else robot
-    ox, oy = head_offset(robot)
+    offset = head_offset(robot)
     crowd = draw_people(n_people, rng)
     log = InteractionLog()
     for i in range(n_people):
@@ -211,8 +219,7 @@ def survey(people: SimulatedPeople, *, n_people: int, trials: int, seed: int = 0
         d, step, last = _SURVEY_HEAD_DISTANCE_M[1], _SURVEY_STEP_M, 0
         for t in range(trials):  # each trial is its own episode: the same person, approached again
             hx, hy = float(person[0]) + d * math.cos(th), float(person[1]) + d * math.sin(th)
-            bx = hx - (ox * math.cos(yaw) - oy * math.sin(yaw))
-            by = hy - (ox * math.sin(yaw) + oy * math.cos(yaw))
+            bx, by = base_under_head((hx, hy), yaw, offset)
             ans = people.answer(person[None, :], torch.tensor([[hx, hy]], dtype=torch.float64))[0]
             log.append(interaction_at_stop(i * trials + t, f"p{i + 1:04d}", person, (bx, by), yaw, (hx, hy), ans))
             d, step, last = survey_step(d, step, last, ans)
