@@ -723,7 +723,6 @@ def _episode_record(name: str, seed: int, t_arr: np.ndarray, robot_arr: np.ndarr
                     present_arr: np.ndarray, full_people: np.ndarray, heads: np.ndarray, truth: SocialModel,
                     dt: float, l_opt: float, end: str, min_dist: float, min_ttc: float) -> dict[str, Any]:
     """The field's measures of one episode (module docstring), keyed as :data:`RECORD_KEYS`."""
-    times = t_arr
     n = people_arr.shape[1]
     xy = robot_arr[:, :2]
     step_len = np.linalg.norm(np.diff(xy, axis=0), axis=1)
@@ -732,8 +731,8 @@ def _episode_record(name: str, seed: int, t_arr: np.ndarray, robot_arr: np.ndarr
     centre = np.linalg.norm(people_arr[:, :, :2] - xy[:, None, :], axis=-1)
     centre = np.where(present_arr, centre, np.inf)
     # the bands and compliance over the T steps (the state after each), not the start state
-    nearest = (centre.min(axis=1) if n else np.full(len(times), np.inf))[1:]
-    if len(times) >= 4:
+    nearest = (centre.min(axis=1) if n else np.full(len(t_arr), np.inf))[1:]
+    if len(t_arr) >= 4:
         jerk = np.diff(xy, n=3, axis=0) / dt**3
         mean_jerk = float(np.linalg.norm(jerk, axis=1).mean())
     else:

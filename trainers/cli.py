@@ -381,7 +381,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_render(sub: Any) -> None:
     """Add ``torchprox render``."""
-
     from torchprox.social import PRESETS, SocialModel
 
     p = sub.add_parser("render", help="render the demo scenario's social cost map, the MF figures "
@@ -400,9 +399,6 @@ def _add_render(sub: Any) -> None:
 
 def _add_scenarios(sub: Any) -> None:
     """Add ``torchprox scenarios``."""
-
-
-
     p = sub.add_parser("scenarios", help="list the built-in scenarios", description="List the built-in "
                        "scenarios (name, task, people, room, description); --export writes each as a scenario "
                        "file, the format `plan --scenario FILE` reads.")
@@ -413,9 +409,6 @@ def _add_scenarios(sub: Any) -> None:
 
 def _add_plan(sub: Any) -> None:
     """Add ``torchprox plan``."""
-
-
-
     p = sub.add_parser("plan", help="plan a scenario's task with T-RRT and score it", description="Plan a "
                        "scenario's task (cross, visit everyone, approach) with T-RRT on the model's estimated "
                        "social map, beside the grid-optimal planner on the same map and objective, and score the "
@@ -489,7 +482,6 @@ def _add_learn(sub: Any) -> None:
 
 def _add_compare(sub: Any) -> None:
     """Add ``torchprox compare``."""
-
     from trainers.runs.compare import compare
 
     cmp: dict[str, Any] = _defaults(compare)
@@ -529,7 +521,6 @@ def _add_compare(sub: Any) -> None:
 
 def _add_crowd(sub: Any) -> None:
     """Add ``torchprox crowd``."""
-
     from trainers.runs.crowd_episodes import run_crowd
 
     crowd: dict[str, Any] = _defaults(run_crowd)
@@ -562,7 +553,6 @@ def _add_crowd(sub: Any) -> None:
 
 def _add_approach(sub: Any) -> None:
     """Add ``torchprox approach``."""
-
     from trainers.learners.base import LEARNERS, READS_HIDDEN_MODEL
     from trainers.runs.approach_study import run_approach_study
 
@@ -594,8 +584,6 @@ def _add_approach(sub: Any) -> None:
 
 def _add_fit(sub: Any) -> None:
     """Add ``torchprox fit``."""
-
-
     from trainers.runs.fit import PARAMETERS, fit_log
 
     fit_defaults: dict[str, Any] = _defaults(fit_log)
@@ -624,8 +612,6 @@ def _add_fit(sub: Any) -> None:
 
 def _add_survey(sub: Any) -> None:
     """Add ``torchprox survey``."""
-
-
     from trainers.runs.survey import run_survey
 
     survey_defaults: dict[str, Any] = _defaults(run_survey)
@@ -654,9 +640,6 @@ def _add_survey(sub: Any) -> None:
 
 def _add_export(sub: Any) -> None:
     """Add ``torchprox export``."""
-
-
-
     p = sub.add_parser("export", help="export a model for robots: json, fll, fcl, onnx or ros",
                        description="Export MODEL (a model .json file or a preset name) to DIR/STEM.FORMAT. "
                        "--format ros writes what a ROS 2 stack loads without torchprox: map_server maps of the "

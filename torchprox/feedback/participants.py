@@ -33,7 +33,8 @@ What the robot learns
     model (:func:`set_relationship_means`). ``too_far`` and ``too_close`` name which boundary the
     estimate missed; in this model both estimated boundaries follow from the same spreads
     (normalised distances 2 and 3), so the answer sets the direction of a change of the same
-    parameters. The learners are in ``trainers.runs.approach_study``.
+    parameters. The learners are :mod:`trainers.learners`' (``ApproachGradient`` and the RL
+    learners' online form); the study is run by ``trainers.runs.approach_study``.
 
 Settling (:func:`settled_trial`)
     ``distances[0]`` is the initial model's stop; the study has *settled* at the first trial

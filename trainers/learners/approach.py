@@ -34,10 +34,6 @@ __all__ = ["ApproachGradient"]
 _ETA0, _ETA_MAX, _GROW, _SHRINK, _MAX_MOVE = 0.2, 0.5, 1.2, 0.5, 0.25
 
 
-def _base() -> SocialModel:
-    return SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-
-
 class ApproachGradient:
     """The ``gradient`` learner of the study (module docstring) on one participant's
     :class:`~torchprox.feedback.participants.ApproachFeedback`: signed, Rprop-sized steps of the relationship

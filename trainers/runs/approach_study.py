@@ -107,8 +107,7 @@ def approach_run(participant: Participant, learner: str = "gradient", *, trials:
     check_int("trials", trials, at_least=1)
     check_choice("learner", learner, tuple(LEARNERS))
     t0 = time.perf_counter()
-    base = SocialModel.from_preset("thesis-initial", dtype=torch.float64)
-    feedback = ApproachFeedback(participant, base=base, robot=robot)
+    feedback = ApproachFeedback(participant, robot=robot)  # its default base: thesis-initial, float64
     cls = LEARNERS[learner]  # imports TorchRL for the RL learners, which sets its logger's level
     torchrl_log = logging.getLogger("torchrl")
     level = torchrl_log.level

@@ -56,7 +56,7 @@ from torchprox.social import SocialModel
 from torchprox.validate import check_choice, check_int, check_number
 from trainers.runs.folders import RunFolder
 from trainers.runs.learn import load_social_model
-from trainers.runs.tensorboard import summary_writer
+from trainers.runs.tensorboard import mf_scalars, summary_writer
 
 __all__ = ["CHUNK", "OUTPUTS", "PARAMETERS", "SUMMARY_KEYS", "fit_log", "load_base"]
 
@@ -97,18 +97,6 @@ def _nll(model: SocialModel, log: InteractionLog) -> float:
 def _means(model: SocialModel) -> list[float]:
     """``[Fam, Acq, Str]``: the relationship means."""
     return [float(v) for v in model.fis.relationship_means.detach().cpu()]
-
-
-def _mf_scalars(model: SocialModel) -> dict[str, float]:
-    """``mf/<input>/<term>/<parameter>`` -> value for every MF parameter (as ``torchprox learn`` logs them)."""
-    out: dict[str, float] = {}
-    spec = model.fis.spec()
-    for var in [*spec["inputs"], {**spec["output"], "name": "lateral_spread"}]:
-        for term, s in var["terms"].items():
-            for k, v in s.items():
-                if k != "type":
-                    out[f"mf/{var['name']}/{term}/{k}"] = float(v)
-    return out
 
 
 def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str = "means",
@@ -183,7 +171,7 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     try:
         writer.add_text("settings", "```\n" + json.dumps(settings, indent=1) + "\n```", 0)
         writer.add_scalar("loss/nll", nll_start, 0)
-        for k, v in _mf_scalars(model).items():
+        for k, v in mf_scalars(model).items():
             writer.add_scalar(k, v, 0)
         if progress:
             from tqdm import tqdm
@@ -198,7 +186,7 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
             done += n
             nll_final = float(result["nll"])
             writer.add_scalar("loss/nll", nll_final, done)
-            for k, v in _mf_scalars(model).items():
+            for k, v in mf_scalars(model).items():
                 writer.add_scalar(k, v, done)
             if bar is not None:
                 bar.update(n)

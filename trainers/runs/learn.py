@@ -70,7 +70,7 @@ from torchprox.validate import FieldChecks, check_choice, check_instance
 from trainers.learners.base import LEARNERS, build_learner
 from trainers.runs.folders import RunFolder, check_writable
 from trainers.runs.interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
-from trainers.runs.tensorboard import summary_writer
+from trainers.runs.tensorboard import mf_scalars, summary_writer
 
 __all__ = [
     "OUTPUTS",
@@ -220,21 +220,6 @@ def learning_time(curve, final: float | None = None, iterations=None) -> int:
         return 0
     k = int(outside[-1]) + 1
     return int(its[k]) if k < c.size else int(its[-1])
-
-
-def _mf_scalars(model: SocialModel) -> dict[str, float]:
-    out = {}
-    spec = model.fis.spec()
-    for var in spec["inputs"]:
-        for term, s in var["terms"].items():
-            for k, v in s.items():
-                if k != "type":
-                    out[f"mf/{var['name']}/{term}/{k}"] = float(v)
-    for term, s in spec["output"]["terms"].items():
-        for k, v in s.items():
-            if k != "type":
-                out[f"mf/lateral_spread/{term}/{k}"] = float(v)
-    return out
 
 
 def _measures(reward: FeedbackReward, learner, gaps: dict[int, float], last: bool = False) -> dict[str, float]:
@@ -671,7 +656,7 @@ def _train(config: LearnConfig, learner, source: SimulatedFeedback, reward: Feed
                     if math.isfinite(v):
                         writer.add_scalar(k, v, it)
                 if continuous:
-                    for k, v in _mf_scalars(learner.model).items():
+                    for k, v in mf_scalars(learner.model).items():
                         writer.add_scalar(k, v, it)
                 if bar is not None:
                     bar.update(it - before)
@@ -732,7 +717,7 @@ def _log_model(writer, base: SocialModel, truth: SocialModel, step: int, *, figu
     with ``figure``, the membership functions of base, learned and truth."""
     from torchprox.plotting import plot_model_memberships
 
-    for k, v in _mf_scalars(base if learned is None else learned).items():
+    for k, v in mf_scalars(base if learned is None else learned).items():
         writer.add_scalar(k, v, step)
     if figure:
         writer.add_figure("mf/plot", plot_model_memberships(base.fis, None if learned is None else learned.fis,
