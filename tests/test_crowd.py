@@ -274,7 +274,7 @@ def test_a_sigint_with_two_workers_keeps_every_finished_episode(tmp_path, after)
     assert proc.returncode == 130, err
     kept = json.loads(records.read_text())["episodes"]
     assert len(kept) >= after and "kept in" in err and "--resume" in err, err
-    assert (proc.returncode, len(kept)) != (130, 8), "nothing was left to interrupt"
+    assert len(kept) < 8, "nothing was left to interrupt"
     resumed = subprocess.run(args + ["--resume"], capture_output=True, text=True, env=env, timeout=300, check=False)
     assert resumed.returncode == 0, resumed.stderr
     final = json.loads(records.read_text())["episodes"]
