@@ -251,7 +251,8 @@ def test_a_sigint_with_two_workers_keeps_every_finished_episode(tmp_path, after)
     import sys
     import time
 
-    path = save_scenario(_short("crowd-group", 2.0), tmp_path / "short.json")
+    # 20 s scenes (about a second an episode): the signal lands while episodes are still to run
+    path = save_scenario(_short("crowd-group", 20.0), tmp_path / "short.json")
     out = tmp_path / "run"
     args = [sys.executable, "-m", "trainers.cli", "crowd", "--scenario", str(path), "--models", "none,ros-proxemic",
             "--episodes", "4", "--workers", "2", "--out", str(out), "--no-progress", "--no-figures"]
