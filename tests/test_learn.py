@@ -251,3 +251,41 @@ def test_no_figures_draws_nothing_and_resumes_a_run_that_drew(tmp_path, cache):
     assert main(["learn", "--trainer", "q", "--noise-free", "--iterations", "2", "--out", str(tmp_path / "cli"),
                  "--cache-dir", str(cache), "--no-progress", "--no-figures"]) == 0
     assert not any((tmp_path / "cli").glob("*.png"))
+
+
+@pytest.mark.parametrize("trainer", ["dqn", "ac"])
+def test_deep_run_stopped_inside_a_batch_under_noise_resumes_to_the_uninterrupted_run(tmp_path, cache, trainer):
+    """DQN and actor-critic collect a batch of episodes with the (noisy) people per step: a SIGINT
+    inside a batch stops the run before the next episode, not at the batch's end, drops that
+    batch, and --resume (which, for DQN, refills the replay buffer from the checkpoint) ends as
+    the uninterrupted run, answer for answer."""
+    sets = ["--set", "episode_length=8", "--set", "hidden=[8]"]
+    if trainer == "dqn":
+        sets += ["--set", "init_frames=8", "--set", "buffer_size=12"]  # the buffer wraps before the stop
+    args = ["learn", "--trainer", trainer, "--scenario", "visit-2", "--iterations", "24", "--checkpoint-every", "8",
+            "--cache-dir", str(cache), "--no-figures", "--no-progress", *sets]
+    out = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-m", "trainers.cli", *args, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.time() + 180
+
+    def checkpointed() -> int:  # the iteration of the latest checkpoint (-1: none yet)
+        path = out / "checkpoint.pt"
+        return read_checkpoint(path)["learner"]["iteration"] if path.exists() else -1
+
+    while checkpointed() < 8:  # the first batch (8 episodes) done: the second begins at once
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "dropped" in err and "--resume" in err, err  # it stopped inside the batch
+    assert read_checkpoint(out / "checkpoint.pt")["learner"]["iteration"] == 8
+    assert len(read_interactions(out / "feedback.csv")) == 16  # the dropped episodes' answers are not kept
+    assert main([*args, "--out", str(out), "--resume"]) == 0
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0
+    assert read_interactions(out / "feedback.csv") == read_interactions(tmp_path / "whole" / "feedback.csv")
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (out, tmp_path / "whole"))
+    for key in ("iterations", "means_final", "reward_final", "exploration_rate", "interactions"):
+        assert a[key] == b[key], key

@@ -26,9 +26,17 @@ from torchprox.feedback.tuning import N_ACTIONS, N_STATES, STAY, check_state, st
 from torchprox.social import SocialModel
 from trainers.learners.config import ACConfig, DQNConfig, GradientConfig, OracleConfig, TabularConfig
 
-__all__ = ["FIXED_FIELDS", "LEARNERS", "READS_HIDDEN_MODEL", "Learner", "build_learner", "config_class",
-           "greedy_rollout",
-           "settable_fields"]
+__all__ = ["FIXED_FIELDS", "LEARNERS", "READS_HIDDEN_MODEL", "Learner", "StepAbandoned", "build_learner",
+           "config_class", "greedy_rollout", "settable_fields"]
+
+
+class StepAbandoned(BaseException):
+    """Raised by :meth:`~trainers.learners.env.TuningEnv.step` when its ``should_stop`` says so,
+    before the step asks the people anything: the batch being collected is abandoned (a
+    BaseException, so that nothing on the way swallows it). The learner that was collecting is
+    left as it was before its ``step()``; the caller puts the feedback source and torch's
+    generator back and resumes from a checkpoint (``torchprox learn`` does, on SIGINT or
+    SIGTERM)."""
 
 
 @runtime_checkable

@@ -40,7 +40,7 @@ an uninterrupted one (tested).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from typing import Any, ClassVar
 
@@ -55,7 +55,7 @@ from torchprox.feedback.participants import ApproachFeedback
 from torchprox.feedback.tuning import N_ACTIONS, N_STATES, means_of, set_relationship_means
 from torchprox.social import SocialModel
 from torchprox.validate import check_instance
-from trainers.learners.base import greedy_rollout
+from trainers.learners.base import StepAbandoned, greedy_rollout
 from trainers.learners.config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
 from trainers.learners.env import STATE_MEANS, TuningEnv
 
@@ -250,7 +250,20 @@ class DeepLearner:
         return self._collector
 
     def _collect(self):
-        return next(self._collect_iter())
+        try:
+            return next(self._collect_iter())
+        except StepAbandoned:
+            self._collector = None  # it stopped inside an episode: never continue it
+            raise
+
+    def stop_when(self, check: Callable[[], bool] | None) -> None:
+        """Ask ``check`` before every environment step of a batch: when it returns True,
+        :meth:`step` raises :class:`~trainers.learners.env.StepAbandoned` before the next episode
+        with the people, leaving this learner as it was before the step (its networks, buffer,
+        exploration schedule, visits and iteration change only once a batch is whole). A batch
+        is 30 episodes with the people by default, minutes under noise: this is how a signal
+        stops a run within one of them. ``None`` removes the check."""
+        self.env.base_env.should_stop = check
 
     # ------------------------------------------------------------------ one episode
     def step(self) -> dict[str, float]:

@@ -55,10 +55,10 @@ from torchprox.feedback import FeedbackSource
 from torchprox.feedback.participants import ApproachFeedback
 from torchprox.feedback.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
 from torchprox.validate import check_choice, is_int
+from trainers.learners.base import StepAbandoned
 from trainers.learners.config import REWARD_TRANSFORMS
 
-__all__ = ["REWARD_TRANSFORMS", "STATE_MEANS", "TuningEnv", "transition_table"]
-
+__all__ = ["REWARD_TRANSFORMS", "STATE_MEANS", "StepAbandoned", "TuningEnv", "transition_table"]
 
 
 def transition_table() -> torch.Tensor:
@@ -90,7 +90,13 @@ class TuningEnv(EnvBase):
 
     The env itself draws nothing: :meth:`set_seed` has nothing to seed (the people's noise is
     seeded in their :class:`~torchprox.feedback.SimulatedPeople`).
+
+    :attr:`should_stop` (default None) is a callable asked before every step: when it returns
+    True the step raises :class:`~trainers.learners.base.StepAbandoned` instead of asking the people, so that a signal
+    stops a long batch within one episode with them rather than at the end of the batch.
     """
+
+    should_stop: Any = None
 
     def __init__(self, reward: FeedbackSource | ApproachFeedback, *, start=INITIAL_MEANS,
                  reward_transform: str = "bound", batch_size=(), device=None) -> None:
@@ -165,6 +171,8 @@ class TuningEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.should_stop is not None and self.should_stop():
+            raise StepAbandoned()
         states = tensordict["state"].reshape(self.batch_size).cpu()
         action = tensordict["action"].reshape(self.batch_size).cpu().long()
         if bool(((action < 0) | (action >= N_ACTIONS)).any()):

@@ -45,6 +45,7 @@ upper bound: stops by itself at convergence, at most 100 steps, and asks nobody)
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -67,7 +68,7 @@ from torchprox.io import atomic_path, atomic_write_text, read_json
 from torchprox.scenarios import load_scenario
 from torchprox.social import SocialModel
 from torchprox.validate import FieldChecks, check_choice, check_instance
-from trainers.learners.base import LEARNERS, build_learner
+from trainers.learners.base import LEARNERS, StepAbandoned, build_learner
 from trainers.runs.folders import RunFolder, check_writable
 from trainers.runs.interrupts import Stop, interrupts_raise, signal_name, signals_to_flag
 from trainers.runs.tensorboard import mf_scalars, summary_writer
@@ -295,7 +296,7 @@ def _encode(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, dict):  # dict or OrderedDict (module state dicts), kept as it is
-        return type(obj)((k, _encode(v)) for k, v in obj.items())
+        return _with_metadata(obj, type(obj)((k, _encode(v)) for k, v in obj.items()))
     if isinstance(obj, list):
         return [_encode(v) for v in obj]
     if isinstance(obj, tuple):
@@ -303,12 +304,21 @@ def _encode(obj: Any) -> Any:
     return obj
 
 
+def _with_metadata(old: dict, new: dict) -> dict:
+    """``new`` with ``old``'s ``_metadata`` attribute, where it has one: the state dicts of torch
+    modules and of TensorDicts keep their versions and batch sizes there, not among the keys
+    (without it a replay buffer's storage comes back with no batch size and the next write fails)."""
+    if hasattr(old, "_metadata"):
+        new._metadata = old._metadata  # type: ignore[attr-defined]
+    return new
+
+
 def _decode(obj: Any) -> Any:
     """The inverse of :func:`_encode`."""
     if isinstance(obj, dict):
         if set(obj) == {_NDARRAY} and isinstance(obj[_NDARRAY], torch.Tensor):
             return obj[_NDARRAY].numpy().copy()
-        return type(obj)((k, _decode(v)) for k, v in obj.items())
+        return _with_metadata(obj, type(obj)((k, _decode(v)) for k, v in obj.items()))
     if isinstance(obj, list):
         return [_decode(v) for v in obj]
     if isinstance(obj, tuple):
@@ -642,11 +652,28 @@ def _train(config: LearnConfig, learner, source: SimulatedFeedback, reward: Feed
     known0 = len(reward)
     gaps: dict[int, float] = {}
     continuous = learner.grid_state is None  # a learner's kind: its MFs move off the grid, logged every step
+    if hasattr(learner, "stop_when"):  # a learner whose step is a whole batch of episodes: stop inside it
+        learner.stop_when(lambda: "signal" in flag)
     try:
         with signals_to_flag(flag):
             while not _finished(learner, iterations):
                 before = learner.iteration
-                stepped = learner.step()
+                undo = (copy.deepcopy(source.state_dict()), len(source.log), torch.get_rng_state())
+                try:
+                    stepped = learner.step()
+                except StepAbandoned:
+                    # the signal came inside a batch: forget its episodes (the people, their answers,
+                    # torch's generator go back to where the batch began) and checkpoint the last
+                    # whole step, which --resume repeats exactly
+                    source.load_state_dict(undo[0], source.log[:undo[1]])
+                    torch.set_rng_state(undo[2])
+                    _save_checkpoint(out, config, learner, history, wall_before + time.perf_counter() - t0,
+                                     source)
+                    state["saved"] = learner.iteration
+                    writer.flush()
+                    raise Interrupted(f"{signal_name(flag['signal'])} at iteration {learner.iteration} (the "
+                                      f"episodes of the batch under way are dropped): checkpoint written to "
+                                      f"{out / _CHECKPOINT}; rerun with --resume to continue", flag["signal"]) from None
                 scalars = {**stepped, **_measures(reward, learner, gaps, _finished(learner, iterations)),
                            "feedback/interactions": float(len(source.log)),
                            "feedback/too_close_total": float(source.log.count("too_close"))}
