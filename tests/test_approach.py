@@ -113,11 +113,11 @@ INITIAL_STOPS = {"person-1": 2.21, "person-2": 1.88, "person-3": 1.18, "person-4
 GRADIENT_SETTLES = {"person-1": (1, 1.62), "person-2": (2, 1.35), "person-3": (1, 1.57), "person-4": (11, 1.43),
                     "person-5": (2, 1.67)}  # trial, final stop m
 TABULAR_SETTLES = {  # participant: (Q per seed, R per seed); None: not settled after 100 trials
-    "person-1": ((20, 10, 15, 15, 27), (20, 10, 15, 15, 27)),
-    "person-2": ((52, None, 54, 76, 24), (52, None, 54, 76, 24)),
-    "person-3": ((15, 70, 31, None, None), (15, 70, 31, None, None)),
-    "person-4": ((25, 29, 18, 48, 67), (25, 29, 18, 48, 67)),
-    "person-5": ((None, 7, 99, 12, 13), (None, 7, 99, 12, 13)),
+    "person-1": ((8, 10, 15, 15, 12), (8, 10, 15, 15, 12)),
+    "person-2": ((40, 48, 16, 40, 10), (40, 48, 16, 40, 10)),
+    "person-3": ((15, 40, 21, 63, 26), (15, 40, 21, 63, 26)),
+    "person-4": ((45, 53, 38, 59, 89), (45, 53, 38, 59, 89)),
+    "person-5": ((43, 7, 39, 12, 13), (43, 7, 39, 12, 13)),
 }
 
 
@@ -143,14 +143,14 @@ def test_gradient_learner_settles_for_everyone_as_documented(robot):
 def test_q_learning_settles_for_person_1_as_documented(robot):
     p = PARTICIPANTS[0]
     run = approach_run(p, "q", trials=100, seed=0, robot=robot)
-    assert run.settled_trial == TABULAR_SETTLES[p.name][0][0] == 20
+    assert run.settled_trial == TABULAR_SETTLES[p.name][0][0] == 8
 
 
 def test_r_learning_stays_at_a_comfortable_stop(robot):
     """Person 2, seed 0 (docs/approach.md): with rho starting at 0, R-learning's first
     comfortable stop, (0.3, 0.6, 1), drew it into a +1/-1 loop with (0.2, 0.7, 1) whose values
     rose above STAY's untried 0, so it never tried staying. The study starts rho at the largest
-    reward, 1, and R-learning settles at trial 52 there and stays."""
+    reward, 1, and R-learning settles at trial 40 there and stays."""
     from torchprox.feedback.tuning import STAY
     from trainers.learners.tabular import RLearner, TabularConfig
 
@@ -169,7 +169,7 @@ def test_r_learning_stays_at_a_comfortable_stop(robot):
     assert learner.visits[comfortable, STAY] == 0 and learner.q[comfortable].max() > learner.q[comfortable, STAY] == 0
     assert settled_trial([feedback(s).distance for s in states], p.b_p, p.b_i) is None
     run = approach_run(p, "r", trials=100, seed=0, robot=robot)
-    assert run.settled_trial == TABULAR_SETTLES[p.name][1][0] == 52
+    assert run.settled_trial == TABULAR_SETTLES[p.name][1][0] == 40
     assert all(m == run.means[-1] for m in run.means[run.settled_trial:])  # it stayed: STAY, trial after trial
 
 

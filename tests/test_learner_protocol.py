@@ -8,9 +8,11 @@ import subprocess
 import sys
 
 import pytest
+import torch
 from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
+from torchprox.feedback.tuning import means_of
 from trainers import LEARNERS, Learner
 from trainers.learners.base import FIXED_FIELDS, build_learner, config_class, settable_fields
 
@@ -73,3 +75,41 @@ def test_the_registry_names_and_configs_load_no_torchrl():
             "names = list(LEARNERS); [config_class(n)() for n in names]; "
             "sys.exit(1 if 'torchrl' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+class _WantsCrossed(Peaked):
+    """A reward that grows as the family term passes the stranger term: a learner free to cross
+    the terms would."""
+
+    def reward(self, state) -> float:
+        fam, _, stranger = means_of(state)
+        return 1.0 + 10.0 * max(0.0, fam - stranger)
+
+
+def test_no_learner_and_no_fit_returns_crossed_terms_even_when_the_people_want_them():
+    """Decision 21: whatever the feedback says, family <= acquaintance <= stranger in every model
+    a learner or fit returns. Here the people's hidden model has the relationship axis reversed
+    (family 0.9, stranger 0.1), and the RL learners are paid for crossing."""
+    from torchprox.feedback import SimulatedFeedback, SimulatedPeople, fit_answers, search_means
+    from torchprox.feedback.tuning import is_ordered, set_relationship_means
+    from torchprox.scenarios import visit_group
+
+    reversed_truth = set_relationship_means(tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64),
+                                            (0.9, 0.5, 0.1))
+    people = SimulatedFeedback(visit_group(2), SimulatedPeople(reversed_truth, seed=5))
+    steps = {"q": 60, "r": 60, "dqn": 10, "ac": 10, "gradient": 3, "oracle": 10}
+    for name in LEARNERS:
+        problem = _WantsCrossed() if LEARNERS[name].uses_reward_cache else people
+        learner = build_learner(name, problem, seed=2, options=_TINY[name])
+        for _ in range(steps[name]):
+            learner.step()
+            means = learner.model.fis.relationship_means.tolist()
+            assert is_ordered(means), (name, learner.iteration, means)
+    assert len(people.log) >= 6
+    model = tp.SocialModel.from_preset("thesis-initial", dtype=torch.float64)
+    (fam, acq, stranger), _ = search_means(model, people.log)
+    assert fam <= acq <= stranger
+    fit_answers(model, people.log, steps=100, lr=0.1)
+    assert is_ordered(model.fis.relationship_means.tolist())
+    fit_answers(model, people.log, parameters="all", steps=50, lr=0.1)
+    assert is_ordered(model.fis.relationship_means.tolist())

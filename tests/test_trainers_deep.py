@@ -8,7 +8,7 @@ import torch
 from test_trainers_tabular import Peaked  # a known-answer reward, no planning
 
 import torchprox as tp
-from torchprox.feedback.tuning import N_ACTIONS, N_STATES
+from torchprox.feedback.tuning import N_ACTIONS, N_ORDERED_STATES, N_STATES
 from trainers.learners.deep import ACConfig, DeepLearner, DQNConfig
 
 
@@ -30,7 +30,7 @@ def test_one_episode_per_step_and_the_measures(peaked, kind):
     learner = DeepLearner(peaked, SMALL[kind])
     outs = [learner.step() for _ in range(4)]
     assert learner.iteration == 40 and learner.visits.sum() == 40
-    assert 0 < learner.exploration_rate <= 40 / (N_STATES * N_ACTIONS)
+    assert 0 < learner.exploration_rate <= 40 / (N_ORDERED_STATES * N_ACTIONS)
     keys = {"dqn": "loss/dqn", "dqn-means": "loss/dqn", "ac": "loss/critic"}[kind]
     assert any(keys in o for o in outs) and all(np.isfinite(o["reward/env"]) for o in outs)
     q = learner.action_values()

@@ -1,25 +1,32 @@
-"""The tuning problem (thesis §4.1; decisions 8, 9, 13): torchprox.feedback.tuning."""
+"""The tuning problem (thesis §4.1; decisions 8, 9, 13, 21): torchprox.feedback.tuning."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import torchprox as tp
 from torchprox.feedback.tuning import (
     ACTIONS,
     GRID_VALUES,
     N_ACTIONS,
+    N_ORDERED_STATES,
     N_STATES,
+    ORDERED_STATES,
     STAY,
     FeedbackReward,
     check_state,
     fis_gap,
     grid_steps,
+    is_ordered,
     means_of,
+    order_means,
     set_relationship_means,
     state_of,
     step,
@@ -37,18 +44,45 @@ def test_state_grid_round_trips_and_counts():
     assert len({tuple(a) for a in ACTIONS.tolist()}) == 27
 
 
-def test_steps_move_each_mean_and_stop_at_the_bounds():
-    s = state_of((0.5, 0.5, 0.5))
+def test_steps_move_each_mean_stop_at_the_bounds_and_never_cross():
+    s = state_of((0.3, 0.5, 0.7))  # every move from here keeps the order
     for a in range(N_ACTIONS):
-        np.testing.assert_allclose(means_of(step(s, a)), 0.5 + 0.1 * ACTIONS[a], atol=1e-12)
-    corner = state_of((0.0, 1.0, 0.0))
-    up_down = int(np.flatnonzero((ACTIONS == [-1, 1, 1]).all(1))[0])
-    np.testing.assert_allclose(means_of(step(corner, up_down)), [0.0, 1.0, 0.1])  # decision 13
-    assert step(corner, STAY) == corner
-    assert grid_steps(s, s) == 0 and grid_steps(s, state_of((0.3, 0.6, 0.5))) == 2
+        np.testing.assert_allclose(means_of(step(s, a)), [0.3, 0.5, 0.7] + 0.1 * ACTIONS[a], atol=1e-12)
+    start = state_of((0.0, 0.5, 1.0))
+    down_up_up = int(np.flatnonzero((ACTIONS == [-1, 1, 1]).all(1))[0])
+    np.testing.assert_allclose(means_of(step(start, down_up_up)), [0.0, 0.6, 1.0])  # decision 13
+    assert step(start, STAY) == start
+    tied = state_of((0.5, 0.5, 0.5))
+    fam_up = int(np.flatnonzero((ACTIONS == [1, 0, 0]).all(1))[0])
+    assert step(tied, fam_up) == tied  # family past acquaintance: refused, the state stays (decision 21)
+    np.testing.assert_allclose(means_of(step(tied, down_up_up)), [0.4, 0.6, 0.6])
+    assert grid_steps(s, s) == 0 and grid_steps(s, state_of((0.1, 0.6, 0.7))) == 2
     assert all(grid_steps(s, step(s, a)) == int(np.abs(ACTIONS[a]).max()) for a in range(N_ACTIONS))
-    crossed = state_of((0.9, 0.2, 0.1))  # the means may cross (decision 13)
-    assert means_of(crossed)[0] > means_of(crossed)[2]
+    crossed = state_of((0.9, 0.2, 0.1))  # the grid holds crossed states; no learner moves into one
+    assert means_of(crossed)[0] > means_of(crossed)[2] and not is_ordered(crossed)
+    assert len(ORDERED_STATES) == N_ORDERED_STATES == 286 and all(is_ordered(o) for o in ORDERED_STATES)
+    assert sum(is_ordered(x) for x in range(N_STATES)) == 286
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(ORDERED_STATES), st.lists(st.integers(0, N_ACTIONS - 1), max_size=40))
+def test_no_walk_from_an_ordered_state_reaches_a_crossed_one(start, actions):
+    s = start
+    for a in actions:
+        s = step(s, a)
+        assert is_ordered(s)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-2.0, 3.0), min_size=3, max_size=3))
+def test_order_means_is_the_projection_onto_ordered_means_in_the_unit_interval(raw):
+    out = order_means(raw)
+    assert is_ordered(out) and 0.0 <= out[0] and out[2] <= 1.0
+    np.testing.assert_allclose(order_means(out), out, atol=1e-12)  # idempotent
+    # no ordered point of a fine grid of [0, 1]^3 is nearer (the projection is the nearest one)
+    grid = np.array([p for p in itertools.product(np.linspace(0, 1, 21), repeat=3) if p[0] <= p[1] <= p[2]])
+    best = np.linalg.norm(grid - np.asarray(raw), axis=1).min()
+    assert np.linalg.norm(out - np.asarray(raw)) <= best + 1e-9
 
 
 @pytest.mark.parametrize("bad", [(0.05, 0.3, 0.8), (0.1, 0.3), (-0.1, 0.3, 0.8), (0.1, 0.3, float("nan"))])
@@ -158,9 +192,10 @@ def test_greedy_rollout_stops_at_stay_or_a_repeat():
 
     states = greedy_rollout(q, state_of((0.0, 0.5, 1.0)))
     assert [means_of(s)[0] for s in states] == pytest.approx([0.0, 0.1, 0.2, 0.3])
-    q[:, STAY] = -1.0  # pushing Fam up at the bound repeats the state
-    assert len(greedy_rollout(q, state_of((0.8, 0.5, 1.0)))) == 3
-    assert len(greedy_rollout(q, 0, max_steps=4)) == 5
+    q[:, STAY] = -1.0  # pushing Fam up past Acq is refused (decision 21): the state repeats
+    assert [means_of(s)[0] for s in greedy_rollout(q, state_of((0.3, 0.8, 1.0)))] == pytest.approx(
+        [0.3, 0.4, 0.5, 0.6, 0.7, 0.8])
+    assert len(greedy_rollout(q, state_of((0.0, 1.0, 1.0)), max_steps=4)) == 5
     with pytest.raises(tp.InvalidInputError, match="q_values"):
         greedy_rollout(np.zeros((3, 3)), 0)
 

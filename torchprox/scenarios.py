@@ -667,7 +667,7 @@ def _demo() -> Scenario:
             (7.5, 2.5, 0.0, 0.0, 2.6, 0.0, 0.9), (8.0, 6.5, -0.4, -0.4, -2.36, 1.0, 0.3),
             (3.0, 6.0, 0.0, 0.0, -1.2, 0.2, 0.5)]
     return Scenario(name="demo", task="cross", people=_people(rows), start=(0.8, 0.8), goal=(9.2, 7.2),
-                    room=(10.0, 8.0), description="five people of mixed gender, relationship and speed (make run)")
+                    room=(10.0, 8.0), description="five people of mixed gender, relationship and speed (torchprox render draws it)")
 
 
 def _crowd_crossing() -> Scenario:
@@ -735,7 +735,8 @@ BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "visit-3": lambda: visit_group(3),
     "visit-4": lambda: visit_group(4),
     "visit-5": lambda: visit_group(5),
-    "visit-4-inward": lambda: _renamed(visit_group(4, "inward"), "visit-4-inward"),
+    "visit-4-inward": lambda: _renamed(visit_group(4, "inward"), "visit-4-inward",
+                                       "§4.3 visit-4 under Table 4.3's name for it: 4 people facing inward"),
     "visit-4-outward": lambda: visit_group(4, "outward"),
     "approach-1": _approach,
     "learning": _learning,
@@ -746,10 +747,10 @@ BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
 }
 
 
-def _renamed(s: Scenario, name: str) -> Scenario:
+def _renamed(s: Scenario, name: str, description: str) -> Scenario:
     from dataclasses import replace
 
-    return replace(s, name=name)
+    return replace(s, name=name, description=description)
 
 
 def builtin_scenario(name: str) -> Scenario:

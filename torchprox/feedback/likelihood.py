@@ -20,6 +20,7 @@ from ..social import SocialModel
 from ..validate import check_choice, check_instance, check_int, check_number
 from .answers import answer_log_likelihood, stop_normalised_distance
 from .log import InteractionLog
+from .tuning import order_means_
 
 __all__ = ["fit_answers", "free_parameters", "search_means"]
 
@@ -43,7 +44,9 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
     :func:`stop_normalised_distance`), plus, with ``parameters="all"``, a Gaussian prior pulling
     every raw FIS parameter toward ``prior``'s (default: ``model`` as it is on entry), ``0.5 sum
     ((p - p0) / prior_sd)^2 / K`` for K answers. Adam, ``steps`` steps at rate ``lr``; the
-    relationship means are projected back onto [0, 1] after each step (the input's range).
+    relationship means are projected back onto ``0 <= mu_Fam <= mu_Acq <= mu_Str <= 1`` after each
+    step (:func:`~torchprox.feedback.tuning.order_means`: the input's range, and the terms' order,
+    decision 21), so the fit never returns crossed terms.
 
     Args:
         model: the robot's model, changed in place.
@@ -91,9 +94,7 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
         loss = loss_fn()
         loss.backward()
         opt.step()
-        with torch.no_grad():
-            for m in means:
-                m.clamp_(0.0, 1.0)
+        order_means_(means)  # projected onto the ordered means in [0, 1] (decision 21)
     with torch.no_grad():
         nll = float(-answer_log_likelihood(stop_normalised_distance(model, people, heads), codes, sd=sd,
                                            lapse=lapse).mean())
@@ -104,7 +105,8 @@ def fit_answers(model: SocialModel, log: InteractionLog, *, parameters: str = "m
 
 def search_means(model: SocialModel, log: InteractionLog, *, values: Sequence[float] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0),
                  sd: float = 0.10, lapse: float = 0.05) -> tuple[tuple[float, float, float], float]:
-    """The relationship means on the grid ``values**3`` (216 triples by default) whose model (``model``
+    """The ordered relationship means on the grid ``values**3`` (``mu_Fam <= mu_Acq <= mu_Str``,
+    decision 21: 56 of the 216 triples by default) whose model (``model``
     with those means, everything else kept) gives the answers of ``log`` the smallest mean negative
     log-likelihood: a global start for :func:`fit_answers`, whose likelihood in the means has more
     than one local optimum (a mean that drifts past its people leaves them in no term's range).
@@ -121,7 +123,10 @@ def search_means(model: SocialModel, log: InteractionLog, *, values: Sequence[fl
     codes = log.answer_codes().to(probe.device)
     best: tuple[tuple[float, float, float], float] | None = None
     with torch.no_grad():
-        for triple in itertools.product([float(check_number("values", v, lo=0.0, hi=1.0)) for v in values], repeat=3):
+        grid = [float(check_number("values", v, lo=0.0, hi=1.0)) for v in values]
+        for triple in itertools.product(grid, repeat=3):
+            if not triple[0] <= triple[1] <= triple[2]:
+                continue
             for p, v in zip(means, triple, strict=False):
                 p.fill_(v)
             nll = float(-answer_log_likelihood(stop_normalised_distance(probe, people, heads), codes, sd=sd,

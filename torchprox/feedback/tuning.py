@@ -6,8 +6,12 @@ State grid (decisions 8 and 13, docs/decisions.md)
     ``11**3 = 1331`` states, numbered ``i_Fam * 121 + i_Acq * 11 + i_Str``. An action moves every
     mean by -0.1, 0 or +0.1: ``27`` actions, numbered ``(d_Fam + 1) * 9 + (d_Acq + 1) * 3 +
     (d_Str + 1)``; action :data:`STAY` (13) changes nothing. A move that would leave ``[0, 1]``
-    leaves that mean at the bound. The means may cross (``mu_Fam > mu_Str`` is a state like any
-    other). ``1331 * 27 = 35,937`` state-action pairs (the thesis counts 27,000).
+    leaves that mean at the bound. The grid holds crossed states (``mu_Fam > mu_Str`` has an index
+    like any other), but a learner never moves into one (decision 21): an action whose result
+    would be crossed leaves the state where it is, as :data:`STAY` does. From an ordered state
+    (``mu_Fam <= mu_Acq <= mu_Str``, :func:`is_ordered`) the learners therefore reach only the
+    :data:`N_ORDERED_STATES` = 286 ordered ones, ``286 * 27 = 7,722`` state-action pairs (the
+    whole grid has ``1331 * 27 = 35,937``; the thesis counts 27,000).
 
 Reward (eq. 4.4, decision 9)
     :class:`FeedbackReward` sets the means into a copy of the robot's model, runs the scenario's
@@ -64,10 +68,10 @@ from ..social import PRESETS, PersonTerms, SocialModel
 from ..validate import check_choice, check_instance, check_int, check_number, finite_real
 from .log import N_STATES
 
-__all__ = ["ACTIONS", "GRID_VALUES", "INITIAL_MEANS", "N_ACTIONS", "N_STATES", "RELATIONSHIP_TERMS", "STAY",
-           "TRUE_MEANS", "FeedbackReward",
-           "RewardRecord", "approach_errors", "check_state", "default_cache_dir", "fis_gap",
-           "grid_steps", "means_of", "parse_reward_cache", "set_relationship_means", "state_of",
+__all__ = ["ACTIONS", "GRID_VALUES", "INITIAL_MEANS", "N_ACTIONS", "N_ORDERED_STATES", "N_STATES",
+           "ORDERED_STATES", "RELATIONSHIP_TERMS", "STAY", "TRUE_MEANS", "FeedbackReward", "RewardRecord",
+           "approach_errors", "check_state", "default_cache_dir", "fis_gap", "grid_steps", "is_ordered",
+           "means_of", "order_means", "order_means_", "parse_reward_cache", "set_relationship_means", "state_of",
            "step"]
 
 #: The relationship terms whose means form the state, in state order (eq. 4.2).
@@ -84,6 +88,11 @@ ACTIONS = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=np.int64
 N_ACTIONS = len(ACTIONS)
 #: The action that leaves every mean where it is.
 STAY = 13
+#: The ordered states (``mu_Fam <= mu_Acq <= mu_Str``, decision 21), ascending: the ones a
+#: learner starting from an ordered state can reach.
+ORDERED_STATES = tuple(f * 121 + a * 11 + r for f in range(11) for a in range(f, 11) for r in range(a, 11))
+N_ORDERED_STATES = len(ORDERED_STATES)
+assert N_ORDERED_STATES == 286
 _CACHE_FORMAT = "torchprox.reward-cache"
 #: 2: the fingerprint hashes the robot, the approach, grid and metrics constants too.
 _CACHE_VERSION = 2
@@ -132,12 +141,56 @@ def grid_steps(a, b) -> int:
     return round(float(np.abs(means_of(a) - means_of(b)).max()) * 10)
 
 
+def is_ordered(means) -> bool:
+    """Whether relationship means ``(mu_Fam, mu_Acq, mu_Str)`` (3 reals, or a state index) are in
+    the order of the relationship axis, ``mu_Fam <= mu_Acq <= mu_Str`` (decision 21; ties are
+    ordered)."""
+    m = means_of(means) if isinstance(means, (int, np.integer)) else np.asarray(means, dtype=np.float64)
+    return bool(m[0] <= m[1] <= m[2])
+
+
+def order_means(means) -> np.ndarray:
+    """(3,) float64: the ordered means in [0, 1] nearest to ``means`` (3 reals) in the Euclidean
+    sense: the projection onto ``0 <= mu_Fam <= mu_Acq <= mu_Str <= 1`` (decision 21), by pooling
+    adjacent violators (isotonic regression: a crossed pair moves to its average) and then
+    clipping to [0, 1], which keeps the order and is the projection onto the bounded set. Ordered
+    means in [0, 1] come back unchanged. The gradient learner, ``fit`` and the oracle take this
+    step after each optimiser step (projected gradient descent)."""
+    m = np.asarray(means, dtype=np.float64).reshape(-1)
+    if m.shape != (3,) or not np.isfinite(m).all():
+        raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
+    blocks: list[list[float]] = []  # [sum, count] of pooled runs, left to right
+    for v in m.tolist():
+        blocks.append([v, 1.0])
+        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
+            total, count = blocks.pop()
+            blocks[-1][0] += total
+            blocks[-1][1] += count
+    out = np.concatenate([np.full(int(c), t / c) for t, c in blocks])
+    return np.clip(out, 0.0, 1.0)
+
+
+def order_means_(tensors) -> None:
+    """:func:`order_means` in place on the three relationship-mean tensors of a model (Fam, Acq,
+    Str; shape () each, as :func:`~torchprox.feedback.likelihood.free_parameters` gives them),
+    without recording it in autograd."""
+    if len(tensors) != 3:
+        raise InvalidInputError(f"order_means_ takes the 3 relationship-mean tensors, got {len(tensors)}")
+    with torch.no_grad():
+        for t, v in zip(tensors, order_means([float(t) for t in tensors]).tolist(), strict=True):
+            t.fill_(v)
+
+
 def step(state, action) -> int:
-    """The state after ``action`` (decision 13: a mean pushed past 0 or 1 stays at the bound)."""
+    """The state after ``action``: a mean pushed past 0 or 1 stays at the bound (decision 13),
+    and a move whose result would be crossed (not :func:`is_ordered`) leaves ``state`` as it is
+    (decision 21)."""
     s = check_state(state)
     a = check_int("action", action, at_least=0, at_most=N_ACTIONS - 1, what=f"an int in [0, {N_ACTIONS})")
     i = np.array([s // 121, s // 11 % 11, s % 11]) + ACTIONS[a]
     i = np.clip(i, 0, 10)
+    if not i[0] <= i[1] <= i[2]:
+        return s
     return int(i[0] * 121 + i[1] * 11 + i[2])
 
 

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from torchprox.feedback.participants import ApproachFeedback, ApproachRecord
-from torchprox.feedback.tuning import INITIAL_MEANS, RELATIONSHIP_TERMS, set_relationship_means
+from torchprox.feedback.tuning import INITIAL_MEANS, RELATIONSHIP_TERMS, order_means, set_relationship_means
 from torchprox.planning.tasks import APPROACH_RADIUS
 from torchprox.social import SocialModel
 
@@ -92,7 +92,7 @@ class ApproachGradient:
             move = 0.5 * anchor[2]
             self.eta *= _SHRINK
             self.anchor = (anchor[0], anchor[1], move)
-            self.theta = np.clip(anchor[0] + move, 0.0, 1.0)
+            self.theta = order_means(anchor[0] + move)
         else:
             if self.last:
                 self.eta = min(self.eta * _GROW, _ETA_MAX) if sign == self.last else self.eta * _SHRINK
@@ -106,7 +106,7 @@ class ApproachGradient:
             if norm2 >= 1e-12:  # else the means no longer move the stop: nothing to step along
                 move = np.clip(-sign * self.eta * g / norm2, -_MAX_MOVE, _MAX_MOVE)
                 self.anchor = (theta.copy(), d, move)
-                self.theta = np.clip(theta + move, 0.0, 1.0)
+                self.theta = order_means(theta + move)  # ordered, in [0, 1] (decision 21)
         return {"distance/m": d, "reward/env": rec.reward}
 
     def state_dict(self) -> dict[str, Any]:

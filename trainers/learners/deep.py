@@ -52,7 +52,7 @@ from torch import nn
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
 from torchprox.feedback.participants import ApproachFeedback
-from torchprox.feedback.tuning import N_ACTIONS, N_STATES, means_of, set_relationship_means
+from torchprox.feedback.tuning import N_ACTIONS, N_ORDERED_STATES, N_STATES, means_of, set_relationship_means
 from torchprox.social import SocialModel
 from torchprox.validate import check_instance
 from trainers.learners.base import StepAbandoned, greedy_rollout
@@ -328,8 +328,9 @@ class DeepLearner:
 
     @property
     def exploration_rate(self) -> float:
-        """Fraction of the 35,937 state-action pairs in the collected data."""
-        return float((self.visits > 0).sum()) / (N_STATES * N_ACTIONS)
+        """Fraction of the 7,722 reachable state-action pairs (the ordered states', decision 21)
+        in the collected data."""
+        return float((self.visits > 0).sum()) / (N_ORDERED_STATES * N_ACTIONS)
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:

@@ -53,7 +53,16 @@ from torchrl.envs import EnvBase
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
 from torchprox.feedback.participants import ApproachFeedback
-from torchprox.feedback.tuning import INITIAL_MEANS, N_ACTIONS, N_STATES, FeedbackReward, means_of, state_of, step
+from torchprox.feedback.tuning import (
+    INITIAL_MEANS,
+    N_ACTIONS,
+    N_STATES,
+    FeedbackReward,
+    is_ordered,
+    means_of,
+    state_of,
+    step,
+)
 from torchprox.validate import check_choice, is_int
 from trainers.learners.base import StepAbandoned
 from trainers.learners.config import REWARD_TRANSFORMS
@@ -120,6 +129,9 @@ class TuningEnv(EnvBase):
         self.start = int(start) if is_int(start) else state_of(start)
         if not 0 <= self.start < N_STATES:
             raise InvalidInputError(f"start must be a state in [0, {N_STATES}), got {start!r}")
+        if not is_ordered(self.start):
+            raise InvalidInputError(f"start means {means_of(self.start).tolist()} are crossed: the learners move "
+                                    "only among ordered means, mu_Fam <= mu_Acq <= mu_Str (decision 21)")
         if reward_transform == "bound" and not reward.bound > 0:
             raise InvalidInputError(f"the 'bound' reward scale needs a positive FeedbackReward.bound (k1 N / eps), "
                                     f"got {reward.bound!r}: use reward_transform='raw' or 'log1p'")

@@ -35,6 +35,7 @@ from torchprox.feedback.participants import ApproachFeedback
 from torchprox.feedback.tuning import RELATIONSHIP_TERMS
 from torchprox.planning.objective import cell_of
 from torchprox.planning.tasks import FRONT_CONE, lethal_cells
+from torchprox.social import SocialModel
 from torchprox.validate import check_instance
 from trainers.learners.config import PARAMETER_SETS, GradientConfig
 
@@ -192,11 +193,22 @@ class GradientLearner:
                 "feedback/too_far": float(codes.count("too_far"))}
 
     def _nll(self) -> float:
+        return self.criterion(self.model)
+
+    #: What :meth:`criterion` measures (lower is better).
+    criterion_name: ClassVar[str] = "mean negative log-likelihood of the answers heard"
+
+    def criterion(self, model: SocialModel) -> float:
+        """The learner's own criterion for ``model``: the mean negative log-likelihood (nats per
+        answer) of every answer heard so far under the learner's answer model (``answer_sd``,
+        ``lapse``); lower is better. NaN before the first answer."""
         from torchprox.feedback import answer_log_likelihood, stop_normalised_distance
 
+        if not len(self.data):
+            return math.nan
         with torch.no_grad():
-            dtype = self.model.dtype
-            z = stop_normalised_distance(self.model, self.data.people(dtype), self.data.heads(dtype))
+            dtype = model.dtype
+            z = stop_normalised_distance(model, self.data.people(dtype), self.data.heads(dtype))
             return float(-answer_log_likelihood(z, self.data.answer_codes(), sd=self.config.answer_sd,
                                                 lapse=self.config.lapse).mean())
 

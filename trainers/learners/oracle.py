@@ -30,7 +30,7 @@ import torch
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import SimulatedFeedback
 from torchprox.feedback.participants import ApproachFeedback
-from torchprox.feedback.tuning import RELATIONSHIP_TERMS, approach_errors
+from torchprox.feedback.tuning import RELATIONSHIP_TERMS, approach_errors, order_means_
 from torchprox.scenarios import Scenario
 from torchprox.social import SocialModel
 from torchprox.validate import check_instance
@@ -102,6 +102,15 @@ class OracleLearner:
     def _surrogate(self) -> torch.Tensor:
         return feedback_surrogate(self.model, self.truth, self.scenario)
 
+    #: What :meth:`criterion` measures (lower is better).
+    criterion_name: ClassVar[str] = "feedback surrogate against the hidden model"
+
+    def criterion(self, model: SocialModel) -> float:
+        """The oracle's own criterion for ``model``: :func:`feedback_surrogate` against the hidden
+        model (lower is better)."""
+        with torch.no_grad():
+            return float(feedback_surrogate(model, self.truth, self.scenario))
+
     @property
     def done(self) -> bool:
         """Whether the run has converged (surrogate <= tolerance) or used its iterations."""
@@ -118,9 +127,7 @@ class OracleLearner:
         grads = [p.grad for g in self.optimizer.param_groups for p in g["params"] if p.grad is not None]
         grad_norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads]))) if grads else 0.0
         self.optimizer.step()
-        with torch.no_grad():
-            for mean in self._means:
-                mean.clamp_(0.0, 1.0)
+        order_means_(self._means)  # ordered means in [0, 1] (decision 21)
         self.iteration += 1
         before = float(loss.detach())
         self.loss = float(self._surrogate().detach())

@@ -31,8 +31,9 @@ Action selection
     Ties among greedy actions are broken uniformly at random (the table starts at ``q_init``
     everywhere; breaking ties by index would always pick action 0).
 
-Measures: the exploration rate is the fraction of the 35,937 state-action pairs taken at
-least once; the final value is :func:`~trainers.learners.base.greedy_rollout` of ``Q`` from the start.
+Measures: the exploration rate is the fraction of the 7,722 reachable state-action pairs (from the
+286 ordered states, decision 21) taken at least once; the final value is
+:func:`~trainers.learners.base.greedy_rollout` of ``Q`` from the start.
 :meth:`TabularLearner.state_dict` holds everything needed to resume bit-for-bit (the table,
 ``rho``, the visit counts, the generator's state, the current state and iteration).
 """
@@ -50,7 +51,7 @@ from tensordict import TensorDict
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import FeedbackSource
 from torchprox.feedback.participants import ApproachFeedback
-from torchprox.feedback.tuning import N_ACTIONS, N_STATES, means_of, set_relationship_means
+from torchprox.feedback.tuning import N_ACTIONS, N_ORDERED_STATES, N_STATES, means_of, set_relationship_means
 from torchprox.social import SocialModel
 from torchprox.validate import check_instance
 from trainers.learners.base import greedy_rollout
@@ -192,8 +193,9 @@ class TabularLearner:
 
     @property
     def exploration_rate(self) -> float:
-        """Fraction of the 35,937 state-action pairs taken at least once (eq. 4.16, decision 8)."""
-        return float((self.visits > 0).sum()) / (N_STATES * N_ACTIONS)
+        """Fraction of the 7,722 state-action pairs a learner can take (the ordered states',
+        decision 21) taken at least once (eq. 4.16)."""
+        return float((self.visits > 0).sum()) / (N_ORDERED_STATES * N_ACTIONS)
 
     def final_state(self) -> int:
         """The greedy rollout's last state from the env's start (final value)."""
