@@ -289,3 +289,30 @@ def test_deep_run_stopped_inside_a_batch_under_noise_resumes_to_the_uninterrupte
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, tmp_path / "whole"))
     for key in ("iterations", "means_final", "reward_final", "exploration_rate", "interactions"):
         assert a[key] == b[key], key
+
+
+def test_a_learned_model_worse_than_its_start_is_reported(tmp_path, cache, monkeypatch, capsys):
+    """By the learner's own criterion: the gradient learner's and the oracle's ``criterion(model)``
+    (lower is better), the RL learners' reward (higher is better)."""
+    from types import SimpleNamespace
+
+    import trainers.runs.learn as learn_module
+    from trainers.runs.learn import own_criterion
+
+    base = tp.SocialModel.from_preset("thesis-initial")
+    fitted = SimpleNamespace(criterion_name="nll", criterion=lambda m: 1.0 if m is base else 2.0, model=object())
+    got = own_criterion(fitted, base, None, None)
+    assert got["worse_than_initial"] and got["criterion_lower_is_better"] and got["criterion_final"] == 2.0
+    rl = SimpleNamespace(model=object())
+    assert own_criterion(rl, base, SimpleNamespace(reward=5.0), SimpleNamespace(reward=3.0))["worse_than_initial"]
+    assert not own_criterion(rl, base, SimpleNamespace(reward=5.0), SimpleNamespace(reward=5.0))["worse_than_initial"]
+
+    args = ["learn", "--trainer", "q", "--noise-free", "--iterations", "3", "--cache-dir", str(cache), "--no-figures",
+            "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["criterion"].startswith("reward R") and "WORSE" not in capsys.readouterr().out
+    assert summary["worse_than_initial"] == (summary["reward_final"] < summary["reward_initial"])
+    monkeypatch.setattr(learn_module, "own_criterion", lambda *a: {**own_criterion(*a), "worse_than_initial": True})
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    assert "the learned model is WORSE than the one it started from" in capsys.readouterr().out

@@ -35,6 +35,8 @@ def test_thesis_scenarios_are_there():
                                       "visit-4-outward", "approach-1", "learning"}
     assert len(builtin_scenario("visit-5").people) == 5
     assert builtin_scenario("approach-1").task == "approach"
+    descriptions = [builtin_scenario(n).description for n in BUILTIN_SCENARIOS]
+    assert len(set(descriptions)) == len(descriptions)  # `torchprox scenarios` tells each one apart
 
 
 def test_learning_scenario_is_identifiable():

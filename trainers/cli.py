@@ -216,6 +216,12 @@ def _cmd_learn(args: argparse.Namespace) -> int:
           f"{fmt(summary['means_true'])})")
     for name, before, after in rows:
         print(f"{name:<36} {fmt(before):>22} {fmt(after):>22}")
+    if summary["worse_than_initial"]:
+        print(f"note: the learned model is WORSE than the one it started from on the learner's own criterion, the "
+              f"{summary['criterion']} ({fmt(summary['criterion_initial'])} before, "
+              f"{fmt(summary['criterion_final'])} after; "
+              f"{'lower' if summary['criterion_lower_is_better'] else 'higher'} is better): more iterations, or the "
+              "initial model, may serve better")
     if summary.get("reward_cache"):
         print(f"reward cache: {summary['reward_cache']}")
     for p in summary["written"]:
@@ -427,16 +433,13 @@ def _add_learn(sub: Any) -> None:
     """Add ``torchprox learn``."""
     import dataclasses
 
-    from trainers.learners.base import LEARNERS, config_class
+    from trainers.learners.base import LEARNERS
     from trainers.learners.config import DEFAULT_ITERATIONS, DQNConfig, GradientConfig, field_docs
     from trainers.runs.learn import LearnConfig
 
     learners = list(LEARNERS)
     learn_defaults = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
     learn_docs = field_docs(LearnConfig)
-    configs: dict[str, list[str]] = {}  # config class -> the learners that take it
-    for name in learners:
-        configs.setdefault(config_class(name).__name__, []).append(name)
     p = sub.add_parser("learn", help="tune the fuzzy social model from simulated people's answers",
                        description="Tune the robot's model (thesis-initial) from the answers of simulated people "
                        "(too_close, comfortable, too_far; hidden model thesis-truth or --truth FILE; 10 % noise on "
@@ -450,32 +453,36 @@ def _add_learn(sub: Any) -> None:
                        "writes the checkpoint and exits (--resume continues; summary.json is written last, so a "
                        "folder without it is an incomplete run). docs/learning.md describes every output.")
     p.add_argument("--trainer", default=learn_defaults["trainer"], choices=learners,
-                   help="the learner (trainers.LEARNERS; oracle reads the hidden model) (default: %(default)s)")
+                   help="the learner; oracle reads the people's hidden model, an upper bound no robot can reach "
+                   "(default: %(default)s)")
     p.add_argument("--scenario", default=learn_defaults["scenario"], metavar="NAME|FILE",
                    help=learn_docs["scenario"] + " (default: %(default)s)")
     episode = DQNConfig().episode_length
-    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help=learn_docs["iterations"] + " The default: "
-                   f"{DEFAULT_ITERATIONS} for the RL learners, at most max_iterations "
-                   f"({GradientConfig().max_iterations}) for gradient; in episodes of {episode}, 100 asked run "
-                   f"{-(-100 // episode) * episode}.")
+    p.add_argument("--iterations", type=_int_at_least(1), metavar="N", help="iterations in total, counting those "
+                   f"before a --resume (default: {DEFAULT_ITERATIONS} for q, r, dqn and ac; at most "
+                   f"{GradientConfig().max_iterations} episodes for gradient, which may stop earlier, at "
+                   f"convergence). dqn and ac learn in whole episodes of {episode} iterations: 100 asked run "
+                   f"{-(-100 // episode) * episode}")
     p.add_argument("--seed", type=_int_at_least(0), default=learn_defaults["seed"], help=learn_docs["seed"]
                    + " (default: %(default)s)")
     p.add_argument("--out", default=learn_defaults["out"], metavar="DIR", help=learn_docs["out"]
                    + " (default: %(default)s)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--resume", action="store_true", help=learn_docs["resume"] + " It ends exactly where an "
-                       "uninterrupted run would.")
-    group.add_argument("--overwrite", action="store_true", help=learn_docs["overwrite"])
+    group.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint (an "
+                       "error without one); it ends exactly where an uninterrupted run would")
+    group.add_argument("--overwrite", action="store_true", help="start afresh in an --out that holds a run: that "
+                       "run's files (checkpoint, TensorBoard events, summary, models, figures) are deleted first; "
+                       "without it that is an error, so that no run is lost by accident")
     p.add_argument("--checkpoint-every", type=_int_at_least(1), default=learn_defaults["checkpoint_every"],
                    metavar="N", help=learn_docs["checkpoint_every"] + " (default: %(default)s)")
-    p.add_argument("--cache-dir", metavar="DIR", help=learn_docs["cache_dir"])
+    p.add_argument("--cache-dir", metavar="DIR", help="where the noise-free rewards of the RL learners are kept "
+                   "between runs (default: $TORCHPROX_CACHE, else ~/.cache/torchprox); it must be writable")
     _people_options(p, learn_docs, learn_defaults)
-    p.add_argument("--no-figures", action="store_true", help="write no PNG figures and no TensorBoard mf/plot "
-                   "figures (LearnConfig.figures: a batch run's matplotlib time, about 8 s)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting: a field of "
-                   + "; ".join(f"{cls} for {', '.join(names)}" for cls, names in configs.items())
-                   + " (trainers.learners.config; an unknown key lists the valid ones), e.g. --set epsilon=0.1 "
-                   "--set exploration=boltzmann; repeatable")
+    p.add_argument("--no-figures", action="store_true", help="draw no figures (the PNGs and TensorBoard's "
+                   "membership plots): saves about 8 s a run")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a learner setting, repeatable, e.g. --set "
+                   "epsilon=0.1 --set exploration=boltzmann; an unknown key is refused with the list of the "
+                   "learner's settings (docs/learning.md describes them)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
     p.set_defaults(func=_cmd_learn)
 
@@ -665,11 +672,14 @@ def _sigterm(signum, _frame):
 
 def _people_options(p: argparse.ArgumentParser, docs: dict[str, str], defaults: dict[str, Any]) -> None:
     """``--truth``, ``--noise``, ``--flip`` and ``--noise-free``: the simulated people."""
-    p.add_argument("--truth", metavar="FILE", help=docs["truth"])
+    p.add_argument("--truth", metavar="FILE", help="the simulated people's hidden model, a model file (.json) "
+                   "(default: the thesis' true model, thesis-truth); only the oracle learner reads it")
     p.add_argument("--noise", type=_number_in(0.0, 1.0), default=defaults["noise"], metavar="SD",
-                   help=docs["noise"] + " (default: %(default)s)")
+                   help="how much each person's comfort boundaries vary from one approach to the next: the sd of "
+                   "the log of a factor drawn per approach (default: %(default)s, about 10 %%)")
     p.add_argument("--flip", type=_number_in(0.0, 0.5), default=defaults["flip"], metavar="P",
-                   help=docs["flip"] + " (default: %(default)s)")
+                   help="the probability that a person gives a neighbouring answer instead of their own "
+                   "(default: %(default)s)")
     p.add_argument("--noise-free", action="store_true", help="people answer without noise (--noise 0 --flip 0)")
 
 

@@ -83,6 +83,7 @@ __all__ = [
     "learning_time",
     "load_social_model",
     "load_truth",
+    "own_criterion",
     "planned_iterations",
     "quiet_torchrl",
     "read_checkpoint",
@@ -732,10 +733,30 @@ def _summary(config: LearnConfig, scenario, learner, truth: SocialModel, base: S
         "interactions": len(log), "too_close_answers": log.count("too_close"),
         "noise": {"boundary_sd": config.noise, "flip": config.flip}, "truth": config.truth or "thesis-truth",
         "reads_hidden_model": bool(getattr(LEARNERS[config.trainer], "reads_hidden_model", False)),
+        **own_criterion(learner, base, initial, final),
     }
     if learner.grid_state is not None:
         summary["final_state"] = state_of(final.means)
     return summary
+
+
+def own_criterion(learner, base: SocialModel, initial, final) -> dict[str, Any]:
+    """The learner's own criterion at the model it started from (``base``) and at the one it
+    learned (``learner.model``), and whether the learned one is worse by it (a run then says so
+    at its end). The gradient learner and the oracle have a ``criterion(model)`` (lower is better:
+    the answers' mean negative log-likelihood, the surrogate); the RL learners maximise eq. 4.4's
+    reward, here the experimenter's noise-free value of it at each model (``initial``, ``final``:
+    :class:`~torchprox.feedback.tuning.RewardRecord`). Keys ``criterion`` (its name),
+    ``criterion_initial``, ``criterion_final``, ``criterion_lower_is_better``,
+    ``worse_than_initial``."""
+    if hasattr(learner, "criterion"):
+        name, before, after, lower = (learner.criterion_name, learner.criterion(base),
+                                      learner.criterion(learner.model), True)
+    else:
+        name, before, after, lower = "reward R (eq. 4.4, noise-free)", initial.reward, final.reward, False
+    worse = after > before if lower else after < before  # False when either is NaN
+    return {"criterion": name, "criterion_initial": before, "criterion_final": after,
+            "criterion_lower_is_better": lower, "worse_than_initial": bool(worse)}
 
 
 def _log_model(writer, base: SocialModel, truth: SocialModel, step: int, *, figure: bool,
