@@ -76,6 +76,7 @@ bench: $(STAMP) bench-deps
 	$(BIN)/python experiments/bench_costmap.py
 	$(BIN)/python experiments/bench_planning.py
 	$(BIN)/python experiments/bench_reward.py
+	$(BIN)/python experiments/bench_steps.py --cache-dir tests/data
 	$(BIN)/python experiments/bench_crowd.py --trrt
 
 clean:

@@ -324,3 +324,20 @@ def test_optimal_length_goes_round_a_box_in_straight_lines(robot):
     lower = 2 * math.dist((1.0, 1.0), (4.0, 3.0 + r)) - 0.25
     upper = 2 * math.dist((1.0, 1.0), (3.9 - r, 3.1 + r)) + (0.2 + 2 * r) - 0.25
     assert lower <= length <= upper
+
+
+def test_the_episode_figure_gives_time_along_every_track_and_names_the_end_dot(robot):
+    from torchprox.plotting import plot_episode
+
+    s = _short("crowd-crossing", 3.0)
+    name, model = cost_model("thesis-initial")
+    ep = run_episode(s, model, name=name, seed=0, robot=robot)
+    fig = plot_episode(s, ep)
+    ax = fig.axes[0]
+    labels = ax.get_legend_handles_labels()[1]
+    assert "person, a dot every 1 s (colour: time)" in labels
+    assert any(lab.startswith("person at the end (") for lab in labels)
+    timed = [c for c in ax.collections if c.get_array() is not None]
+    robot_dots, *people_dots = timed[::-1]  # the robot is drawn last
+    assert people_dots and all(c.norm.vmin == robot_dots.norm.vmin and c.norm.vmax == robot_dots.norm.vmax
+                               for c in people_dots)  # one time scale: the colour bar reads for everyone

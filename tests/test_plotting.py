@@ -349,3 +349,20 @@ def test_plotting_leaves_the_backend_and_pyplot_alone(tmp_path):
                          check=False, timeout=300)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "svg" and (tmp_path / "m.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_short_runs_get_whole_iteration_ticks_and_start_at_iteration_0(tmp_path):
+    """A 3-episode gradient run: ticks are whole iterations, every curve with a value before
+    learning starts there, and the NLL panel says it is a mean over the answers heard so far."""
+    history = [{"iteration": i, "social_map_error/E": 1e-3 / i, "loss/nll": 0.5 + 0.1 * i} for i in (1, 2, 3)]
+    fig = P.plot_learning_curves(history, initial={"social_map_error/E": 2e-3, "loss/nll": None})
+    check_readable(fig)
+    fig.canvas.draw()
+    for ax in fig.axes:
+        ticks = [t for t in ax.get_xticks() if ax.get_xlim()[0] <= t <= ax.get_xlim()[1]]
+        assert ticks and all(float(t).is_integer() for t in ticks), ticks
+    e, nll = fig.axes
+    assert list(e.lines[0].get_xdata()) == [0, 1, 2, 3] and e.lines[0].get_ydata()[0] == 2e-3
+    assert list(nll.lines[0].get_xdata()) == [1, 2, 3]  # no answers before the first episode: no point at 0
+    assert "mean" in nll.get_title() and "heard so far" in nll.get_ylabel()
+    _render(fig, tmp_path, "curves_short")

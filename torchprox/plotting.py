@@ -418,22 +418,28 @@ LEARNING_CURVES: dict[str, tuple[str, str, bool]] = {
     "reward/R": ("reward R (eq. 4.4)", "R = ID / (UD + |dL| + eps)", False),
     "loss/surrogate": ("surrogate loss (oracle: reads the hidden model)",
                        "mean squared stop error\n(true spreads squared)", True),
-    "loss/nll": ("answers' negative log-likelihood (gradient learner)",
-                 "mean -log P(answer)\n(nats per answer)", False),
+    "loss/nll": ("answers' mean negative log-likelihood (gradient)",
+                 "mean -log P(answer) over every\nanswer heard so far (nats)", False),
     "fis_gap/value": ("FIS gap to the truth (whole input space)", "mean |sigma_s - sigma_s,true| (m)", True),
     "exploration/rate": ("exploration rate (eq. 4.16)", "fraction of state-action\npairs visited (0..1)", False),
 }
 
 
-def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence[str] | None = None):
+def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence[str] | None = None,
+                         initial: Mapping[str, float] | None = None):
     """``curves.png`` of a learning run: one panel per logged quantity of ``history`` (the run's
-    list of ``{"iteration": i, tag: value, ...}``), against the iteration: the social-map error
+    list of ``{"iteration": i, tag: value, ...}``), against the iteration (integer ticks; each
+    curve starts at iteration 0 with the value in ``initial``, tag -> value of the model before
+    learning, where it has one). The negative log-likelihood is the mean over every answer heard
+    so far, so it may rise as answers come that the model explains less well. The panels: the social-map error
     E (log scale), the reward R of eq. 4.4, the gradient trainer's surrogate loss (log scale) and
     the RL trainers' exploration rate, those of :data:`LEARNING_CURVES` that the history holds
     (``keys``: a subset of them, in the order wanted), each with a human title and a y label with its unit. Tags
     logged only at some iterations (the gradient trainer's R, every 10 steps) are drawn at those
     iterations, with markers; other tags are ignored. An empty history (no iteration run) gives
     one panel that says so instead of failing. Each line's legend gives its TensorBoard tag."""
+    from matplotlib.ticker import MaxNLocator
+
     history = list(history)
     wanted = list(LEARNING_CURVES) if keys is None else list(keys)
     unknown = [k for k in wanted if k not in LEARNING_CURVES]
@@ -457,13 +463,15 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
     for ax, k in zip(axes.flat, present, strict=False):
         title, ylabel, log = LEARNING_CURVES[k]
         pts = sorted((float(h["iteration"]), float(h[k])) for h in history if k in h and h[k] is not None)
-        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
         sparse = len(pts) < len(history)
         every = ""
         if sparse and len(pts) > 1:
-            steps = sorted({round(b - a) for a, b in itertools.pairwise(xs)})
+            steps = sorted({round(b - a) for a, b in itertools.pairwise(p[0] for p in pts)})
             regular = len(steps) == 1 and steps[0] > 0
             every = f" (every {steps[0]:g} iterations)" if regular else f" ({len(pts)} iterations)"
+        if initial is not None and initial.get(k) is not None and not any(p[0] == 0 for p in pts):
+            pts.insert(0, (0.0, float(initial[k])))  # the model before learning
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
         ax.plot(xs, ys, "-", lw=1.5, color="tab:blue", marker="o" if len(pts) <= 60 else None, ms=3.5,
                 label=f"tag {k}{every}")
         finite = [y for y in ys if math.isfinite(y)]
@@ -472,6 +480,7 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
             ylabel += ", log scale"
         ax.set_title(title, fontsize=11.5)
         ax.set_xlabel("iteration")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))  # no 0.5 of an iteration
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         _legend(ax, loc="best", fontsize=9)
@@ -536,25 +545,33 @@ def plot_plan(scenario, outcome, model: SocialModel, truth: SocialModel, robot_x
 def plot_episode(scenario, episode):
     """A closed-loop episode (:class:`~torchprox.crowd.Episode`) over the room (x, y in metres): the
     robot's trajectory coloured by time (s, colour bar), each person's trajectory as a thin grey
-    line with dots every second (the last, larger, where they were at the end), the obstacles
-    (hatched), the start (green square), the goal (blue ring), and a red cross where a collision
-    ended it; the title gives the model, seed, how it ended and ID/UD."""
+    line with a dot every second in the same time colours (so where a person was when the robot
+    was somewhere reads off the colours), a large grey dot where each person was at the episode's
+    end (the legend says so, with the time), the obstacles (hatched), the start (green square),
+    the goal (blue ring), and a red cross where a collision ended it; the title gives the model,
+    seed, how it ended and ID/UD."""
+    from matplotlib.colors import Normalize
+
     grid = scenario.grid()
     h, w = grid.shape
     fig, ax = _subplots(figsize=(9, max(3.2, 9 * h / w + 1.4)), layout="constrained")
     rec = episode.record
     t, xy = episode.times, episode.robot[:, :2]
+    norm = Normalize(float(t[0]), float(t[-1]) if len(t) > 1 else float(t[0]) + 1.0)
     rate = max(1, round(1.0 / (t[1] - t[0]))) if len(t) > 1 else 1
+    labelled = False
     for i in range(episode.people.shape[1]):
         keep = episode.present[:, i]
-        p = episode.people[keep, i, :2]
+        p, when = episode.people[keep, i, :2], t[keep]
         if not len(p):
             continue
-        ax.plot(p[:, 0], p[:, 1], "-", color="0.55", lw=0.9, zorder=3, label="person (dots every 1 s)" if i == 0
-                else "_nolegend_")
-        ax.plot(p[::rate, 0], p[::rate, 1], ".", color="0.55", ms=3.5, zorder=3)
-        ax.plot(p[-1, 0], p[-1, 1], "o", color="0.45", mec="w", ms=7, zorder=4)
-    sc = ax.scatter(xy[:, 0], xy[:, 1], c=t, cmap="viridis", s=9, zorder=6, label="robot")
+        first, labelled = not labelled, True
+        ax.plot(p[:, 0], p[:, 1], "-", color="0.55", lw=0.9, zorder=3)
+        ax.scatter(p[::rate, 0], p[::rate, 1], c=when[::rate], cmap="viridis", norm=norm, s=13, edgecolors="0.35",
+                   linewidths=0.4, zorder=3, label="person, a dot every 1 s (colour: time)" if first else "_nolegend_")
+        ax.plot(p[-1, 0], p[-1, 1], "o", color="0.45", mec="w", ms=8, zorder=4,
+                label=f"person at the end ({when[-1]:.1f} s)" if first else "_nolegend_")
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=t, cmap="viridis", norm=norm, s=9, zorder=6, label="robot")
     _colorbar(fig, sc, ax, "time (s)")
     _draw_obstacles(ax, scenario.obstacles)
     _draw_robot(ax, scenario.start)

@@ -667,7 +667,8 @@ def _demo() -> Scenario:
             (7.5, 2.5, 0.0, 0.0, 2.6, 0.0, 0.9), (8.0, 6.5, -0.4, -0.4, -2.36, 1.0, 0.3),
             (3.0, 6.0, 0.0, 0.0, -1.2, 0.2, 0.5)]
     return Scenario(name="demo", task="cross", people=_people(rows), start=(0.8, 0.8), goal=(9.2, 7.2),
-                    room=(10.0, 8.0), description="five people of mixed gender, relationship and speed (torchprox render draws it)")
+                    room=(10.0, 8.0),
+                    description="five people of mixed gender, relationship and speed (torchprox render draws it)")
 
 
 def _crowd_crossing() -> Scenario:

@@ -568,8 +568,11 @@ def _add_approach(sub: Any) -> None:
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
                        "each participant, hears too_close, comfortable or too_far, updates its model of that "
-                       "person and approaches again. Writes DIR/approach.json, DIR/NAME.png per participant and "
-                       "each learner's per-person model in DIR/models/LEARNER/NAME.json.")
+                       "person and approaches again. Writes DIR/approach.json (last: a folder without it is an "
+                       "incomplete study), DIR/NAME.png per participant, each learner's per-person model in "
+                       "DIR/models/LEARNER/NAME.json, every approach as a feedback log in DIR/feedback.csv, and "
+                       "each finished (learner, participant) run in DIR/partial/LEARNER/NAME.json, which --resume "
+                       "keeps.")
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
                    '"relationship", "B_p", "B_i"}, ...]} (default: the five built-in participants)')
     p.add_argument("--trainer", nargs="+", default=list(study["learners"]),

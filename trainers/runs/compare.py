@@ -53,6 +53,7 @@ from torchprox.io import atomic_write_text
 from torchprox.scenarios import load_scenario
 from torchprox.validate import check_int, check_names
 from trainers.learners.base import LEARNERS
+from trainers.runs.estimate import describe, run_seconds
 from trainers.runs.folders import RunFolder
 from trainers.runs.interrupts import Stop, interrupts_raise, signal_name
 from trainers.runs.learn import OUTPUTS, Interrupted, LearnConfig, json_safe, learn, planned_iterations, quiet_torchrl
@@ -153,6 +154,14 @@ def _fmt(values: list[float | None], scale: float = 1.0, digits: int = 3) -> str
     return f"{statistics.mean(vals):.{digits}f} ± {sd:.{digits}f}"
 
 
+def _run_estimate(config: LearnConfig, people: int) -> float:
+    """Seconds one run of the comparison takes on one core (:mod:`trainers.runs.estimate`): its
+    iterations, plus some 15 s of set-up, evaluation and figures."""
+    iterations = planned_iterations(config.trainer, config.iterations)
+    noisy = config.noise > 0 or config.flip > 0
+    return 15.0 + run_seconds(config.trainer, iterations, people=people, noisy=noisy)
+
+
 def _budget(trainer: str, interactions: int | None, people: int) -> int | None:
     """The iterations of ``trainer`` for ``interactions`` (None: the learner's own default)."""
     if interactions is None:
@@ -240,9 +249,14 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
         configs.append(LearnConfig(trainer=t, scenario=scenario, iterations=_budget(t, interactions, n_people), seed=k,
                                    out=str(folder), cache_dir=cache, overwrite=overwrite, resume=again, truth=truth,
                                    noise=sd, flip=flip))
+    work = sum(_run_estimate(c, n_people) for c in configs)
     say(f"running {len(configs)} learning runs ({', '.join(trainers)} x noise {', '.join(noise)} x {seeds} seeds) "
         + (f"on the Ray cluster at {ray}" if ray else f"with {workers} worker{'s' if workers > 1 else ''}")
-        + (f"; {sum(c.resume for c in configs)} resumed" if resume else ""))
+        + (f"; {sum(c.resume for c in configs)} resumed" if resume else "")
+        + f": {describe(work)} of one core's work"
+        + ("" if ray else f", {describe(work / min(workers, len(configs)))} on {min(workers, len(configs))} "
+           "free cores")
+        + " (resumed runs count whole; the bar shows the time left)")
     bar = _bar(progress, len(configs), "compare", "run")
     try:
         summaries = run_jobs(_one, configs, workers=workers, ray=ray,

@@ -582,6 +582,7 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     if iterations != asked:
         say(f"{config.trainer} steps in whole episodes of {learner.batch} iterations: {asked} asked, "
             f"{iterations} run")
+    say(_plan(config, scenario, iterations, start_iteration))
     if uses_cache:
         say(f"reward cache {reward.cache_path}: {len(reward)} of 1331 states known; the rest are planned as the "
             "learner first reaches them (a fraction of a second each)")
@@ -625,13 +626,27 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
     if config.figures:
         state["phase"] = "drawing the figures"
         say("drawing the figures ...")
-        written += _figures(out, scenario, base, final_model, truth, history)
+        written += _figures(out, scenario, base, final_model, truth, history, initial)
     state["phase"] = f"writing {_SUMMARY}"
     # summary.json last: its presence says the run is complete
     text = json.dumps(json_safe(summary), indent=1, allow_nan=False)
     written.insert(0, atomic_write_text(out / _SUMMARY, text + "\n"))
     summary["written"] = [str(p) for p in written]
     return summary
+
+
+def _plan(config: LearnConfig, scenario, iterations: int, start: int) -> str:
+    """What the run will do and about how long it takes (:mod:`trainers.runs.estimate`)."""
+    from trainers.runs.estimate import describe, run_seconds
+
+    n = int(scenario.people.shape[0])
+    noisy = config.noise > 0 or config.flip > 0
+    left = iterations - start
+    seconds = run_seconds(config.trainer, left, people=n, noisy=noisy)
+    people = f"{n} {'noisy' if noisy else 'noise-free'} {'person' if n == 1 else 'people'}"
+    done = f" ({start} done before)" if start else ""
+    return (f"{config.trainer} on {scenario.name} with {people}: {left} iterations to run{done}, "
+            f"{describe(seconds)} on a quiet machine, longer on a busy one (the bar shows the time left)")
 
 
 def _train(config: LearnConfig, learner, source: SimulatedFeedback, reward: FeedbackReward, writer,
@@ -785,9 +800,13 @@ def json_safe(obj: Any) -> Any:
 
 
 def _figures(out: Path, scenario, initial: SocialModel, final: SocialModel, truth: SocialModel,
-             history: list[dict[str, float]]) -> list[Path]:
+             history: list[dict[str, float]], before) -> list[Path]:
+    """maps.png, memberships.png and curves.png; ``before`` is the experimenter's
+    :class:`~torchprox.feedback.tuning.RewardRecord` of ``initial``, the curves' iteration 0."""
     from torchprox.plotting import plot_learning_curves, plot_learning_maps, plot_model_memberships, save_figure
 
+    start = {"social_map_error/E": before.social_map_error, "reward/R": before.reward,
+             "fis_gap/value": fis_gap(initial, truth)}
     return [save_figure(plot_learning_maps(scenario, initial, final, truth), out / "maps.png"),
             save_figure(plot_model_memberships(initial.fis, final.fis, truth.fis), out / "memberships.png"),
-            save_figure(plot_learning_curves(history), out / "curves.png")]
+            save_figure(plot_learning_curves(history, initial=start), out / "curves.png")]
