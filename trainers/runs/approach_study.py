@@ -193,6 +193,9 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     if progress:
         from tqdm import tqdm
 
+        print(f"approach study: {len(units) - len(done)} learner runs to go ({', '.join(learners)} x "
+              f"{len(participants)} participants, {trials} trials each{f'; {len(done)} kept' if done else ''}), "
+              "seconds to a minute each (the bar shows the time left)", file=sys.stderr, flush=True)
         bar = tqdm(total=len(units), desc="approach study", unit="run", file=sys.stderr, leave=False)
     current = "the set-up"
     try:

@@ -194,7 +194,7 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     """
     from torchprox.crowd import cost_model, optimal_length
     from torchprox.planning import PLANNERS
-    from torchprox.scenarios import load_scenario
+    from torchprox.scenarios import CrowdSettings, load_scenario
 
     check_int("episodes", episodes, at_least=1)
     check_int("seed", seed, at_least=0)
@@ -232,6 +232,11 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     if progress:
         from tqdm import tqdm
 
+        duration = (sc.crowd or CrowdSettings()).duration_s
+        print(f"crowd on {sc.name}: {len(jobs)} episodes to run ({len(models)} model{'s' if len(models) > 1 else ''} "
+              f"x {episodes} seeds{f', {len(done)} kept' if done else ''}), each up to {duration:g} s of "
+              f"simulated time, with {workers} worker{'s' if workers > 1 else ''} (the bar shows the time left)",
+              file=sys.stderr, flush=True)
         bar = tqdm(total=len(jobs) + len(done), initial=len(done), desc=f"crowd {sc.name}", unit="episode",
                    file=sys.stderr, leave=False)
     order = {n: i for i, n in enumerate(names)}
