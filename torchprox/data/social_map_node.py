@@ -7,8 +7,9 @@ the export's stem (the model file's name without its suffix, or the preset's nam
 ``STEM.onnx`` (the model), ``STEM_map.yaml`` + ``STEM_map.pgm`` (the obstacle map, whose grid
 the costs are published on), ``STEM_costmap.yaml`` + ``STEM_costmap.pgm`` (a snapshot with the
 scenario's people) and ``STEM_nav2.yaml`` (this node's parameters, map_server's and the
-costmap's). It needs numpy, onnxruntime and PyYAML, and rclpy, nav_msgs, std_msgs and tf2_ros to
-run as a node (not torch, not torchprox). docs/deploy.md describes it. Start it in the folder of
+costmap's). It needs numpy, onnxruntime and PyYAML, and rclpy, nav_msgs, std_msgs and
+geometry_msgs to run as a node (not torch, not torchprox; ``pip install 'torchprox[ros]'`` brings
+ROS 2's wheels); tf2_ros where it is installed. docs/deploy.md describes it. Start it in the folder of
 the export (``STEM_nav2.yaml`` names the files there by bare name unless it was exported with
 ``--map-dir``; relative paths are opened against the working directory):
 
@@ -21,12 +22,20 @@ names of STEM ``model``):
     map_yaml: ``STEM_map.yaml``, the map whose grid the costs are published on (origin, resolution,
         size; its ``image`` is opened beside it).
     people_topic: std_msgs/Float32MultiArray, N x 7 row-major: x, y (m, map frame), vx, vy (m/s),
-        heading (rad), gender (0 man .. 1 woman), relationship (0 family .. 1 stranger).
+        heading (rad), gender (0 man .. 1 woman), relationship (0 family .. 1 stranger)
+        (:func:`parse_people`; an empty message is no one in view; a malformed one is logged and
+        ignored).
+    people_timeout_s: people not refreshed for this long (s) are dropped.
     map_topic: where the OccupancyGrid goes (the social layer's ``map_topic``).
-    head_frame, map_frame: TF frames; the perception range is measured from the head frame's
-        floor point (torchprox decision 14).
+    head_frame, map_frame, use_tf: TF frames; the perception range is measured from the head
+        frame's floor point (torchprox decision 14), looked up in TF where tf2_ros is installed
+        and ``use_tf`` is true;
+    head_topic, head_xy: else (and until TF has it) the latest geometry_msgs/PointStamped on
+        ``head_topic``, or ``head_xy`` (m, map frame) until one arrives.
     amplitude: the model's cost that maps to costmap_2d's 252.
     publish_rate_hz: how often to publish (Hz).
+
+A model or map that cannot be loaded is logged; the node stays up and tries again each cycle.
 
 OccupancyGrid values (:meth:`SocialMap.occupancy`): costmap_2d costs ``c = 252 cost / A``
 capped at :data:`MAX_SOCIAL_COST` (250), then ``v = rint(100 c / 254)``, at most 98. The static
@@ -113,44 +122,106 @@ def _pgm_size(path: Path) -> tuple[int, int]:
     return int(tokens[1]), int(tokens[2])
 
 
-def main() -> None:  # pragma: no cover - needs a ROS 2 installation
+def parse_people(data) -> np.ndarray:
+    """A people message's floats -> (N, 7) float32 rows (module docstring). An empty message is
+    no one in view. Raises ValueError, naming the problem, for a length that is not a multiple
+    of 7 or a value that is not finite."""
+    arr = np.asarray(data, dtype=np.float32).reshape(-1)
+    if arr.size % 7:
+        raise ValueError(f"people message of {arr.size} floats is not N x 7 (x, y, vx, vy, heading, gender, "
+                         "relationship)")
+    rows = arr.reshape(-1, 7)
+    bad = ~np.isfinite(rows)
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"people message: row {r}, column {c} is {float(rows[r, c])!r}, not a finite number")
+    return rows
+
+
+def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.py starts it as a process)
+    import time
+
     import rclpy
+    from geometry_msgs.msg import PointStamped
     from nav_msgs.msg import OccupancyGrid
     from rclpy.node import Node
-    from rclpy.time import Time
     from std_msgs.msg import Float32MultiArray
-    from tf2_ros import Buffer, TransformListener
 
     class SocialMapNode(Node):
         def __init__(self) -> None:
             super().__init__("torchprox_social_map")
             p = {k: self.declare_parameter(k, v).value for k, v in (
-                ("model_path", "model.onnx"), ("map_yaml", "model_map.yaml"), ("people_topic", "/people"),
-                ("map_topic", "/torchprox/social_map"), ("head_frame", "Head"), ("map_frame", "map"),
-                ("amplitude", 1.0), ("publish_rate_hz", 5.0))}
-            self.map = SocialMap(p["model_path"], p["map_yaml"], p["amplitude"])
+                ("model_path", "model.onnx"), ("map_yaml", "model_map.yaml"), ("people_topic", "people_array"),
+                ("map_topic", "/torchprox/social_map"), ("head_topic", "head_point"), ("head_xy", [0.0, 0.0]),
+                ("use_tf", True), ("head_frame", "Head"), ("map_frame", "map"), ("amplitude", 1.0),
+                ("publish_rate_hz", 5.0), ("people_timeout_s", 2.0))}
+            self.params = p
+            self.map: SocialMap | None = None
             self.map_frame, self.head_frame = p["map_frame"], p["head_frame"]
             self.people = np.zeros((0, 7), dtype=np.float32)
-            self.tf = Buffer()
-            self.listener = TransformListener(self.tf, self)
+            self.people_at = -math.inf  # when the people last arrived (monotonic s)
+            self.head = np.asarray(p["head_xy"], dtype=np.float32).reshape(2)
+            self.tf = None
+            if p["use_tf"]:
+                try:  # tf2_ros is not among the PyPI wheels: the head point then comes from its topic
+                    from tf2_ros import Buffer, TransformListener
+
+                    self.tf = Buffer()
+                    self.listener = TransformListener(self.tf, self)
+                except ImportError:
+                    self.get_logger().info(f"tf2_ros is not installed: the head floor point comes from "
+                                           f"{p['head_topic']} (geometry_msgs/PointStamped) or head_xy")
             self.create_subscription(Float32MultiArray, p["people_topic"], self.on_people, 10)
+            self.create_subscription(PointStamped, p["head_topic"], self.on_head, 10)
             self.pub = self.create_publisher(OccupancyGrid, p["map_topic"], 1)
             self.create_timer(1.0 / p["publish_rate_hz"], self.publish)
+            self.load()
+
+        def load(self) -> bool:
+            """Load the model and the map; on failure log why and try again at the next tick."""
+            try:
+                self.map = SocialMap(self.params["model_path"], self.params["map_yaml"], self.params["amplitude"])
+            except Exception as exc:  # noqa: BLE001 (a missing file, a malformed model or YAML: log it, stay up)
+                self.get_logger().error(f"cannot load the model {self.params['model_path']!r} or the map "
+                                        f"{self.params['map_yaml']!r}: {exc}", throttle_duration_sec=10.0)
+                return False
+            self.get_logger().info(f"model {self.params['model_path']} on a {self.map.width} x {self.map.height} "
+                                   f"grid at {self.map.resolution} m")
+            return True
 
         def on_people(self, msg) -> None:
-            data = np.asarray(msg.data, dtype=np.float32)
-            if data.size % 7:
-                self.get_logger().error(f"people message of {data.size} floats is not N x 7; ignored")
+            try:
+                self.people = parse_people(msg.data)
+            except ValueError as exc:
+                self.get_logger().error(f"{exc}; ignored, the last good people are kept")
                 return
-            self.people = data.reshape(-1, 7)
+            self.people_at = time.monotonic()
+
+        def on_head(self, msg) -> None:
+            xy = np.array([msg.point.x, msg.point.y], dtype=np.float32)
+            if not np.isfinite(xy).all():
+                self.get_logger().error(f"head point {xy.tolist()} is not finite; ignored")
+                return
+            self.head = xy
+
+        def head_point(self) -> np.ndarray:
+            if self.tf is not None:
+                from rclpy.time import Time
+
+                try:
+                    t = self.tf.lookup_transform(self.map_frame, self.head_frame, Time())
+                except Exception:  # noqa: BLE001 (TF not ready yet: tf2_ros raises several lookup error types)
+                    return self.head
+                return np.array([t.transform.translation.x, t.transform.translation.y], dtype=np.float32)
+            return self.head
 
         def publish(self) -> None:
-            try:
-                t = self.tf.lookup_transform(self.map_frame, self.head_frame, Time())
-            except Exception as exc:  # noqa: BLE001 (TF not ready yet: tf2_ros raises several lookup error types)
-                self.get_logger().warn(f"no {self.map_frame} -> {self.head_frame} transform: {exc}", once=True)
+            if self.map is None and not self.load():
                 return
-            robot = np.array([t.transform.translation.x, t.transform.translation.y], dtype=np.float32)
+            assert self.map is not None
+            if time.monotonic() - self.people_at > self.params["people_timeout_s"] and len(self.people):
+                self.get_logger().info(f"no people for {self.params['people_timeout_s']} s: dropped")
+                self.people = np.zeros((0, 7), dtype=np.float32)
             grid = OccupancyGrid()
             grid.header.frame_id = self.map_frame
             grid.header.stamp = self.get_clock().now().to_msg()
@@ -158,16 +229,19 @@ def main() -> None:  # pragma: no cover - needs a ROS 2 installation
             grid.info.width, grid.info.height = self.map.width, self.map.height
             grid.info.origin.position.x, grid.info.origin.position.y = self.map.origin
             grid.info.origin.orientation.w = 1.0
-            grid.data = self.map.occupancy(self.people, robot).ravel().tolist()
+            grid.data = self.map.occupancy(self.people, self.head_point()).ravel().tolist()
             self.pub.publish(grid)
 
     rclpy.init()
     node = SocialMapNode()
     try:
         rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
     finally:
         node.destroy_node()
-        rclpy.shutdown()
+        if rclpy.ok():
+            rclpy.shutdown()
 
 
 if __name__ == "__main__":  # pragma: no cover

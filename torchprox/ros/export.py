@@ -183,7 +183,7 @@ def map_yaml(image: str, scenario: Scenario) -> str:
 
 
 def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml_file: str | os.PathLike, *,
-                      people_topic: str = "/people", social_map_topic: str = SOCIAL_MAP_TOPIC,
+                      people_topic: str = "people_array", social_map_topic: str = SOCIAL_MAP_TOPIC,
                       head_frame: str = "Head") -> str:
     """The Nav2 parameter YAML of the module docstring:
 
@@ -199,7 +199,7 @@ def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml
     working directory, not to this file's folder (module docstring, Paths): :func:`export_ros`
     writes bare file names, or names under its ``map_dir``."""
     _check_model(model)
-    amplitude = float(model.amplitude.detach())
+    amplitude = float(model.amplitude.detach())  # written as a float: rclpy refuses 1 for a DOUBLE
     q = json.dumps  # a YAML-safe quoted string
     return f"""# Nav2 parameters: torchprox social costs as a costmap layer (docs/deploy.md)
 map_server:
@@ -210,10 +210,14 @@ torchprox_social_map:   # the node written beside this file: runs the ONNX model
     model_path: {q(str(onnx_file))}   # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
     map_yaml: {q(str(map_yaml_file))}   # publish on this map's grid (origin, resolution, size)
     people_topic: {q(people_topic)}   # std_msgs/Float32MultiArray, N x 7: x, y, vx, vy, heading, gender, relationship
+    people_timeout_s: 2.0   # people not refreshed for this long are dropped
     map_topic: {q(social_map_topic)}
-    head_frame: {q(head_frame)}   # the perception range is measured from this frame's floor point
+    head_frame: {q(head_frame)}   # the perception range is measured from this frame's floor point (TF) ...
+    use_tf: true
+    head_topic: "head_point"   # ... or from geometry_msgs/PointStamped here (no tf2_ros) ...
+    head_xy: [0.0, 0.0]   # ... or this point (m, map frame) until one arrives
     map_frame: "map"
-    amplitude: {amplitude:.6g}   # the model's cost that maps to 252 (social costs are capped at {MAX_SOCIAL_COST})
+    amplitude: {amplitude!r}   # the model's cost that maps to 252 (social costs are capped at {MAX_SOCIAL_COST})
     publish_rate_hz: 5.0
 global_costmap:
   global_costmap:
@@ -299,6 +303,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                atomic_write_text(out / map_yaml_name, map_yaml(map_pgm, scenario)),
                atomic_write_text(out / nav2, params),
                atomic_write_text(out / node, node_source.read_text(encoding="utf-8"))]
+    os.chmod(out / node, 0o755)  # a node a user (or ros2 run) can start as it is
     return written
 
 

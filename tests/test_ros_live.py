@@ -1,0 +1,165 @@
+"""The exported social-map node, live under ROS 2: started as its own process from `torchprox export
+--format ros`, fed people over a topic, its OccupancyGrid compared cell by cell with torchprox's own
+costmap of the same model, people and grid. Skipped, saying why, where the ROS 2 wheels are not
+installed (`pip install 'torchprox[ros]'`; `make setup` installs them).
+
+Every ROS process here runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its
+own (decision 22): nothing leaves the loopback, and no other test or robot is discovered."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import torchprox as tp
+from torchprox.costmap import social_cost_map, to_ros_costmap
+from torchprox.ros.export import MAX_SOCIAL_COST
+from torchprox.scenarios import load_scenario
+from trainers.cli import main
+
+rclpy = pytest.importorskip("rclpy", reason="the ROS 2 wheels are not installed: pip install 'torchprox[ros]'")
+
+#: People rows: x, y, vx, vy, heading, gender, relationship (the node's people_array layout).
+PEOPLE = [[2.0, 1.5, 0.0, 0.0, 1.0, 0.0, 0.1], [6.0, 5.0, 0.5, 0.0, 3.0, 1.0, 0.9]]
+HEAD = (1.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def ros_env():
+    """LOCALHOST discovery and a domain of this test process's own (0-101 are valid on Linux)."""
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(1 + os.getpid() % 100)}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    yield env
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+@pytest.fixture(scope="module")
+def export(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ros")
+    assert main(["export", "thesis-initial", "--format", "ros", "--out", str(out)]) == 0
+    return out
+
+
+def _start(export: Path, env: dict[str, str], *params: str) -> subprocess.Popen:
+    node = export / "thesis-initial_social_map_node.py"
+    assert os.access(node, os.X_OK), "the exported node is not executable"
+    args = [sys.executable, str(node), "--ros-args", "--params-file", str(export / "thesis-initial_nav2.yaml"),
+            "-p", f"head_xy:=[{HEAD[0]}, {HEAD[1]}]", "-p", "publish_rate_hz:=20.0", *params]
+    return subprocess.Popen(args, cwd=export, env={**os.environ, **env}, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def _expected(people) -> np.ndarray:
+    """What the node should publish: torchprox's costmap of the people, as OccupancyGrid values."""
+    scenario = load_scenario("learning")
+    with torch.no_grad():
+        cost = social_cost_map(tp.SocialModel.from_preset("thesis-initial"), torch.tensor(people, dtype=torch.float32),
+                               torch.tensor(HEAD), scenario.grid())
+    costmap = np.minimum(to_ros_costmap(cost, max_cost=1.0).numpy(), MAX_SOCIAL_COST).astype(np.float64)
+    return np.rint(costmap * 100 / 254)
+
+
+class _Probe:
+    """The test's side of the graph: publishes people, keeps the node's latest map."""
+
+    def __init__(self, map_topic: str) -> None:
+        from nav_msgs.msg import OccupancyGrid
+        from std_msgs.msg import Float32MultiArray
+
+        self.Array = Float32MultiArray
+        self.node = rclpy.create_node(f"torchprox_test_probe_{os.getpid()}")
+        self.pub = self.node.create_publisher(Float32MultiArray, "people_array", 10)
+        self.maps: list[np.ndarray] = []
+        self.shape = None
+        self.node.create_subscription(OccupancyGrid, map_topic, self._on_map, 10)
+
+    def _on_map(self, msg) -> None:
+        self.shape = (msg.info.height, msg.info.width)
+        self.maps.append(np.asarray(msg.data, dtype=np.int8).reshape(self.shape))
+
+    def send(self, flat) -> None:
+        msg = self.Array()
+        msg.data = [float(v) for v in flat]
+        self.pub.publish(msg)
+
+    def until(self, proc: subprocess.Popen, ok, *, send=None, timeout: float = 30.0) -> np.ndarray:
+        """Spin (sending ``send`` every 0.1 s) until a map satisfies ``ok``; return it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()[0]
+            if send is not None:
+                self.send(send)
+            self.maps.clear()
+            end = time.monotonic() + 0.1
+            while time.monotonic() < end:
+                rclpy.spin_once(self.node, timeout_sec=0.02)
+            for m in self.maps:
+                if ok(m):
+                    return m
+        raise AssertionError(f"no map satisfied the test within {timeout} s")
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    proc.send_signal(2)
+    try:
+        out, _ = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out
+
+
+def test_the_exported_node_publishes_torchprox_costs_live_and_survives_bad_input(export, ros_env):
+    params = yaml.safe_load((export / "thesis-initial_nav2.yaml").read_text())["torchprox_social_map"]
+    map_topic = params["ros__parameters"]["map_topic"]
+    proc = _start(export, ros_env, "-p", "people_timeout_s:=1.0")
+    rclpy.init()
+    probe = _Probe(map_topic)
+    try:
+        want = _expected(PEOPLE)
+        got = probe.until(proc, lambda m: m.max() > 0, send=np.ravel(PEOPLE))
+        assert got.shape == want.shape == load_scenario("learning").grid().shape
+        assert np.abs(got.astype(np.float64) - want).max() <= 1  # every cell, within 1 OccupancyGrid unit
+        assert got.max() <= 98  # never Nav2's inscribed 99
+        # a person who moves moves the costs
+        moved = [[p[0] + (1.5 if i == 0 else 0.0), *p[1:]] for i, p in enumerate(PEOPLE)]
+        want_moved = _expected(moved)
+        got = probe.until(proc, lambda m: np.abs(m.astype(np.float64) - want_moved).max() <= 1,
+                          send=np.ravel(moved))
+        assert np.abs(got.astype(np.float64) - want).max() > 10
+        # bad input is logged and ignored: the node keeps the last good people and keeps publishing
+        for bad in ([1.0] * 8, [float("nan")] + [0.0] * 6):
+            probe.send(bad)
+            probe.until(proc, lambda m: np.abs(m.astype(np.float64) - want_moved).max() <= 1)
+        # people whose topic falls silent are dropped after people_timeout_s
+        probe.until(proc, lambda m: m.max() == 0, timeout=10.0)
+        # an empty list is no one in view
+        probe.until(proc, lambda m: m.max() == 0, send=[])
+    finally:
+        probe.node.destroy_node()
+        rclpy.shutdown()
+        log = _stop(proc)
+    assert "not N x 7" in log and "not a finite number" in log and "dropped" in log, log
+
+
+def test_a_node_without_its_model_logs_why_and_keeps_running(export, ros_env):
+    proc = _start(export, ros_env, "-p", "model_path:=missing.onnx")
+    try:
+        time.sleep(3.0)
+        assert proc.poll() is None
+    finally:
+        log = _stop(proc)
+    assert "cannot load the model 'missing.onnx'" in log, log
