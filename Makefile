@@ -78,6 +78,7 @@ bench: $(STAMP) bench-deps
 	$(BIN)/python experiments/bench_reward.py
 	$(BIN)/python experiments/bench_steps.py --cache-dir tests/data
 	$(BIN)/python experiments/bench_crowd.py --trrt
+	$(BIN)/python experiments/bench_ros_node.py
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache .mypy_cache .ruff_cache

@@ -33,7 +33,8 @@ names of STEM ``model``):
     head_topic, head_xy: else (and until TF has it) the latest geometry_msgs/PointStamped on
         ``head_topic``, or ``head_xy`` (m, map frame) until one arrives.
     amplitude: the model's cost that maps to costmap_2d's 252.
-    publish_rate_hz: how often to publish (Hz).
+    publish_rate_hz: how often to publish at least (Hz); each people message also publishes a
+        map at once, so a map follows the people by the model's computation, not by a tick.
 
 A model or map that cannot be loaded is logged; the node stays up and tries again each cycle.
 
@@ -174,7 +175,8 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
             self.create_subscription(Float32MultiArray, p["people_topic"], self.on_people, 10)
             self.create_subscription(PointStamped, p["head_topic"], self.on_head, 10)
             self.pub = self.create_publisher(OccupancyGrid, p["map_topic"], 1)
-            self.create_timer(1.0 / p["publish_rate_hz"], self.publish)
+            self.published_at = -math.inf
+            self.create_timer(1.0 / p["publish_rate_hz"], self.tick)
             self.load()
 
         def load(self) -> bool:
@@ -196,6 +198,7 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 self.get_logger().error(f"{exc}; ignored, the last good people are kept")
                 return
             self.people_at = time.monotonic()
+            self.publish()  # at once: a map out per people message, not at the next tick
 
         def on_head(self, msg) -> None:
             xy = np.array([msg.point.x, msg.point.y], dtype=np.float32)
@@ -215,7 +218,12 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 return np.array([t.transform.translation.x, t.transform.translation.y], dtype=np.float32)
             return self.head
 
+        def tick(self) -> None:  # the timer: keep-alive, stale people, a moving head
+            if time.monotonic() - self.published_at >= 0.9 / self.params["publish_rate_hz"]:
+                self.publish()
+
         def publish(self) -> None:
+            self.published_at = time.monotonic()
             if self.map is None and not self.load():
                 return
             assert self.map is not None
