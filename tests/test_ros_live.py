@@ -62,11 +62,11 @@ def _start(export: Path, env: dict[str, str], *params: str) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, text=True)
 
 
-def _expected(people) -> np.ndarray:
+def _expected(people, preset: str = "thesis-initial") -> np.ndarray:
     """What the node should publish: torchprox's costmap of the people, as OccupancyGrid values."""
     scenario = load_scenario("learning")
     with torch.no_grad():
-        cost = social_cost_map(tp.SocialModel.from_preset("thesis-initial"), torch.tensor(people, dtype=torch.float32),
+        cost = social_cost_map(tp.SocialModel.from_preset(preset), torch.tensor(people, dtype=torch.float32),
                                torch.tensor(HEAD), scenario.grid())
     costmap = np.minimum(to_ros_costmap(cost, max_cost=1.0).numpy(), MAX_SOCIAL_COST).astype(np.float64)
     return np.rint(costmap * 100 / 254)
@@ -163,3 +163,38 @@ def test_a_node_without_its_model_logs_why_and_keeps_running(export, ros_env):
     finally:
         log = _stop(proc)
     assert "cannot load the model 'missing.onnx'" in log, log
+
+
+def test_a_new_model_set_as_a_parameter_is_used_live_and_a_bad_one_keeps_the_old(export, ros_env):
+    """``ros2 param set ... model_path`` swaps the model without a restart (what a robot does after
+    learning); a path that cannot be loaded is logged and the model in use stays."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    assert main(["export", "thesis-truth", "--format", "onnx", "--out", str(export), "--overwrite"]) == 0
+    initial, truth = _expected(PEOPLE), _expected(PEOPLE, "thesis-truth")
+    assert np.abs(initial - truth).max() > 5  # the two models' maps differ enough to tell apart
+    proc = _start(export, ros_env)
+    rclpy.init()
+    probe = _Probe("/torchprox/social_map")
+    client = AsyncParameterClient(probe.node, "torchprox_social_map")
+    close = lambda want: lambda m: np.abs(m.astype(np.float64) - want).max() <= 1  # noqa: E731
+
+    def set_model(path: str) -> None:
+        assert client.wait_for_services(timeout_sec=20.0), "the node's parameter services never came up"
+        future = client.set_parameters([Parameter("model_path", value=path)])
+        rclpy.spin_until_future_complete(probe.node, future, timeout_sec=20.0)
+        assert future.done() and all(r.successful for r in future.result().results)
+
+    try:
+        probe.until(proc, close(initial), send=np.ravel(PEOPLE))
+        set_model("thesis-truth.onnx")
+        probe.until(proc, close(truth), send=np.ravel(PEOPLE))
+        set_model("missing.onnx")
+        time.sleep(1.0)
+        probe.until(proc, close(truth), send=np.ravel(PEOPLE))  # still the truth model's map
+    finally:
+        probe.node.destroy_node()
+        rclpy.shutdown()
+        log = _stop(proc)
+    assert "model thesis-truth.onnx on a" in log and "cannot load the model 'missing.onnx'" in log, log

@@ -177,7 +177,20 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
             self.pub = self.create_publisher(OccupancyGrid, p["map_topic"], 1)
             self.published_at = -math.inf
             self.create_timer(1.0 / p["publish_rate_hz"], self.tick)
+            self.add_post_set_parameters_callback(self.on_parameters)
             self.load()
+
+        def on_parameters(self, changed) -> None:
+            """A new model or map without a restart: ``ros2 param set /torchprox_social_map
+            model_path new.onnx`` (or map_yaml, amplitude) loads it for the next map; if it cannot
+            be loaded, the error is logged and the model in use stays."""
+            live = ("model_path", "map_yaml", "amplitude", "people_timeout_s")
+            names = {q.name for q in changed if q.name in live}
+            for q in changed:
+                if q.name in names:
+                    self.params[q.name] = q.value
+            if names & {"model_path", "map_yaml", "amplitude"}:
+                self.load()  # on failure self.map is left as it was
 
         def load(self) -> bool:
             """Load the model and the map; on failure log why and try again at the next tick."""
