@@ -178,7 +178,9 @@ def test_a_new_model_set_as_a_parameter_is_used_live_and_a_bad_one_keeps_the_old
     rclpy.init()
     probe = _Probe("/torchprox/social_map")
     client = AsyncParameterClient(probe.node, "torchprox_social_map")
-    close = lambda want: lambda m: np.abs(m.astype(np.float64) - want).max() <= 1  # noqa: E731
+
+    def close(want):
+        return lambda m: np.abs(m.astype(np.float64) - want).max() <= 1
 
     def set_model(path: str) -> None:
         assert client.wait_for_services(timeout_sec=20.0), "the node's parameter services never came up"

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -151,7 +152,7 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
     class SocialMapNode(Node):
         def __init__(self) -> None:
             super().__init__("torchprox_social_map")
-            p = {k: self.declare_parameter(k, v).value for k, v in (
+            p: dict[str, Any] = {k: self.declare_parameter(k, v).value for k, v in (
                 ("model_path", "model.onnx"), ("map_yaml", "model_map.yaml"), ("people_topic", "people_array"),
                 ("map_topic", "/torchprox/social_map"), ("head_topic", "head_point"), ("head_xy", [0.0, 0.0]),
                 ("use_tf", True), ("head_frame", "Head"), ("map_frame", "map"), ("amplitude", 1.0),
