@@ -24,7 +24,14 @@ from torchprox.feedback.log import ANSWERS, Interaction, InteractionLog
 from torchprox.feedback.tuning import FeedbackReward, fis_gap, set_relationship_means, state_of
 from torchprox.metrics import normalised_distance
 from torchprox.metrics import reward as eq_4_4
-from torchprox.planning.tasks import FRONT_CONE, approach_stops, plan_scenario, plan_scenario_legs, score_plan
+from torchprox.planning.tasks import (
+    FRONT_CONE,
+    approach_stops,
+    plan_scenario,
+    plan_scenario_legs,
+    score_plan,
+    score_reward_terms,
+)
 from torchprox.robot import RobotModel
 from torchprox.scenarios import BUILTIN_SCENARIOS, builtin_scenario
 from torchprox.social import PRIVATE_THRESHOLD, SocialModel
@@ -340,6 +347,18 @@ def test_with_spread_scale_one_changes_nothing():
             assert torch.equal(getattr(a, name), getattr(b, name)), name
 
 
+def test_a_spread_scale_that_shares_parameters_gives_the_copys_terms_and_leaves_the_model_alone():
+    model = truth_model()
+    people, _ = _varied_people_heads()
+    robot = torch.tensor([2.0, 2.0], dtype=torch.float64)
+    scale = torch.linspace(0.8, 1.2, 5, dtype=torch.float64)
+    copied, shared = model.with_spread_scale(scale), model.with_spread_scale(scale, share_parameters=True)
+    a, b = copied.person_terms(people, robot), shared.person_terms(people, robot)
+    for name in a._fields:
+        assert torch.equal(getattr(a, name), getattr(b, name)), name
+    assert model.spread_scale is None and shared.fis is model.fis and copied.fis is not model.fis
+
+
 def test_with_spread_scale_scales_the_spreads_and_the_boundaries():
     model = truth_model()
     people, heads = _varied_people_heads()
@@ -449,6 +468,67 @@ def test_score_plan_with_a_scaled_truth_is_plan_scenario_with_it(learning, plan_
     assert rescored.length_m == outcome.length_m  # the plan is kept, its score is not
     with pytest.raises(InvalidInputError):
         score_plan(outcome, legs, learning, "thesis-truth")
+
+
+def test_score_reward_terms_are_score_plans_to_the_last_bit(learning, plan_true):
+    """The noisy step's fast route (one model call for the legs, L_opt by the windowed search, a
+    scaled truth that shares its parameters) gives score_plan's ID, UD and dL exactly, and
+    score_plan's L_opt is the whole-map route's."""
+    from torchprox.planning.tasks import true_optimal_length
+
+    outcome, legs = plan_true
+    robot = RobotModel(dtype=torch.float64)
+    rng = np.random.default_rng(3)
+    for k in range(6):
+        scales = torch.tensor(rng.uniform(0.75, 1.25, 5) if k else np.ones(5), dtype=torch.float64)
+        copied, shared = (truth_model().with_spread_scale(scales, share_parameters=s) for s in (False, True))
+        full = score_plan(outcome, legs, learning, copied)
+        assert score_reward_terms(outcome, legs, learning, shared) == (
+            full.interaction_degree, full.unacceptable_degree, full.dl)
+        assert full.true_optimal_length_m == true_optimal_length(learning, copied, robot=robot, search="full")
+
+
+#: SimulatedFeedback rewards under the default noise, people seeds 0 and 1, at these states
+#: (each visited twice), as float.hex, recorded with the whole-map route (every leg's map made
+#: in full, plan_grid, evaluate_path, a deep copy of the truth per trial) before the noisy step
+#: was made fast: the fast route must give them to the last bit.
+NOISY_REWARD_STATES = [0, 50, 157, 292, 472, 1330, 0, 50, 157, 292, 472, 1330]
+NOISY_REWARDS_HEX = {
+    0: [
+        "0x1.07a2511ba2850p+4",
+        "0x1.7e0c8096cfa51p+2",
+        "0x1.30229ee1c925ep+3",
+        "0x1.7d8a9f5b406c5p+5",
+        "0x1.4ed146ef574f6p+1",
+        "0x1.129ee1cf1897ep+2",
+        "0x1.7f1ec6f34f80dp+3",
+        "0x1.f7a18a7a29f59p+3",
+        "0x1.f98566a356430p+2",
+        "0x1.cdaa22aa3ac77p+3",
+        "0x1.6ad279d4dea42p+1",
+        "0x1.5c74c303ea96dp+3",
+    ],
+    1: [
+        "0x1.407388759f789p+6",
+        "0x1.2c3c1e32cc44fp+2",
+        "0x1.1cd5547f441bap+4",
+        "0x1.c87abfd287f34p+2",
+        "0x1.3aa385d5cea64p+1",
+        "0x1.039c29cbf0486p+2",
+        "0x1.40e331be1abd9p+2",
+        "0x1.8196a64f6ce31p+1",
+        "0x1.0f0303a66e520p+3",
+        "0x1.d8e87b0fe0e32p+1",
+        "0x1.0ff5511475019p+1",
+        "0x1.e7fea61c2b2c0p+2",
+    ],
+}
+
+
+def test_noisy_rewards_are_bit_identical_to_the_whole_map_route(learning):
+    for seed, want in NOISY_REWARDS_HEX.items():
+        source = fb.SimulatedFeedback(learning, fb.SimulatedPeople(seed=seed))
+        assert [float(source.reward(s)).hex() for s in NOISY_REWARD_STATES] == want, seed
 
 
 def test_approach_stops_are_the_plans_waypoints(learning, plan_true_scaled_truth):

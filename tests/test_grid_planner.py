@@ -255,3 +255,78 @@ def test_bad_inputs(kwargs, match):
     args.update(kwargs)
     with pytest.raises(InvalidInputError, match=match):
         plan_grid(args.pop("cost"), args.pop("grid"), args.pop("start"), args.pop("goal"), **args)
+
+
+def _window_problem(seed: int):
+    """Maps that stress the windowed search: free space (every cell ties with its mirror image),
+    costs quantised to a few levels (more ties), blobs, a wall whose gap lies far off the
+    straight line (the first window misses it: a second pass), a sealed wall (no path)."""
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(8, 40)), int(rng.integers(8, 48)))
+    grid = Grid((float(rng.uniform(-2, 2)), float(rng.uniform(-2, 2))), shape, float(rng.choice([0.05, 0.1, 0.25])))
+    kind = seed % 5
+    h, w = shape
+    cost = np.zeros(shape)
+    if kind == 1:
+        cost = rng.integers(0, 3, shape) * 0.25
+    elif kind == 2:
+        rr, cc = np.mgrid[0:h, 0:w]
+        for _ in range(3):
+            r0, c0 = rng.uniform(0, h), rng.uniform(0, w)
+            cost += np.exp(-((rr - r0) ** 2 + (cc - c0) ** 2) / rng.uniform(4, 40))
+    elif kind in (3, 4):
+        col = w // 2
+        cost[:, col] = np.inf
+        if kind == 3:
+            gap = int(rng.choice([0, h - 2]))  # near the top or the bottom edge
+            cost[gap:gap + 2, col] = 0.0
+    cost[rng.random(shape) < 0.05] = np.inf
+    x0, y0 = grid.origin
+    res = grid.resolution
+    left, right = (0, max(1, w // 2 - 1)), (min(w - 1, w // 2 + 1), w)
+    pts = []
+    for lo, hi in (left, right):
+        r, c = int(rng.integers(0, h)), int(rng.integers(lo, hi))
+        on_centre = rng.random() < 0.3
+        u, v = (0.5, 0.5) if on_centre else rng.uniform(0.02, 0.98, 2)
+        pts.append(np.array([x0 + (c + u) * res, y0 + (r + v) * res]))
+    return grid, cost, pts[0], pts[1]
+
+
+@pytest.mark.parametrize("connectivity", [4, 8, 16])
+@pytest.mark.parametrize("seed", range(20))
+def test_windowed_search_returns_plan_grids_path_exactly(seed, connectivity):
+    """plan_grid_window finds plan_grid's path node for node (ties broken the same way), from
+    the map's values in the boxes it asks for, whatever the map: free, tied, blobs, a far gap,
+    no path."""
+    from torchprox.planning.grid_planner import plan_grid_window
+
+    grid, cost, s, g = _window_problem(seed)
+    w = float(np.random.default_rng(seed).choice([0.0, 4.0]))
+    asked = []
+
+    def box(r0, r1, c0, c1):
+        asked.append((r1 - r0) * (c1 - c0))
+        return cost[r0:r1, c0:c1].copy()
+
+    ref = plan_grid(cost, grid, s, g, cost_weight=w, connectivity=connectivity)
+    path, ok = plan_grid_window(box, grid, s, g, cost_weight=w, connectivity=connectivity)
+    assert ok == ref.success
+    assert np.array_equal(path, ref.path)  # bit for bit, so the length and objective are too
+    assert len(asked) <= 3
+
+
+def test_windowed_search_reads_a_small_part_of_a_large_map():
+    from torchprox.planning.grid_planner import plan_grid_window
+
+    grid = Grid((0.0, 0.0), (160, 200), 0.05)
+    cost = np.zeros(grid.shape)
+    asked = []
+
+    def box(r0, r1, c0, c1):
+        asked.append((r1 - r0) * (c1 - c0))
+        return cost[r0:r1, c0:c1]
+
+    path, ok = plan_grid_window(box, grid, (2.0, 2.0), (4.0, 2.5))
+    assert ok and np.array_equal(path, plan_grid(cost, grid, (2.0, 2.0), (4.0, 2.5)).path)
+    assert len(asked) == 1 and asked[0] < grid.shape[0] * grid.shape[1] / 8  # one box, an eighth of the map

@@ -55,6 +55,7 @@ __all__ = [
     "interaction_degree",
     "min_centre_distance",
     "normalised_distance",
+    "path_degrees",
     "path_length_difference",
     "reward",
     "social_map_error",
@@ -504,6 +505,54 @@ def _centres_of(positions) -> np.ndarray:
     return c[:, :2]
 
 
+def _degrees(p: np.ndarray, t: PersonTerms, h: float, r_p: np.ndarray, r_q: np.ndarray):
+    """``(r_min (N,), ID_i (N,), r (Q, N), ds (Q,), UD_i (N,))`` of the path ``p`` against the
+    people's terms ``t`` (numpy fields): eqs. 4.2-4.3 as :func:`evaluate_path` measures them."""
+    r_min = np.sqrt(_min_r2_on_segments(p, t))
+    ids = np.clip((r_q - r_min) / (r_q - r_p), 0.0, 1.0)
+    mids, ds = midpoint_samples(p, h)
+    r = np.sqrt(_r2(*_frame(mids, t), t))  # (Q, N)
+    uds = (np.maximum(0.0, r_p - r) * ds[:, None]).sum(0)
+    return r_min, ids, r, ds, uds
+
+
+def path_degrees(paths, people, robot_starts, true_model: SocialModel) -> tuple[np.ndarray, list[float]]:
+    """The interaction and unacceptable degrees of several paths, as :func:`evaluate_path` gives
+    them with its defaults (the same values to the last bit), the true model's terms seen from
+    every path's start made in one call: what the RL reward (eq. 4.4) needs, without the other
+    measures.
+
+    Args:
+        paths: L polylines (P_l, 2) in metres.
+        people: (N, 7) people.
+        robot_starts: (L, 2) robot position (m) when each path's map was made (decision 14).
+        true_model: the people's hidden :class:`~torchprox.social.SocialModel`.
+
+    Returns:
+        ``(ids (L, N), uds)``: each path's per-person interaction degrees
+        (``PathMetrics.interaction_degrees``) and its unacceptable degree
+        (``PathMetrics.unacceptable_degree``).
+    """
+    ppl = _people(people)
+    model = _model(true_model)
+    starts = np.asarray(robot_starts, dtype=np.float64).reshape(-1, 2)
+    ps = [as_path("path", q) for q in paths]
+    if len(ps) != len(starts):
+        raise InvalidInputError(f"paths and robot_starts must have one entry per path, got {len(ps)} and "
+                                f"{len(starts)}")
+    n = len(ppl)
+    r_p, r_q = _radii(n, PRIVATE_THRESHOLD, INTERACTION_THRESHOLD)
+    with torch.no_grad():
+        terms = model.person_terms(ppl.expand(len(ps), n, 7), torch.as_tensor(starts, dtype=torch.float64))
+    fields = [v.detach().cpu().double().numpy() for v in terms]
+    ids, uds = np.zeros((len(ps), n)), []
+    for k, p in enumerate(ps):
+        t = PersonTerms(*(f[k] for f in fields))
+        _, ids[k], _, _, ud = _degrees(p, t, DEFAULT_STEP, r_p, r_q)
+        uds.append(float(ud.sum()))
+    return ids, uds
+
+
 def evaluate_path(
     path,
     people,
@@ -543,11 +592,7 @@ def evaluate_path(
                                                                                  allow_zero=True)
     r_p, r_q = _radii(n, private_threshold, interaction_threshold)
     t = _terms(ppl, start, model)
-    r_min = np.sqrt(_min_r2_on_segments(p, t))
-    ids = np.clip((r_q - r_min) / (r_q - r_p), 0.0, 1.0)
-    mids, ds = midpoint_samples(p, h)
-    r = np.sqrt(_r2(*_frame(mids, t), t))  # (Q, N)
-    uds = (np.maximum(0.0, r_p - r) * ds[:, None]).sum(0)
+    r_min, ids, r, ds, uds = _degrees(p, t, h, r_p, r_q)
     intrusion = ((r < r_p) * ds[:, None]).sum(0)
     centres = ppl[:, :2].numpy()
     d_min = _segment_distances(p, centres)

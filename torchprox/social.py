@@ -456,7 +456,7 @@ class SocialModel(nn.Module):
         self.spread_scale: torch.Tensor | None = None
         self.to(dtype=target_dtype, device=target_device)
 
-    def with_spread_scale(self, scale) -> SocialModel:
+    def with_spread_scale(self, scale, *, share_parameters: bool = False) -> SocialModel:
         """A copy of this model whose every spread of person i (``sigma_s``, ``sigma_f`` in front
         and ``sigma_f0`` behind) is multiplied by ``scale[i]``: both boundaries ``B_p`` and ``B_i``
         (fixed normalised distances, :func:`private_boundary`) move by the same factor.
@@ -467,10 +467,14 @@ class SocialModel(nn.Module):
         Args:
             scale: (N,) positive factors, one per person of the ``people`` tensors the copy will
                 be called with (dimensionless); a scalar scales everyone.
+            share_parameters: the new model shares this one's parameters and FIS instead of
+                copying them (a shallow copy: about a hundred times cheaper, the same values;
+                a later change to either model's parameters shows in both). What a noisy trial
+                of a fixed hidden model needs.
 
         Returns:
-            A new :class:`SocialModel` (the parameters copied); it is a simulation device, not a
-            model to ship: :func:`~torchprox.export.export_model` refuses it.
+            A new :class:`SocialModel` (the parameters copied unless shared); it is a simulation
+            device, not a model to ship: :func:`~torchprox.export.export_model` refuses it.
 
         Raises:
             InvalidInputError: a factor that is not a finite positive real, or a scale of more
@@ -482,7 +486,11 @@ class SocialModel(nn.Module):
         check_finite("scale", s)
         if bool((s <= 0).any()):
             raise InvalidInputError(f"scale must be positive, got {s.tolist()}")
-        out = copy.deepcopy(self)
+        if share_parameters:  # copy.copy would ask the parametrized class for a state it refuses to give
+            out = object.__new__(type(self))
+            out.__dict__.update(self.__dict__)  # the same parameter, buffer and module dicts
+        else:
+            out = copy.deepcopy(self)
         out.spread_scale = s.detach().clone()
         return out
 

@@ -169,7 +169,7 @@ class SimulatedFeedback:
         return lethal_cells(self.scenario, self.robot)
 
     def reward(self, state: int) -> float:
-        from ..planning.tasks import approach_stops, score_plan
+        from ..planning.tasks import approach_stops, score_reward_terms
         from .tuning import check_state, means_of, set_relationship_means
 
         s = check_state(state)
@@ -185,10 +185,11 @@ class SimulatedFeedback:
             outcome, legs = self._reward.plan(s)
             scales = self.people.trial_scales(people.shape[0])
             r = 0.0
-            if outcome.success:
-                day = score_plan(outcome, legs, self.scenario, self._reward.truth.with_spread_scale(scales),
-                                 robot=self.robot, cost_weight=self._reward.cost_weight)
-                r = float(eq_4_4(day.interaction_degree, day.unacceptable_degree, day.dl, **self._reward.weights))
+            if outcome.success:  # the plan scored against the day's boundaries (score_plan's ID, UD, dL)
+                day = self._reward.truth.with_spread_scale(scales, share_parameters=True)
+                id_, ud, dl = score_reward_terms(outcome, legs, self.scenario, day, robot=self.robot,
+                                                 cost_weight=self._reward.cost_weight)
+                r = float(eq_4_4(id_, ud, dl, **self._reward.weights))
         rows = []
         if stops:
             idx = [p for p, _, _, _ in stops]

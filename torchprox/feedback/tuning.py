@@ -510,7 +510,7 @@ class FeedbackReward:
     def plan(self, state):
         """``(PlanOutcome, scored legs)`` of :func:`~torchprox.planning.tasks.plan_scenario_legs`
         for a grid state, memoised in memory (also memoising the state's record): what a noisy
-        trial rescores (:func:`~torchprox.planning.tasks.score_plan`) without planning again."""
+        trial rescores (:func:`~torchprox.planning.tasks.score_reward_terms`) without planning again."""
         from ..planning.tasks import plan_scenario_legs
 
         s = check_state(state)

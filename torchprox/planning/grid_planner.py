@@ -302,6 +302,167 @@ def _shortest(c: np.ndarray, grid: Grid, w: float, moves, src: int) -> tuple[np.
     return dijkstra(graph, directed=True, indices=src, return_predecessors=True, limit=np.finfo(np.float64).max)
 
 
+def _window_weights(c_w: np.ndarray, grid: Grid, box: tuple[int, int, int, int], w: float, moves) -> np.ndarray:
+    """(h*w, K) :func:`_weight_table` of the sub-grid ``box = (r0, r1, c0, c1)`` (rows r0..r1-1,
+    columns c0..c1-1 of ``grid``), ``c_w`` being the merged map's values there: every weight is
+    the full table's own (the full grid's move geometry, sliced, and the same arithmetic), for the
+    moves whose source and target both lie in the box."""
+    r0, r1, c0, c1 = box
+    h, wd = r1 - r0, c1 - c0
+    lethal = np.isinf(c_w)
+    table = np.full((h, wd, len(moves)), np.inf)
+    for j, (dr, dc) in enumerate(moves):
+        rs, cs, seg_len, pieces, samples = _move_geometry(grid, dr, dc)
+        ra, rb = max(r0, r0 - dr, rs.start), min(r1, r1 - dr, rs.stop)
+        ca, cb = max(c0, c0 - dc, cs.start), min(c1, c1 - dc, cs.stop)
+        if seg_len is None or ra >= rb or ca >= cb:
+            continue
+        sub_r, sub_c = slice(ra - rs.start, rb - rs.start), slice(ca - cs.start, cb - cs.start)
+        seg, pcs = seg_len[sub_r, sub_c], pieces[sub_r, sub_c]
+        integral = np.zeros_like(seg)
+        for n, cells in _sample_arrays(grid, dr, dc):
+            acc = np.zeros_like(seg)
+            for rows, cols in cells:
+                acc += c_w[_sub(rows, sub_r, r0)][:, _sub(cols, sub_c, c0)]
+            integral = acc if len(samples) == 1 else np.where(pcs == n, acc, integral)
+        integral *= seg / pcs
+        ok = np.isfinite(integral)
+        touched = [(0, 0), (dr, dc)]
+        if abs(dr) == 1 and abs(dc) == 1:
+            touched += [(dr, 0), (0, dc)]
+        elif abs(dc) == 2:
+            touched += [(0, dc // 2), (dr, dc // 2)]
+        elif abs(dr) == 2:
+            touched += [(dr // 2, 0), (dr // 2, dc)]
+        for tr, tc in touched:
+            ok &= ~lethal[ra - r0 + tr:rb - r0 + tr, ca - c0 + tc:cb - c0 + tc]
+        weight = seg + w * integral if w > 0 else seg.copy()
+        weight[~ok] = np.inf
+        table[ra - r0:rb - r0, ca - c0:cb - c0, j] = weight
+    return table.reshape(h * wd, len(moves))
+
+
+@functools.lru_cache(maxsize=8 * 16)
+def _sample_arrays(grid: Grid, dr: int, dc: int) -> tuple[tuple[int, tuple[tuple[np.ndarray, np.ndarray], ...]], ...]:
+    """:func:`_move_geometry`'s sample cells, for :func:`_window_weights` to take sub-ranges of."""
+    def full(idx):
+        return idx if isinstance(idx, slice) else np.asarray(idx)
+
+    samples = _move_geometry(grid, dr, dc)[4]
+    return tuple((n, tuple((full(r), full(c)) for r, c in cells)) for n, cells in samples)
+
+
+def _sub(idx, part: slice, offset: int):
+    """The entries ``part`` of a sample's cell indices (a slice or an index array) less
+    ``offset``: a slice stays a slice (a view, not a gather)."""
+    if isinstance(idx, slice):
+        return slice(idx.start + part.start - offset, idx.start + part.stop - offset)
+    return idx[part] - offset
+
+
+def _ellipse_box(grid: Grid, a: np.ndarray, b: np.ndarray, major: float) -> tuple[int, int, int, int]:
+    """(r0, r1, c0, c1): the cells, with a cell's margin, whose centres may lie in the ellipse of
+    foci ``a``, ``b`` (m) and major axis ``major`` (m): every point ``p`` with
+    ``|p - a| + |p - b| <= major``. The whole grid for an infinite ``major``."""
+    h, wd = grid.shape
+    if not math.isfinite(major):
+        return 0, h, 0, wd
+    half_a = major / 2.0
+    focal = float(np.hypot(*(b - a))) / 2.0
+    half_b = math.sqrt(max(half_a * half_a - focal * focal, 0.0))
+    theta = math.atan2(float(b[1] - a[1]), float(b[0] - a[0]))
+    hx = math.hypot(half_a * math.cos(theta), half_b * math.sin(theta))
+    hy = math.hypot(half_a * math.sin(theta), half_b * math.cos(theta))
+    mx, my = (a + b) / 2.0
+    x0, y0 = grid.origin
+    res = grid.resolution
+    c0 = max(0, math.floor((mx - hx - x0) / res) - 1)
+    c1 = min(wd, math.floor((mx + hx - x0) / res) + 2)
+    r0 = max(0, math.floor((my - hy - y0) / res) - 1)
+    r1 = min(h, math.floor((my + hy - y0) / res) + 2)
+    return r0, r1, c0, c1
+
+
+#: First window of :func:`plan_grid_window`: the ellipse whose major axis is this many times the
+#: distance between the start's and the goal's cell centres (plus :data:`WINDOW_SLACK_M`).
+WINDOW_STRETCH = 1.3
+WINDOW_SLACK_M = 0.5
+
+
+def plan_grid_window(cost_box, grid: Grid, start, goal, *, cost_weight: float = DEFAULT_COST_WEIGHT,
+                     connectivity: int = 16) -> tuple[np.ndarray, bool]:
+    """:func:`plan_grid`'s path (the same cells, node for node) found without the whole map.
+
+    Every objective is at least the length of its path, so a path of objective ``D`` between the
+    start's and the goal's cell centres lies in the ellipse of those foci and major axis ``D``.
+    The search runs on the cells of such an ellipse's bounding box (``cost_box`` is asked for
+    their merged-map values only), first for a guessed ``D``; if the best path there costs more
+    than the guess, once more on the ellipse of that path's objective, which holds every better
+    path. Inside the box every weight is :func:`plan_grid`'s (the same geometry and arithmetic),
+    and scipy's Dijkstra settles nodes in the order of (distance, index), which a box preserves,
+    so the path is :func:`plan_grid`'s exactly, ties included (tests/test_grid_planner.py).
+
+    Args:
+        cost_box: ``(r0, r1, c0, c1) -> (r1 - r0, c1 - c0)`` float64 merged-map values of those
+            rows and columns (``inf`` lethal, no NaN).
+        grid, start, goal, cost_weight, connectivity: as :func:`plan_grid` (the points inside
+            the grid: checked by the caller).
+
+    Returns:
+        ``(path (P, 2) m, success)``: :func:`plan_grid`'s ``path`` and ``success``.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    w = _check_weight(cost_weight)
+    moves = grid_moves(connectivity)
+    s, g = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+    (s_row, s_col, _), (g_row, g_col, _) = cell_of(s, grid), cell_of(g, grid)
+    sr, sc, gr, gc = int(s_row), int(s_col), int(g_row), int(g_col)
+    if (sr, sc) == (gr, gc):
+        ends = cost_box(sr, sr + 1, sc, sc + 1)
+        return (np.empty((0, 2)), False) if math.isinf(ends[0, 0]) else (np.stack([s, g]), True)
+    xs, ys = _centres(grid)
+    a, b = np.array([xs[sc], ys[sr]]), np.array([xs[gc], ys[gr]])
+    guess = WINDOW_STRETCH * float(np.hypot(*(b - a))) + WINDOW_SLACK_M
+    while True:
+        r0, r1, c0, c1 = box = _ellipse_box(grid, a, b, guess)
+        c_w = cost_box(*box)
+        if math.isinf(c_w[sr - r0, sc - c0]) or math.isinf(c_w[gr - r0, gc - c0]):
+            return np.empty((0, 2)), False
+        h, wd = r1 - r0, c1 - c0
+        indices, indptr = _padded_structure.__wrapped__((h, wd), tuple(moves))
+        graph = csr_matrix((_window_weights(c_w, grid, box, w, moves).reshape(-1), indices, indptr),
+                           shape=(h * wd, h * wd))
+        src, dst = (sr - r0) * wd + (sc - c0), (gr - r0) * wd + (gc - c0)
+        limit = guess if math.isfinite(guess) else np.finfo(np.float64).max
+        dist, pred = dijkstra(graph, directed=True, indices=src, return_predecessors=True, limit=limit)
+        d = float(dist[dst])
+        if math.isfinite(d) and d <= guess:
+            break
+        if not math.isfinite(guess):
+            return np.empty((0, 2)), False  # the whole grid searched: no path at all
+        guess = d if math.isfinite(d) else math.inf  # holds every better path; inf: search everything
+    chain = [dst]
+    while chain[-1] != src:
+        chain.append(int(pred[chain[-1]]))
+    local = np.array(chain[::-1])
+    rows, cols = local // wd + r0, local % wd + c0
+    return _path_through(s, g, rows * grid.shape[1] + cols, grid), True
+
+
+def _path_through(s: np.ndarray, g: np.ndarray, nodes: np.ndarray, grid: Grid) -> np.ndarray:
+    """The exact start, the centres of ``nodes`` (row * W + col), the exact goal; a point equal
+    to the one before it (a start or goal exactly on a centre) dropped."""
+    _, wd = grid.shape
+    xs, ys = _centres(grid)
+    centres = np.stack([xs[nodes % wd], ys[nodes // wd]], -1)
+    path = np.concatenate([s[None], centres, g[None]])
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(path[1:] != path[:-1], axis=1)
+    return path[keep]
+
+
 def _point(name: str, value, grid: Grid) -> np.ndarray:
     p = as_point(name, value)
     _, _, inside = cell_of(p, grid)
@@ -364,11 +525,5 @@ def plan_grid(
         chain = [dst]
         while chain[-1] != src:
             chain.append(int(pred[chain[-1]]))
-        nodes = np.array(chain[::-1])
-        xs, ys = _centres(grid)
-        centres = np.stack([xs[nodes % wd], ys[nodes // wd]], -1)
-        path = np.concatenate([s[None], centres, g[None]])
-        keep = np.ones(len(path), dtype=bool)
-        keep[1:] = np.any(path[1:] != path[:-1], axis=1)  # start/goal exactly on a centre
-        path = path[keep]
+        path = _path_through(s, g, np.array(chain[::-1]), grid)
     return GridPlanResult(path, True, objective(path, c, grid, w), path_length(path), time.perf_counter() - t0)

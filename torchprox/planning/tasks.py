@@ -58,8 +58,8 @@ from ..errors import InvalidInputError
 from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
 from ..validate import check_choice, check_instance, check_int, check_number
-from .grid_planner import GridPlanResult, plan_grid
-from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles
+from .grid_planner import GridPlanResult, plan_grid, plan_grid_window
+from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles, path_length
 from .planners import PLANNERS, Planner
 from .static_map import StaticMap, static_map
 from .trrt import TRRTConfig, TRRTResult
@@ -85,6 +85,7 @@ __all__ = [
     "plan_scenario_legs",
     "planning_map",
     "score_plan",
+    "score_reward_terms",
     "true_optimal_length",
 ]
 
@@ -363,11 +364,14 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
     """Yield (leg start, leg goal, merged estimated map, person index or None, head floor point)
     along the task; the robot faces along each leg it has driven. The goal is None for a person
     with no free approach pose: the robot stays where it is for the next person. ``maps=False``
-    yields None for the map and reads the poses' costs without making one (the same poses)."""
+    yields, instead of the map, the people's terms seen from the head point
+    (:meth:`~torchprox.social.SocialModel.person_terms`) and reads the poses' costs from them
+    without making a map (the same poses)."""
     pos, yaw = scenario.start, scenario.yaw
     head = robot.start_head_position(scenario)
     if scenario.task == "cross":
-        yield pos, scenario.goal, _merged(model, scenario, head, inflated) if maps else None, None, head
+        seen = _merged(model, scenario, head, inflated) if maps else _terms_at(model, scenario, head)
+        yield pos, scenario.goal, seen, None, head
         return
     grid = scenario.grid()
     for i in order:
@@ -375,8 +379,7 @@ def _legs(model: SocialModel, scenario: Scenario, robot, inflated: np.ndarray, o
             merged = _merged(model, scenario, head, inflated)
             goal = _approach_pose(model, scenario, i, head, lambda pts, m=merged: cost_at(m, grid, pts), pos)
         else:
-            merged = None
-            terms = _terms_at(model, scenario, head)
+            merged = terms = _terms_at(model, scenario, head)
             goal = _approach_pose(model, scenario, i, head, _point_costs(model, scenario, terms, inflated), pos,
                                   terms)
         yield pos, goal, merged, i, head
@@ -583,7 +586,42 @@ def _score(scenario: Scenario, scored, truth: SocialModel, robot, inflated: np.n
 def _true_length(scenario: Scenario, truth: SocialModel, robot, inflated: np.ndarray, order: list[int],
                  cost_weight: float) -> float:
     """L_opt: the length of the grid-optimal plan of the task on the true map (true approach
-    poses); inf when the truth leaves a person no approach pose (or the start or goal off the grid)."""
+    poses); inf when the truth leaves a person no approach pose (or the start or goal off the grid).
+
+    Each leg is :func:`~torchprox.planning.grid_planner.plan_grid_window`: the same path as
+    :func:`plan_grid` on the leg's merged map, found from the map's values near the leg only
+    (computed from the people's terms at those cells' centres, :func:`_point_costs`' values), so
+    the same length to the last bit (:func:`_true_length_full`, the whole-map route, is kept to
+    test and time it against: ``true_optimal_length(..., search="full")``)."""
+    grid = scenario.grid()
+    xs, ys = grid.axes(truth.dtype, truth.device)
+    true_len = 0.0
+    for start, goal, terms, _, _ in _legs(truth, scenario, robot, inflated, order, maps=False):
+        if goal is None or not _inside(grid, start, goal):
+            return math.inf
+        path, ok = plan_grid_window(_box_costs(truth, terms, inflated, xs, ys), grid, start, goal,
+                                    cost_weight=cost_weight)
+        true_len += path_length(path) if ok else math.inf
+    return true_len
+
+
+def _box_costs(model: SocialModel, terms, inflated: np.ndarray, xs: torch.Tensor, ys: torch.Tensor):
+    """``(r0, r1, c0, c1) -> (r1 - r0, c1 - c0)`` float64 values of :func:`_merged`'s map in those
+    rows and columns, from the people's ``terms`` at the cells' centres (``inf`` lethal)."""
+    def box(r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        yy, xx = torch.meshgrid(ys[r0:r1], xs[c0:c1], indexing="ij")
+        with torch.no_grad():
+            social = model.cost_from_terms(terms, torch.stack([xx.reshape(-1), yy.reshape(-1)], -1))
+        values = social.double().cpu().numpy().reshape(r1 - r0, c1 - c0)
+        return np.where(inflated[r0:r1, c0:c1], np.inf, values)
+
+    return box
+
+
+def _true_length_full(scenario: Scenario, truth: SocialModel, robot, inflated: np.ndarray, order: list[int],
+                      cost_weight: float) -> float:
+    """:func:`_true_length` by the whole-map route: each leg's merged map made in full and
+    :func:`plan_grid` on it (the reference it is tested and timed against)."""
     grid = scenario.grid()
     true_len = 0.0
     for start, goal, merged, _, _ in _legs(truth, scenario, robot, inflated, order):
@@ -594,13 +632,18 @@ def _true_length(scenario: Scenario, truth: SocialModel, robot, inflated: np.nda
 
 
 def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *, robot: RobotModel | None = None,
-                        cost_weight: float = DEFAULT_COST_WEIGHT) -> float:
+                        cost_weight: float = DEFAULT_COST_WEIGHT, search: str = "window") -> float:
     """``L_opt`` of ``scenario``'s task (m): the grid-optimal plan on ``truth``'s map (default
     ``thesis-truth``) through the true approach poses, what ``dL`` is measured against (decision 9).
 
     It depends on the scenario, the truth, the robot and ``cost_weight`` only, not on the robot's
     model: a caller scoring many models against one truth computes it once and passes it to
     :func:`plan_scenario_legs` (``true_optimal_length_m``), as the learners' reward does.
+
+    ``search``: ``"window"`` (default) plans each leg with
+    :func:`~torchprox.planning.grid_planner.plan_grid_window` from the map near the leg;
+    ``"full"`` makes each leg's whole map and runs :func:`plan_grid` on it (several times slower,
+    the same value to the last bit: the reference experiments/bench_reward.py times it against).
 
     Returns:
         The length in metres; ``inf`` when the truth leaves a person no approach pose.
@@ -610,9 +653,11 @@ def true_optimal_length(scenario: Scenario, truth: SocialModel | None = None, *,
     check_instance("scenario", scenario, Scenario)
     truth = SocialModel.from_preset("thesis-truth", dtype=torch.float64) if truth is None else truth
     check_instance("truth", truth, SocialModel)
+    check_choice("search", search, ("window", "full"))
     robot = default_robot() if robot is None else robot
-    return _true_length(scenario, truth, robot, lethal_cells(scenario, robot), _visit_order(scenario, scenario.start),
-                        float(cost_weight))
+    length = _true_length if search == "window" else _true_length_full
+    return length(scenario, truth, robot, lethal_cells(scenario, robot), _visit_order(scenario, scenario.start),
+                  float(cost_weight))
 
 
 def _score_fields(score: dict[str, Any], success: bool, length: float) -> dict[str, Any]:
@@ -655,6 +700,42 @@ def score_plan(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialMo
     order = _visit_order(scenario, scenario.start)
     score = _score(scenario, scored, truth, robot, inflated, order, float(cost_weight))
     return dataclasses.replace(outcome, **_score_fields(score, outcome.success, outcome.length_m))
+
+
+def score_reward_terms(outcome: PlanOutcome, scored, scenario: Scenario, truth: SocialModel, *,
+                       robot: RobotModel | None = None, cost_weight: float = DEFAULT_COST_WEIGHT,
+                       ) -> tuple[float, float, float]:
+    """``(interaction_degree, unacceptable_degree, dl)`` of :func:`score_plan`'s outcome for the
+    same arguments, the same values to the last bit (tests/test_tasks.py), without its other
+    measures: what eq. 4.4's reward needs per noisy trial. The legs' terms come from one call
+    of the model (:func:`~torchprox.metrics.path_degrees`) and ``L_opt`` from
+    :func:`_true_length`'s windowed search.
+
+    Args:
+        outcome, scored: :func:`plan_scenario_legs`' outcome and scored legs.
+        scenario: the scenario planned.
+        truth: the people's model to score against.
+        robot, cost_weight: those the plan was made with (defaults as :func:`score_plan`).
+
+    Returns:
+        ``(ID, UD, dL)``; UD is ``inf`` for a failed plan, as in :class:`PlanOutcome`.
+    """
+    from ..metrics import path_degrees
+    from ..robot import default_robot
+
+    check_instance("truth", truth, SocialModel)
+    check_instance("scenario", scenario, Scenario)
+    robot = default_robot() if robot is None else robot
+    ids = np.zeros(len(scenario.people))
+    ud = 0.0
+    if scored:
+        per_leg, uds = path_degrees([p for p, _ in scored], scenario.people, np.stack([h for _, h in scored]), truth)
+        for leg_ids, leg_ud in zip(per_leg, uds, strict=True):
+            ids = np.maximum(ids, leg_ids)
+            ud += leg_ud
+    true_len = _true_length(scenario, truth, robot, lethal_cells(scenario, robot),
+                            _visit_order(scenario, scenario.start), float(cost_weight))
+    return float(ids.sum()), ud if outcome.success else math.inf, outcome.length_m - true_len
 
 
 def _plan_leg(planner: Planner, merged: np.ndarray, static: StaticMap, start, goal, config: TRRTConfig,
