@@ -51,6 +51,7 @@ __all__ = [
     "PathMetrics",
     "body_clearance",
     "evaluate_path",
+    "evaluate_paths",
     "heading_change",
     "interaction_degree",
     "min_centre_distance",
@@ -533,21 +534,10 @@ def path_degrees(paths, people, robot_starts, true_model: SocialModel) -> tuple[
         (``PathMetrics.interaction_degrees``) and its unacceptable degree
         (``PathMetrics.unacceptable_degree``).
     """
-    ppl = _people(people)
-    model = _model(true_model)
-    starts = np.asarray(robot_starts, dtype=np.float64).reshape(-1, 2)
-    ps = [as_path("path", q) for q in paths]
-    if len(ps) != len(starts):
-        raise InvalidInputError(f"paths and robot_starts must have one entry per path, got {len(ps)} and "
-                                f"{len(starts)}")
-    n = len(ppl)
-    r_p, r_q = _radii(n, PRIVATE_THRESHOLD, INTERACTION_THRESHOLD)
-    with torch.no_grad():
-        terms = model.person_terms(ppl.expand(len(ps), n, 7), torch.as_tensor(starts, dtype=torch.float64))
-    fields = [v.detach().cpu().double().numpy() for v in terms]
-    ids, uds = np.zeros((len(ps), n)), []
-    for k, p in enumerate(ps):
-        t = PersonTerms(*(f[k] for f in fields))
+    ppl, ps, terms = _leg_terms(paths, people, robot_starts, true_model)
+    r_p, r_q = _radii(len(ppl), PRIVATE_THRESHOLD, INTERACTION_THRESHOLD)
+    ids, uds = np.zeros((len(ps), len(ppl))), []
+    for k, (p, t) in enumerate(zip(ps, terms, strict=True)):
         _, ids[k], _, _, ud = _degrees(p, t, DEFAULT_STEP, r_p, r_q)
         uds.append(float(ud.sum()))
     return ids, uds
@@ -591,7 +581,51 @@ def evaluate_path(
     rho = _positive("person_radius", person_radius, allow_zero=True) + _positive("robot_radius", robot_radius,
                                                                                  allow_zero=True)
     r_p, r_q = _radii(n, private_threshold, interaction_threshold)
-    t = _terms(ppl, start, model)
+    return _metrics(p, ppl, _terms(ppl, start, model), h, rho, r_p, r_q, footprint, robot_radius)
+
+
+def evaluate_paths(paths, people, robot_starts, true_model: SocialModel, *, footprint=None) -> list[PathMetrics]:
+    """:func:`evaluate_path` of several paths with its defaults, the true model's terms seen from
+    every path's start made in one call of the model: the same values to the last bit, about
+    half the time for a task's five legs.
+
+    Args:
+        paths: L polylines (P_l, 2) in metres.
+        people: (N, 7) people.
+        robot_starts: (L, 2) robot position (m) when each path's map was made (decision 14).
+        true_model: the people's hidden :class:`~torchprox.social.SocialModel`.
+        footprint: as :func:`evaluate_path`.
+
+    Returns:
+        One :class:`PathMetrics` per path.
+    """
+    ppl, ps, terms = _leg_terms(paths, people, robot_starts, true_model)
+    r_p, r_q = _radii(len(ppl), PRIVATE_THRESHOLD, INTERACTION_THRESHOLD)
+    return [_metrics(p, ppl, t, DEFAULT_STEP, PERSON_RADIUS + ROBOT_RADIUS, r_p, r_q, footprint, ROBOT_RADIUS)
+            for p, t in zip(ps, terms, strict=True)]
+
+
+def _leg_terms(paths, people, robot_starts, true_model) -> tuple[torch.Tensor, list[np.ndarray], list[PersonTerms]]:
+    """The checked people, the checked paths, and the true model's numpy terms seen from each
+    path's start, made in one call of the model."""
+    ppl = _people(people)
+    model = _model(true_model)
+    starts = np.asarray(robot_starts, dtype=np.float64).reshape(-1, 2)
+    ps = [as_path("path", q) for q in paths]
+    if len(ps) != len(starts) or not np.isfinite(starts).all():
+        raise InvalidInputError(f"paths and robot_starts must have one entry per path (robot_starts finite), got "
+                                f"{len(ps)} and {len(starts)}")
+    n = len(ppl)
+    with torch.no_grad():
+        terms = model.person_terms(ppl.expand(len(ps), n, 7), torch.as_tensor(starts, dtype=torch.float64))
+    fields = [v.detach().cpu().double().numpy() for v in terms]
+    return ppl, ps, [PersonTerms(*(f[k] for f in fields)) for k in range(len(ps))]
+
+
+def _metrics(p: np.ndarray, ppl: torch.Tensor, t: PersonTerms, h: float, rho: float, r_p: np.ndarray,
+             r_q: np.ndarray, footprint, robot_radius: float) -> PathMetrics:
+    """:func:`evaluate_path`'s measures from the people's numpy terms ``t``."""
+    n = len(ppl)
     r_min, ids, r, ds, uds = _degrees(p, t, h, r_p, r_q)
     intrusion = ((r < r_p) * ds[:, None]).sum(0)
     centres = ppl[:, :2].numpy()

@@ -170,13 +170,12 @@ class SimulatedFeedback:
 
     def reward(self, state: int) -> float:
         from ..planning.tasks import approach_stops, score_reward_terms
-        from .tuning import check_state, means_of, set_relationship_means
+        from .tuning import check_state, means_of
 
         s = check_state(state)
         people = self.scenario.people.to(torch.float64)
         if s not in self._stops:  # the approach poses depend on the state only
-            self._stops[s] = approach_stops(self.scenario, set_relationship_means(self.base, means_of(s)),
-                                            robot=self.robot)
+            self._stops[s] = approach_stops(self.scenario, self._reward.model_with(means_of(s)), robot=self.robot)
         stops = self._stops[s]
         if self.people.noise.free:
             r = self._reward(s).reward

@@ -198,14 +198,18 @@ def set_relationship_means(model: SocialModel, means) -> SocialModel:
     """A copy of ``model`` whose relationship means (Fam, Acq, Str) are ``means`` (any reals;
     the grid is the RL learners' business); everything else is kept."""
     check_instance("model", model, SocialModel)
+    return _fill_means(copy.deepcopy(model), means)
+
+
+def _fill_means(model: SocialModel, means) -> SocialModel:
+    """``model`` itself with its relationship means set to ``means`` (checked), in place."""
     m = np.asarray(means, dtype=np.float64)
     if m.shape != (3,) or not np.isfinite(m).all():
         raise InvalidInputError(f"means must be 3 finite numbers (Fam, Acq, Str), got {means!r}")
-    out = copy.deepcopy(model)
     with torch.no_grad():
         for term, mu in zip(RELATIONSHIP_TERMS, m.tolist(), strict=False):
-            out.fis.inputs["relationship"][term].mean.fill_(mu)
-    return out
+            model.fis.inputs["relationship"][term].mean.fill_(mu)
+    return model
 
 
 def approach_errors(model: SocialModel, truth: SocialModel, people, robot) -> torch.Tensor:
@@ -353,6 +357,7 @@ class FeedbackReward:
         self._records: dict[int, RewardRecord] = {}
         self._plans: dict[int, tuple[Any, list[Any]]] = {}
         self._true_map: torch.Tensor | None = None
+        self._scratch: SocialModel | None = None  # model_with
         self._true_length: float | None = None
         self.fingerprint = self._fingerprint()
         if self.cache_dir is not None:
@@ -505,7 +510,16 @@ class FeedbackReward:
 
     def evaluate(self, means, *, seed: int = 0) -> RewardRecord:
         """Plan the task with ``means`` set into the robot's model and score it (not memoised)."""
-        return self.evaluate_model(set_relationship_means(self.base, means), seed=seed)
+        return self.evaluate_model(self.model_with(means), seed=seed)
+
+    def model_with(self, means) -> SocialModel:
+        """The base model with the relationship ``means`` (Fam, Acq, Str): the values of
+        :func:`set_relationship_means`, in one scratch copy of the base that every call reuses
+        (a deep copy per state was a fifth of a state's cost). Use it before the next call, and
+        copy it (:func:`set_relationship_means`) to keep it."""
+        if self._scratch is None:
+            self._scratch = copy.deepcopy(self.base)
+        return _fill_means(self._scratch, means)
 
     def plan(self, state):
         """``(PlanOutcome, scored legs)`` of :func:`~torchprox.planning.tasks.plan_scenario_legs`
@@ -516,7 +530,7 @@ class FeedbackReward:
         s = check_state(state)
         got = self._plans.get(s)
         if got is None:
-            model = set_relationship_means(self.base, means_of(s))
+            model = self.model_with(means_of(s))
             got = self._plans[s] = plan_scenario_legs(self.scenario, model, truth=self.truth,
                                                       seed=self.seed * N_STATES + s, planner=self.planner,
                                                       cost_weight=self.cost_weight, robot=self.robot,

@@ -59,7 +59,7 @@ from ..scenarios import Scenario
 from ..social import PRIVATE_THRESHOLD, SocialModel
 from ..validate import check_choice, check_instance, check_int, check_number
 from .grid_planner import GridPlanResult, plan_grid, plan_grid_window
-from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles, path_length
+from .objective import DEFAULT_COST_WEIGHT, cell_of, cost_at, inflate_obstacles, objective, path_length
 from .planners import PLANNERS, Planner
 from .static_map import StaticMap, static_map
 from .trrt import TRRTConfig, TRRTResult
@@ -495,7 +495,9 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
     success = True
     scored: list[tuple[np.ndarray, np.ndarray]] = []
     rng = np.random.default_rng(seed)
-    for start, goal, merged, person, head in _legs(model, scenario, robot, inflated, order):
+    windowed = not chosen.seeded  # the grid planner: each leg from the map near it (_plan_leg_window)
+    xs, ys = scenario.grid().axes(model.dtype, model.device)
+    for start, goal, seen, person, head in _legs(model, scenario, robot, inflated, order, maps=not windowed):
         timings["map"] += time.perf_counter() - t_leg
         where = "leg 1/1 (start to goal)" if person is None else f"leg {len(legs) + 1}/{n_legs} (to person {person})"
         if goal is None:  # no approach pose: nothing to plan, the robot stays for the next person
@@ -511,7 +513,12 @@ def plan_scenario_legs(scenario: Scenario, model: SocialModel | None = None, *, 
             optimal_cost += math.inf
             t_leg = time.perf_counter()
             continue
-        res, ref, failure = _plan_leg(chosen, merged, static, start, goal, config, rng, cost_weight)
+        planned: tuple[Any, GridPlanResult, tuple[str, str] | None] | None = \
+            _plan_leg_window(model, seen, static, start, goal, cost_weight, xs, ys) if windowed else None
+        if planned is None:  # T-RRT, or a leg the windowed search cannot plan: the whole map says why
+            merged = seen if not windowed else _merged(model, scenario, head, inflated)
+            planned = _plan_leg(chosen, merged, static, start, goal, config, rng, cost_weight)
+        res, ref, failure = planned
         ok = res is not None and bool(res.success)
         waypoints.append(goal)
         legs.append({"start": list(start), "goal": list(goal), "person": person, "success": ok,
@@ -559,14 +566,14 @@ def _score(scenario: Scenario, scored, truth: SocialModel, robot, inflated: np.n
            cost_weight: float, true_len: float | None = None) -> dict[str, Any]:
     """The measures of the legs ``scored`` against ``truth`` (per-person ``ids``, ``ud``, the
     distances, the band lengths) and ``L_opt`` (``true_len``: planned here unless given)."""
-    from ..metrics import evaluate_path
+    from ..metrics import evaluate_paths
 
     ids = np.zeros(len(scenario.people))
     out: dict[str, Any] = {"ud": 0.0, "min_dist": math.inf, "min_centre": math.inf, "min_body": math.inf,
                            "intimate": 0.0, "personal": 0.0, "social": 0.0, "compliance": 0.0}
-    footprint = robot.footprint()
-    for leg_path, head in scored:
-        m = evaluate_path(leg_path, scenario.people, head, truth, footprint=footprint)
+    metrics = evaluate_paths([p for p, _ in scored], scenario.people, np.stack([h for _, h in scored]), truth,
+                             footprint=robot.footprint()) if scored else []
+    for m in metrics:
         ids = np.maximum(ids, m.interaction_degrees)
         out["ud"] += m.unacceptable_degree
         out["min_dist"] = min(out["min_dist"], m.min_distance_m)
@@ -758,6 +765,36 @@ def _plan_leg(planner: Planner, merged: np.ndarray, static: StaticMap, start, go
         if not res.success:
             failure = _why(merged, grid, static.radius, start, goal, planner, config, res)
     return res, ref, failure
+
+
+def _plan_leg_window(model: SocialModel, terms, static: StaticMap, start, goal, cost_weight: float,
+                     xs: torch.Tensor, ys: torch.Tensor) -> tuple[Any, GridPlanResult, None] | None:
+    """:func:`_plan_leg` for the grid planner without the leg's whole map: the same result
+    (path, objective, length) from :func:`~torchprox.planning.grid_planner.plan_grid_window` on
+    the map's values near the leg (``terms``: the people seen from the leg's head point), or None
+    where the leg fails (an end off the grid or lethal, no path), which :func:`_plan_leg` then
+    plans and explains on the whole map."""
+    t0 = time.perf_counter()
+    grid = static.grid
+    if not _inside(grid, start, goal):
+        return None
+    costs = _box_costs(model, terms, static.lethal, xs, ys)
+    seen: dict[str, Any] = {}
+
+    def box(r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        seen["box"], seen["values"] = (r0, r1, c0, c1), costs(r0, r1, c0, c1)
+        return seen["values"]
+
+    path, ok = plan_grid_window(box, grid, start, goal, cost_weight=cost_weight)
+    if not ok:
+        return None
+    # the objective reads the map along the path only, which lies in the last box
+    c = np.full(grid.shape, np.inf)
+    r0, r1, c0, c1 = seen["box"]
+    c[r0:r1, c0:c1] = seen["values"]
+    ref = GridPlanResult(path, True, objective(path, c, grid, cost_weight), path_length(path),
+                         time.perf_counter() - t0)
+    return ref, ref, None
 
 
 def _xy(p) -> str:
