@@ -6,7 +6,7 @@
 The scene: a 30 m x 8 m hall (0.1 m cells), twenty people walking to and fro across it on their own
 lines (looping waypoints, 1.0-1.3 m/s), the robot from (0.8, 4) to (29.2, 4): at Pepper's 0.55 m/s
 it needs at least 52 s, so the episode runs its whole 60 s or close to it. Prints, per model and
-planner, the simulated and wall seconds and their ratio (the issue-15 target: at least 5x real
+planner, the simulated and wall seconds and their ratio (the target: at least 5x real
 time on the 2-core development machine; one run each after an untimed 1 s warm-up that pays the
 imports; the machine is shared: rerun for a spread). One torch thread, as the workers of ``torchprox crowd`` run.
 """

@@ -8,7 +8,7 @@ Runs each setting of :data:`SETTINGS` (options of :class:`trainers.learners.deep
 ``--seeds`` seeds on each scenario's reward, one torch thread per worker process. The reward
 caches must be full (``experiments/reward_landscape.py --scenario NAME``). Prints, per setting
 and scenario: how many runs end with a social-map error at most 20 % of the initial one (the
-learning issue's target), the median final/initial error, how many greedy rollouts end on the
+learning target), the median final/initial error, how many greedy rollouts end on the
 truth, the median exploration rate and the median seconds per run.
 """
 

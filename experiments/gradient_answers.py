@@ -5,7 +5,7 @@ simulated people (:class:`torchprox.feedback.SimulatedFeedback`), noise-free and
 noise (decision 17), for ``--seeds`` seeds (the people's seed and the learner's), and prints
 per seed the FIS-gap ratio ``fis_gap(final) / fis_gap(initial)`` (the experimenter's measure,
 with the hidden model), the final means and the ``too_close`` answers the learning caused, then
-the median. The issue's targets: median at most 0.2 noise-free and at most 0.35 under the
+the median. The targets: median at most 0.2 noise-free and at most 0.35 under the
 default noise, within 100 interactions.
 
     python experiments/gradient_answers.py --seeds 10            # both noise levels, means free

@@ -4,7 +4,7 @@ impossible with real people) against its targets, on the default learning scenar
     .venv/bin/python experiments/oracle_targets.py [--seeds 5]
 
 What a learner that could see inside people's heads reaches; the learner from answers alone is
-experiments/gradient_answers.py. Targets (of the earlier learning issue, when this was the
+experiments/gradient_answers.py. Targets (set when this was the
 gradient trainer): the social-map error down to at most 5 % of its initial value within 100 iterations,
 in under 60 s, with the learned means closer to the true means than the initial ones; and the
 learned FIS closer to the true one over the whole input space. That last measure is the mean

@@ -4,7 +4,7 @@ the grid-optimal planner's on the same map, ID, UD and time.
     .venv/bin/python experiments/plan_builtins.py [--seeds 5]
 
 The robot plans on the thesis-initial model's map and is scored against thesis-truth. This is
-a first look at the planning issue's targets (100 % success; cost within 1.2x of the grid
+a first look at the planner's targets (100 % success; cost within 1.2x of the grid
 optimum in 95 % of seeds), not the full benchmark (OMPL's T-RRT comes with it).
 """
 

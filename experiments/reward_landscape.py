@@ -81,7 +81,7 @@ def main() -> None:
     err = np.array([r.social_map_error for r in records])
     print(f"social-map error: minimum {err.min():.3e} at {means_of(int(np.argmin(err))).tolist()}; "
           f"at the initial means {err[initial]:.3e}")
-    print(f"states with a social-map error at most 20 % of the initial one (the learning issue's target): "
+    print(f"states with a social-map error at most 20 % of the initial one (the learning target): "
           f"{int((err <= 0.2 * err[initial]).sum())}")
 
     buf = io.StringIO()

@@ -14,7 +14,7 @@ with ``experiments/reward_landscape.py --scenario NAME``: the `learning` one is 
 
 The two landscapes differ in kind: on `learning` the reward is one spike at the truth (R = 2,942
 against a floor near 10), on `visit-5` it is smooth (UD > 0 everywhere, R from 5 to 10.7 with a
-plateau along the stranger mean). The issue's target measure is the social-map error's reduction:
+plateau along the stranger mean). The target measure is the social-map error's reduction:
 a run counts as reaching it when its final value's error is at most 20 % of the initial one.
 Prints, per setting and scenario: how many runs reach it, the median final/initial error, how many
 greedy rollouts end on the truth, and the median exploration rate. A setting chosen from it is

@@ -366,3 +366,30 @@ def test_short_runs_get_whole_iteration_ticks_and_start_at_iteration_0(tmp_path)
     assert list(nll.lines[0].get_xdata()) == [1, 2, 3]  # no answers before the first episode: no point at 0
     assert "mean" in nll.get_title() and "heard so far" in nll.get_ylabel()
     _render(fig, tmp_path, "curves_short")
+
+
+def test_gap_grid_has_ten_points_a_decade_from_5_to_25000():
+    g = P.gap_grid(25_000)
+    assert g[0] == 5 and g[-1] == 25_000 and g == sorted(set(g))
+    for lo in (10, 100, 1000):
+        assert sum(lo <= n < 10 * lo for n in g) >= 10
+
+
+def test_gap_curves_read_every_learner_at_the_same_counts_on_a_log_axis():
+    curves = {"free": {"q": [[(0, 1.0), (500, 0.6), (25_000, 0.1)], [(0, 1.0), (25_000, 0.3)]],
+                       "gradient": [[(0, 1.0), (5, 0.5), (100, 0.01)]] * 3},
+              "default": {"q": [[(0, 1.0), (25_000, 0.4)]]}}
+    fig = P.plot_gap_curves(curves, oracle={"free": 0.0078, "default": 0.0078})
+    ax_free, ax_noisy = fig.axes[:2]
+    assert ax_free.get_xscale() == "log" and ax_free.get_xlim() == (5, 25_000)
+    lines = {ln.get_label().split(" ")[0]: ln for ln in ax_free.get_lines()}
+    q, grad = lines["q"], lines["gradient"]
+    assert list(q.get_xdata()) == P.gap_grid(25_000)
+    assert max(grad.get_xdata()) <= 100  # the gradient run ended at 100: its line stops there
+    assert list(q.get_ydata())[-1] == pytest.approx(0.2)  # the median of 0.1 and 0.3 at the end
+    assert any(ln.get_label().startswith("oracle (reads the hidden model)") for ln in ax_noisy.get_lines())
+    assert len(ax_free.collections) == 2  # one shaded range per learner
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(t.startswith("q (median of 2 seeds") for t in labels)
+    with pytest.raises(InvalidInputError):
+        P.plot_gap_curves({})

@@ -33,9 +33,12 @@ from .social import PRIVATE_THRESHOLD, SocialFIS, SocialModel
 __all__ = [
     "LEARNING_CURVES",
     "MIN_FONT_SIZE",
+    "curve_value_at",
+    "gap_grid",
     "plot_approach",
     "plot_cost_map",
     "plot_episode",
+    "plot_gap_curves",
     "plot_learning_curves",
     "plot_learning_maps",
     "plot_memberships",
@@ -488,6 +491,90 @@ def plot_learning_curves(history: Sequence[Mapping[str, Any]], *, keys: Sequence
         ax.remove()
     last = max(float(h["iteration"]) for h in history)
     fig.suptitle(f"Learning curves ({len(history)} logged iterations, last {last:g})", fontsize=12.5)
+    return fig
+
+
+def gap_grid(last: int, *, first: int = 5, per_decade: int = 10) -> list[int]:
+    """Interaction counts from ``first`` to ``last``, log-spaced with at least ``per_decade``
+    points a decade (integers, rounded, each once): where every learner of a comparison is
+    measured, so that their curves are read at the same counts."""
+    import numpy as np
+
+    last = max(int(last), int(first))
+    decades = max(math.log10(last / first), 0.0)
+    n = max(2, math.ceil(decades * per_decade) + 1)
+    return sorted({round(float(v)) for v in np.geomspace(first, last, n)})
+
+
+def curve_value_at(curve: Sequence[tuple[int, float]], n: int) -> float:
+    """A logged curve's value after ``n`` interactions: its last point at or before ``n`` (the
+    model does not change between steps)."""
+    v = curve[0][1]
+    for m, r in curve:
+        if m > n:
+            break
+        v = r
+    return v
+
+
+def plot_gap_curves(curves: Mapping[str, Mapping[str, Sequence[Sequence[tuple[int, float]]]]], *,
+                    oracle: Mapping[str, float] | None = None, first: int = 5, per_decade: int = 10):
+    """The comparison's figure: the FIS gap against interactions, one panel per noise level.
+
+    Args:
+        curves: ``curves[noise][learner]`` is one curve per seed, each a list of
+            ``(interactions, FIS gap / initial gap)`` points (the ratio holds until the next
+            point), starting at ``(0, 1.0)``.
+        oracle: ``oracle[noise]``, the oracle's ratio (it reads the hidden model and asks
+            nobody): a labelled reference line.
+        first, per_decade: the common interaction counts (:func:`gap_grid`) every learner is
+            read at, from ``first`` to the largest count any curve reaches.
+
+    Returns:
+        The figure: on a log axis of interactions, each learner's median over its seeds (a step
+        line) and the seeds' range (shaded), the 50 % and 20 % levels, the oracle's line.
+    """
+    import numpy as np
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    if not curves:
+        raise InvalidInputError("curves must hold at least one noise level")
+    panels = list(curves)
+    fig, axes = _subplots(1, len(panels), figsize=(6.0 * len(panels), 4.4), squeeze=False, sharey=True)
+    colors = {name: f"C{i}" for i, name in enumerate(dict.fromkeys(n for z in panels for n in curves[z]))}
+    for ax, z in zip(axes[0], panels, strict=True):
+        last = max((c[-1][0] for runs in curves[z].values() for c in runs if c), default=first)
+        grid = gap_grid(last, first=first, per_decade=per_decade)
+        for name, runs in curves[z].items():
+            runs = [c for c in runs if c]
+            if not runs:
+                continue
+            own = [n for n in grid if n <= min(c[-1][0] for c in runs)] or grid[:1]  # to where every seed got
+            values = np.array([[curve_value_at(c, n) for n in own] for c in runs])  # (seeds, counts)
+            ax.fill_between(own, values.min(0), values.max(0), step="post", color=colors[name], alpha=0.18, lw=0)
+            ax.plot(own, np.median(values, 0), drawstyle="steps-post", color=colors[name], lw=1.8,
+                    label=f"{name} (median of {len(runs)} seeds; shaded: their range)")
+        for level in (0.5, 0.2):
+            ax.axhline(level, color="0.45", lw=0.9, ls="--")
+            ax.annotate(f"{level:.0%}", (0.0, level), xycoords=("axes fraction", "data"), xytext=(3, 2),
+                        textcoords="offset points", ha="left", va="bottom", fontsize=9, color="0.3")
+        if oracle is not None and z in oracle:
+            ax.axhline(oracle[z], color="k", lw=1.2, ls=":", label=f"oracle (reads the hidden model): {oracle[z]:.3g}")
+        ax.set_xscale("log")
+        ax.set_xlim(first, grid[-1])
+        ax.xaxis.set_major_locator(LogLocator(base=10))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+        ax.set_xlabel("interactions (one person approached once), log scale")
+        ax.set_ylabel("FIS gap / initial gap")
+        ax.set_ylim(bottom=0.0)
+        ax.set_title(f"noise: {z}", fontsize=11.5)
+        ax.grid(alpha=0.3, which="both")
+    handles: dict[str, Any] = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=2, fontsize=_LEGEND_FONT)
+    fig.suptitle("How fast each learner closes the FIS gap (dashed: 50 % and 20 % of the initial gap)", fontsize=12.5)
     return fig
 
 

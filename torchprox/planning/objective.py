@@ -1,4 +1,4 @@
-"""The objective every planner is measured on, written once (planning issue).
+"""The objective every planner is measured on, written once.
 
 ``J(path) = L(path) + w * integral_path c(s) ds``: the path length ``L`` in metres plus
 ``w = cost_weight`` (default :data:`DEFAULT_COST_WEIGHT`, metres per unit cost-metre) times the

@@ -373,40 +373,27 @@ def _md(header: list[str], rows: list[dict[str, Any]]) -> str:
 
 
 def _curves(out_dir: Path, trainers, noise, summaries: list[dict[str, Any]]) -> list[Path]:
-    """The FIS gap ratio's median over the seeds against interactions: a PNG and TensorBoard."""
+    """The FIS gap ratio against interactions (:func:`~torchprox.plotting.plot_gap_curves`: a
+    PNG), and its median over the seeds at the common counts in TensorBoard."""
     import numpy as np
-    from matplotlib.figure import Figure
 
-    from torchprox.plotting import save_figure
+    from torchprox.plotting import curve_value_at, gap_grid, plot_gap_curves, save_figure
 
-    fig = Figure(figsize=(5.5 * len(noise), 4.0), layout="constrained")  # not pyplot's: its state stays the user's
-    axes = fig.subplots(1, len(noise), squeeze=False)
-    for ax, z in zip(axes[0], noise, strict=False):
+    curves: dict[str, dict[str, list[list[tuple[int, float]]]]] = {}
+    oracle: dict[str, float] = {}
+    for z in noise:
+        curves[z] = {}
         for t in trainers:
             runs = [sm for sm in summaries if sm["trainer"] == t and sm["noise_level"] == z]
-            if not runs or getattr(LEARNERS[t], "reads_hidden_model", False):
-                continue  # the oracle asks nobody: it has no curve in interactions
-            grid = sorted({n for sm in runs for n, _ in sm["gap_curve"]})
-            med = [float(np.median([_at(sm["gap_curve"], n) for sm in runs])) for n in grid]
-            ax.plot(grid, med, label=t)
+            if not runs:
+                continue
+            if getattr(LEARNERS[t], "reads_hidden_model", False):  # asks nobody: a reference line
+                oracle[z] = float(np.median([sm["fis_gap_ratio"] for sm in runs]))
+                continue
+            curves[z][t] = [[(int(n), float(r)) for n, r in sm["gap_curve"]] for sm in runs]
+            grid = gap_grid(max(c[-1][0] for c in curves[z][t]))
             with summary_writer(out_dir / "tb" / f"{t}-{z}") as w:
-                for n, v in zip(grid, med, strict=False):
-                    w.add_scalar("fis_gap_ratio/median", v, n)
-        for level in (0.5, 0.2):
-            ax.axhline(level, color="0.6", lw=0.8, ls="--")
-        ax.set_xscale("symlog", linthresh=100)
-        ax.set_xlabel("interactions (one person approached once)")
-        ax.set_ylabel("FIS gap / initial gap (median over seeds)")
-        ax.set_title(f"noise: {z}")
-        ax.legend(fontsize=9.5)
-    return [save_figure(fig, out_dir / "gap_curves.png")]
-
-
-def _at(curve: list[tuple[int, float]], n: int) -> float:
-    """The curve's value after ``n`` interactions (its last point at or before ``n``)."""
-    v = curve[0][1]
-    for m, r in curve:
-        if m > n:
-            break
-        v = r
-    return v
+                for n in grid:
+                    median = float(np.median([curve_value_at(c, n) for c in curves[z][t]]))
+                    w.add_scalar("fis_gap_ratio/median", median, n)
+    return [save_figure(plot_gap_curves(curves, oracle=oracle), out_dir / "gap_curves.png")]

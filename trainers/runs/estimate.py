@@ -19,12 +19,13 @@ __all__ = ["STEP_SECONDS", "describe", "run_seconds"]
 #: iteration *per person asked* under noise). An RL iteration under noise is one episode with
 #: every person of the task; a gradient iteration is always one (its fit grows with the answers:
 #: the figure is the mean over its default 20-episode run); the oracle asks nobody. Measured
-#: 2026-12-22 (``experiments/bench_steps.py --cache-dir tests/data``).
+#: 2026-12-22 (``experiments/bench_steps.py --cache-dir tests/data``); the RL learners' noisy
+#: costs again after the noisy step was made about 3.7x cheaper (windowed L_opt).
 STEP_SECONDS: dict[str, tuple[float, float]] = {
-    "q": (0.006, 0.050),
-    "r": (0.006, 0.048),
-    "dqn": (0.018, 0.051),
-    "ac": (0.011, 0.059),
+    "q": (0.006, 0.020),
+    "r": (0.006, 0.018),
+    "dqn": (0.018, 0.018),
+    "ac": (0.011, 0.020),
     "gradient": (0.76, 0.13),
     "oracle": (0.013, 0.013),
 }
