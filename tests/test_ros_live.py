@@ -8,6 +8,8 @@ own (decision 22): nothing leaves the loopback, and no other test or robot is di
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import subprocess
 import sys
@@ -200,3 +202,103 @@ def test_a_new_model_set_as_a_parameter_is_used_live_and_a_bad_one_keeps_the_old
         rclpy.shutdown()
         log = _stop(proc)
     assert "model thesis-truth.onnx on a" in log and "cannot load the model 'missing.onnx'" in log, log
+
+
+def _recorder_module(export: Path):
+    """The exported recorder's plain-Python part (no rclpy needed to import it)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("recorder", export / "thesis-initial_feedback_recorder_node.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_recorder_node_writes_the_log_fit_reads_from_a_live_session(export, ros_env, tmp_path):
+    """A session played over ROS 2 topics (people, the robot's pose and head point, answers) is
+    recorded as the feedback log that the same rows written directly give, bad answers and a row
+    the reader would refuse are logged and left out, and `torchprox fit` makes the same model of
+    both files."""
+    from geometry_msgs.msg import PointStamped, PoseStamped
+    from std_msgs.msg import Float32MultiArray, String
+
+    from torchprox.feedback.log import InteractionLog, interaction_at_stop, read_interactions, write_interactions
+
+    node = export / "thesis-initial_feedback_recorder_node.py"
+    assert os.access(node, os.X_OK)
+    log_path = tmp_path / "recorded.csv"
+    proc = subprocess.Popen([sys.executable, str(node), "--ros-args", "-p", f"log_path:={log_path}",
+                             "-p", "person_ids:=[alice, bob]"], env={**os.environ, **ros_env},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    yaw_of = _recorder_module(export).yaw_of
+    # (base x, y, yaw; head x, y; the answer message) of each approach; None: not recorded
+    session = [((1.0, 1.4, 0.3), (0.97, 1.39), "too_close", 0),  # nearest the head: alice
+               ((5.0, 4.6, 0.5), (4.98, 4.59), "bob comfortable", 1),
+               ((5.2, 4.4, 0.7), (5.17, 4.38), "1 too_far", 1),
+               ((5.2, 4.4, 0.7), (5.17, 4.38), "bob maybe", None),  # not an answer
+               ((5.2, 4.4, 0.7), (8.5, 4.38), "alice comfortable", None)]  # head 3.3 m off the base: refused
+    rclpy.init()
+    probe = rclpy.create_node(f"torchprox_test_session_{os.getpid()}")
+    pubs = {t: probe.create_publisher(m, n, 10) for t, m, n in (
+        ("people", Float32MultiArray, "people_array"), ("pose", PoseStamped, "robot_pose"),
+        ("head", PointStamped, "head_point"), ("answer", String, "feedback_answer"))}
+    want = []
+    try:
+        deadline = time.monotonic() + 30
+        while pubs["answer"].get_subscription_count() < 1 or pubs["people"].get_subscription_count() < 1:
+            assert time.monotonic() < deadline and proc.poll() is None, "the recorder never subscribed"
+            rclpy.spin_once(probe, timeout_sec=0.1)
+        people = np.asarray(PEOPLE, dtype=np.float32)
+        for (sx, sy, yaw), (hx, hy), text, who in session:
+            pubs["people"].publish(Float32MultiArray(data=[float(v) for v in people.ravel()]))
+            pose = PoseStamped()
+            pose.pose.position.x, pose.pose.position.y = sx, sy
+            pose.pose.orientation.z, pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+            pubs["pose"].publish(pose)
+            head = PointStamped()
+            head.point.x, head.point.y = hx, hy
+            pubs["head"].publish(head)
+            time.sleep(0.3)  # the state reaches the node before the answer does
+            pubs["answer"].publish(String(data=text))
+            if who is not None:
+                want.append(interaction_at_stop(len(want), ["alice", "bob"][who], [float(v) for v in people[who]],
+                                                (sx, sy), yaw_of(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)),
+                                                (hx, hy), text.split()[-1]))
+            end = time.monotonic() + 10
+            while len(log_path.read_text().splitlines()) < 1 + len(want) and time.monotonic() < end:
+                time.sleep(0.05)
+            time.sleep(0.3)
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown()
+        out = _stop(proc)
+    assert "not recorded" in out and "the last word must be one of" in out and "from the robot's base" in out, out
+    recorded = read_interactions(log_path)  # the reader accepts the whole file
+    assert recorded == InteractionLog(want), (recorded, want)
+    direct = write_interactions(InteractionLog(want), tmp_path / "direct.csv")
+    models = []
+    for name, path in (("recorded", log_path), ("direct", direct)):
+        assert main(["fit", str(path), "--out", str(tmp_path / f"fit-{name}"), "--steps", "50", "--no-progress"]) == 0
+        models.append(json.loads((tmp_path / f"fit-{name}" / "model.json").read_text()))
+    assert models[0] == models[1]
+
+
+def test_the_recorder_continues_a_log_and_cuts_off_a_row_a_crash_left_unfinished(export, tmp_path):
+    recorder = _recorder_module(export)
+    path = tmp_path / "log.csv"
+    log = recorder.FeedbackLogFile(path)
+    row = {"person": "p", "x": 1.0, "y": 1.0, "vx": 0.0, "vy": 0.0, "heading": 0.0, "gender": 0.0, "relationship": 0.5,
+           "stop_x": 2.0, "stop_y": 1.0, "stop_yaw": 3.14, "head_x": 1.96, "head_y": 1.0, "answer": "too_far"}
+    assert log.append(row) == 0 and log.append(row, robot_state=65) == 1
+    with open(path, "a") as f:
+        f.write("1,2,p,1.0,1.")  # the crash
+    again = recorder.FeedbackLogFile(path)
+    assert again.next_episode == 2 and again.append(row) == 2
+    from torchprox.feedback.log import read_interactions
+
+    assert [r.episode for r in read_interactions(path)] == [0, 1, 2]
+    assert recorder.row_problem({**row, "head_x": 30.0}) is not None
+    assert recorder.row_problem({**row, "relationship": 1.5}).startswith("relationship")
+    (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not a torchprox feedback log"):
+        recorder.FeedbackLogFile(tmp_path / "other.csv")

@@ -246,7 +246,7 @@ def ros_export_names(stem: str = "model") -> list[str]:
     if not isinstance(stem, str) or not stem or "/" in stem or "\\" in stem:
         raise InvalidInputError(f"stem must be a file-name stem without a folder, got {stem!r}")
     return [f"{stem}.onnx", f"{stem}_costmap.pgm", f"{stem}_costmap.yaml", f"{stem}_map.pgm", f"{stem}_map.yaml",
-            f"{stem}_nav2.yaml", f"{stem}_social_map_node.py"]
+            f"{stem}_nav2.yaml", f"{stem}_social_map_node.py", f"{stem}_feedback_recorder_node.py"]
 
 
 def _robot_path(map_dir: str | None, name: str) -> str:
@@ -263,7 +263,9 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
     * ``<stem>_map.pgm`` + ``.yaml``: its obstacles alone, for the static layer;
     * ``<stem>_nav2.yaml``: the Nav2 parameters (:func:`nav2_layer_params`);
     * ``<stem>_social_map_node.py``: the ROS 2 node that feeds the social layer (numpy,
-      onnxruntime, PyYAML and rclpy; no torch).
+      onnxruntime, PyYAML and rclpy; no torch);
+    * ``<stem>_feedback_recorder_node.py``: a ROS 2 node that records the robot's approaches and
+      the people's answers as the feedback log ``torchprox fit`` reads (rclpy only).
 
     Args:
         map_dir: the folder where these files will live on the robot (``--map-dir``; a POSIX
@@ -294,7 +296,8 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                                         f"to replace it and the rest of the ros export")
     image = ros_cost_image(model, scenario, robot=robot)
     node_source = Path(__file__).resolve().parent.parent / "data" / "social_map_node.py"
-    onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node = names
+    recorder_source = node_source.with_name("feedback_recorder_node.py")
+    onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node, recorder = names
     params = nav2_layer_params(model, _robot_path(map_dir, onnx), _robot_path(map_dir, map_yaml_name))
     written = [export_model(model, out / onnx),
                write_pgm(out / costmap_pgm, image),
@@ -302,8 +305,10 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                write_pgm(out / map_pgm, obstacle_image(scenario)),
                atomic_write_text(out / map_yaml_name, map_yaml(map_pgm, scenario)),
                atomic_write_text(out / nav2, params),
-               atomic_write_text(out / node, node_source.read_text(encoding="utf-8"))]
-    os.chmod(out / node, 0o755)  # a node a user (or ros2 run) can start as it is
+               atomic_write_text(out / node, node_source.read_text(encoding="utf-8")),
+               atomic_write_text(out / recorder, recorder_source.read_text(encoding="utf-8"))]
+    for name in (node, recorder):
+        os.chmod(out / name, 0o755)  # nodes a user (or ros2 run) can start as they are
     return written
 
 
