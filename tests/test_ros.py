@@ -117,6 +117,9 @@ def test_cli_ros_export_is_loadable_without_torchprox(tmp_path, capsys):
     assert {glob[k]["plugin"] for k in ("static_layer", "social_layer")} == {"nav2_costmap_2d::StaticLayer"}
     node = params["torchprox_social_map"]["ros__parameters"]
     assert glob["social_layer"]["map_topic"] == node["map_topic"]
+    local = params["local_costmap"]["local_costmap"]["ros__parameters"]  # the controller sees the people too
+    assert local["plugins"] == ["social_layer", "inflation_layer"] and local["social_layer"] == glob["social_layer"]
+    assert local["trinary_costmap"] is False and local["use_maximum"] is True
     # the static layer gets the obstacles alone, so the live people are not counted twice; bare
     # names, opened in the export's folder on the robot
     assert params["map_server"]["ros__parameters"]["yaml_filename"] == node["map_yaml"] == "thesis-truth_map.yaml"

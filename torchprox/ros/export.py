@@ -192,7 +192,10 @@ def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml
       model, the people topic, the map whose grid it publishes on, the head frame and the
       amplitude ``A`` that maps to 252;
     * ``global_costmap``: the static layer, a ``social_layer`` that is Nav2's own
-      ``StaticLayer`` subscribed to the node's OccupancyGrid, and the inflation layer.
+      ``StaticLayer`` subscribed to the node's OccupancyGrid, and the inflation layer;
+    * ``local_costmap``: the same ``social_layer`` and inflation, so that the controller's
+      rolling window sees the people as the planner does (the robot's own sensor layers go
+      before them in ``plugins``).
 
     ``onnx_file`` and ``map_yaml_file`` are written as given (strings on the robot, not
     resolved here). A relative path is opened by map_server and the node relative to their
@@ -231,6 +234,21 @@ global_costmap:
         map_subscribe_transient_local: true
       social_layer:
         plugin: "nav2_costmap_2d::StaticLayer"
+        map_topic: {q(social_map_topic)}
+        map_subscribe_transient_local: false
+        subscribe_to_updates: false
+      inflation_layer:
+        plugin: "nav2_costmap_2d::InflationLayer"
+        inflation_radius: 0.55
+        cost_scaling_factor: 3.0
+local_costmap:   # the controller's rolling window sees the people too
+  local_costmap:
+    ros__parameters:
+      trinary_costmap: false
+      use_maximum: true
+      plugins: ["social_layer", "inflation_layer"]   # put the robot's sensor layers (obstacle_layer, voxel_layer) first
+      social_layer:
+        plugin: "nav2_costmap_2d::StaticLayer"   # a StaticLayer copies its map into the rolling window
         map_topic: {q(social_map_topic)}
         map_subscribe_transient_local: false
         subscribe_to_updates: false
