@@ -12,7 +12,8 @@ import sys
 import pytest
 
 _BLOCK = ("import sys\n"
-          "for name in ('torchrl', 'tensordict', 'tensorboard', 'socialforce', 'onnx', 'onnxscript', 'onnxruntime'):\n"
+          "for name in ('torchrl', 'tensordict', 'tensorboard', 'socialforce', 'onnx', 'onnxscript', 'onnxruntime',\n"
+          "             'rosbags'):\n"
           "    sys.modules[name] = None\n")
 
 
@@ -42,6 +43,8 @@ def test_the_model_core_needs_no_extra(tmp_path):
     ("from trainers import LEARNERS\nLEARNERS['q']", "learn", "tensordict"),
     (("import torchprox as tp\nfrom torchprox.crowd import run_episode, cost_model\nname, model = cost_model('none')\n"
       "run_episode(tp.builtin_scenario('crowd-group'), model, name=name, seed=0)"), "crowd", "socialforce"),
+    (("import torchprox as tp\nfrom torchprox.ros.bag import write_bag\n"
+      "write_bag('b', tp.builtin_scenario('demo').grid())"), "bag", "rosbags"),
 ])
 def test_a_feature_without_its_extra_names_the_extra(tmp_path, code, extra, package):
     res = _run("from torchprox.errors import MissingExtraError\n"

@@ -195,6 +195,9 @@ class Episode:
         people: (T, N, 4) ``[x m, y m, vx m/s, vy m/s]`` of every person of the scenario.
         present: (T, N) bool: in the scene (not yet left).
         plans: ``(time s, (P, 2) path m)`` of every successful plan.
+        maps: ``(time s, (H, W) float32 social cost)`` of the model at every replan (the costs
+            it planned on, before the walls and the people's bodies are made lethal), kept only
+            with ``run_episode(..., keep_maps=True)``; empty otherwise.
     """
 
     record: dict[str, Any]
@@ -203,6 +206,7 @@ class Episode:
     people: np.ndarray
     present: np.ndarray
     plans: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    maps: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
 
 def optimal_length(scenario: Scenario, robot: RobotModel | None = None) -> float:
@@ -509,7 +513,8 @@ def _turn(yaw: float, rate: float, vel: np.ndarray, limits: PepperLimits, dt: fl
 
 def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", seed: int = 0, planner: str = "grid",
                 robot: RobotModel | None = None, truth: SocialModel | None = None, limits: PepperLimits | None = None,
-                trrt_config: TRRTConfig | None = None, optimal_length_m: float | None = None) -> Episode:
+                trrt_config: TRRTConfig | None = None, optimal_length_m: float | None = None,
+                keep_maps: bool = False) -> Episode:
     """Drive the robot from the scenario's start to its goal among its walking people (module
     docstring), replanning with ``model``'s social map, and score the episode.
 
@@ -528,6 +533,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         trrt_config: T-RRT's settings (default: ``TRRTConfig(perturb_iterations=300)``, a fifth of
             the smoother's perturbations: a plan lives for one replanning period).
         optimal_length_m: SPL's ``L_opt`` (default :func:`optimal_length`, computed here).
+        keep_maps: keep the model's social cost map of every replan in :attr:`Episode.maps`
+            (for a bag: :func:`torchprox.ros.bag.write_bag`; 0.1 MB a map on a 80 x 300 grid).
 
     Returns:
         An :class:`Episode`. Its record holds, over the steps until the end:
@@ -612,6 +619,7 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
     heads: list[np.ndarray] = []
     full_people: list[np.ndarray] = []
     plans: list[tuple[float, np.ndarray]] = []
+    maps: list[tuple[float, np.ndarray]] = []
     path: np.ndarray | None = None
     replans = failed = 0
     min_dist, min_ttc = math.inf, math.inf
@@ -630,7 +638,8 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
         if k % replan_every == 0:
             people_now = crowd.tensor()
             merged = _planning_map(model, name, people_now, head_of(pos, yaw), grid, static,
-                                   _body_mask(xs, ys, people_now[:, :2].numpy(), body), pos)
+                                   _body_mask(xs, ys, people_now[:, :2].numpy(), body), pos,
+                                   keep=maps if keep_maps else None, at=k * dt)
             replans += 1
             path = _replan(chosen, merged, grid, pos, goal, trrt_config, trrt_rng)
             if path is not None:
@@ -675,20 +684,23 @@ def run_episode(scenario: Scenario, model: CostModel, *, name: str = "model", se
                              np.asarray(heads), truth, dt, l_opt, end, min_dist, min_ttc)
     record.update({"scenario": scenario.name, "planner": planner, "end": end, "steps": len(times) - 1,
                    "replans": replans, "failed_plans": failed, "wall_s": time.perf_counter() - wall0})
-    return Episode(record, t_arr, robot_arr, people_arr, present_arr, plans)
+    return Episode(record, t_arr, robot_arr, people_arr, present_arr, plans, maps)
 
 
 def _planning_map(model: CostModel, name: str, people: torch.Tensor, head: torch.Tensor, grid: Grid,
-                  static: np.ndarray, bodies: np.ndarray, pos: np.ndarray) -> np.ndarray:
+                  static: np.ndarray, bodies: np.ndarray, pos: np.ndarray, *,
+                  keep: list[tuple[float, np.ndarray]] | None = None, at: float = 0.0) -> np.ndarray:
     """(H, W) the map a replan plans on: ``model``'s costs with the static lethal cells and the
     people's ``bodies`` (lethal discs) set to inf, except the robot's own cell at ``pos`` unless
-    static (it stands there)."""
+    static (it stands there). ``keep``: a list the model's costs are appended to, at time ``at``."""
     try:
         merged = np.array(model.cost_map(people, head, grid), dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(f"model {name!r}: cost_map did not give a float (H, W) array: {exc}") from None
     if merged.shape != grid.shape or np.isnan(merged).any() or (merged < 0).any():
         raise InvalidInputError(f"model {name!r}: cost_map gave shape {merged.shape} or NaN/negative costs")
+    if keep is not None:
+        keep.append((at, merged.astype(np.float32)))
     blocked = static | bodies
     r0, c0, _ = cell_of(pos, grid)
     blocked[r0, c0] = static[r0, c0]

@@ -57,7 +57,8 @@ class MissingExtraError(TorchproxError, ImportError):
 def require_extra(module: str, extra: str, feature: str, package: str | None = None) -> ModuleType:
     """Import and return ``module``, or raise :class:`MissingExtraError` saying that ``feature``
     needs the optional extra ``extra`` (``[learn]``: TorchRL, tensordict and TensorBoard;
-    ``[crowd]``: socialforce; ``[onnx]``: onnx, onnxscript and onnxruntime; ``[all]``: every one).
+    ``[crowd]``: socialforce; ``[onnx]``: onnx, onnxscript and onnxruntime; ``[bag]``: rosbags;
+    ``[all]``: every one).
     ``package``: the PyPI name to report (default: the module's top-level name)."""
     try:
         return importlib.import_module(module)

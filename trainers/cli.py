@@ -111,7 +111,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from torchprox.social import SocialModel
 
     out = Path(args.out)
-    _claim(out, "a plan", ["plan.json", "plan.png"], args.overwrite)
+    _claim(out, "a plan", ["plan.json", "plan.png", *(["plan_bag"] if args.bag else [])], args.overwrite)
+    if args.bag:
+        from torchprox.ros.bag import require_rosbags
+
+        require_rosbags()
     scenario = load_scenario(args.scenario)
     if args.model:
         model = load_model(args.model)
@@ -128,6 +132,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     doc["model"] = args.model or "thesis-initial"
     written = [atomic_write_text(out / "plan.json", json.dumps(doc, indent=1) + "\n"),
                save_figure(plot_plan(scenario, outcome, model, truth, head.numpy()), out / "plan.png")]
+    if args.bag:
+        written.append(_plan_bag(out / "plan_bag", scenario, outcome, model, robot))
     def num(v: float, unit: str = "") -> str:
         return f"{v:.3f}{unit}" if math.isfinite(v) else "n/a"
 
@@ -255,13 +261,43 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The speed (m/s) at which ``plan --bag`` moves the robot along its plan.
+PLAN_BAG_SPEED = 0.5
+
+
+def _plan_bag(path: Path, scenario, outcome, model, robot) -> Path:
+    """The plan as a ROS 2 bag: at t = 0 the first leg's social costmap (the model's costs seen
+    from the start), the path and the people; the robot's pose at each vertex of the path at
+    :data:`PLAN_BAG_SPEED` along it (the yaw along the segment ahead)."""
+    import numpy as np
+    import torch
+
+    from torchprox.costmap import social_cost_map
+    from torchprox.ros.bag import write_bag
+
+    pts = np.asarray(outcome.path, dtype=np.float64)
+    with torch.no_grad():
+        cost = social_cost_map(model, scenario.people.to(model.dtype), robot.start_head_position(scenario).to(
+            model.dtype), scenario.grid()).double().numpy()
+    poses = [(0.0, float(scenario.start[0]), float(scenario.start[1]), float(scenario.yaw))]
+    if len(pts) > 1:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        yaws = np.arctan2(np.diff(pts[:, 1]), np.diff(pts[:, 0]))
+        poses = [(float(d / PLAN_BAG_SPEED), float(p[0]), float(p[1]), float(yaws[min(i, len(yaws) - 1)]))
+                 for i, (d, p) in enumerate(zip(s, pts, strict=True))]
+    people = scenario.people.double().numpy()
+    return write_bag(path, scenario.grid(), poses=poses, paths=[(0.0, pts)] if len(pts) else [],
+                     people=[(0.0, people, np.ones(len(people), dtype=bool))], maps=[(0.0, cost)],
+                     amplitude=float(model.amplitude.detach()), overwrite=True)
+
+
 def _cmd_crowd(args: argparse.Namespace) -> int:
     from trainers.runs.crowd_episodes import run_crowd
 
     result = run_crowd(scenario=args.scenario, models=tuple(m for m in args.models.split(",") if m),
                        episodes=args.episodes, seed=args.seed, out=args.out, planner=args.planner,
                        workers=args.workers, figures=not args.no_figures, tensorboard=args.tensorboard,
-                       overwrite=args.overwrite, resume=args.resume, progress=not args.no_progress)
+                       bags=args.bag, overwrite=args.overwrite, resume=args.resume, progress=not args.no_progress)
     print(result["markdown"])
     for p in result["written"]:
         print(f"wrote {p}")
@@ -425,6 +461,9 @@ def _add_plan(sub: Any) -> None:
     p.add_argument("--model", metavar="FILE", help="model .json (a SocialModel; default: thesis-initial)")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="planner seed (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--bag", action="store_true", help="also write DIR/plan_bag, a ROS 2 bag (MCAP) of the plan: "
+                   "the first leg's social costmap, the path, the robot's poses along it at 0.5 m/s, the people "
+                   "(needs pip install 'torchprox[bag]')")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier plan.json and plan.png in DIR")
     p.set_defaults(func=_cmd_plan)
 
@@ -551,6 +590,9 @@ def _add_crowd(sub: Any) -> None:
                    "%(default)s)")
     p.add_argument("--no-figures", action="store_true", help="no figure per episode")
     p.add_argument("--tensorboard", action="store_true", help="write every episode's measures under OUT/tb")
+    p.add_argument("--bag", action="store_true", help="write each episode as a ROS 2 bag (MCAP) under "
+                   "OUT/bags/MODEL-seed-S: the social costmap, the robot's pose and path, the people (needs pip "
+                   "install 'torchprox[bag]')")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--overwrite", action="store_true", help="replace an earlier run in DIR")
     group.add_argument("--resume", action="store_true", help="finish an interrupted run in DIR (same settings)")

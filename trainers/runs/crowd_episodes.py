@@ -16,6 +16,8 @@ Files in ``out`` (all written atomically; ``docs/crowd.md``):
   successful episodes for ``time_to_goal_s``).
 * ``figures/MODEL-seed-S.png`` (``figures=True``): the episode's trajectories over time.
 * ``tb/MODEL`` (``tensorboard=True``): every measure per episode (step = seed) for TensorBoard.
+* ``bags/MODEL-seed-S/`` (``bags=True``): the episode as a ROS 2 bag (MCAP;
+  :mod:`torchprox.ros.bag`), to open in Foxglove or RViz.
 """
 
 from __future__ import annotations
@@ -61,14 +63,27 @@ def _job(job: dict[str, Any]) -> dict[str, Any]:
         scenario = Scenario.from_dict(job["scenario"], "scenario")
         name, model = cost_model(job["model"])
         ep = run_episode(scenario, model, name=name, seed=job["seed"], planner=job["planner"],
-                         optimal_length_m=job["optimal_length_m"])
+                         optimal_length_m=job["optimal_length_m"], keep_maps=bool(job.get("bag")))
     finally:
         torch.set_num_threads(threads)
     if job["figure"]:
         from torchprox.plotting import plot_episode, save_figure
 
         save_figure(plot_episode(scenario, ep), job["figure"])
+    if job.get("bag"):
+        episode_bag(job["bag"], scenario, ep)
     return ep.record
+
+
+def episode_bag(path: str | Path, scenario, ep) -> Path:
+    """An episode as a ROS 2 bag (:func:`torchprox.ros.bag.write_bag`): the robot's pose at every
+    step, each plan, the people at every step, the model's social costs at every replan."""
+    from torchprox.ros.bag import write_bag
+
+    poses = [(float(t), float(p[0]), float(p[1]), float(p[2])) for t, p in zip(ep.times, ep.robot, strict=True)]
+    return write_bag(path, scenario.grid(), poses=poses,
+                     paths=ep.plans, people=list(zip(ep.times.tolist(), ep.people, ep.present, strict=True)),
+                     maps=ep.maps, overwrite=True)
 
 
 def summarise(records: list[dict[str, Any]], models: list[str]) -> list[dict[str, Any]]:
@@ -166,8 +181,8 @@ def _write_tensorboard(folder: Path, names: list[str], done: list[dict[str, Any]
 
 def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("none", "ros-proxemic", "thesis-initial"),
               episodes: int = 10, seed: int = 0, out: str = "results/crowd", planner: str = "grid", workers: int = 1,
-              figures: bool = True, tensorboard: bool = False, overwrite: bool = False, resume: bool = False,
-              progress: bool = False) -> dict[str, Any]:
+              figures: bool = True, tensorboard: bool = False, bags: bool = False, overwrite: bool = False,
+              resume: bool = False, progress: bool = False) -> dict[str, Any]:
     """Run ``episodes`` closed-loop episodes of ``scenario`` for every model (module docstring).
 
     Args:
@@ -180,6 +195,8 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
         planner: ``grid`` or ``trrt``.
         workers: spawned processes (1: this process).
         figures, tensorboard: draw a figure per episode; write TensorBoard scalars.
+        bags: write each episode as a ROS 2 bag, ``bags/MODEL-seed-S/`` (needs
+            ``torchprox[bag]``; :func:`episode_bag`).
         overwrite, resume: replace an earlier run's files (its figures and TensorBoard files are
             deleted first); continue an interrupted run with the same settings.
         progress: a progress bar on stderr.
@@ -215,7 +232,12 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     config = {"scenario": sc.to_dict(), "models": list(models), "planner": planner, "seed": seed}
     done: list[dict[str, Any]] = []
     # the records are the marker: a resume goes on from them, or starts a run in an empty folder
-    held = RunFolder(out_dir, "a crowd run", (*_FILES, "figures", "tb"), summary="table.md", resumable=True).claim(
+    if bags:
+        from torchprox.ros.bag import require_rosbags
+
+        require_rosbags()  # a missing rosbags says so before any episode
+    held = RunFolder(out_dir, "a crowd run", (*_FILES, "figures", "tb", "bags"), summary="table.md",
+                     resumable=True).claim(
         overwrite=overwrite, resume=resume)
     if resume and held and not path.exists():
         raise InvalidInputError(f"--resume: {out_dir} holds no episodes.json (it holds {', '.join(held)}); "
@@ -226,7 +248,8 @@ def run_crowd(*, scenario: str = "crowd-crossing", models: tuple[str, ...] = ("n
     l_opt = optimal_length(sc)
     fig_dir = out_dir / "figures"
     jobs = [{"scenario": sc.to_dict(), "model": m, "seed": s, "planner": planner, "optimal_length_m": l_opt,
-             "figure": str(fig_dir / f"{n}-seed-{s}.png") if figures else None}
+             "figure": str(fig_dir / f"{n}-seed-{s}.png") if figures else None,
+             "bag": str(out_dir / "bags" / f"{n}-seed-{s}") if bags else None}
             for m, n in zip(models, names, strict=False) for s in range(seed, seed + episodes) if (n, s) not in have]
     bar = None
     if progress:
