@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import math
 import re
 import subprocess
 import sys
@@ -246,3 +247,32 @@ def test_ros_export_does_not_overwrite_without_asking(tmp_path):
         "/opt/robot/maps/m_map.yaml", "/opt/robot/maps/m.onnx", "/opt/robot/maps/m_map.yaml"]
     with pytest.raises(tp.InvalidInputError, match="overwrite"):
         export_ros(model, scenario, tmp_path / "o", overwrite="yes")
+
+
+def test_the_node_reads_people_msgs_people_with_gender_and_relationship_from_tags(tmp_path):
+    """people_msgs/People (Nav2's and ROS 1's social layers' input) as the node's (N, 7) rows;
+    duck-typed messages, since people_msgs is not among the PyPI wheels."""
+    import importlib.util
+    from types import SimpleNamespace as NS
+
+    assert main(["export", "thesis-initial", "--format", "ros", "--out", str(tmp_path)]) == 0
+    spec = importlib.util.spec_from_file_location("node", tmp_path / "thesis-initial_social_map_node.py")
+    node = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(node)
+
+    def person(name, x, y, vx, vy, **tags):
+        return NS(name=name, position=NS(x=x, y=y, z=0.0), velocity=NS(x=vx, y=vy, z=0.0), reliability=1.0,
+                  tagnames=list(tags), tags=[str(v) for v in tags.values()])
+
+    msg = NS(people=[person("ann", 2.0, 1.5, 0.0, 0.5, gender=1.0, relationship=0.1),
+                     person("bo", 6.0, 5.0, 0.0, 0.0)])
+    rows = node.people_from_people_msg(msg, gender=0.5, relationship=1.0)
+    assert rows.dtype == np.float32 and rows.shape == (2, 7)
+    assert np.allclose(rows[0], [2.0, 1.5, 0.0, 0.5, math.pi / 2, 1.0, 0.1])  # heading along the velocity
+    assert np.allclose(rows[1], [6.0, 5.0, 0.0, 0.0, 0.0, 0.5, 1.0])  # still: heading 0; the defaults
+    assert node.people_from_people_msg(NS(people=[])).shape == (0, 7)
+    for bad, match in ((person("cy", 1.0, 1.0, 0.0, 0.0, relationship="family"), "not a number"),
+                       (person("di", 1.0, 1.0, 0.0, 0.0, gender=2.0), r"gender 2.0 is not in \[0, 1\]"),
+                       (person("ed", float("nan"), 1.0, 0.0, 0.0), "not finite")):
+        with pytest.raises(ValueError, match=match):
+            node.people_from_people_msg(NS(people=[bad]))

@@ -124,6 +124,35 @@ def _pgm_size(path: Path) -> tuple[int, int]:
     return int(tokens[1]), int(tokens[2])
 
 
+def people_from_people_msg(msg, gender: float = 0.5, relationship: float = 1.0) -> np.ndarray:
+    """A ``people_msgs/People`` message (what Nav2's and ROS 1's social layers read) -> (N, 7)
+    float32 rows: ``x, y`` from each person's ``position``, ``vx, vy`` from ``velocity``, the
+    heading along the velocity (0 for a person standing still: people_msgs carries no heading),
+    and gender and relationship from the person's ``tags`` under ``tagnames`` ``"gender"`` and
+    ``"relationship"`` (numbers in [0, 1]), else the ``gender`` and ``relationship`` given (the
+    node's parameters ``default_gender``, 0.5, and ``default_relationship``, 1.0: a stranger).
+    Raises ValueError naming the person and the field for a value that is not a finite number or
+    a tag outside [0, 1]."""
+    rows = []
+    for i, person in enumerate(getattr(msg, "people", [])):
+        name = getattr(person, "name", "") or f"#{i}"
+        tags = dict(zip(list(getattr(person, "tagnames", [])), list(getattr(person, "tags", [])), strict=False))
+        row = [person.position.x, person.position.y, person.velocity.x, person.velocity.y]
+        row.append(math.atan2(row[3], row[2]) if (row[2] or row[3]) else 0.0)
+        for key, default in (("gender", gender), ("relationship", relationship)):
+            try:
+                value = float(tags[key]) if key in tags else float(default)
+            except ValueError:
+                raise ValueError(f"person {name}: tag {key!r} = {tags[key]!r} is not a number") from None
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"person {name}: {key} {value!r} is not in [0, 1]")
+            row.append(value)
+        if not all(math.isfinite(v) for v in row):
+            raise ValueError(f"person {name}: position or velocity {row[:4]} is not finite")
+        rows.append(row)
+    return np.asarray(rows, dtype=np.float32).reshape(-1, 7)
+
+
 def parse_people(data) -> np.ndarray:
     """A people message's floats -> (N, 7) float32 rows (module docstring). An empty message is
     no one in view. Raises ValueError, naming the problem, for a length that is not a multiple
@@ -156,7 +185,8 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 ("model_path", "model.onnx"), ("map_yaml", "model_map.yaml"), ("people_topic", "people_array"),
                 ("map_topic", "/torchprox/social_map"), ("head_topic", "head_point"), ("head_xy", [0.0, 0.0]),
                 ("use_tf", True), ("head_frame", "Head"), ("map_frame", "map"), ("amplitude", 1.0),
-                ("publish_rate_hz", 5.0), ("people_timeout_s", 2.0))}
+                ("publish_rate_hz", 5.0), ("people_timeout_s", 2.0), ("people_msgs_topic", "people"),
+                ("default_gender", 0.5), ("default_relationship", 1.0))}
             self.params = p
             self.map: SocialMap | None = None
             self.map_frame, self.head_frame = p["map_frame"], p["head_frame"]
@@ -174,6 +204,13 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                     self.get_logger().info(f"tf2_ros is not installed: the head floor point comes from "
                                            f"{p['head_topic']} (geometry_msgs/PointStamped) or head_xy")
             self.create_subscription(Float32MultiArray, p["people_topic"], self.on_people, 10)
+            try:  # people_msgs/People, where a ROS install has it (not among the PyPI wheels)
+                from people_msgs.msg import People
+
+                self.create_subscription(People, p["people_msgs_topic"], self.on_people_msg, 10)
+            except ImportError:
+                self.get_logger().info(f"people_msgs is not installed: people come from {p['people_topic']} "
+                                       "(std_msgs/Float32MultiArray, N x 7) only")
             self.create_subscription(PointStamped, p["head_topic"], self.on_head, 10)
             self.pub = self.create_publisher(OccupancyGrid, p["map_topic"], 1)
             self.published_at = -math.inf
@@ -213,6 +250,16 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 return
             self.people_at = time.monotonic()
             self.publish()  # at once: a map out per people message, not at the next tick
+
+        def on_people_msg(self, msg) -> None:
+            try:
+                self.people = people_from_people_msg(msg, self.params["default_gender"],
+                                                     self.params["default_relationship"])
+            except ValueError as exc:
+                self.get_logger().error(f"{exc}; ignored, the last good people are kept")
+                return
+            self.people_at = time.monotonic()
+            self.publish()
 
         def on_head(self, msg) -> None:
             xy = np.array([msg.point.x, msg.point.y], dtype=np.float32)

@@ -213,6 +213,9 @@ torchprox_social_map:   # the node written beside this file: runs the ONNX model
     model_path: {q(str(onnx_file))}   # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
     map_yaml: {q(str(map_yaml_file))}   # publish on this map's grid (origin, resolution, size)
     people_topic: {q(people_topic)}   # std_msgs/Float32MultiArray, N x 7: x, y, vx, vy, heading, gender, relationship
+    people_msgs_topic: "people"   # people_msgs/People too, where installed (gender, relationship from its tags)
+    default_gender: 0.5   # for a people_msgs person without a "gender" tag (0 man .. 1 woman)
+    default_relationship: 1.0   # ... without a "relationship" tag (0 family .. 1 stranger)
     people_timeout_s: 2.0   # people not refreshed for this long are dropped
     map_topic: {q(social_map_topic)}
     head_frame: {q(head_frame)}   # the perception range is measured from this frame's floor point (TF) ...
