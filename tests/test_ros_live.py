@@ -64,12 +64,13 @@ def _start(export: Path, env: dict[str, str], *params: str) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, text=True)
 
 
-def _expected(people, preset: str = "thesis-initial") -> np.ndarray:
-    """What the node should publish: torchprox's costmap of the people, as OccupancyGrid values."""
-    scenario = load_scenario("learning")
+def _expected(people, preset: str = "thesis-initial", grid=None) -> np.ndarray:
+    """What the node should publish: torchprox's costmap of the people, as OccupancyGrid values
+    (on the learning scenario's grid unless ``grid``)."""
+    grid = load_scenario("learning").grid() if grid is None else grid
     with torch.no_grad():
         cost = social_cost_map(tp.SocialModel.from_preset(preset), torch.tensor(people, dtype=torch.float32),
-                               torch.tensor(HEAD), scenario.grid())
+                               torch.tensor(HEAD), grid)
     costmap = np.minimum(to_ros_costmap(cost, max_cost=1.0).numpy(), MAX_SOCIAL_COST).astype(np.float64)
     return np.rint(costmap * 100 / 254)
 
@@ -302,3 +303,33 @@ def test_the_recorder_continues_a_log_and_cuts_off_a_row_a_crash_left_unfinished
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="not a torchprox feedback log"):
         recorder.FeedbackLogFile(tmp_path / "other.csv")
+
+
+def test_the_node_publishes_on_the_grid_of_the_robots_own_map(export, ros_env):
+    """With grid_topic set, the node takes its grid from the robot's map (a latched
+    nav_msgs/OccupancyGrid, as map_server publishes it), not from the exported scenario's."""
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    robot_map = tp.Grid((-1.0, -0.5), (90, 120), 0.1)  # 12 x 9 m at 0.1 m, another origin
+    proc = _start(export, ros_env, "-p", "grid_topic:=robot_map")
+    rclpy.init()
+    probe = _Probe("/torchprox/social_map")
+    pub = probe.node.create_publisher(OccupancyGrid, "robot_map",
+                                      QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    msg = OccupancyGrid()
+    msg.header.frame_id = "map"
+    msg.info.resolution = robot_map.resolution
+    msg.info.height, msg.info.width = robot_map.shape
+    msg.info.origin.position.x, msg.info.origin.position.y = robot_map.origin
+    msg.data = [0] * (robot_map.shape[0] * robot_map.shape[1])
+    pub.publish(msg)
+    want = _expected(PEOPLE, grid=robot_map)
+    try:
+        got = probe.until(proc, lambda m: m.shape == robot_map.shape and m.max() > 0, send=np.ravel(PEOPLE))
+        assert np.abs(got.astype(np.float64) - want).max() <= 1
+    finally:
+        probe.node.destroy_node()
+        rclpy.shutdown()
+        log = _stop(proc)
+    assert "publishing on the grid of robot_map: 120 x 90" in log, log

@@ -79,21 +79,38 @@ class SocialMap:
         amplitude: the model's amplitude ``A``.
     """
 
-    def __init__(self, model_path: str, map_yaml: str, amplitude: float = 1.0) -> None:
+    def __init__(self, model_path: str, map_yaml: str | None, amplitude: float = 1.0, *,
+                 grid: tuple[float, tuple[float, float], int, int] | None = None) -> None:
         import onnxruntime as ort
-        import yaml
 
         if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and amplitude > 0):
             raise ValueError(f"amplitude must be a positive number, got {amplitude!r}")
         self.session = ort.InferenceSession(str(model_path))
-        meta = yaml.safe_load(Path(map_yaml).read_text(encoding="utf-8"))
-        for key in ("image", "resolution", "origin"):
-            if key not in meta:
-                raise ValueError(f"{map_yaml}: the map YAML has no {key!r}")
-        self.resolution = float(meta["resolution"])
-        self.origin = (float(meta["origin"][0]), float(meta["origin"][1]))
-        self.width, self.height = _pgm_size(Path(map_yaml).parent / meta["image"])
         self.amplitude = float(amplitude)
+        if grid is None:
+            import yaml
+
+            if map_yaml is None:
+                raise ValueError("give a map YAML or a grid")
+            meta = yaml.safe_load(Path(map_yaml).read_text(encoding="utf-8"))
+            for key in ("image", "resolution", "origin"):
+                if key not in meta:
+                    raise ValueError(f"{map_yaml}: the map YAML has no {key!r}")
+            width, height = _pgm_size(Path(map_yaml).parent / meta["image"])
+            grid = (float(meta["resolution"]), (float(meta["origin"][0]), float(meta["origin"][1])), width, height)
+        self.set_grid(*grid)
+
+    def set_grid(self, resolution: float, origin: tuple[float, float], width: int, height: int) -> None:
+        """Publish on this grid from now on: ``resolution`` m a cell, ``origin`` (x, y) m of the
+        bottom-left corner, ``width`` x ``height`` cells (a map the robot already has: a
+        map_server YAML, or its ``nav_msgs/OccupancyGrid``'s ``info``). ValueError for a grid
+        that is empty, not finite or of a non-positive resolution."""
+        vals = (float(resolution), float(origin[0]), float(origin[1]))
+        if not (all(math.isfinite(v) for v in vals) and vals[0] > 0 and int(width) > 0 and int(height) > 0):
+            raise ValueError(f"a grid needs a positive resolution and size and a finite origin, got resolution "
+                             f"{resolution!r}, origin {origin!r}, {width} x {height} cells")
+        self.resolution, self.origin = vals[0], (vals[1], vals[2])
+        self.width, self.height = int(width), int(height)
         xs = self.origin[0] + (np.arange(self.width) + 0.5) * self.resolution
         ys = self.origin[1] + (np.arange(self.height) + 0.5) * self.resolution
         self.points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2).astype(np.float32)
@@ -186,7 +203,7 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 ("map_topic", "/torchprox/social_map"), ("head_topic", "head_point"), ("head_xy", [0.0, 0.0]),
                 ("use_tf", True), ("head_frame", "Head"), ("map_frame", "map"), ("amplitude", 1.0),
                 ("publish_rate_hz", 5.0), ("people_timeout_s", 2.0), ("people_msgs_topic", "people"),
-                ("default_gender", 0.5), ("default_relationship", 1.0))}
+                ("default_gender", 0.5), ("default_relationship", 1.0), ("grid_topic", ""))}
             self.params = p
             self.map: SocialMap | None = None
             self.map_frame, self.head_frame = p["map_frame"], p["head_frame"]
@@ -213,6 +230,12 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                                        "(std_msgs/Float32MultiArray, N x 7) only")
             self.create_subscription(PointStamped, p["head_topic"], self.on_head, 10)
             self.pub = self.create_publisher(OccupancyGrid, p["map_topic"], 1)
+            self.grid: tuple[float, tuple[float, float], int, int] | None = None  # from grid_topic, if any
+            if p["grid_topic"]:  # the robot's own map (map_server publishes it latched)
+                from rclpy.qos import DurabilityPolicy, QoSProfile
+
+                latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                self.create_subscription(OccupancyGrid, p["grid_topic"], self.on_grid, latched)
             self.published_at = -math.inf
             self.create_timer(1.0 / p["publish_rate_hz"], self.tick)
             self.add_post_set_parameters_callback(self.on_parameters)
@@ -230,10 +253,24 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
             if names & {"model_path", "map_yaml", "amplitude"}:
                 self.load()  # on failure self.map is left as it was
 
+        def on_grid(self, msg) -> None:
+            info = msg.info
+            grid = (info.resolution, (info.origin.position.x, info.origin.position.y), info.width, info.height)
+            try:
+                if self.map is not None:
+                    self.map.set_grid(*grid)
+            except ValueError as exc:
+                self.get_logger().error(f"{exc}; the grid in use is kept")
+                return
+            self.grid = grid
+            self.get_logger().info(f"publishing on the grid of {self.params['grid_topic']}: {info.width} x "
+                                   f"{info.height} at {info.resolution} m")
+
         def load(self) -> bool:
             """Load the model and the map; on failure log why and try again at the next tick."""
             try:
-                self.map = SocialMap(self.params["model_path"], self.params["map_yaml"], self.params["amplitude"])
+                self.map = SocialMap(self.params["model_path"], self.params["map_yaml"], self.params["amplitude"],
+                                     grid=self.grid)
             except Exception as exc:  # noqa: BLE001 (a missing file, a malformed model or YAML: log it, stay up)
                 self.get_logger().error(f"cannot load the model {self.params['model_path']!r} or the map "
                                         f"{self.params['map_yaml']!r}: {exc}", throttle_duration_sec=10.0)

@@ -211,7 +211,8 @@ map_server:
 torchprox_social_map:   # the node written beside this file: runs the ONNX model, publishes an OccupancyGrid
   ros__parameters:
     model_path: {q(str(onnx_file))}   # inputs people (N, 7), points (M, 2), robot (2,); output cost (M,)
-    map_yaml: {q(str(map_yaml_file))}   # publish on this map's grid (origin, resolution, size)
+    map_yaml: {q(str(map_yaml_file))}   # publish on this map's grid (origin, resolution, size) ...
+    grid_topic: ""   # ... or on the grid of the robot's own map on this topic (e.g. "map", map_server's)
     people_topic: {q(people_topic)}   # std_msgs/Float32MultiArray, N x 7: x, y, vx, vy, heading, gender, relationship
     people_msgs_topic: "people"   # people_msgs/People too, where installed (gender, relationship from its tags)
     default_gender: 0.5   # for a people_msgs person without a "gender" tag (0 man .. 1 woman)
