@@ -191,7 +191,8 @@ def test_ros_export_is_portable(tmp_path):
     model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
     out = tmp_path / "exporting-machine-folder"
     written = export_ros(model, scenario, out, stem="m")
-    assert [p.name for p in written] == ros_export_names("m") and all(p.is_file() for p in written)
+    assert [p.name for p in written] == ros_export_names("m") and all(p.is_file() for p in written[:-1])
+    assert written[-1].is_dir() and (written[-1] / "package.xml").is_file()  # the ROS 2 package
     text = (out / "m_nav2.yaml").read_text()
     assert str(tmp_path) not in text and "exporting-machine-folder" not in text
     params = yaml.safe_load(text)
@@ -223,19 +224,20 @@ def test_ros_export_does_not_overwrite_without_asking(tmp_path):
     replaces it (here with map_dir: the robot's folder prefixes every path)."""
     model, scenario = tp.SocialModel.from_preset("thesis-initial"), builtin_scenario("demo")
     written = export_ros(model, scenario, tmp_path, stem="m")
-    before = {p.name: p.read_bytes() for p in written}
+    before = {p.name: p.read_bytes() for p in written if p.is_file()}
+    package = written[-1].name
     other = tp.SocialModel.from_preset("thesis-truth")
     with pytest.raises(OutputExistsError, match=r"m\.onnx.*--overwrite"):
         export_ros(other, builtin_scenario("cross-room"), tmp_path, stem="m", map_dir="/opt/robot/maps")
-    assert {p.name: p.read_bytes() for p in written} == before
+    assert {p.name: p.read_bytes() for p in written if p.is_file()} == before
     # one file of an export is enough, and it is the one named; nothing else is written
     (tmp_path / "n_nav2.yaml").write_text("mine\n")
     with pytest.raises(OutputExistsError, match="n_nav2.yaml"):
         export_ros(model, scenario, tmp_path, stem="n")
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*before, "n_nav2.yaml"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*before, package, "n_nav2.yaml"])
     assert (tmp_path / "n_nav2.yaml").read_text() == "mine\n"
     rewritten = export_ros(other, scenario, tmp_path, stem="m", map_dir="/opt/robot/maps/", overwrite=True)
-    assert [p.name for p in rewritten] == list(before)
+    assert [p.name for p in rewritten] == [*before, package]
     assert (tmp_path / "m.onnx").read_bytes() != before["m.onnx"]
     text = (tmp_path / "m_nav2.yaml").read_text()
     assert str(tmp_path) not in text

@@ -333,3 +333,46 @@ def test_the_node_publishes_on_the_grid_of_the_robots_own_map(export, ros_env):
         rclpy.shutdown()
         log = _stop(proc)
     assert "publishing on the grid of robot_map: 120 x 90" in log, log
+
+
+def test_the_exported_package_installs_and_its_entry_point_runs_the_live_node(export, ros_env, tmp_path):
+    """``torchprox_<stem>/`` is an ament_python package: its package.xml is format 3 with the
+    nodes' run dependencies, it installs with pip, and the installed ``social_map_node`` entry
+    point publishes the model's costs from the installed model and map."""
+    import py_compile
+    import xml.etree.ElementTree as ET
+
+    pkg = export / "torchprox_thesis_initial"
+    root = ET.parse(pkg / "package.xml").getroot()
+    assert root.tag == "package" and root.get("format") == "3"
+    assert root.findtext("name") == pkg.name and root.findtext("version") and root.findtext("license")
+    assert root.find("maintainer").get("email")
+    assert {e.text for e in root.findall("exec_depend")} >= {"rclpy", "std_msgs", "nav_msgs", "geometry_msgs"}
+    assert root.find("export").findtext("build_type") == "ament_python"
+    py_compile.compile(str(pkg / "launch" / "social_map.launch.py"), doraise=True)
+    target = tmp_path / "installed"
+    res = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                          "--target", str(target), str(pkg)], capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr
+    share = target / "share" / pkg.name
+    assert (target / "share" / "ament_index" / "resource_index" / "packages" / pkg.name).is_file()
+    assert {p.name for p in (share / "data").iterdir()} == {"thesis-initial.onnx", "thesis-initial_map.pgm",
+                                                             "thesis-initial_map.yaml"}
+    entry = target / "bin" / "social_map_node"
+    assert os.access(entry, os.X_OK)
+    env = {**os.environ, **ros_env, "PYTHONPATH": str(target)}
+    proc = subprocess.Popen([sys.executable, str(entry), "--ros-args", "--params-file", str(share / "config" /
+                             "nav2.yaml"), "-p", f"model_path:={share / 'data' / 'thesis-initial.onnx'}",
+                             "-p", f"map_yaml:={share / 'data' / 'thesis-initial_map.yaml'}",
+                             "-p", f"head_xy:=[{HEAD[0]}, {HEAD[1]}]"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    rclpy.init()
+    probe = _Probe("/torchprox/social_map")
+    try:
+        want = _expected(PEOPLE)
+        got = probe.until(proc, lambda m: m.max() > 0, send=np.ravel(PEOPLE))
+        assert np.abs(got.astype(np.float64) - want).max() <= 1
+    finally:
+        probe.node.destroy_node()
+        rclpy.shutdown()
+        _stop(proc)

@@ -264,11 +264,15 @@ local_costmap:   # the controller's rolling window sees the people too
 
 
 def ros_export_names(stem: str = "model") -> list[str]:
-    """The file names :func:`export_ros` writes for ``stem``, in the order it writes them."""
+    """The names :func:`export_ros` writes for ``stem``, in the order it writes them: its files,
+    then the ROS 2 package's folder (:func:`~torchprox.ros.package.ros_package_name`)."""
+    from .package import ros_package_name
+
     if not isinstance(stem, str) or not stem or "/" in stem or "\\" in stem:
         raise InvalidInputError(f"stem must be a file-name stem without a folder, got {stem!r}")
     return [f"{stem}.onnx", f"{stem}_costmap.pgm", f"{stem}_costmap.yaml", f"{stem}_map.pgm", f"{stem}_map.yaml",
-            f"{stem}_nav2.yaml", f"{stem}_social_map_node.py", f"{stem}_feedback_recorder_node.py"]
+            f"{stem}_nav2.yaml", f"{stem}_social_map_node.py", f"{stem}_feedback_recorder_node.py",
+            ros_package_name(stem)]
 
 
 def _robot_path(map_dir: str | None, name: str) -> str:
@@ -287,7 +291,9 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
     * ``<stem>_social_map_node.py``: the ROS 2 node that feeds the social layer (numpy,
       onnxruntime, PyYAML and rclpy; no torch);
     * ``<stem>_feedback_recorder_node.py``: a ROS 2 node that records the robot's approaches and
-      the people's answers as the feedback log ``torchprox fit`` reads (rclpy only).
+      the people's answers as the feedback log ``torchprox fit`` reads (rclpy only);
+    * ``torchprox_<stem>/``: all of it as a ROS 2 ``ament_python`` package with a launch file
+      (:mod:`torchprox.ros.package`).
 
     Args:
         map_dir: the folder where these files will live on the robot (``--map-dir``; a POSIX
@@ -319,7 +325,7 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
     image = ros_cost_image(model, scenario, robot=robot)
     node_source = Path(__file__).resolve().parent.parent / "data" / "social_map_node.py"
     recorder_source = node_source.with_name("feedback_recorder_node.py")
-    onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node, recorder = names
+    onnx, costmap_pgm, costmap_yaml, map_pgm, map_yaml_name, nav2, node, recorder, _ = names
     params = nav2_layer_params(model, _robot_path(map_dir, onnx), _robot_path(map_dir, map_yaml_name))
     written = [export_model(model, out / onnx),
                write_pgm(out / costmap_pgm, image),
@@ -331,6 +337,11 @@ def export_ros(model: SocialModel, scenario: Scenario, out: str | os.PathLike, *
                atomic_write_text(out / recorder, recorder_source.read_text(encoding="utf-8"))]
     for name in (node, recorder):
         os.chmod(out / name, 0o755)  # nodes a user (or ros2 run) can start as they are
+    from .package import write_ros_package
+
+    written.append(write_ros_package(out, stem, nav2_params=out / nav2,
+                                     data=[out / onnx, out / map_pgm, out / map_yaml_name],
+                                     nodes={"social_map_node": out / node, "feedback_recorder_node": out / recorder}))
     return written
 
 
