@@ -158,14 +158,16 @@ def test_the_exported_node_publishes_torchprox_costs_live_and_survives_bad_input
     assert "not N x 7" in log and "not a finite number" in log and "dropped" in log, log
 
 
-def test_a_node_without_its_model_logs_why_and_keeps_running(export, ros_env):
-    proc = _start(export, ros_env, "-p", "model_path:=missing.onnx")
+@pytest.mark.parametrize("model", ["missing.onnx", "garbage.onnx"])
+def test_a_node_without_a_usable_model_logs_why_and_keeps_running(export, ros_env, model):
+    (export / "garbage.onnx").write_bytes(b"not an onnx model\x00\x01")
+    proc = _start(export, ros_env, "-p", f"model_path:={model}")
     try:
         time.sleep(3.0)
         assert proc.poll() is None
     finally:
         log = _stop(proc)
-    assert "cannot load the model 'missing.onnx'" in log, log
+    assert f"cannot load the model {model!r}" in log, log
 
 
 def test_a_new_model_set_as_a_parameter_is_used_live_and_a_bad_one_keeps_the_old(export, ros_env):
