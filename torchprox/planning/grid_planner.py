@@ -148,7 +148,7 @@ GEOMETRY_CACHE_CELLS = 1 << 20
 
 
 def _move_geometry(grid: Grid, dr: int, dc: int):
-    """What :func:`_move_weights` computes from the grid alone, for the move ``(dr, dc)``: the
+    """What :func:`_window_weights` computes from the grid alone, for the move ``(dr, dc)``: the
     source cells' (row slice, col slice), the segment lengths and piece counts, and for each piece
     count the sample cells' row and column indices (slices where consecutive). Kept for grids of
     at most :data:`GEOMETRY_CACHE_CELLS` cells: a robot plans many maps on one grid, and this is
@@ -198,39 +198,6 @@ def _geometry(origin: tuple[float, float], shape: tuple[int, int], resolution: f
 _cached_geometry = functools.lru_cache(maxsize=8 * 16)(_geometry)  # 8 grids of 16 moves
 
 
-def _move_weights(c: np.ndarray, grid: Grid, lethal: np.ndarray, dr: int, dc: int, w: float):
-    """Objective of the segment from each cell centre to the centre ``(dr, dc)`` away.
-
-    Returns (row slice, col slice, weights) for the source cells whose target is in the grid;
-    ``inf`` where the edge is not allowed. Same arithmetic as ``path_cost_integral``; the
-    map-independent part comes from :func:`_move_geometry`.
-    """
-    rs, cs, seg_len, pieces, samples = _move_geometry(grid, dr, dc)
-    if seg_len is None:
-        return rs, cs, np.empty((rs.stop - rs.start, cs.stop - cs.start))
-    integral = np.zeros_like(seg_len)
-    for n, cells in samples:
-        acc = np.zeros_like(seg_len)
-        for rows, cols in cells:
-            acc += c[rows][:, cols]
-        integral = acc if len(samples) == 1 else np.where(pieces == n, acc, integral)
-    integral *= seg_len / pieces
-    ok = np.isfinite(integral)
-    # never touch a lethal cell: the source, the target, and the cells the move passes between
-    touched = [(0, 0), (dr, dc)]
-    if abs(dr) == 1 and abs(dc) == 1:
-        touched += [(dr, 0), (0, dc)]
-    elif abs(dc) == 2:
-        touched += [(0, dc // 2), (dr, dc // 2)]
-    elif abs(dr) == 2:
-        touched += [(dr // 2, 0), (dr // 2, dc)]
-    for tr, tc in touched:
-        ok &= ~lethal[rs.start + tr:rs.stop + tr, cs.start + tc:cs.stop + tc]
-    weight = seg_len + w * integral if w > 0 else seg_len.copy()
-    weight[~ok] = np.inf
-    return rs, cs, weight
-
-
 def grid_graph(cost, grid: Grid, *, cost_weight: float = DEFAULT_COST_WEIGHT, connectivity: int = 16) -> csr_matrix:
     """The planner's directed graph as a ``scipy.sparse`` CSR matrix (H*W, H*W).
 
@@ -258,17 +225,10 @@ def _graph(c: np.ndarray, grid: Grid, w: float, moves) -> csr_matrix:
 
 
 def _weight_table(c: np.ndarray, grid: Grid, w: float, moves) -> np.ndarray:
-    """(H*W, K) weight of move ``j`` from node ``u`` (``inf``: no edge)."""
+    """(H*W, K) weight of move ``j`` from node ``u`` (``inf``: no edge): :func:`_window_weights`
+    of the whole grid."""
     h, wd = grid.shape
-    lethal = np.isinf(c)
-    table = np.empty((h, wd, len(moves)))
-    full = np.empty((h, wd))
-    for j, (dr, dc) in enumerate(moves):
-        rs, cs, weight = _move_weights(c, grid, lethal, dr, dc, w)
-        full.fill(np.inf)
-        full[rs, cs] = weight
-        table[:, :, j] = full
-    return table.reshape(h * wd, len(moves))
+    return _window_weights(c, grid, (0, h, 0, wd), w, moves)
 
 
 @functools.lru_cache(maxsize=4)
@@ -303,10 +263,12 @@ def _shortest(c: np.ndarray, grid: Grid, w: float, moves, src: int) -> tuple[np.
 
 
 def _window_weights(c_w: np.ndarray, grid: Grid, box: tuple[int, int, int, int], w: float, moves) -> np.ndarray:
-    """(h*w, K) :func:`_weight_table` of the sub-grid ``box = (r0, r1, c0, c1)`` (rows r0..r1-1,
-    columns c0..c1-1 of ``grid``), ``c_w`` being the merged map's values there: every weight is
-    the full table's own (the full grid's move geometry, sliced, and the same arithmetic), for the
-    moves whose source and target both lie in the box."""
+    """(h*w, K) weights of the moves whose source and target both lie in the sub-grid ``box = (r0,
+    r1, c0, c1)`` (rows r0..r1-1, columns c0..c1-1 of ``grid``), ``c_w`` being the merged map's
+    values there; ``inf`` where a move is not allowed or leaves the box. Each weight is the
+    segment's objective (module docstring, Edge weights) from the whole grid's move geometry
+    (:func:`_move_geometry`, sliced), so a box's weights are the whole table's to the last bit;
+    the same arithmetic as ``path_cost_integral``."""
     r0, r1, c0, c1 = box
     h, wd = r1 - r0, c1 - c0
     lethal = np.isinf(c_w)
@@ -320,7 +282,7 @@ def _window_weights(c_w: np.ndarray, grid: Grid, box: tuple[int, int, int, int],
         sub_r, sub_c = slice(ra - rs.start, rb - rs.start), slice(ca - cs.start, cb - cs.start)
         seg, pcs = seg_len[sub_r, sub_c], pieces[sub_r, sub_c]
         integral = np.zeros_like(seg)
-        for n, cells in _sample_arrays(grid, dr, dc):
+        for n, cells in samples:
             acc = np.zeros_like(seg)
             for rows, cols in cells:
                 acc += c_w[_sub(rows, sub_r, r0)][:, _sub(cols, sub_c, c0)]
@@ -340,16 +302,6 @@ def _window_weights(c_w: np.ndarray, grid: Grid, box: tuple[int, int, int, int],
         weight[~ok] = np.inf
         table[ra - r0:rb - r0, ca - c0:cb - c0, j] = weight
     return table.reshape(h * wd, len(moves))
-
-
-@functools.lru_cache(maxsize=8 * 16)
-def _sample_arrays(grid: Grid, dr: int, dc: int) -> tuple[tuple[int, tuple[tuple[np.ndarray, np.ndarray], ...]], ...]:
-    """:func:`_move_geometry`'s sample cells, for :func:`_window_weights` to take sub-ranges of."""
-    def full(idx):
-        return idx if isinstance(idx, slice) else np.asarray(idx)
-
-    samples = _move_geometry(grid, dr, dc)[4]
-    return tuple((n, tuple((full(r), full(c)) for r, c in cells)) for n, cells in samples)
 
 
 def _sub(idx, part: slice, offset: int):
