@@ -204,6 +204,18 @@ def nav2_layer_params(model: SocialModel, onnx_file: str | os.PathLike, map_yaml
     _check_model(model)
     amplitude = float(model.amplitude.detach())  # written as a float: rclpy refuses 1 for a DOUBLE
     q = json.dumps  # a YAML-safe quoted string
+    # the social layer (Nav2's StaticLayer on the node's OccupancyGrid, which it also copies into a
+    # rolling window) and the inflation, the same in both costmaps
+    layers = f"""      social_layer:
+        plugin: "nav2_costmap_2d::StaticLayer"
+        map_topic: {q(social_map_topic)}
+        map_subscribe_transient_local: false
+        subscribe_to_updates: false
+      inflation_layer:
+        plugin: "nav2_costmap_2d::InflationLayer"
+        inflation_radius: 0.55
+        cost_scaling_factor: 3.0
+"""
     return f"""# Nav2 parameters: torchprox social costs as a costmap layer (docs/deploy.md)
 map_server:
   ros__parameters:
@@ -236,31 +248,13 @@ global_costmap:
       static_layer:
         plugin: "nav2_costmap_2d::StaticLayer"
         map_subscribe_transient_local: true
-      social_layer:
-        plugin: "nav2_costmap_2d::StaticLayer"
-        map_topic: {q(social_map_topic)}
-        map_subscribe_transient_local: false
-        subscribe_to_updates: false
-      inflation_layer:
-        plugin: "nav2_costmap_2d::InflationLayer"
-        inflation_radius: 0.55
-        cost_scaling_factor: 3.0
-local_costmap:   # the controller's rolling window sees the people too
+{layers}local_costmap:   # the controller's rolling window sees the people too
   local_costmap:
     ros__parameters:
       trinary_costmap: false
       use_maximum: true
       plugins: ["social_layer", "inflation_layer"]   # put the robot's sensor layers (obstacle_layer, voxel_layer) first
-      social_layer:
-        plugin: "nav2_costmap_2d::StaticLayer"   # a StaticLayer copies its map into the rolling window
-        map_topic: {q(social_map_topic)}
-        map_subscribe_transient_local: false
-        subscribe_to_updates: false
-      inflation_layer:
-        plugin: "nav2_costmap_2d::InflationLayer"
-        inflation_radius: 0.55
-        cost_scaling_factor: 3.0
-"""
+{layers}"""
 
 
 def ros_export_names(stem: str = "model") -> list[str]:
