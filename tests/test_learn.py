@@ -325,8 +325,8 @@ def test_a_run_says_what_it_will_run_and_about_how_long(tmp_path, cache, capsys)
                  "--no-figures", "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     assert "q on learning with 5 noise-free people: 3 iterations to run, about 1 s on a quiet machine" in err, err
-    # under noise every RL iteration is an episode with each of the people: 5,000 take a quarter hour or so
-    assert 600 < run_seconds("q", 5000, people=5, noisy=True) < 1800
+    # under noise every RL iteration is an episode with each of the people: 5,000 take 6-10 minutes
+    assert 200 < run_seconds("q", 5000, people=5, noisy=True) < 1200
     assert run_seconds("q", 5000, people=5, noisy=True) > 5 * run_seconds("q", 5000, people=5, noisy=False)
     assert run_seconds("q", 100, people=2, noisy=True) < run_seconds("q", 100, people=5, noisy=True)
     assert [describe(s) for s in (0.2, 40, 700, 9000)] == ["about 1 s", "about 40 s", "about 12 min", "about 2.5 h"]
