@@ -302,6 +302,9 @@ def test_the_recorder_continues_a_log_and_cuts_off_a_row_a_crash_left_unfinished
     assert [r.episode for r in read_interactions(path)] == [0, 1, 2]
     assert recorder.row_problem({**row, "head_x": 30.0}) is not None
     assert recorder.row_problem({**row, "relationship": 1.5}).startswith("relationship")
+    (tmp_path / "cut.csv").write_text("version,episode,per")  # a crash while the header was written
+    assert recorder.FeedbackLogFile(tmp_path / "cut.csv").append(row) == 0
+    assert [r.episode for r in read_interactions(tmp_path / "cut.csv")] == [0]
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="not a torchprox feedback log"):
         recorder.FeedbackLogFile(tmp_path / "other.csv")

@@ -98,14 +98,14 @@ class FeedbackLogFile:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         self.next_episode = 0
-        if self.path.exists() and self.path.stat().st_size:
-            data = self.path.read_bytes()
-            if not data.endswith(b"\n"):  # a crash mid-row: cut the unfinished line off
-                data = data[: data.rfind(b"\n") + 1]
-                with open(self.path, "r+b") as f:
-                    f.truncate(len(data))
-                    f.flush()
-                    os.fsync(f.fileno())
+        data = self.path.read_bytes() if self.path.exists() else b""
+        if data and not data.endswith(b"\n"):  # a crash mid-row: cut the unfinished line off
+            data = data[: data.rfind(b"\n") + 1]
+            with open(self.path, "r+b") as f:
+                f.truncate(len(data))
+                f.flush()
+                os.fsync(f.fileno())
+        if data:
             lines = data.decode("utf-8").splitlines()
             if not lines or tuple(next(csv.reader([lines[0]]))) != COLUMNS:
                 raise ValueError(f"{self.path} is not a torchprox feedback log (its header is not the log's)")
