@@ -189,7 +189,7 @@ def step(state, action) -> int:
     a = check_int("action", action, at_least=0, at_most=N_ACTIONS - 1, what=f"an int in [0, {N_ACTIONS})")
     i = np.array([s // 121, s // 11 % 11, s % 11]) + ACTIONS[a]
     i = np.clip(i, 0, 10)
-    if not i[0] <= i[1] <= i[2]:
+    if not is_ordered(i):  # the grid indices order as the means they stand for
         return s
     return int(i[0] * 121 + i[1] * 11 + i[2])
 

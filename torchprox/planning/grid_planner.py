@@ -395,12 +395,18 @@ def plan_grid_window(cost_box, grid: Grid, start, goal, *, cost_weight: float = 
         if not math.isfinite(guess):
             return np.empty((0, 2)), False  # the whole grid searched: no path at all
         guess = d if math.isfinite(d) else math.inf  # holds every better path; inf: search everything
+    local = _chain(pred, src, dst)
+    rows, cols = local // wd + r0, local % wd + c0
+    return _path_through(s, g, rows * grid.shape[1] + cols, grid), True
+
+
+def _chain(pred: np.ndarray, src: int, dst: int) -> np.ndarray:
+    """The nodes of Dijkstra's shortest path from ``src`` to ``dst``, in order, from its
+    predecessors ``pred``."""
     chain = [dst]
     while chain[-1] != src:
         chain.append(int(pred[chain[-1]]))
-    local = np.array(chain[::-1])
-    rows, cols = local // wd + r0, local % wd + c0
-    return _path_through(s, g, rows * grid.shape[1] + cols, grid), True
+    return np.array(chain[::-1])
 
 
 def _path_through(s: np.ndarray, g: np.ndarray, nodes: np.ndarray, grid: Grid) -> np.ndarray:
@@ -474,8 +480,5 @@ def plan_grid(
         dist, pred = _shortest(c, grid, w, moves, src)
         if not math.isfinite(dist[dst]):
             return _failure(t0)
-        chain = [dst]
-        while chain[-1] != src:
-            chain.append(int(pred[chain[-1]]))
-        path = _path_through(s, g, np.array(chain[::-1]), grid)
+        path = _path_through(s, g, _chain(pred, src, dst), grid)
     return GridPlanResult(path, True, objective(path, c, grid, w), path_length(path), time.perf_counter() - t0)

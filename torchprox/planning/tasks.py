@@ -302,12 +302,20 @@ def _point_costs(model: SocialModel, scenario: Scenario, terms, inflated: np.nda
 
     def cost(points: np.ndarray) -> np.ndarray:
         row, col, inside = cell_of(np.asarray(points, dtype=np.float64), grid)
-        r, c = torch.from_numpy(row), torch.from_numpy(col)
-        with torch.no_grad():
-            social = model.cost_from_terms(terms, torch.stack([xs[c], ys[r]], -1)).double().cpu().numpy()
-        return np.where(inside & ~inflated[row, col], social, np.inf)
+        return np.where(inside, _cell_costs(model, terms, inflated, xs, ys, row, col), np.inf)
 
     return cost
+
+
+def _cell_costs(model: SocialModel, terms, inflated: np.ndarray, xs: torch.Tensor, ys: torch.Tensor,
+                row: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """float64 values of :func:`_merged`'s map at the cells ``(row, col)`` (int arrays of one
+    shape): the model's sum over the people's ``terms`` at those cells' centres (``xs``, ``ys``:
+    the grid's axes in the model's dtype), ``inf`` in lethal cells."""
+    r, c = torch.from_numpy(row.reshape(-1)), torch.from_numpy(col.reshape(-1))
+    with torch.no_grad():
+        social = model.cost_from_terms(terms, torch.stack([xs[c], ys[r]], -1)).double().cpu().numpy()
+    return np.where(inflated[row, col], np.inf, social.reshape(row.shape))
 
 
 def _terms_at(model: SocialModel, scenario: Scenario, head):
@@ -616,11 +624,8 @@ def _box_costs(model: SocialModel, terms, inflated: np.ndarray, xs: torch.Tensor
     """``(r0, r1, c0, c1) -> (r1 - r0, c1 - c0)`` float64 values of :func:`_merged`'s map in those
     rows and columns, from the people's ``terms`` at the cells' centres (``inf`` lethal)."""
     def box(r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
-        yy, xx = torch.meshgrid(ys[r0:r1], xs[c0:c1], indexing="ij")
-        with torch.no_grad():
-            social = model.cost_from_terms(terms, torch.stack([xx.reshape(-1), yy.reshape(-1)], -1))
-        values = social.double().cpu().numpy().reshape(r1 - r0, c1 - c0)
-        return np.where(inflated[r0:r1, c0:c1], np.inf, values)
+        row, col = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
+        return _cell_costs(model, terms, inflated, xs, ys, row, col)
 
     return box
 
