@@ -20,11 +20,13 @@ from trainers import LEARNERS
 from trainers.learners.base import build_learner
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
-         "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 10}}
-_STEPS = {"q": 6, "r": 6, "dqn": 3, "ac": 3, "gradient": 3}
+         "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 10},
+         "q-answers": {}, "dqn-answers": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
+         "gradient-reward": {}}
+_STEPS = {"q": 6, "r": 6, "dqn": 3, "ac": 3, "gradient": 3, "q-answers": 6, "dqn-answers": 3, "gradient-reward": 6}
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("dqn", "ac") else n
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("dqn", "ac", "dqn-answers") else n
                                   for n in LEARNERS if n != "oracle"])
 def test_a_learner_learns_the_same_from_the_log_of_its_own_run(name, tmp_path):
     scenario = visit_group(2)

@@ -18,7 +18,9 @@ from trainers.learners.base import FIXED_FIELDS, build_learner, config_class, se
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
          "ac": {"episode_length": 2, "hidden": [8]}, "gradient": {"max_iterations": 3, "fit_steps": 5},
-         "oracle": {"max_iterations": 3}}
+         "oracle": {"max_iterations": 3}, "q-answers": {},
+         "dqn-answers": {"episode_length": 2, "hidden": [8], "init_frames": 2, "batch_size": 2},
+         "gradient-reward": {"restarts": 1}}
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +33,8 @@ def people():
 
 
 def test_every_registered_learner_implements_the_protocol(people):
-    assert list(LEARNERS) == ["q", "r", "dqn", "ac", "gradient", "oracle"]
+    assert list(LEARNERS) == ["q", "r", "dqn", "ac", "gradient", "q-answers", "dqn-answers", "gradient-reward",
+                              "oracle"]
     for name in LEARNERS:
         cls = LEARNERS[name]
         problem = Peaked() if cls.uses_reward_cache else people
@@ -59,7 +62,7 @@ def test_every_registered_learner_implements_the_protocol(people):
 
 def test_unknown_names_and_settings_are_refused_naming_the_valid_ones():
     with pytest.raises(tp.InvalidInputError, match="unknown learner 'ppo'; known learners: q, r, dqn, ac, gradient, "
-                                                   "oracle"):
+                                                   "q-answers, dqn-answers, gradient-reward, oracle"):
         LEARNERS["ppo"]
     with pytest.raises(tp.InvalidInputError, match="unknown learner"):
         config_class("ppo")
@@ -81,7 +84,7 @@ class _WantsCrossed(Peaked):
     """A reward that grows as the family term passes the stranger term: a learner free to cross
     the terms would."""
 
-    def reward(self, state) -> float:
+    def reward(self, state, *, signal: str = "reward") -> float:
         fam, _, stranger = means_of(state)
         return 1.0 + 10.0 * max(0.0, fam - stranger)
 
@@ -97,7 +100,8 @@ def test_no_learner_and_no_fit_returns_crossed_terms_even_when_the_people_want_t
     reversed_truth = set_relationship_means(tp.SocialModel.from_preset("thesis-truth", dtype=torch.float64),
                                             (0.9, 0.5, 0.1))
     people = SimulatedFeedback(visit_group(2), SimulatedPeople(reversed_truth, seed=5))
-    steps = {"q": 60, "r": 60, "dqn": 10, "ac": 10, "gradient": 3, "oracle": 10}
+    steps = {"q": 60, "r": 60, "dqn": 10, "ac": 10, "gradient": 3, "oracle": 10, "q-answers": 60, "dqn-answers": 10,
+             "gradient-reward": 30}
     for name in LEARNERS:
         problem = _WantsCrossed() if LEARNERS[name].uses_reward_cache else people
         learner = build_learner(name, problem, seed=2, options=_TINY[name])

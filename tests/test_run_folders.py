@@ -419,7 +419,8 @@ def _accepted_scenarios() -> list[str]:
 
 
 _TINY = {"q": {}, "r": {}, "dqn": {"episode_length": 2, "hidden": [8]}, "ac": {"episode_length": 2, "hidden": [8]},
-         "gradient": {"fit_steps": 5}, "oracle": {}}
+         "gradient": {"fit_steps": 5}, "oracle": {}, "q-answers": {},
+         "dqn-answers": {"episode_length": 2, "hidden": [8]}, "gradient-reward": {"restarts": 1}}
 
 
 @pytest.mark.parametrize("name", _accepted_scenarios())

@@ -36,8 +36,10 @@ class Peaked:
     def episode(self, stops):
         raise AssertionError("the RL learners ask for rewards, not episodes")
 
-    def reward(self, state) -> float:
+    def reward(self, state, *, signal: str = "reward") -> float:
         self.calls += 1
+        if signal == "answers":  # everyone comfortable at TARGET, half of them too close elsewhere
+            return 1.0 if np.allclose(means_of(state), TARGET) else 0.0
         return 10.0 if np.allclose(means_of(state), TARGET) else 1.0
 
 

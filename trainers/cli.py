@@ -602,10 +602,9 @@ def _add_crowd(sub: Any) -> None:
 
 def _add_approach(sub: Any) -> None:
     """Add ``torchprox approach``."""
-    from trainers.learners.base import LEARNERS, READS_HIDDEN_MODEL
+    from trainers.learners.base import ONLINE_LEARNERS
     from trainers.runs.approach_study import run_approach_study
 
-    learners = list(LEARNERS)
     study: dict[str, Any] = _defaults(run_approach_study)
     p = sub.add_parser("approach", help="the approach study of thesis §5.2: learn each person's comfortable distance",
                        description="Simulate the approach study of thesis §5.2 (Figs. 5.11-5.15): the robot approaches "
@@ -618,7 +617,7 @@ def _add_approach(sub: Any) -> None:
     p.add_argument("--participants", metavar="FILE", help='JSON {"participants": [{"name", "gender", '
                    '"relationship", "B_p", "B_i"}, ...]} (default: the five built-in participants)')
     p.add_argument("--trainer", nargs="+", default=list(study["learners"]),
-                   choices=[n for n in learners if n not in READS_HIDDEN_MODEL],
+                   choices=list(ONLINE_LEARNERS),
                    help="one or more learners; the first fills approach.json's top-level distances "
                    "(default: %(default)s)")
     p.add_argument("--trials", type=_int_at_least(1), default=study["trials"], help="approaches per participant, "

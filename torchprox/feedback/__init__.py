@@ -17,12 +17,14 @@ The names below are the package's public API; each lives in the module the table
 """
 
 from .answers import (
+    ANSWER_REWARDS,
     ANSWERS,
     INTERACTION_RADIUS,
     PRIVATE_RADIUS,
     answer_code,
     answer_log_likelihood,
     answer_probabilities,
+    answers_reward,
     base_under_head,
     head_offset,
     stop_for,
@@ -51,13 +53,14 @@ from .people import (
     survey_bearing,
     survey_step,
 )
-from .sources import FeedbackSource, LogFeedback, SimulatedFeedback, StopChooser
+from .sources import REWARD_SIGNALS, FeedbackSource, LogFeedback, SimulatedFeedback, StopChooser
 
 __all__ = [
-    "ANSWERS", "COLUMNS", "DEFAULT_NOISE", "INTERACTION_RADIUS", "LOG_VERSION", "NOISE_FREE", "POPULATION",
-    "PRIVATE_RADIUS", "FeedbackSource", "Interaction", "InteractionLog", "LogFeedback", "Noise", "SimulatedFeedback",
-    "SimulatedPeople", "StopChooser", "answer_code", "answer_log_likelihood", "answer_probabilities",
-    "base_under_head", "draw_people", "fit_answers", "free_parameters", "head_offset", "held_out_map_error",
-    "interaction_at_stop", "parse_interactions", "read_interactions", "search_means", "stop_for",
-    "stop_normalised_distance", "survey", "survey_bearing", "survey_step", "write_interactions",
+    "ANSWERS", "ANSWER_REWARDS", "COLUMNS", "DEFAULT_NOISE", "INTERACTION_RADIUS", "LOG_VERSION", "NOISE_FREE",
+    "POPULATION", "PRIVATE_RADIUS", "REWARD_SIGNALS", "FeedbackSource", "Interaction", "InteractionLog", "LogFeedback",
+    "Noise", "SimulatedFeedback", "SimulatedPeople", "StopChooser", "answer_code", "answer_log_likelihood",
+    "answer_probabilities", "answers_reward", "base_under_head", "draw_people", "fit_answers", "free_parameters",
+    "head_offset", "held_out_map_error", "interaction_at_stop", "parse_interactions", "read_interactions",
+    "search_means", "stop_for", "stop_normalised_distance", "survey", "survey_bearing", "survey_step",
+    "write_interactions",
 ]

@@ -32,11 +32,17 @@ from ..errors import InvalidInputError
 from ..social import INTERACTION_THRESHOLD, PRIVATE_THRESHOLD, SocialModel, threshold_radius
 from ..validate import check_number
 
-__all__ = ["ANSWERS", "INTERACTION_RADIUS", "PRIVATE_RADIUS", "answer_code", "answer_log_likelihood",
-           "answer_probabilities", "base_under_head", "head_offset", "stop_for", "stop_normalised_distance"]
+__all__ = ["ANSWERS", "ANSWER_REWARDS", "INTERACTION_RADIUS", "PRIVATE_RADIUS", "answer_code", "answer_log_likelihood",
+           "answer_probabilities", "answers_reward", "base_under_head", "head_offset", "stop_for",
+           "stop_normalised_distance"]
 
 #: The three answers, in code order 0, 1, 2 (a feedback log's ``answer`` column).
 ANSWERS = ("too_close", "comfortable", "too_far")
+
+#: What one answer is worth to an RL learner paid by the answers themselves (``signal="answers"``,
+#: decision 24): +1 ``comfortable``, -1 ``too_close`` (discomfort), -0.5 ``too_far`` (a stop that
+#: wasted the person's time but did not intrude; the smaller penalty keeps intrusion the worse error).
+ANSWER_REWARDS = {"too_close": -1.0, "comfortable": 1.0, "too_far": -0.5}
 
 #: ``z`` at the private boundary ``B_p`` (normalised distance, dimensionless): 2.
 PRIVATE_RADIUS = float(threshold_radius(PRIVATE_THRESHOLD))
@@ -51,6 +57,19 @@ def answer_code(value, private, interaction) -> np.ndarray:
     Broadcasts; returns an int64 array of the broadcast shape (a 0-d array for scalars)."""
     v = np.asarray(value, dtype=np.float64)
     return np.where(v < private, 0, np.where(v > interaction, 2, 1)).astype(np.int64)
+
+
+def answers_reward(answers) -> float:
+    """An episode's reward made from its answers alone: the mean of :data:`ANSWER_REWARDS` over
+    ``answers`` (a sequence of :data:`ANSWERS` names), in [-1, 1]; 0 for an episode that asked
+    nobody (nothing learned, nothing lost). Raises :class:`~torchprox.errors.InvalidInputError`
+    for a name that is not an answer."""
+    values = []
+    for a in answers:
+        if a not in ANSWER_REWARDS:
+            raise InvalidInputError(f"unknown answer {a!r}; the answers are {', '.join(ANSWERS)}")
+        values.append(ANSWER_REWARDS[a])
+    return float(sum(values) / len(values)) if values else 0.0
 
 
 def stop_normalised_distance(model: SocialModel, people, heads) -> torch.Tensor:

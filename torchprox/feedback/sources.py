@@ -21,11 +21,18 @@ from ..errors import InvalidInputError
 from ..metrics import reward as eq_4_4
 from ..scenarios import Scenario
 from ..social import SocialModel
-from ..validate import check_instance
+from ..validate import check_choice, check_instance
+from .answers import answers_reward
 from .log import Interaction, InteractionLog, interaction_at_stop
 from .people import SimulatedPeople
 
-__all__ = ["FeedbackSource", "LogFeedback", "SimulatedFeedback", "StopChooser"]
+__all__ = ["REWARD_SIGNALS", "FeedbackSource", "LogFeedback", "SimulatedFeedback", "StopChooser"]
+
+#: What an RL episode's scalar is made of (decision 24): ``"reward"``, the ch. 4 reward (eq. 4.4,
+#: the task planned and scored against that episode's people), or ``"answers"``, the episode's
+#: answers alone (:func:`~torchprox.feedback.answers.answers_reward`: +1 comfortable, -1
+#: too_close, -0.5 too_far, averaged), which needs no plan and nothing but what people said.
+REWARD_SIGNALS = ("reward", "answers")
 
 
 #: ``stops(people (N, 7)) -> [(stop (x, y), yaw, head (x, y)) or None, ...]``: a learner's choice
@@ -58,9 +65,10 @@ class FeedbackSource(Protocol):
         (a person whose stop is None is left out)."""
         ...
 
-    def reward(self, state: int) -> float:
+    def reward(self, state: int, *, signal: str = "reward") -> float:
         """One RL episode: the task planned with the grid state's means; the people answer at its
-        approach poses (logged) and the episode's ch. 4 reward is returned."""
+        approach poses (logged) and the episode's ch. 4 reward is returned, or with
+        ``signal="answers"`` the reward of their answers alone (:data:`REWARD_SIGNALS`)."""
         ...
 
 
@@ -78,6 +86,9 @@ class SimulatedFeedback:
     planner, as :class:`~torchprox.feedback.tuning.FeedbackReward`), scored against the people of that
     episode: noise-free, the cached deterministic value (the thesis' protocol); with noise, the
     same plan scored against the trial's scaled boundaries (:func:`~torchprox.planning.tasks.score_plan`).
+    With ``signal="answers"`` nothing is planned: the episode's scalar is its answers' reward
+    (:func:`~torchprox.feedback.answers.answers_reward`), and the people draw the same trials as
+    they would for eq. 4.4, so both signals of one seed meet the same people.
     """
 
     def __init__(self, scenario: Scenario | None = None, people: SimulatedPeople | None = None, *,
@@ -168,16 +179,20 @@ class SimulatedFeedback:
 
         return lethal_cells(self.scenario, self.robot)
 
-    def reward(self, state: int) -> float:
+    def reward(self, state: int, *, signal: str = "reward") -> float:
         from ..planning.tasks import approach_stops, score_reward_terms
         from .tuning import check_state, means_of
 
         s = check_state(state)
+        check_choice("signal", signal, REWARD_SIGNALS)
         people = self.scenario.people.to(torch.float64)
         if s not in self._stops:  # the approach poses depend on the state only
             self._stops[s] = approach_stops(self.scenario, self._reward.model_with(means_of(s)), robot=self.robot)
         stops = self._stops[s]
-        if self.people.noise.free:
+        if signal == "answers":  # no plan: the answers at the approach poses are the whole signal
+            scales = np.ones(people.shape[0]) if self.people.noise.free else self.people.trial_scales(people.shape[0])
+            r = None
+        elif self.people.noise.free:
             r = self._reward(s).reward
             scales = np.ones(people.shape[0])
         else:
@@ -197,7 +212,7 @@ class SimulatedFeedback:
             rows = [interaction_at_stop(self._episode, f"person{p}", people[p], xy, yaw, h, a, reward=r, robot_state=s)
                     for (p, xy, yaw, h), a in zip(stops, answers, strict=False)]
         self._commit(rows)
-        return r
+        return answers_reward([row.answer for row in rows]) if r is None else r
 
     def _commit(self, rows: list[Interaction]) -> None:
         self.log.extend(rows)
@@ -220,8 +235,9 @@ class LogFeedback:
 
     :meth:`episode` returns the log's episodes in order, whatever stops the learner would choose
     (the robot stopped where the log says); :meth:`reward` returns, for a state, the next unread
-    episode recorded at that ``robot_state`` (an RL run replayed), and refuses a state the log
-    has no further episode of.
+    episode recorded at that ``robot_state`` (an RL run replayed): its recorded reward, or with
+    ``signal="answers"`` the reward of its answers; it refuses a state the log has no further
+    episode of.
 
     Args:
         log: the interactions.
@@ -262,16 +278,19 @@ class LogFeedback:
         self.log.extend(ep)
         return list(ep)
 
-    def reward(self, state: int) -> float:
+    def reward(self, state: int, *, signal: str = "reward") -> float:
         from .tuning import check_state
 
         s = check_state(state)
+        check_choice("signal", signal, REWARD_SIGNALS)
         k = self._used.get(s, 0)
         eps = self._by_state.get(s, [])
         if k >= len(eps):
             raise InvalidInputError(f"the log holds no further episode at robot_state {s} ({len(eps)} recorded)")
         self._used[s] = k + 1
         self.log.extend(eps[k])
+        if signal == "answers":
+            return answers_reward([row.answer for row in eps[k]])
         reward = eps[k][0].reward
         if reward is None:
             raise InvalidInputError(f"the log's episode {eps[k][0].episode} at robot_state {s} has no reward")

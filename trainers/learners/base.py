@@ -24,10 +24,17 @@ import numpy as np
 from torchprox.errors import InvalidInputError, MissingExtraError
 from torchprox.feedback.tuning import N_ACTIONS, N_STATES, STAY, check_state, step
 from torchprox.social import SocialModel
-from trainers.learners.config import ACConfig, DQNConfig, GradientConfig, OracleConfig, TabularConfig
+from trainers.learners.config import (
+    ACConfig,
+    DQNConfig,
+    GradientConfig,
+    OracleConfig,
+    SurrogateConfig,
+    TabularConfig,
+)
 
-__all__ = ["FIXED_FIELDS", "LEARNERS", "READS_HIDDEN_MODEL", "Learner", "StepAbandoned", "build_learner",
-           "config_class", "greedy_rollout", "settable_fields"]
+__all__ = ["FIXED_FIELDS", "LEARNERS", "ONLINE_LEARNERS", "READS_HIDDEN_MODEL", "Learner", "StepAbandoned",
+           "build_learner", "config_class", "greedy_rollout", "settable_fields"]
 
 
 class StepAbandoned(BaseException):
@@ -127,8 +134,8 @@ class Learner(Protocol):
 
 
 #: Fields of a learner's ``Config`` that a run sets itself (``seed``) or that the learner fixes
-#: (the tabular ``algorithm``): not settable with ``--set``.
-FIXED_FIELDS = ("seed", "algorithm")
+#: (the tabular ``algorithm``, the RL learners' reward ``signal``): not settable with ``--set``.
+FIXED_FIELDS = ("seed", "algorithm", "signal")
 
 # name -> (the class, as "module:attribute", imported on first use; its Config)
 _ENTRIES: dict[str, tuple[str, type]] = {
@@ -137,6 +144,11 @@ _ENTRIES: dict[str, tuple[str, type]] = {
     "dqn": ("trainers.learners.deep:DQNLearner", DQNConfig),
     "ac": ("trainers.learners.deep:ACLearner", ACConfig),
     "gradient": ("trainers.learners.gradient:GradientLearner", GradientConfig),
+    # the two cells that set method apart from signal (decision 24): RL paid by the answers,
+    # gradient ascent on a surrogate of the episode reward
+    "q-answers": ("trainers.learners.tabular:QAnswersLearner", TabularConfig),
+    "dqn-answers": ("trainers.learners.deep:DQNAnswersLearner", DQNConfig),
+    "gradient-reward": ("trainers.learners.surrogate:SurrogateLearner", SurrogateConfig),
     # reads the hidden model: a white-box upper bound, impossible with real people (decision 19)
     "oracle": ("trainers.learners.oracle:OracleLearner", OracleConfig),
 }
@@ -177,13 +189,19 @@ class _Registry(Mapping[str, "type[Learner]"]):
 
 
 #: Every learner by name: ``q``, ``r`` (tabular Q- and R-learning, Algorithms 4-5), ``dqn``,
-#: ``ac`` (TorchRL's DQN and actor-critic, Algorithms 7, 6) and ``gradient`` (gradient descent
-#: through the differentiable model).
+#: ``ac`` (TorchRL's DQN and actor-critic, Algorithms 7, 6), ``gradient`` (the answers' likelihood
+#: descended through the differentiable model), ``q-answers``, ``dqn-answers`` (Q-learning and DQN
+#: paid by the answers instead of eq. 4.4), ``gradient-reward`` (gradient ascent on a surrogate of
+#: the episode reward) and ``oracle`` (reads the hidden model).
 LEARNERS: Mapping[str, type[Learner]] = _Registry(_ENTRIES)
 #: The learners that read the people's hidden model (white-box upper bounds, impossible with real
 #: people; decision 19): labelled so in every table, help text and doc, and left out where
 #: only the people's answers exist (a log, the approach study).
 READS_HIDDEN_MODEL = ("oracle",)
+#: The learners with an approach-study form (``online``, thesis §5.2: one participant, one approach
+#: per step): all but the oracle (it asks nobody) and the two that set method apart from signal
+#: (a participant's RL reward already is their answer; the surrogate is set against eq. 4.4).
+ONLINE_LEARNERS = ("q", "r", "dqn", "ac", "gradient")
 
 
 def config_class(name: str) -> type:

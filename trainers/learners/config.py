@@ -14,6 +14,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+from torchprox.feedback.sources import REWARD_SIGNALS
 from torchprox.validate import FieldChecks, check_instance, check_int
 
 __all__ = [
@@ -21,11 +22,13 @@ __all__ = [
     "EXPLORATIONS",
     "PARAMETER_SETS",
     "PROBE_BEARINGS",
+    "REWARD_SIGNALS",
     "REWARD_TRANSFORMS",
     "ACConfig",
     "DQNConfig",
     "GradientConfig",
     "OracleConfig",
+    "SurrogateConfig",
     "TabularConfig",
     "field_docs",
 ]
@@ -60,6 +63,14 @@ def _tuple_hidden(cfg: Any) -> None:
         object.__setattr__(cfg, "hidden", tuple(cfg.hidden))
 
 
+def _signal_checks(c: FieldChecks, cfg: Any) -> None:
+    """``signal`` is one of :data:`REWARD_SIGNALS`, and ``"answers"`` (a reward in [-1, 1]) is not
+    put through ``log1p``."""
+    c.choice("signal", REWARD_SIGNALS)
+    if cfg.signal == "answers" and cfg.reward_transform == "log1p":
+        raise c.fail("reward_transform", "'bound' or 'raw' with signal='answers' (log1p of its -1 is -inf)")
+
+
 def _episode_checks(c: FieldChecks, cfg: Any) -> None:
     """The fields DQNConfig and ACConfig share."""
     c.number("gamma", lo=0, hi=1, hi_open=True)
@@ -74,6 +85,7 @@ def _episode_checks(c: FieldChecks, cfg: Any) -> None:
     if cfg.frames_per_batch is not None:
         c.int("frames_per_batch", at_least=1, what="None or an int >= 1")
     c.choice("reward_transform", REWARD_TRANSFORMS)
+    _signal_checks(c, cfg)
     c.int("seed", at_least=0)
 
 
@@ -108,6 +120,10 @@ class TabularConfig:
             single-peak reward, 60,000 continuing steps still rolled out the wrong way).
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.learners.env`); the env given to the learner must use it.
+        signal: what each step's reward is made of (fixed by the learner's name): ``"reward"``
+            (eq. 4.4; ``q``, ``r``, ``dqn``, ``ac``) or ``"answers"`` (the episode's answers alone,
+            +1 comfortable, -1 too_close, -0.5 too_far, averaged; ``q-answers``, ``dqn-answers``;
+            decision 24).
         seed: the generator's seed (int >= 0). Default 0.
     """
 
@@ -122,11 +138,13 @@ class TabularConfig:
     q_init: float = 0.0
     episode_length: int | None = 30
     reward_transform: str = "bound"
+    signal: str = "reward"
     seed: int = 0
 
     def __post_init__(self) -> None:
         c = FieldChecks(self)
         c.choice("reward_transform", REWARD_TRANSFORMS)
+        _signal_checks(c, self)
         c.choice("algorithm", ("q", "r"))
         c.choice("exploration", EXPLORATIONS)
         c.number("alpha", lo=0, hi=1, lo_open=True)
@@ -169,6 +187,10 @@ class DQNConfig(_Episodes):
             default, under which a checkpoint falls between episodes and resumes exactly.
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.learners.env`).
+        signal: what each step's reward is made of (fixed by the learner's name): ``"reward"``
+            (eq. 4.4; ``q``, ``r``, ``dqn``, ``ac``) or ``"answers"`` (the episode's answers alone,
+            +1 comfortable, -1 too_close, -0.5 too_far, averaged; ``q-answers``, ``dqn-answers``;
+            decision 24).
         seed: torch's seed. Default 0.
     """
 
@@ -189,6 +211,7 @@ class DQNConfig(_Episodes):
     episode_length: int = 30
     frames_per_batch: int | None = None
     reward_transform: str = "bound"
+    signal: str = "reward"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -235,6 +258,10 @@ class ACConfig(_Episodes):
             (one episode).
         reward_transform: the env's reward scale, ``"bound"`` (default), ``"log1p"`` or ``"raw"``
             (:mod:`trainers.learners.env`).
+        signal: what each step's reward is made of (fixed by the learner's name): ``"reward"``
+            (eq. 4.4; ``q``, ``r``, ``dqn``, ``ac``) or ``"answers"`` (the episode's answers alone,
+            +1 comfortable, -1 too_close, -0.5 too_far, averaged; ``q-answers``, ``dqn-answers``;
+            decision 24).
         seed: torch's seed. Default 0.
     """
 
@@ -252,6 +279,7 @@ class ACConfig(_Episodes):
     episode_length: int = 30
     frames_per_batch: int | None = None
     reward_transform: str = "bound"
+    signal: str = "reward"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -350,6 +378,59 @@ class OracleConfig:
         c.int("max_iterations", at_least=1)
         c.int("seed", at_least=0)
         c.choice("parameters", PARAMETER_SETS)
+
+
+@dataclass(frozen=True)
+class SurrogateConfig:
+    """Settings of :class:`~trainers.learners.surrogate.SurrogateLearner` (``gradient-reward``):
+    gradient ascent on a Gaussian-process surrogate of the episode reward, fitted to the
+    (means, reward) pairs the learner has observed.
+
+    Attributes:
+        lengthscale: the squared-exponential kernel's length scale over the three means (> 0).
+            Default 0.2: two grid steps, so that neighbouring states inform each other and a
+            state three steps away barely does.
+        kappa: the weight of the surrogate's standard deviation in the ascended objective,
+            ``mean + kappa * sd`` (an upper confidence bound; >= 0). Default 2.0; 0 ascends the
+            mean alone and explores only by ``restarts`` and ``jitter``.
+        ascent_steps: gradient steps per proposal (int >= 1). Default 10.
+        restarts: uniformly drawn starts of the ascent beside the incumbent and the latest
+            state (int >= 0). Default 4. From the incumbent alone the ascent settles on the first
+            local optimum of the surrogate (noise-free, 7 of 286 states in 300 episodes).
+        step_size: how far one ascent step moves the means, along the normalised gradient
+            (> 0, means units). Default 0.02: ten steps go at most 0.2, two grid steps.
+        jitter: every start of the ascent is moved by a uniform draw of at most this much per
+            mean (>= 0). Default 0.05.
+        reward_transform: what the surrogate models: ``"log1p"`` (default; log(1 + R), which
+            keeps the noise-free spike at the truth, 2,942 against a median 4.5, from flattening
+            the rest of the landscape), ``"bound"`` (``R / bound``) or ``"raw"``.
+        noise_floor: the least observation variance, as a fraction of the rewards' variance
+            (> 0). Default 1e-3. The noise itself is estimated from repeated states (the pooled
+            variance within them), so it is honest under noise and near the floor without it.
+        seed: the jitter's generator (int >= 0). Default 0.
+    """
+
+    lengthscale: float = 0.2
+    kappa: float = 2.0
+    ascent_steps: int = 10
+    restarts: int = 4
+    step_size: float = 0.02
+    jitter: float = 0.05
+    reward_transform: str = "log1p"
+    noise_floor: float = 1e-3
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        c = FieldChecks(self)
+        c.number("lengthscale", lo=0, lo_open=True)
+        c.number("kappa", lo=0)
+        c.int("ascent_steps", at_least=1)
+        c.int("restarts", at_least=0)
+        c.number("step_size", lo=0, lo_open=True)
+        c.number("jitter", lo=0)
+        c.choice("reward_transform", REWARD_TRANSFORMS)
+        c.number("noise_floor", lo=0, lo_open=True)
+        c.int("seed", at_least=0)
 
 
 def field_docs(cls: type) -> dict[str, str]:

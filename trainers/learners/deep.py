@@ -59,7 +59,8 @@ from trainers.learners.base import StepAbandoned, greedy_rollout
 from trainers.learners.config import DEFAULT_ITERATIONS, ACConfig, DQNConfig
 from trainers.learners.env import STATE_MEANS, TuningEnv
 
-__all__ = ["ACConfig", "ACLearner", "BoltzmannModule", "DQNConfig", "DQNLearner", "DeepLearner"]
+__all__ = ["ACConfig", "ACLearner", "BoltzmannModule", "DQNAnswersLearner", "DQNConfig", "DQNLearner",
+           "DeepLearner"]
 
 
 class BoltzmannModule(TensorDictModule):
@@ -115,6 +116,8 @@ class DeepLearner:
 
     Config: ClassVar[type] = DQNConfig
     uses_reward_cache: ClassVar[bool] = True
+    #: The reward signal a subclass fixes (None: the config's; decision 24).
+    signal: ClassVar[str | None] = None
 
     def __init__(self, problem: FeedbackSource | ApproachFeedback, config: DQNConfig | ACConfig):
         from torchrl.envs import StepCounter, TransformedEnv
@@ -127,7 +130,10 @@ class DeepLearner:
         self.problem = problem
         self.kind = "dqn" if isinstance(config, DQNConfig) else "ac"
         torch.manual_seed(config.seed)
-        self.env = TransformedEnv(TuningEnv(problem, reward_transform=config.reward_transform),
+        if self.signal is not None and config.signal != self.signal:
+            raise InvalidInputError(f"{type(self).__name__} learns from signal {self.signal!r}, but the config says "
+                                    f"{config.signal!r}")
+        self.env = TransformedEnv(TuningEnv(problem, reward_transform=config.reward_transform, signal=config.signal),
                                   StepCounter(config.episode_length))
         self.start = self.env.base_env.start
         self.encode = TensorDictModule(_Encode(config.inputs), in_keys=["state"], out_keys=["net_in"])
@@ -143,13 +149,13 @@ class DeepLearner:
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> DQNConfig | ACConfig:
-        """``Config(seed=seed, **options)``; ``frames_per_batch`` is refused: a run collects whole
-        episodes, so that a checkpoint falls between them and resumes exactly."""
+        """``Config(signal=<this class's>, seed=seed, **options)``; ``frames_per_batch`` is refused:
+        a run collects whole episodes, so that a checkpoint falls between them and resumes exactly."""
         if "frames_per_batch" in options:
             raise InvalidInputError("frames_per_batch is for online learning (the approach study): torchprox learn "
                                     "collects whole episodes, so that a checkpoint falls between them and resumes "
                                     "exactly")
-        return cls.Config(seed=seed, **options)
+        return cls.Config(signal=cls.signal or "reward", seed=seed, **options)
 
     @classmethod
     def default_iterations(cls, config: DQNConfig | ACConfig) -> int:
@@ -346,7 +352,10 @@ class DeepLearner:
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
-        if sd.get("config") != asdict(self.config) or sd.get("kind") != self.kind:
+        saved = sd.get("config")
+        if isinstance(saved, dict):  # written before signals existed, when every reward was eq. 4.4
+            saved = {"signal": "reward", **saved}
+        if saved != asdict(self.config) or sd.get("kind") != self.kind:
             raise InvalidInputError(f"checkpoint was written with another {type(self.config).__name__}: "
                                     f"{sd.get('config')} != {asdict(self.config)}")
         self.loss.load_state_dict(sd["loss"])
@@ -379,6 +388,13 @@ class DQNLearner(DeepLearner):
         return cls(feedback, DQNConfig(eps_init=0.5, eps_end=0.0, eps_steps=max(trials // 2, 1), init_frames=8,
                                        batch_size=32, updates_per_batch=1, target_tau=0.05,
                                        **_online(trials, seed)))
+
+
+class DQNAnswersLearner(DQNLearner):
+    """DQN paid by the episode's answers alone (``dqn-answers``, decision 24): :class:`DQNLearner`
+    with ``signal="answers"`` (:class:`~trainers.learners.tabular.QAnswersLearner` says what that is)."""
+
+    signal = "answers"
 
 
 class ACLearner(DeepLearner):

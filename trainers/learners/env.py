@@ -34,6 +34,12 @@ Reward scale (decision 9 lets RL learners normalise the reward; say how)
     ``R = 0`` (a failed plan) maps to 0 under each. The untransformed value is in the
     ``"raw_reward"`` entry.
 
+Signal (decision 24)
+    ``signal="reward"`` (default) is the above; ``signal="answers"`` pays each step the reward of
+    the episode's answers alone (:func:`torchprox.feedback.answers_reward`: +1 comfortable, -1
+    too_close, -0.5 too_far, averaged over the people; no plan is made), whose bound is 1, so
+    ``"bound"`` leaves it as it is; ``"log1p"`` is refused (the value reaches -1).
+
 Keys of a step: ``"state"`` (int64, the state index, for tabular learners and one-hot
 networks), ``"observation"`` (float32 (3,), the means, for the networks), ``"action"`` (int64
 in [0, 27)), ``"reward"`` (float32 (1,)), ``"raw_reward"`` (float64 (1,)), ``"done"``,
@@ -51,7 +57,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchprox.errors import InvalidInputError
-from torchprox.feedback import FeedbackSource
+from torchprox.feedback import REWARD_SIGNALS, FeedbackSource
 from torchprox.feedback.participants import ApproachFeedback
 from torchprox.feedback.tuning import (
     INITIAL_MEANS,
@@ -94,6 +100,9 @@ class TuningEnv(EnvBase):
         start: start state index, or means on the grid (default (0, 0.5, 1),
             :data:`torchprox.feedback.tuning.INITIAL_MEANS`).
         reward_transform: ``"bound"`` (default), ``"log1p"`` or ``"raw"`` (module docstring).
+        signal: ``"reward"`` (default; eq. 4.4) or ``"answers"`` (the episode's answers; module
+            docstring). A participant's :class:`~torchprox.feedback.participants.ApproachFeedback`
+            takes ``"reward"`` only (its reward already is its answer's, +1/-1).
         batch_size: ``()`` or ``(B,)``.
         device: where the tensordicts live (the reward itself is computed on the CPU).
 
@@ -108,7 +117,7 @@ class TuningEnv(EnvBase):
     should_stop: Any = None
 
     def __init__(self, reward: FeedbackSource | ApproachFeedback, *, start=INITIAL_MEANS,
-                 reward_transform: str = "bound", batch_size=(), device=None) -> None:
+                 reward_transform: str = "bound", signal: str = "reward", batch_size=(), device=None) -> None:
         if isinstance(reward, FeedbackReward):
             raise InvalidInputError("a FeedbackReward holds the people's hidden model, which no learner may see "
                                     "(decision 19): give the env a feedback source, "
@@ -121,6 +130,14 @@ class TuningEnv(EnvBase):
         #: whether rewards are a function of the state (memoised), or a new episode per call
         self.memoised = isinstance(reward, ApproachFeedback)
         check_choice("reward_transform", reward_transform, REWARD_TRANSFORMS)
+        check_choice("signal", signal, REWARD_SIGNALS)
+        if signal == "answers" and self.memoised:
+            raise InvalidInputError("a participant's ApproachFeedback already rewards the answer (+1/-1): give it "
+                                    "signal='reward'")
+        if signal == "answers" and reward_transform == "log1p":
+            raise InvalidInputError("the 'log1p' reward scale is undefined for signal='answers' (its reward "
+                                    "reaches -1): use reward_transform='bound' or 'raw'")
+        self.signal = signal
         batch_size = torch.Size(batch_size)
         if len(batch_size) > 1:
             raise InvalidInputError(f"batch_size must be () or (B,), got {tuple(batch_size)}")
@@ -132,7 +149,7 @@ class TuningEnv(EnvBase):
         if not is_ordered(self.start):
             raise InvalidInputError(f"start means {means_of(self.start).tolist()} are crossed: the learners move "
                                     "only among ordered means, mu_Fam <= mu_Acq <= mu_Str (decision 21)")
-        if reward_transform == "bound" and not reward.bound > 0:
+        if reward_transform == "bound" and signal == "reward" and not reward.bound > 0:
             raise InvalidInputError(f"the 'bound' reward scale needs a positive FeedbackReward.bound (k1 N / eps), "
                                     f"got {reward.bound!r}: use reward_transform='raw' or 'log1p'")
         self.reward_transform = reward_transform
@@ -154,10 +171,11 @@ class TuningEnv(EnvBase):
         if self.memoised:
             values = [fn(int(s)).reward for s in flat]
         else:  # a feedback source: each call is one episode with the people
-            values = [fn.reward(int(s)) for s in flat]
+            kwargs = {} if self.signal == "reward" else {"signal": self.signal}  # sources written before signals
+            values = [fn.reward(int(s), **kwargs) for s in flat]
         raw = torch.tensor(values, dtype=torch.float64).reshape(states.shape)
         if self.reward_transform == "bound":
-            shaped = raw / self.reward_fn.bound
+            shaped = raw / (1.0 if self.signal == "answers" else self.reward_fn.bound)
         elif self.reward_transform == "log1p":
             shaped = torch.log1p(raw)
         else:

@@ -58,7 +58,7 @@ from trainers.learners.base import greedy_rollout
 from trainers.learners.config import DEFAULT_ITERATIONS, EXPLORATIONS, TabularConfig
 from trainers.learners.env import TuningEnv
 
-__all__ = ["EXPLORATIONS", "QLearner", "RLearner", "TabularConfig", "TabularLearner"]
+__all__ = ["EXPLORATIONS", "QAnswersLearner", "QLearner", "RLearner", "TabularConfig", "TabularLearner"]
 
 
 class TabularLearner:
@@ -76,6 +76,8 @@ class TabularLearner:
     uses_reward_cache: ClassVar[bool] = True
     #: The algorithm a subclass fixes (None: the config's).
     algorithm: ClassVar[str | None] = None
+    #: The reward signal a subclass fixes (None: the config's; decision 24).
+    signal: ClassVar[str | None] = None
 
     def __init__(self, problem: FeedbackSource | ApproachFeedback, config: TabularConfig | None = None) -> None:
         self.config = TabularConfig(algorithm=self.algorithm or "q") if config is None else config
@@ -84,7 +86,10 @@ class TabularLearner:
             raise InvalidInputError(f"{type(self).__name__} runs algorithm {self.algorithm!r}, but the config "
                                     f"says {self.config.algorithm!r}")
         self.problem = problem
-        self.env = TuningEnv(problem, reward_transform=self.config.reward_transform)
+        if self.signal is not None and self.config.signal != self.signal:
+            raise InvalidInputError(f"{type(self).__name__} learns from signal {self.signal!r}, but the config says "
+                                    f"{self.config.signal!r}")
+        self.env = TuningEnv(problem, reward_transform=self.config.reward_transform, signal=self.config.signal)
         self.q = np.full((N_STATES, N_ACTIONS), float(self.config.q_init))
         self.visits = np.zeros((N_STATES, N_ACTIONS), dtype=np.int64)
         self.rho = float(self.config.rho_init)
@@ -94,8 +99,8 @@ class TabularLearner:
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> TabularConfig:
-        """``TabularConfig(algorithm=<this class's>, seed=seed, **options)``."""
-        return TabularConfig(algorithm=cls.algorithm or "q", seed=seed, **options)
+        """``TabularConfig(algorithm=<this class's>, signal=<this class's>, seed=seed, **options)``."""
+        return TabularConfig(algorithm=cls.algorithm or "q", signal=cls.signal or "reward", seed=seed, **options)
 
     @classmethod
     def online(cls, feedback: ApproachFeedback, *, trials: int, seed: int) -> TabularLearner:
@@ -103,6 +108,9 @@ class TabularLearner:
         continuing walk (``episode_length=None``), no random approaches (``epsilon = 0``), the
         raw +1/-1 reward, and R-learning's ``rho`` from the largest reward (Q-learning ignores it),
         so that tried moves start below the untried ones."""
+        if cls.signal == "answers":
+            raise InvalidInputError(f"{cls.__name__} is not for the approach study: a "
+                                    "participant's RL reward already is their answer (+1/-1); use q or r")
         return cls(feedback, TabularConfig(algorithm=cls.algorithm or "q", epsilon=0.0, episode_length=None,
                                            reward_transform="raw", rho_init=feedback.bound, seed=seed))
 
@@ -209,8 +217,8 @@ class TabularLearner:
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
         saved = sd.get("config")
-        if isinstance(saved, dict) and "rho_init" not in saved:
-            saved = {**saved, "rho_init": 0.0}  # written before rho_init existed, when rho started at 0
+        if isinstance(saved, dict):  # written before these fields existed, at what they then were
+            saved = {"rho_init": 0.0, "signal": "reward", **saved}
         if saved != asdict(self.config):
             raise InvalidInputError("checkpoint was written with another TabularConfig: "
                                     f"{sd.get('config')} != {asdict(self.config)}")
@@ -237,3 +245,14 @@ class RLearner(TabularLearner):
     """Tabular R-learning (Algorithm 5): :class:`TabularLearner` with ``algorithm="r"``."""
 
     algorithm = "r"
+
+
+class QAnswersLearner(QLearner):
+    """Tabular Q-learning paid by the episode's answers alone (``q-answers``, decision 24):
+    :class:`QLearner` with ``signal="answers"``, each step's reward
+    :func:`torchprox.feedback.answers_reward` of the people's answers at the approach poses (+1
+    comfortable, -1 too_close, -0.5 too_far, averaged) instead of eq. 4.4. No plan is made: it
+    hears what the gradient learner hears, one answer per person per episode, but only as one
+    scalar per episode."""
+
+    signal = "answers"

@@ -70,7 +70,7 @@ class ApproachRun:
     """One learner on one participant.
 
     Attributes:
-        learner: a name of :data:`~trainers.learners.base.LEARNERS`.
+        learner: a name of :data:`~trainers.learners.base.ONLINE_LEARNERS`.
         distances: stopping distance (m) of every trial; ``distances[0]`` is the initial model's.
         answers: the participant's answer to each.
         means: (trials, 3) the relationship means of each trial's model.
@@ -102,10 +102,10 @@ def approach_run(participant: Participant, learner: str = "gradient", *, trials:
     last approach."""
     import logging
 
-    from trainers.learners.base import LEARNERS
+    from trainers.learners.base import LEARNERS, ONLINE_LEARNERS
 
     check_int("trials", trials, at_least=1)
-    check_choice("learner", learner, tuple(LEARNERS))
+    check_choice("learner", learner, ONLINE_LEARNERS)
     t0 = time.perf_counter()
     feedback = ApproachFeedback(participant, robot=robot)  # its default base: thesis-initial, float64
     cls = LEARNERS[learner]  # imports TorchRL for the RL learners, which sets its logger's level
@@ -160,12 +160,12 @@ def run_approach_study(out: str | Path, *, participants=PARTICIPANTS, learners=(
     import sys
 
     from torchprox.errors import Interrupted
-    from trainers.learners.base import LEARNERS
+    from trainers.learners.base import ONLINE_LEARNERS
     from trainers.runs.folders import RunFolder
     from trainers.runs.interrupts import Stop, interrupts_raise, signal_name
 
     out = Path(out)
-    learners = check_names("learners", learners, LEARNERS)
+    learners = check_names("learners", learners, ONLINE_LEARNERS)
     participants = tuple(participants)
     if not participants or not all(isinstance(p, Participant) for p in participants):
         raise InvalidInputError("participants must be a non-empty sequence of Participant "

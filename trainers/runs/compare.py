@@ -60,7 +60,7 @@ from trainers.runs.learn import OUTPUTS, Interrupted, LearnConfig, json_safe, le
 from trainers.runs.parallel import run_jobs
 from trainers.runs.tensorboard import summary_writer
 
-__all__ = ["NOISE_LEVELS", "THESIS_TABLE_4_1", "compare"]
+__all__ = ["NOISE_LEVELS", "THESIS_TABLE_4_1", "compare", "measured_run"]
 
 #: Thesis Table 4.1: learning time (iterations), converged social-map error (x 1e-3), reward
 #: error, exploration rate (%) (the measures the thesis reports).
@@ -81,8 +81,12 @@ COMPARE_OUTPUTS = ("comparison.json", "comparison.csv", "comparison.md", "table_
 NOISE_LEVELS = {"free": (0.0, 0.0), "default": (0.10, 0.05)}
 
 
-def _one(config: LearnConfig) -> dict[str, Any]:
-    """One run, and its experimenter's measures (module docstring)."""
+def measured_run(config: LearnConfig) -> dict[str, Any]:
+    """One :func:`~trainers.runs.learn.learn` run on one torch thread, and its experimenter's
+    measures (module docstring): the run's ``summary.json`` content plus ``gap_curve`` ((interactions,
+    FIS-gap ratio) pairs from 0), ``fis_gap_ratio``, ``interactions_to_50pct``,
+    ``interactions_to_20pct`` and ``held_out_map_error``. A complete run in ``config.out`` with
+    ``config.resume`` is read back, not rerun. What the comparison and the sweeps run per job."""
     import torch
 
     from torchprox import SocialModel, load_model
@@ -259,7 +263,7 @@ def compare(*, trainers=tuple(LEARNERS), seeds: int = 10, interactions: int | No
         + " (resumed runs count whole; the bar shows the time left)")
     bar = _bar(progress, len(configs), "compare", "run")
     try:
-        summaries = run_jobs(_one, configs, workers=workers, ray=ray,
+        summaries = run_jobs(measured_run, configs, workers=workers, ray=ray,
                              progress=(lambda d, n: bar.update(d - bar.n)) if bar else None)
     except Interrupted as exc:
         raise Interrupted(f"{exc}; rerun with --resume to complete the comparison", exc.signum) from None
