@@ -154,3 +154,21 @@ def test_gradient_ascent_on_the_surrogate_finds_a_noisy_bowls_peak_and_resumes_e
     assert [twin.step() for _ in range(5)] == [learner.step() for _ in range(5)]
     with pytest.raises(tp.InvalidInputError, match="another SurrogateConfig"):
         SurrogateLearner(_Bowl(), SurrogateConfig(kappa=0.5)).load_state_dict(learner.state_dict())
+
+
+def test_the_experimenters_answers_reward_is_the_noise_free_peoples(tmp_path):
+    """What `learn` reports as the answers learners' own criterion (the experimenter's, with the
+    hidden model) is the reward noise-free people give at the same state, by another route."""
+    from torchprox.feedback import NOISE_FREE
+    from torchprox.feedback.tuning import set_relationship_means
+    from trainers.runs.learn import own_criterion
+
+    scenario = visit_group(3)
+    source = SimulatedFeedback(scenario, SimulatedPeople(noise=NOISE_FREE, seed=0))
+    for means in ((0.0, 0.5, 1.0), (0.1, 0.3, 0.8), (0.4, 0.4, 0.4)):
+        model = set_relationship_means(source.base, means)
+        assert source.experimenter.answers_reward(model) == source.reward(state_of(means), signal="answers")
+    learner = build_learner("q-answers", source)
+    got = own_criterion(learner, source.base, None, None, source.experimenter)
+    assert got["criterion"].startswith("the answers' reward") and not got["criterion_lower_is_better"]
+    assert got["criterion_initial"] == source.experimenter.answers_reward(source.base)

@@ -613,7 +613,8 @@ def _learn(config: LearnConfig, progress: bool, state: dict[str, Any]) -> dict[s
         final = reward.evaluate_model(final_model)
         _log_model(writer, base, truth, learner.iteration, figure=config.figures, learned=final_model)
         summary = _summary(config, scenario, learner, truth, base, initial, final, history, asked=asked, wall=wall,
-                           cache=str(reward.cache_path) if uses_cache else None, log=source.log)
+                           cache=str(reward.cache_path) if uses_cache else None, log=source.log,
+                           experimenter=reward)
         writer.add_hparams({"trainer": config.trainer, "seed": config.seed,
                             **{k: v for k, v in asdict(learner.config).items() if isinstance(v, (int, float, str))}},
                            {"hparam/social_map_error_final": final.social_map_error,
@@ -724,7 +725,7 @@ def _train(config: LearnConfig, learner, source: SimulatedFeedback, reward: Feed
 
 def _summary(config: LearnConfig, scenario, learner, truth: SocialModel, base: SocialModel, initial, final,
              history: list[dict[str, float]], *, asked: int, wall: float, cache: str | None,
-             log: InteractionLog) -> dict[str, Any]:
+             log: InteractionLog, experimenter: FeedbackReward | None = None) -> dict[str, Any]:
     """``summary.json``'s content (:data:`SUMMARY_KEYS` and the rest): the experimenter's measures
     of the initial and the learned model (``initial``, ``final``:
     :class:`~torchprox.feedback.tuning.RewardRecord`)."""
@@ -748,25 +749,31 @@ def _summary(config: LearnConfig, scenario, learner, truth: SocialModel, base: S
         "interactions": len(log), "too_close_answers": log.count("too_close"),
         "noise": {"boundary_sd": config.noise, "flip": config.flip}, "truth": config.truth or "thesis-truth",
         "reads_hidden_model": bool(getattr(LEARNERS[config.trainer], "reads_hidden_model", False)),
-        **own_criterion(learner, base, initial, final),
+        **own_criterion(learner, base, initial, final, experimenter),
     }
     if learner.grid_state is not None:
         summary["final_state"] = state_of(final.means)
     return summary
 
 
-def own_criterion(learner, base: SocialModel, initial, final) -> dict[str, Any]:
+def own_criterion(learner, base: SocialModel, initial, final, experimenter: FeedbackReward | None = None,
+                  ) -> dict[str, Any]:
     """The learner's own criterion at the model it started from (``base``) and at the one it
     learned (``learner.model``), and whether the learned one is worse by it (a run then says so
     at its end). The gradient learner and the oracle have a ``criterion(model)`` (lower is better:
     the answers' mean negative log-likelihood, the surrogate); the RL learners maximise eq. 4.4's
     reward, here the experimenter's noise-free value of it at each model (``initial``, ``final``:
-    :class:`~torchprox.feedback.tuning.RewardRecord`). Keys ``criterion`` (its name),
-    ``criterion_initial``, ``criterion_final``, ``criterion_lower_is_better``,
-    ``worse_than_initial``."""
+    :class:`~torchprox.feedback.tuning.RewardRecord`), or, paid by the answers (``signal="answers"``),
+    the experimenter's noise-free answers' reward
+    (:meth:`~torchprox.feedback.tuning.FeedbackReward.answers_reward` of ``experimenter``). Keys
+    ``criterion`` (its name), ``criterion_initial``, ``criterion_final``,
+    ``criterion_lower_is_better``, ``worse_than_initial``."""
     if hasattr(learner, "criterion"):
         name, before, after, lower = (learner.criterion_name, learner.criterion(base),
                                       learner.criterion(learner.model), True)
+    elif getattr(getattr(learner, "config", None), "signal", "reward") == "answers" and experimenter is not None:
+        name, lower = "the answers' reward (+1 comfortable, -1 too_close, -0.5 too_far; noise-free)", False
+        before, after = experimenter.answers_reward(base), experimenter.answers_reward(learner.model)
     else:
         name, before, after, lower = "reward R (eq. 4.4, noise-free)", initial.reward, final.reward, False
     worse = after > before if lower else after < before  # False when either is NaN
