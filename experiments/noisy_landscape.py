@@ -1,7 +1,7 @@
 """What each episode signal says about the truth under noise: eq. 4.4's reward against the answers'.
 
     .venv/bin/python experiments/noisy_landscape.py [--trials 20] [--seed 0] [--cache-dir DIR]
-        [--out results/noisy_landscape.csv]
+        [--out results/noisy_landscape.csv] [--means "0.1,0.3,0.8;0.4,0.5,0.5"]
 
 At every one of the 286 ordered states of the learning scenario (decision 21), ``--trials``
 episodes with the default noise (10 % on the boundaries, 5 % flipped answers), each scored two
@@ -15,6 +15,9 @@ ratio of the state it ranks first, and Spearman's correlation between its mean a
 gap. One CSV row per state goes to ``--out``. The noise-free reward cache (``--cache-dir``,
 default a copy of the committed one in ``tests/data`` is fine) makes the plans cheap; about 5
 minutes on one thread.
+
+``--means`` asks only the given states (semicolon-separated triples), each ``--trials`` times,
+and prints each signal's mean with its standard error: a closer look at a few candidates.
 """
 
 from __future__ import annotations
@@ -45,6 +48,27 @@ def spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
+def _candidates(source, means: list[tuple[float, ...]], trials: int, truth, g0: float) -> None:
+    """Each state of ``means`` asked ``trials`` times: each signal's mean and standard error."""
+    from torchprox.feedback.tuning import fis_gap, state_of
+
+    print(f"{trials} noisy episodes per state (default noise); mean +- standard error")
+    print(f"{'means':<16} {'FIS-gap ratio':>13} {'R':>18} {'log(1 + R)':>16} {'answers':>16}")
+    t0 = time.perf_counter()
+    for m in means:
+        s = state_of(m)
+        r = np.array([source.reward(s) for _ in range(trials)])
+        a = np.array([source.reward(s, signal="answers") for _ in range(trials)])
+        gap = fis_gap(source.experimenter.model_with(m), truth) / g0
+
+        def cell(v: np.ndarray, digits: int) -> str:
+            return f"{v.mean():.{digits}f} +- {v.std(ddof=1) / math.sqrt(len(v)):.{digits}f}"
+
+        print(f"{' '.join(f'{v:.1f}' for v in m):<16} {gap:>13.3f} {cell(r, 1):>18} {cell(np.log1p(r), 3):>16} "
+              f"{cell(a, 3):>16}", flush=True)
+    print(f"{time.perf_counter() - t0:.0f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=20)
@@ -52,6 +76,7 @@ def main() -> None:
     ap.add_argument("--cache-dir", type=Path, default=None,
                     help="the noise-free reward cache (default: a temporary copy of tests/data)")
     ap.add_argument("--out", type=Path, default=Path("results/noisy_landscape.csv"))
+    ap.add_argument("--means", default=None, help="only these states: 'f,a,s;f,a,s;...' (see above)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     from torchprox.feedback import SimulatedFeedback, SimulatedPeople
@@ -65,6 +90,10 @@ def main() -> None:
     source = SimulatedFeedback(people=SimulatedPeople(seed=args.seed), cache_dir=cache)
     truth = source.experimenter.truth
     g0 = fis_gap(source.base, truth)
+    if args.means is not None:
+        _candidates(source, [tuple(float(v) for v in m.split(",")) for m in args.means.split(";")], args.trials,
+                    truth, g0)
+        return
     rows = []
     t0 = time.perf_counter()
     for i, s in enumerate(ORDERED_STATES):

@@ -144,6 +144,7 @@ class SurrogateLearner:
         self.counts = np.zeros(N_STATES, dtype=np.int64)
         self.state = state_of(INITIAL_MEANS)  # the next episode's state
         self.incumbent = self.state
+        self._last = self.state  # the latest episode's state (the start before any)
         self.iteration = 0
 
     @classmethod
@@ -179,8 +180,8 @@ class SurrogateLearner:
 
     @property
     def walk_state(self) -> int:
-        """The state of the latest episode (where it asked)."""
-        return self._asked
+        """The state of the latest episode (where it asked; the start before the first)."""
+        return self._last
 
     @property
     def model(self) -> SocialModel:
@@ -192,10 +193,6 @@ class SurrogateLearner:
         """The fraction of the 286 ordered states (decision 21) it has asked about at least once
         (states, not the RL learners' state-action pairs: it has no actions)."""
         return float((self.counts > 0).sum()) / N_ORDERED_STATES
-
-    @property
-    def _asked(self) -> int:
-        return getattr(self, "_last", self.state)
 
     def _transform(self, r: float) -> float:
         t = self.config.reward_transform
@@ -218,7 +215,7 @@ class SurrogateLearner:
     def propose(self, gp: RewardSurrogate) -> tuple[int, float]:
         """The next state (module docstring, items 2-3) and the surrogate's sd there."""
         c = self.config
-        starts = [means_of(self.incumbent), means_of(self._asked)]
+        starts = [means_of(self.incumbent), means_of(self._last)]
         starts += [np.sort(self.rng.uniform(0.0, 1.0, 3)) for _ in range(c.restarts)]
         x = np.stack([order_means(m + self.rng.uniform(-c.jitter, c.jitter, 3)) for m in starts])
         for _ in range(c.ascent_steps):
@@ -263,7 +260,7 @@ class SurrogateLearner:
         """Everything needed to resume exactly (numpy arrays and plain data)."""
         return {"config": asdict(self.config), "sums": self.sums.copy(), "squares": self.squares.copy(),
                 "counts": self.counts.copy(), "rng": self.rng.bit_generator.state, "iteration": self.iteration,
-                "state": self.state, "incumbent": self.incumbent, "last": self._asked}
+                "state": self.state, "incumbent": self.incumbent, "last": self._last}
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""

@@ -27,6 +27,11 @@ STEP_SECONDS: dict[str, tuple[float, float]] = {
     "dqn": (0.018, 0.018),
     "ac": (0.011, 0.020),
     "gradient": (0.76, 0.13),
+    # the learners that set method apart from signal, measured the same way while three other
+    # jobs shared the two cores (so their estimates err long)
+    "q-answers": (0.011, 0.003),
+    "dqn-answers": (0.022, 0.004),
+    "gradient-reward": (0.021, 0.036),
     "oracle": (0.013, 0.013),
 }
 
