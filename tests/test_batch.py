@@ -53,7 +53,9 @@ def assert_same(a, b) -> None:
 
 @pytest.mark.parametrize("cfg", [TRRTConfig(), TRRTConfig(cost_per_metre=True, smooth=False),
                                  TRRTConfig(restarts=2, perturb_iterations=300, max_iterations=6000),
-                                 TRRTConfig(rho=0.0, goal_bias=0.0, temperature=0.1, c_max=0.5, max_iterations=4000)])
+                                 TRRTConfig(rho=0.0, goal_bias=0.0, temperature=0.1, c_max=0.5, max_iterations=4000),
+                                 TRRTConfig(temperature_rule="self-tuning"),
+                                 TRRTConfig(temperature_rule="self-tuning", cost_per_metre=True, smooth=False)])
 def test_each_plan_is_the_scalar_plan_bit_for_bit(cfg):
     maps = scenes(6)
     starts = np.array([[1.0, 1.0], [1.0, 9.0], [9.0, 1.0], [1.0, 1.0], [2.0, 5.0], [5.0, 0.5]])

@@ -417,3 +417,22 @@ def test_restarts_keep_the_best_of_independent_searches():
     np.testing.assert_array_equal(best.path, winner.path)
     with pytest.raises(InvalidInputError, match="restarts"):
         TRRTConfig(restarts=0)
+
+
+def test_the_self_tuning_temperature_rule_is_ompls():
+    """Decision 20: accept an uphill move iff exp(-dc / T) > 0.5, then T / exp(dc / (0.1 range)),
+    else T * exp(0.1); a climb under 1e-4 passes untested; a zero cost range leaves T alone."""
+    from torchprox.planning.trrt import self_tuning_test
+
+    ok, t = self_tuning_test(0.05, 0.1, 0.0, 0.5)  # exp(-0.5) = 0.61 > 0.5
+    assert ok and t == pytest.approx(0.1 / math.exp(0.05 / (0.1 * 0.5)))
+    ok, t = self_tuning_test(0.1, 0.1, 0.0, 0.5)  # exp(-1) = 0.37
+    assert not ok and t == pytest.approx(0.1 * math.exp(0.1))
+    assert self_tuning_test(5e-5, 1e-9, 0.0, 1.0) == (True, 1e-9)
+    assert self_tuning_test(0.01, 1.0, 0.3, 0.3) == (True, 1.0)
+    with pytest.raises(InvalidInputError, match="temperature_rule"):
+        TRRTConfig(temperature_rule="annealing")
+    room = Grid(origin=(0.0, 0.0), shape=(100, 100), resolution=0.1)
+    hill = np.fromfunction(lambda r, c: 0.6 * np.exp(-(((r - 50) ** 2 + (c - 50) ** 2) / 300.0)), (100, 100))
+    res = plan_trrt(hill, room, (1.0, 5.0), (9.0, 5.0), config=TRRTConfig(temperature_rule="self-tuning"), seed=2)
+    assert res.success and res.temperature_min >= TRRTConfig().temperature_floor

@@ -33,6 +33,7 @@ from .trrt import (
     pick_best,
     restart_seeds,
     seed_streams,
+    self_tuning_test,
 )
 
 __all__ = ["plan_trrt_batch"]
@@ -177,6 +178,8 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
     n_refine = np.zeros(n_b, dtype=np.int64)
     temp = np.full(n_b, float(config.temperature))
     t_min = temp.copy()
+    self_tuning = config.temperature_rule == "self-tuning"
+    c_best, c_worst = node_cost[:, 0].copy(), node_cost[:, 0].copy()  # each tree's cost range (self-tuning)
     n_fail = np.zeros(n_b, dtype=np.int64)
     goal_index = np.full(n_b, -1, dtype=np.int64)
     iterations = np.zeros(n_b, dtype=np.int64)
@@ -242,7 +245,19 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         go = np.isfinite(edge_max) & ~(c_j > c_max) & ~(edge_max > np.maximum(c_max, c_i))
         rows, k, d, q_new, c_i, c_j = rows[go], k[go], d[go], q_new[go], c_i[go], c_j[go]
         uphill = c_j > c_i
-        if uphill.any():
+        if uphill.any() and self_tuning:
+            r = rows[uphill]
+            dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
+            accept = np.zeros(len(r), dtype=bool)
+            # the scalar test, tree by tree (few trees climb at once; each keeps its own T and range)
+            for q, (tree, climb) in enumerate(zip(r.tolist(), dc.tolist(), strict=True)):
+                accept[q], t = self_tuning_test(climb, float(temp[tree]), float(c_best[tree]), float(c_worst[tree]))
+                temp[tree] = max(t, floor)
+                t_min[tree] = min(t_min[tree], temp[tree])
+            keep = ~uphill
+            keep[np.flatnonzero(uphill)[accept]] = True
+            rows, k, d, q_new, c_j = rows[keep], k[keep], d[keep], q_new[keep], c_j[keep]
+        elif uphill.any():
             r = rows[uphill]
             dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
             draw = uniforms[r, ptr[r]]
@@ -267,6 +282,7 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         nodes[rows, slot], parents[rows, slot], node_cost[rows, slot] = q_new, k, c_j
         n[rows] += 1
         n_refine[rows] += d < step
+        c_best[rows], c_worst[rows] = np.minimum(c_best[rows], c_j), np.maximum(c_worst[rows], c_j)
         try_goal(rows, slot)
 
     results = [finish_plan(c[i], grid, config, starts[i], goals[i], nodes=nodes[i, :n[i]], parents=parents[i, :n[i]],

@@ -10,6 +10,8 @@ Decisions (each in full, with its reasons, in ``docs/trrt.md``):
 
 * the new node's cost and its edge's cells are tested against ``c_max`` (decision 11);
 * ``T`` never falls below ``temperature_floor`` (decision 11);
+* ``temperature_rule="self-tuning"`` replaces Algorithm 2's adaptive ``T`` by the self-tuning rule
+  of Devaurs et al. (2013) as OMPL's T-RRT has it (decision 20; :func:`self_tuning_test`);
 * costs are compared raw, in cost units, as in the thesis (``cost_per_metre``: the slope form);
 * edges are checked exactly on the grid (:class:`Segments`), stricter than the objective;
 * smoothing is shortcuts, perturbation, shortcuts, none raising ``J`` (:func:`smooth_path`).
@@ -31,14 +33,43 @@ from ..errors import InvalidInputError
 from ..validate import FieldChecks, as_point, check_instance, check_int
 from .objective import DEFAULT_COST_WEIGHT, as_cost_array, cost_at, objective, path_length, sub_segments
 
-__all__ = ["MAX_HALF_WIDTH", "Segments", "TRRTConfig", "TRRTResult", "check_goal_cost", "check_grid_and_config",
-           "check_point", "finish_plan", "pick_best", "plan_trrt", "restart_seeds", "seed_streams", "smooth_path",
-           "tree_path"]
+__all__ = ["MAX_HALF_WIDTH", "TEMPERATURE_RULES", "Segments", "TRRTConfig", "TRRTResult", "check_goal_cost",
+           "check_grid_and_config", "check_point", "finish_plan", "pick_best", "plan_trrt", "restart_seeds",
+           "seed_streams", "self_tuning_test", "smooth_path", "tree_path"]
 
 #: Largest half-width, in waypoints, of one perturbation move (smoothing pass 2, ``docs/trrt.md``):
 #: a move shifts up to ``2 * MAX_HALF_WIDTH + 1`` consecutive waypoints.
 MAX_HALF_WIDTH = 4
 #: The former name, read by ``torchprox.feedback.tuning`` until it reads :data:`MAX_HALF_WIDTH`.
+
+
+#: :attr:`TRRTConfig.temperature_rule`'s choices (decision 20).
+TEMPERATURE_RULES = ("thesis", "self-tuning")
+#: The self-tuning rule's constants, OMPL's (TRRT.cpp): the factor on ``T`` after a refusal
+#: (``tempChangeFactor``, ``exp(0.1)``), the fraction of the tree's cost range in the decrease after
+#: an acceptance (0.1), and the climb below which a move is accepted without a test (1e-4).
+SELF_TUNING_RAISE = math.exp(0.1)
+SELF_TUNING_RANGE_FRACTION = 0.1
+SELF_TUNING_FREE_CLIMB = 1e-4
+
+
+def self_tuning_test(dc: float, temp: float, c_best: float, c_worst: float) -> tuple[bool, float]:
+    """The self-tuning transition test of Devaurs et al. (2013) for an uphill move of ``dc`` (cost
+    units, or cost per metre with ``cost_per_metre``) at temperature ``temp``, as OMPL's T-RRT has
+    it (decision 20): a climb below :data:`SELF_TUNING_FREE_CLIMB` is accepted as it is;
+    otherwise the move is accepted iff ``exp(-dc / T) > 0.5``, and then
+    ``T <- T / exp(dc / (0.1 (c_worst - c_best)))`` (``c_best``, ``c_worst``: the lowest and
+    highest node cost in the tree; unchanged while their range is at most 1e-4), else
+    ``T <- T * exp(0.1)``. No random draw, no failure counter. Returns ``(accepted, new T)``;
+    the caller keeps ``T`` above the floor."""
+    if dc < SELF_TUNING_FREE_CLIMB:
+        return True, temp
+    if math.exp(-dc / temp) > 0.5:
+        spread = c_worst - c_best
+        if abs(spread) > SELF_TUNING_FREE_CLIMB:
+            temp /= math.exp(dc / (SELF_TUNING_RANGE_FRACTION * spread))
+        return True, temp
+    return False, temp * SELF_TUNING_RAISE
 
 
 @dataclass(frozen=True)
@@ -72,6 +103,11 @@ class TRRTConfig:
         max_iterations: samples drawn (Algorithm 1 loops) before giving up (int >= 1). Default 20000.
         temperature_floor: ``T`` never falls below it (> 0). Default 1e-9 (OMPL's former
             ``min_temperature``, 10e-10).
+        temperature_rule: ``"thesis"`` (default; Algorithm 2: an uphill move accepted with
+            probability ``exp(-dc / T)``, ``T / alpha`` after each accepted one, ``T * alpha`` after
+            ``nFail_max + 2`` consecutive refusals) or ``"self-tuning"`` (decision 20: Devaurs et
+            al. 2013 as OMPL's T-RRT implements it, :func:`self_tuning_test`; ``alpha`` and
+            ``n_fail_max`` are then unused). Every thesis table and figure uses the thesis' rule.
         smooth: shortcut-smooth the path found (default True).
         smoothing_iterations: shortcut attempts in each of the two shortcut passes (int >= 0).
             Default 200.
@@ -102,6 +138,7 @@ class TRRTConfig:
     goal_tolerance: float | None = None
     max_iterations: int = 20000
     temperature_floor: float = 1e-9
+    temperature_rule: str = "thesis"
     smooth: bool = True
     smoothing_iterations: int = 200
     perturb_iterations: int = 1500
@@ -127,6 +164,7 @@ class TRRTConfig:
             check.int(name, at_least=low)
         check.bool("smooth")
         check.bool("cost_per_metre")
+        check.choice("temperature_rule", TEMPERATURE_RULES)
         if self.temperature < self.temperature_floor:
             raise InvalidInputError(f"TRRTConfig.temperature ({self.temperature!r}) must be >= "
                                     f"TRRTConfig.temperature_floor ({self.temperature_floor!r})")
@@ -565,6 +603,8 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
     costs[0] = float(cost_at(c, grid, p_start))
     n, n_refine = 1, 0
     temp, t_min, n_fail = float(config.temperature), float(config.temperature), 0
+    self_tuning = config.temperature_rule == "self-tuning"
+    c_best = c_worst = float(costs[0])  # the tree's cost range, for the self-tuning rule
     goal_index = -1
 
     def try_goal(k: int) -> int:
@@ -613,7 +653,14 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         # edge, against c_max)
         if c_j > c_max or edge_max > max(c_max, c_i):
             continue
-        if c_j > c_i:
+        if c_j > c_i and self_tuning:
+            dc = (c_j - c_i) / (min(step, d) if config.cost_per_metre else 1.0)
+            accepted, temp = self_tuning_test(dc, temp, c_best, c_worst)
+            temp = max(temp, floor)
+            t_min = min(t_min, temp)
+            if not accepted:
+                continue
+        elif c_j > c_i:
             dc = (c_j - c_i) / (min(step, d) if config.cost_per_metre else 1.0)
             if search_rng.random() < math.exp(-dc / temp):
                 temp = max(temp / alpha, floor)
@@ -629,6 +676,7 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         # addNewNode, addNewEdge
         nodes[n], parents[n], costs[n] = q_new, k, c_j
         n += 1
+        c_best, c_worst = min(c_best, c_j), max(c_worst, c_j)
         if d < step:
             n_refine += 1
         goal_index = try_goal(n - 1)
