@@ -106,7 +106,9 @@ class RewardSurrogate:
 
 def pooled_noise_var(sums: np.ndarray, squares: np.ndarray, counts: np.ndarray) -> float:
     """The variance of one observation pooled over the states observed more than once,
-    ``sum_s sum_i (y_si - ybar_s)^2 / sum_s (n_s - 1)``; 0 where no state was repeated."""
+    ``sum_s sum_i (y_si - ybar_s)^2 / sum_s (n_s - 1)``, from each state's sum of values
+    ``sums``, sum of squared values ``squares`` and count ``counts`` (three (S,) float64 arrays, in
+    the values' units and their square); 0 where no state was repeated."""
     rep = counts >= 2
     dof = float((counts[rep] - 1).sum())
     if dof <= 0:
