@@ -49,3 +49,27 @@ def test_bad_arguments_exit_with_a_message(capsys):
         main(["render", "--resolution", "1", "--out", "/tmp/unused-torchprox"])
     assert exc.value.code == 2
     assert "argument --resolution: must be an integer >= 2" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("after", "signum"), [(0.1, "SIGINT"), (0.3, "SIGINT"), (0.6, "SIGTERM"), (0.9, "SIGINT"),
+                                               (1.6, "SIGINT")])
+def test_a_signal_during_start_up_prints_one_line_and_exits_128_plus_it(after, signum):
+    """SIGINT or SIGTERM while the command line loads torch and numpy (the entry point,
+    trainers._launch) ends it with 128 + the signal and one line, never a traceback; a command
+    that finished first exits 0, and one that ended as the interpreter shut down, by the signal."""
+    import signal
+    import subprocess
+    import time
+
+    sig = getattr(signal, signum)
+    code = "import sys; from trainers._launch import main; sys.exit(main(['learn', '--help']))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(after)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err and "Error" not in err, err
+    assert proc.returncode in (0, 128 + sig, -sig), (proc.returncode, err)
+    if proc.returncode == 128 + sig:
+        assert len(err.strip().splitlines()) == 1 and signum in err
+    elif proc.returncode == 0:
+        assert "usage: torchprox learn" in out

@@ -14,6 +14,16 @@ Every learner is given a feedback source (:mod:`torchprox.feedback`) and never t
 hidden model (decision 19, docs/decisions.md).
 """
 
-from trainers.learners import LEARNERS, Learner
+from typing import Any
 
 __all__ = ["LEARNERS", "Learner"]
+
+
+def __getattr__(name: str) -> Any:
+    """``LEARNERS`` and ``Learner``, imported on first use (PEP 562), so that importing a module of
+    this package (the command's entry point, :mod:`trainers._launch`) does not load torch first."""
+    if name in __all__:
+        from trainers import learners
+
+        return getattr(learners, name)
+    raise AttributeError(f"module 'trainers' has no attribute {name!r}")
