@@ -48,6 +48,13 @@ def spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
+def _ask(source, state: int, trials: int) -> tuple[np.ndarray, np.ndarray]:
+    """``trials`` noisy episodes at ``state`` scored by eq. 4.4, then ``trials`` by the answers:
+    two (trials,) arrays."""
+    return (np.array([source.reward(state) for _ in range(trials)]),
+            np.array([source.reward(state, signal="answers") for _ in range(trials)]))
+
+
 def _candidates(source, means: list[tuple[float, ...]], trials: int, truth, g0: float) -> None:
     """Each state of ``means`` asked ``trials`` times: each signal's mean and standard error."""
     from torchprox.feedback.tuning import fis_gap, state_of
@@ -56,9 +63,7 @@ def _candidates(source, means: list[tuple[float, ...]], trials: int, truth, g0: 
     print(f"{'means':<16} {'FIS-gap ratio':>13} {'R':>18} {'log(1 + R)':>16} {'answers':>16}")
     t0 = time.perf_counter()
     for m in means:
-        s = state_of(m)
-        r = np.array([source.reward(s) for _ in range(trials)])
-        a = np.array([source.reward(s, signal="answers") for _ in range(trials)])
+        r, a = _ask(source, state_of(m), trials)
         gap = fis_gap(source.experimenter.model_with(m), truth) / g0
 
         def cell(v: np.ndarray, digits: int) -> str:
@@ -98,8 +103,7 @@ def main() -> None:
     t0 = time.perf_counter()
     for i, s in enumerate(ORDERED_STATES):
         s = int(s)
-        r = np.array([source.reward(s) for _ in range(args.trials)])
-        a = np.array([source.reward(s, signal="answers") for _ in range(args.trials)])
+        r, a = _ask(source, s, args.trials)
         gap = fis_gap(source.experimenter.model_with(means_of(s)), truth) / g0
         rows.append({"state": s, "means": " ".join(f"{m:.1f}" for m in means_of(s)), "R_mean": r.mean(),
                      "log1p_R_mean": np.log1p(r).mean(), "answers_mean": a.mean(), "fis_gap_ratio": gap})

@@ -556,8 +556,8 @@ class FeedbackReward:
         model, at the approach poses ``model`` gives, averaged. The experimenter's measure of what
         the learners paid by the answers maximise (``q-answers``, ``dqn-answers``), as R is of eq. 4.4's."""
         from ..planning.tasks import approach_stops
-        from .answers import ANSWERS, INTERACTION_RADIUS, PRIVATE_RADIUS, answer_code, answers_reward
-        from .answers import stop_normalised_distance as z_of
+        from .answers import answers_reward
+        from .people import NOISE_FREE, SimulatedPeople
 
         check_instance("model", model, SocialModel)
         stops = approach_stops(self.scenario, model, robot=self.robot)
@@ -565,9 +565,7 @@ class FeedbackReward:
             return 0.0
         people = self.scenario.people.to(torch.float64)[[p for p, _, _, _ in stops]]
         heads = torch.tensor(np.stack([h for _, _, _, h in stops]), dtype=torch.float64)
-        with torch.no_grad():
-            z = z_of(self.truth, people, heads).double().cpu().numpy()
-        return answers_reward([ANSWERS[int(c)] for c in answer_code(z, PRIVATE_RADIUS, INTERACTION_RADIUS)])
+        return answers_reward(SimulatedPeople(self.truth, noise=NOISE_FREE).answer(people, heads))
 
     def true_optimal_length(self) -> float:
         """``L_opt`` of the scenario against the truth (m; :func:`~torchprox.planning.tasks.true_optimal_length`):

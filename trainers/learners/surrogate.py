@@ -249,10 +249,9 @@ class SurrogateLearner:
         self.counts[s] += 1
         self._last = s
         gp = self.surrogate()
-        seen = np.flatnonzero(self.counts)
         with torch.no_grad():
-            means = gp.predict(torch.tensor(np.stack([means_of(int(t)) for t in seen])))[0]
-        self.incumbent = int(seen[int(torch.argmax(means))])
+            means = gp.predict(gp.x)[0]  # at the observed states, in the order of np.flatnonzero(counts)
+        self.incumbent = int(np.flatnonzero(self.counts)[int(torch.argmax(means))])
         self.state, sd_next = self.propose(gp)
         self.iteration += 1
         return {"reward/env": y, "surrogate/incumbent_mean": float(means.max()), "surrogate/next_sd": sd_next,
