@@ -33,8 +33,11 @@ system-deps:
 run: $(STAMP)
 	$(BIN)/torchprox learn --trainer gradient --out $(OUT) --overwrite
 
+# both cores (pytest-xdist, one worker per CPU; a file's tests stay on one worker, so its module
+# fixtures are built once) and one OpenMP thread per worker: two workers' thread pools spinning
+# against each other on two cores cost more than they give (docs/development.md)
 test: $(STAMP) system-deps
-	$(BIN)/python -m pytest -q -m "not slow"
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -m "not slow" -n auto --dist loadfile
 
 # the slow tests include the Ray ones: install the optional ray extra first
 $(VENV)/.ray: $(STAMP)

@@ -34,10 +34,19 @@ PEOPLE = [[2.0, 1.5, 0.0, 0.0, 1.0, 0.0, 0.1], [6.0, 5.0, 0.5, 0.0, 3.0, 1.0, 0.
 HEAD = (1.0, 1.0)
 
 
+def _domain_id() -> int:
+    """1-101, this process's own: under pytest-xdist each worker (gw0, gw1, ...) gets another
+    residue, so two workers never share a domain; alone, the process id picks one."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw") and worker[2:].isdigit():
+        return 1 + (int(worker[2:]) + 7 * (os.getppid() % 13)) % 101
+    return 1 + os.getpid() % 101
+
+
 @pytest.fixture(scope="module")
 def ros_env():
     """LOCALHOST discovery and a domain of this test process's own (0-101 are valid on Linux)."""
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(1 + os.getpid() % 100)}
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(_domain_id())}
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     yield env
