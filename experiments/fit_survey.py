@@ -18,6 +18,7 @@ The project's targets at 40 people x 10 trials, default noise, seeds 0..4: media
 
     .venv/bin/python experiments/fit_survey.py --seeds 5 --people 40 --trials 10 --out results/fit_survey
     .venv/bin/python experiments/fit_survey.py --seeds 5 --parameters all --prior-sd 0.1,0.3,1.0
+    .venv/bin/python experiments/fit_survey.py --seeds 5 --people 20 --trials 10 --design informative
 
 Files under ``--out`` that an earlier run of this script wrote are replaced.
 """
@@ -59,7 +60,10 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="the first seed (default: %(default)s): seeds "
                     "FIRST .. FIRST+N-1")
     ap.add_argument("--people", type=int, default=40, help="people per survey (default: %(default)s)")
-    ap.add_argument("--trials", type=int, default=10, help="trials per person (default: %(default)s)")
+    ap.add_argument("--trials", type=int, default=10, help="trials per person (default: %(default)s); with "
+                    "--design informative, people x trials approaches in all")
+    ap.add_argument("--design", choices=("staircase", "informative"), default="staircase",
+                    help="the survey's design (torchprox survey --design; default: %(default)s)")
     ap.add_argument("--out", default="results/fit_survey", help="folder for the surveys and fits (default: "
                     "%(default)s)")
     ap.add_argument("--parameters", default="means,all", help="comma-separated: means, all (default: %(default)s)")
@@ -82,18 +86,21 @@ def main() -> None:
     def label(c: tuple[str, float | None, int]) -> str:
         return f"{c[0]}" + ("" if c[1] is None else f" sd{c[1]:g}") + f" {c[2]}st"
 
-    print(f"survey {args.people} people x {args.trials} trials, noise sd {args.noise:g} flip {args.flip:g}; "
+    print(f"survey ({args.design}) {args.people} people x {args.trials} trials, noise sd {args.noise:g} flip "
+          f"{args.flip:g}; "
           f"fis_gap(thesis-initial, thesis-truth) = {g0:.4f} m")
     results: dict[tuple[str, float | None, int], list[dict]] = {c: [] for c in configs}
     t0 = time.perf_counter()
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         folder = Path(args.out) / f"seed{seed}"
         doc = run_survey(folder / "survey", people=args.people, trials=args.trials, seed=seed, noise=args.noise,
-                         flip=args.flip, overwrite=True)
+                         flip=args.flip, overwrite=True, design=args.design)
         log = read_interactions(folder / "survey" / FEEDBACK)
         nll_truth = _nll(truth, log)
         a = doc["answers"]
-        print(f"seed {seed}: {doc['rows']} answers ({a['too_close']} too_close, {a['comfortable']} comfortable, "
+        asked = len({r.person for r in log})
+        print(f"seed {seed}: {doc['rows']} answers from {asked} people ({a['too_close']} too_close, "
+              f"{a['comfortable']} comfortable, "
               f"{a['too_far']} too_far); nll(truth) {nll_truth:.4f}, nll(thesis-initial) "
               f"{_nll(load_base(None), log):.4f}", flush=True)
         for c in configs:

@@ -23,6 +23,7 @@ from torchprox.feedback import (
     stop_normalised_distance,
 )
 from torchprox.feedback.log import ANSWERS, COLUMNS, read_interactions
+from torchprox.feedback.posterior import LaplacePosterior, MeansPosterior, read_posterior
 from torchprox.feedback.tuning import fis_gap, set_relationship_means
 from torchprox.io import atomic_write_text
 from trainers.cli import main
@@ -134,7 +135,7 @@ def cli_fit(tmp_path_factory):
     survey = _run(["survey", "--people", "20", "--trials", "10", "--seed", "3", "--noise-free",
                    "--out", str(root / "survey")])
     fit = _run(["fit", str(root / "survey" / "feedback.csv"), "--out", str(root / "fit"), "--steps", "100",
-                "--no-progress"])
+                "--posterior-cells", "20", "--upper-quantile", "0.9", "--no-progress"])
     return root, survey, fit
 
 
@@ -147,6 +148,30 @@ def test_cli_survey_and_fit_return_0_and_print_what_they_wrote(cli_fit):
     for name in ("summary.json", "model.json", "model.fll", "model.fcl", "model.onnx", "memberships.png"):
         assert f"wrote {root / 'fit' / name}" in said_fit, name
     assert "relationship means (Fam, Acq, Str) (0.000, 0.500, 1.000) ->" in said_fit
+    assert f"wrote {root / 'fit' / 'posterior.json'}" in said_fit
+    # each mean's estimate and 90 % interval, as posterior.json holds them
+    post = json.loads((root / "fit" / "posterior.json").read_text())
+    assert "parameters with 90 % intervals (grid posterior, prior uniform on the ordered means" in said_fit
+    for name, r in post["parameters"].items():
+        assert f"{name}  {r['estimate']:8.4f}  [{r['low']:8.4f}, {r['high']:8.4f}]" in said_fit, name
+    assert "model_upper: the posterior's 0.9 quantile of the lateral spread" in said_fit
+
+
+def test_fit_writes_an_upper_quantile_model_that_plans_and_exports_as_any(cli_fit, tmp_path):
+    root = cli_fit[0]
+    summary = json.loads((root / "fit" / "summary.json").read_text())
+    assert summary["upper_quantile"] == 0.9 and summary["upper_fit"]["rms_m"] < 0.02
+    upper, fitted = tp.load_model(root / "fit" / "model_upper.json"), tp.load_model(root / "fit" / "model.json")
+    assert isinstance(upper, tp.SocialModel) and isinstance(fitted, tp.SocialModel)
+    g = torch.tensor([0.0, 1.0]).repeat_interleave(200)
+    d, r = torch.linspace(0.0, 8.0, 400), torch.rand(400, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        assert float((upper.fis(g, d, r) - fitted.fis(g, d, r)).mean()) > 0  # wider where unsure
+    # the commands take it as any model file
+    assert main(["plan", "--scenario", "demo", "--model", str(root / "fit" / "model_upper.json"),
+                 "--out", str(tmp_path / "plan")]) in (0, 1)
+    assert (tmp_path / "plan" / "plan.json").exists()
+    assert main(["export", str(root / "fit" / "model_upper.json"), "--format", "fll", "--out", str(tmp_path)]) == 0
 
 
 def test_fit_of_a_noise_free_survey_moves_the_means_toward_the_truth(cli_fit):
@@ -166,6 +191,14 @@ def test_fit_of_a_noise_free_survey_moves_the_means_toward_the_truth(cli_fit):
     assert means.tolist() == summary["means_final"]
     before = float((INITIAL_MEANS - TRUE_MEANS).norm())
     assert float((means - TRUE_MEANS).norm()) < 0.5 * before, means
+    # the posterior of the same answers: noise-free and 200 answers, the true means inside the intervals
+    post = read_posterior(root / "fit" / "posterior.json")
+    assert isinstance(post, MeansPosterior) and post.cells == 20 and post.answers == 200
+    assert summary["posterior_method"] == "grid"
+    for t, name in enumerate(post.names):
+        row = summary["posterior"][name]
+        assert row["low"] <= float(TRUE_MEANS[t]) <= row["high"], (name, row)
+        assert row["fitted"] == summary["means_final"][t]
     truth = _model("thesis-truth")
     assert fis_gap(model, truth) < 0.5 * fis_gap(_model("thesis-initial"), truth)
 
@@ -305,3 +338,11 @@ def test_fit_reads_a_hand_written_log_and_no_hidden_model(tmp_path, monkeypatch,
         torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-12, msg=name)
         moved += not torch.equal(b.detach().double(), b0.detach())
     assert moved > 3  # every parameter was free, not just the means
+    # and its posterior is Laplace's at the fitted mode, over every parameter
+    post = read_posterior(tmp_path / "fit" / "posterior.json")
+    assert isinstance(post, LaplacePosterior) and summary["posterior_method"] == "laplace"
+    assert set(summary["posterior"]) == set(post.names) and len(post.names) == len(list(base.fis.parameters()))
+    for name in post.names:
+        row = summary["posterior"][name]
+        assert row["low"] <= row["estimate"] <= row["high"], name
+    assert post.mode.tolist() == pytest.approx([float(p.detach()) for p in fitted.fis.parameters()])

@@ -261,6 +261,47 @@ class MamdaniFIS(nn.Module):
         """(..., K) clip level of each output set: max over the rules that conclude it."""
         return self._clip_levels(list(strengths.unbind(-1)))
 
+    def from_memberships(self, *mus: torch.Tensor) -> torch.Tensor:
+        """The crisp output from given term memberships: the rule, aggregation and centroid
+        stages of :meth:`forward` (eqs. 2.3-2.4) without the membership stage.
+
+        Args:
+            mus: one tensor per input, (..., T_v) memberships in [0, 1] of that input's terms in
+                term order (as :meth:`memberships` returns them); the leading dims broadcast.
+
+        Returns:
+            (...) the crisp output (the output variable's unit), as ``forward`` would give for
+            inputs with those memberships. Lets a caller evaluate the system under many settings of
+            one input's membership functions without recomputing the others (a grid over the
+            relationship means: :func:`torchprox.feedback.means_posterior`).
+
+        Raises:
+            InvalidInputError: the wrong number of tensors, a wrong last dim, non-broadcasting
+                leading dims or values outside [0, 1].
+        """
+        if len(mus) != len(self.input_names):
+            raise InvalidInputError(f"expected memberships for {len(self.input_names)} inputs {self.input_names}, "
+                                    f"got {len(mus)}")
+        cols = []
+        for name, mu in zip(self.input_names, mus, strict=False):
+            t = as_float_tensor(f"memberships of {name}", mu, self.dtype, self.device)
+            n_terms = len(self._terms(name))
+            if t.dim() < 1 or t.shape[-1] != n_terms:
+                raise InvalidInputError(f"memberships of {name} must have shape (..., {n_terms}), got {tuple(t.shape)}")
+            check_range(f"memberships of {name}", t, 0.0, 1.0, "")
+            cols.append(t)
+        try:
+            shape = torch.broadcast_shapes(*(t.shape[:-1] for t in cols))
+        except RuntimeError as e:
+            raise InvalidInputError(f"the memberships' leading dims do not broadcast: "
+                                    f"{[tuple(t.shape) for t in cols]}") from e
+        flat = [list(t.expand(*shape, t.shape[-1]).reshape(-1, t.shape[-1]).unbind(-1)) for t in cols]
+        _, _, centroid = self._tables()
+        n = flat[0][0].numel()
+        out = [centroid(self._clip_levels(self._strengths([[m[i:i + _CHUNK] for m in v] for v in flat])))
+               for i in range(0, max(n, 1), _CHUNK)]
+        return torch.cat(out).reshape(shape)
+
     def forward(self, *xs: torch.Tensor) -> torch.Tensor:
         prepared = self._prepare(xs)
         shape = prepared[0].shape
@@ -307,7 +348,11 @@ class MamdaniFIS(nn.Module):
         return self._clip_levels(self._rule_strengths(xs))
 
     def _rule_strengths(self, xs) -> list[torch.Tensor]:
-        mus = [[mf(x) for mf in self._terms(n).values()] for n, x in zip(self.input_names, xs, strict=False)]
+        return self._strengths([[mf(x) for mf in self._terms(n).values()] for n, x in zip(self.input_names, xs,
+                                                                                          strict=False)])
+
+    def _strengths(self, mus: list[list[torch.Tensor]]) -> list[torch.Tensor]:
+        """Rule firing strengths (min of antecedents, eq. 2.3) from per-input lists of term memberships."""
         strengths = []
         for row in self._antecedent_rows:
             w = mus[0][row[0]]

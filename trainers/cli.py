@@ -367,7 +367,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from trainers.runs.fit import fit_log
 
     summary = fit_log(args.log, args.out, parameters=args.parameters, base=args.base, steps=args.steps,
-                      overwrite=args.overwrite, progress=not args.no_progress)
+                      overwrite=args.overwrite, progress=not args.no_progress, posterior_cells=args.posterior_cells,
+                      upper_quantile=args.upper_quantile)
 
     def means(v: list[float]) -> str:
         return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
@@ -379,6 +380,19 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     print(f"relationship means (Fam, Acq, Str) {means(summary['means_initial'])} -> {means(summary['means_final'])}"
           f" (grid start {means(summary['means_start'])}: {'taken' if summary['start'] == 'search' else 'not better'})"
           f"; mean NLL {summary['nll_initial']:.4f} -> {summary['nll_final']:.4f} nats per answer")
+    how = ("grid posterior, prior uniform on the ordered means; estimate: posterior mean"
+           if summary["posterior_method"] == "grid" else "Laplace's approximation at the fit; estimate: the fit")
+    print(f"parameters with 90 % intervals ({how}):")
+    rows = summary["posterior"]
+    width = max(len(n) for n in rows)
+    for name, r in rows.items():
+        print(f"  {name:<{width}}  {r['estimate']:8.4f}  [{r['low']:8.4f}, {r['high']:8.4f}]"
+              f"  fitted {r['fitted']:8.4f}")
+    if summary["upper_fit"] is not None:
+        u = summary["upper_fit"]
+        print(f"model_upper: the posterior's {u['q']:g} quantile of the lateral spread, as a fuzzy system (rms "
+              f"{u['rms_m']:.4f} m from the quantile, at most {u['max_m']:.4f} m; {u['below']:.1%} of inputs more "
+              "than 1 cm below it)")
     for p in summary["written"]:
         print(f"wrote {p}")
     print(f"TensorBoard: .venv/bin/tensorboard --logdir {shlex.quote(str(Path(args.out) / 'tb'))}")
@@ -394,7 +408,7 @@ def _cmd_survey(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     doc = run_survey(args.out, people=args.people, trials=args.trials, seed=args.seed, truth=args.truth,
                      noise=0.0 if args.noise_free else args.noise, flip=0.0 if args.noise_free else args.flip,
-                     overwrite=args.overwrite)
+                     overwrite=args.overwrite, design=args.design)
     a = doc["answers"]
     noise = "noise-free" if doc["noise_free"] else f"noise sd {doc['noise']:g}, flip {doc['flip']:g}"
     print(f"survey: {doc['people']} people x {doc['trials']} trials = {doc['rows']} interactions "
@@ -644,8 +658,9 @@ def _add_fit(sub: Any) -> None:
                        "wrote: the maximum-likelihood fit of the answers, started from a grid search of the "
                        "relationship means when that explains the answers better than the base model does. It "
                        "reads the log and the base model and nothing else. Writes DIR/model.{json,fll,fcl,onnx}, "
-                       "DIR/memberships.png (base and fitted), TensorBoard events in DIR/tb and DIR/summary.json "
-                       "(written last: a folder without it holds an incomplete fit).")
+                       "DIR/memberships.png (base and fitted), DIR/posterior.json (each parameter's estimate and "
+                       "90 % interval, and how to draw models from the posterior), TensorBoard events in DIR/tb "
+                       "and DIR/summary.json (written last: a folder without it holds an incomplete fit).")
     p.add_argument("log", metavar="LOG", help="the feedback log (a CSV file with the columns of docs/feedback_log.md)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--parameters", choices=list(PARAMETERS), default=fit_defaults["parameters"],
@@ -655,6 +670,13 @@ def _add_fit(sub: Any) -> None:
                    "(default: thesis-initial)")
     p.add_argument("--steps", type=_int_at_least(0), default=fit_defaults["steps"], metavar="N",
                    help="Adam steps of the fit; 0 keeps the start (default: %(default)s)")
+    p.add_argument("--posterior-cells", type=_int_at_least(2), default=fit_defaults["posterior_cells"], metavar="N",
+                   help="slices a side of the grid on which the means' posterior is computed (--parameters means; "
+                   "at most 200, time grows as N^3) (default: %(default)s)")
+    p.add_argument("--upper-quantile", type=float, default=None, metavar="Q",
+                   help="also write DIR/model_upper.{json,fll,fcl,onnx}: the model whose lateral spread is about the "
+                   "posterior's Q quantile (e.g. 0.9), the wider space to plan with while unsure (`plan --model`, "
+                   "`crowd --models`, `export`)")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier fit's files in DIR (other files "
                    "there, such as a feedback.csv, are kept)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or phase lines on stderr")
@@ -663,7 +685,7 @@ def _add_fit(sub: Any) -> None:
 
 def _add_survey(sub: Any) -> None:
     """Add ``torchprox survey``."""
-    from trainers.runs.survey import run_survey
+    from trainers.runs.survey import DESIGNS, run_survey
 
     survey_defaults: dict[str, Any] = _defaults(run_survey)
     survey_docs = {"truth": "the people's hidden model: a model .json file holding a SocialModel (default: "
@@ -680,7 +702,13 @@ def _add_survey(sub: Any) -> None:
                        "log, which `torchprox fit` reads) and DIR/survey.json (the settings and counts). The same "
                        "seed gives the same files.")
     p.add_argument("--people", type=_int_at_least(1), required=True, metavar="N", help="people drawn")
-    p.add_argument("--trials", type=_int_at_least(1), required=True, metavar="K", help="approaches per person")
+    p.add_argument("--trials", type=_int_at_least(1), required=True, metavar="K", help="approaches per person "
+                   "(with --design informative, N x K approaches in all, to whom the design chooses)")
+    p.add_argument("--design", choices=list(DESIGNS), default=survey_defaults["design"],
+                   help="staircase: each person K times along a staircase on the distance, at one bearing 55-75 "
+                   "degrees; informative: each approach to the person, bearing and distance whose answer is expected "
+                   "to tell most about the relationship means, among stops predicted at most 5 %% likely to be "
+                   "too close (default: %(default)s)")
     p.add_argument("--seed", type=_int_at_least(0), default=survey_defaults["seed"], metavar="S",
                    help="seeds the people drawn, the stops and the answers (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

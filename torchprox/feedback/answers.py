@@ -33,8 +33,8 @@ from ..social import INTERACTION_THRESHOLD, PRIVATE_THRESHOLD, SocialModel, thre
 from ..validate import check_number
 
 __all__ = ["ANSWERS", "ANSWER_REWARDS", "INTERACTION_RADIUS", "PRIVATE_RADIUS", "answer_code", "answer_log_likelihood",
-           "answer_probabilities", "answers_reward", "base_under_head", "head_offset", "stop_for",
-           "stop_normalised_distance"]
+           "answer_probabilities", "answers_reward", "base_under_head", "head_offset", "stop_at_distance",
+           "stop_for", "stop_geometry", "stop_normalised_distance"]
 
 #: The three answers, in code order 0, 1, 2 (a feedback log's ``answer`` column).
 ANSWERS = ("too_close", "comfortable", "too_far")
@@ -92,6 +92,18 @@ def stop_normalised_distance(model: SocialModel, people, heads) -> torch.Tensor:
     Raises:
         InvalidInputError: bad shapes or values, or a head point on its person.
     """
+    terms, front_term, side = stop_geometry(model, people, heads)
+    return torch.sqrt(2.0 * (front_term + terms.k_lat[:, 0] * side * side))
+
+
+def stop_geometry(model: SocialModel, people, heads):
+    """The parts of :func:`stop_normalised_distance` that a change of the lateral spread leaves
+    alone: ``(terms, front_term, side)`` with ``z = sqrt(2 (front_term + k_lat side^2))``, where
+    ``terms`` is the (K, 1) :class:`~torchprox.social.PersonTerms` of each person seen from their
+    own stop, ``front_term`` (K,) is ``k_f front^2`` (the frontal or rear ``1/(2 sigma^2)`` times
+    the squared distance along the heading, dimensionless) and ``side`` (K,) m the signed lateral
+    offset; ``k_lat = 1 / (2 sigma_s^2)`` (eqs. 3.3-3.4). Same arguments and errors as
+    :func:`stop_normalised_distance`."""
     people = model.check_people(people)
     heads = torch.as_tensor(heads, dtype=model.dtype, device=model.device)
     if people.dim() != 2 or heads.shape != (people.shape[0], 2):
@@ -107,7 +119,7 @@ def stop_normalised_distance(model: SocialModel, people, heads) -> torch.Tensor:
     c, s = terms.cos[:, 0], terms.sin[:, 0]
     front, side = dx * c + dy * s, dy * c - dx * s
     k_f = torch.where(front > 0, terms.k_front[:, 0], terms.k_back[:, 0])
-    return torch.sqrt(2.0 * (k_f * front * front + terms.k_lat[:, 0] * side * side))
+    return terms, k_f * front * front, side
 
 
 def answer_probabilities(z, *, sd: float = 0.10, lapse: float = 0.05) -> torch.Tensor:
@@ -164,6 +176,27 @@ def stop_for(model: SocialModel, person, bearing: float, z: float, *, head_offse
             head = torch.tensor([[px + d * ux, py + d * uy]], dtype=model.dtype, device=model.device)
             spread = model.person_terms(p[:, None, :], head)
             d = z * float(spread.spread_along(bearing)[0, 0])
+    return _stop_along(px, py, ux, uy, d, head_offset)
+
+
+def stop_at_distance(person, bearing: float, distance: float, *, head_offset=(0.0, 0.0)
+                     ) -> tuple[tuple[float, float], float, tuple[float, float]]:
+    """Where the robot stops with its head floor point ``distance`` (m, > 0) from ``person``
+    (7,) along ``bearing`` (rad, relative to their heading), facing them: the stop of a design
+    that needs no model (:func:`stop_for`'s, with the distance given). Returns ``((stop x,
+    stop y) m of the base, yaw rad, (head x, head y) m)``; ``head_offset`` as :func:`stop_for`'s."""
+    distance = check_number("distance", distance, lo=0.0, lo_open=True)
+    bearing = check_number("bearing", bearing, lo=-math.pi, hi=math.pi)
+    p = torch.as_tensor(person, dtype=torch.float64).reshape(-1)
+    if p.shape != (7,) or not bool(torch.isfinite(p).all()):
+        raise InvalidInputError(f"person must be 7 finite numbers, got shape {tuple(p.shape)}")
+    heading = float(p[4])
+    return _stop_along(float(p[0]), float(p[1]), math.cos(heading + bearing), math.sin(heading + bearing), distance,
+                       head_offset)
+
+
+def _stop_along(px: float, py: float, ux: float, uy: float, d: float, head_offset
+                ) -> tuple[tuple[float, float], float, tuple[float, float]]:
     yaw = math.atan2(-uy, -ux)
     hx, hy = px + d * ux, py + d * uy
     return base_under_head((hx, hy), yaw, head_offset), yaw, (hx, hy)

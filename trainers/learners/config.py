@@ -19,6 +19,8 @@ from torchprox.validate import FieldChecks, check_instance, check_int
 
 __all__ = [
     "DEFAULT_ITERATIONS",
+    "DESIGNS",
+    "ESTIMATES",
     "EXPLORATIONS",
     "PARAMETER_SETS",
     "PROBE_BEARINGS",
@@ -41,6 +43,13 @@ EXPLORATIONS = ("epsilon", "boltzmann")
 PARAMETER_SETS = ("means", "all")
 #: Where the gradient learner stops around each person (:class:`GradientConfig`).
 PROBE_BEARINGS = ("sides", "uniform", "start")
+#: How the gradient learner chooses each stop (:class:`GradientConfig`): at its model's interaction
+#: boundary, uniformly over the front cone and the head distances, for the expected information
+#: about the means among stops predicted safe, or along the survey's staircase.
+DESIGNS = ("boundary", "random", "informative", "staircase")
+#: What the gradient learner's model holds after each episode: the maximum-likelihood fit, or the
+#: relationship means replaced by their posterior mean (:class:`GradientConfig`).
+ESTIMATES = ("fit", "posterior-mean")
 #: The RL learners' iterations in a run that does not say (the thesis' 5,000).
 DEFAULT_ITERATIONS = 5000
 
@@ -321,6 +330,26 @@ class GradientConfig:
         prior_sd: sd of the Gaussian prior on every raw FIS parameter around the initial model,
             ``parameters="all"`` only (> 0; default 0.1, the best of 0.1, 0.3 and 1.0 for
             ``torchprox fit`` on simulated surveys, docs/learning.md §2).
+        design: how each stop is chosen (:data:`DESIGNS`): ``"boundary"`` (default; at ``probe_z``
+            along ``probe_bearing`` under the current model), ``"random"`` (bearing uniform over the
+            front cone, +-75 degrees, head distance uniform over 0.5-3.5 m,
+            :data:`~torchprox.feedback.posterior.DESIGN_DISTANCES_M`), ``"informative"`` (on a grid
+            of the same cone and distances, the stop whose answer carries the most expected
+            information about the three means under their grid posterior, among those whose
+            predicted probability of ``too_close`` is at most ``max_too_close``; docs/learning.md
+            §3.9) or ``"staircase"`` (the survey's design, which needs no model: per person one
+            bearing 55-75 degrees to a side, and a staircase on the head distance from 3.5 m,
+            :func:`torchprox.feedback.survey_step`).
+        max_too_close: the safety bound of ``"informative"``: a stop's predicted probability of a
+            ``too_close`` answer under the posterior (in (0, 1); default 0.05).
+        design_cells: slices a side of the means' grid posterior that ``"informative"`` computes
+            before each episode (2-200; default 30: 4,960 cells).
+        design_draws: draws of the means from that posterior that predict each candidate stop's
+            answers (int >= 2; default 128).
+        estimate: the model after each episode (:data:`ESTIMATES`): ``"fit"`` (default; the
+            maximum-likelihood fit) or ``"posterior-mean"`` (the fit with its relationship means set
+            to their posterior mean on the ``design_cells`` grid: the estimate of least expected
+            squared error, which a skewed or flat likelihood moves away from its mode).
         seed: seeds the learner's choice of stops (int >= 0). Default 0.
     """
 
@@ -333,6 +362,11 @@ class GradientConfig:
     answer_sd: float = 0.10
     lapse: float = 0.05
     prior_sd: float = 0.1
+    design: str = "boundary"
+    max_too_close: float = 0.05
+    design_cells: int = 30
+    design_draws: int = 128
+    estimate: str = "fit"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -346,6 +380,11 @@ class GradientConfig:
         c.number("answer_sd", lo=0, lo_open=True)
         c.number("lapse", lo=0, hi=0.5)
         c.number("prior_sd", lo=0, lo_open=True)
+        c.choice("design", DESIGNS)
+        c.number("max_too_close", lo=0, hi=1, lo_open=True, hi_open=True)
+        c.int("design_cells", at_least=2, at_most=200)
+        c.int("design_draws", at_least=2)
+        c.choice("estimate", ESTIMATES)
         c.int("seed", at_least=0)
 
 

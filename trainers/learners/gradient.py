@@ -12,6 +12,20 @@ the better of its last fit and the best point of a coarse grid of means
 (:func:`torchprox.feedback.search_means`, after the first episode and every fifth). With
 ``parameters="all"`` every FIS parameter is fitted, with a Gaussian prior toward the initial model.
 
+Where it stops is its *design* (:attr:`~trainers.learners.config.GradientConfig.design`):
+``"boundary"`` (above), ``"random"`` (uniform over the front cone and
+:data:`~torchprox.feedback.posterior.DESIGN_DISTANCES_M`)
+or ``"informative"``: before each episode the grid posterior of the three means given every answer
+so far (:func:`torchprox.feedback.means_posterior`; the prior before the first), and at each
+person, of the stops on a grid of :data:`~torchprox.feedback.posterior.DESIGN_BEARINGS` x
+:data:`~torchprox.feedback.posterior.DESIGN_DISTANCES` where the
+robot's body fits, the one whose answer has the largest mutual information with the means
+(:func:`torchprox.feedback.posterior.answer_information`, over draws of the posterior) among
+those whose predicted probability of ``too_close`` is at most ``max_too_close``; where no stop
+is predicted safe, the one predicted safest. ``"staircase"`` is the survey's design
+(:func:`torchprox.feedback.survey`): each person keeps one bearing and a staircase on the head
+distance across the episodes.
+
 It counts what learning cost people: :attr:`GradientLearner.too_close` answers it caused. On a
 :class:`~torchprox.feedback.LogFeedback` it refits to the log's episodes in order (it cannot choose
 where a recorded robot stopped): the same learner, offline.
@@ -29,9 +43,28 @@ import numpy as np
 import torch
 
 from torchprox.errors import InvalidInputError
-from torchprox.feedback import FeedbackSource, LogFeedback, SimulatedFeedback, fit_answers, search_means, stop_for
+from torchprox.feedback import (
+    FeedbackSource,
+    LogFeedback,
+    SimulatedFeedback,
+    fit_answers,
+    search_means,
+    stop_for,
+    survey_bearing,
+    survey_step,
+)
+from torchprox.feedback.answers import stop_at_distance
 from torchprox.feedback.log import Interaction, InteractionLog
 from torchprox.feedback.participants import ApproachFeedback
+from torchprox.feedback.posterior import (
+    DESIGN_BEARINGS,
+    DESIGN_DISTANCES,
+    DESIGN_DISTANCES_M,
+    answer_information,
+    means_posterior,
+    means_prior,
+    predict_answers,
+)
 from torchprox.feedback.tuning import RELATIONSHIP_TERMS
 from torchprox.planning.objective import cell_of
 from torchprox.planning.tasks import FRONT_CONE, lethal_cells
@@ -79,6 +112,12 @@ class GradientLearner:
             self._robot.head_floor_position(torch.zeros(3, dtype=torch.float64)).tolist()
         self._head_offset = (float(head[0]), float(head[1]))
         self._side = 1.0
+        self._stairs: dict[int, list[float]] = {}  # staircase: person -> [bearing rad, head distance m, step m, last]
+        self._asked: list[int] = []  # the people given a stop in the episode under way
+        #: ``informative``: per person of the last episode's stops, the candidates (``candidates``,
+        #: ``safe``: how many were predicted within the bound) and the chosen stop's predicted
+        #: ``p_too_close`` and ``information`` (nats), beside the best safe and the best of all.
+        self.design_record: list[dict[str, float]] = []
 
     @classmethod
     def configure(cls, seed: int, options: Mapping[str, Any]) -> GradientConfig:
@@ -133,11 +172,99 @@ class GradientLearner:
         return max(-FRONT_CONE, min(FRONT_CONE, phi))
 
     def stops(self, people: torch.Tensor):
-        """One stop per person of ``people`` (N, 7): at normalised distance ``probe_z`` under the
-        current model, along :meth:`_bearing`'s bearing where the robot's body fits there, else the
-        first bearing of :meth:`_fitting_stop`'s order where it does; ``[(stop xy m, yaw rad,
-        head xy m) or None, ...]``, None where no bearing fits."""
-        return [self._fitting_stop(people[i], self._bearing(people[i])) for i in range(people.shape[0])]
+        """One stop per person of ``people`` (N, 7) by the configured design (module docstring);
+        ``[(stop xy m, yaw rad, head xy m) or None, ...]``, None where no stop fits. ``boundary``:
+        at normalised distance ``probe_z`` under the current model, along :meth:`_bearing`'s
+        bearing where the robot's body fits there, else the first bearing of
+        :meth:`_fitting_stop`'s order where it does."""
+        design = self.config.design
+        if design == "random":
+            chosen = [self._random_stop(people[i]) for i in range(people.shape[0])]
+        elif design == "informative":
+            chosen = self._informative_stops(people)
+        elif design == "staircase":
+            chosen = [self._staircase_stop(i, people[i]) for i in range(people.shape[0])]
+        else:
+            chosen = [self._fitting_stop(people[i], self._bearing(people[i])) for i in range(people.shape[0])]
+        self._asked = [i for i, c in enumerate(chosen) if c is not None]
+        return chosen
+
+    def _staircase_stop(self, i: int, person: torch.Tensor):
+        """Person ``i``'s next stop on their staircase (its bearing drawn at the first, the survey's
+        start and step), the mirror bearing where the body does not fit there, else None."""
+        if i not in self._stairs:
+            self._stairs[i] = [survey_bearing(self.rng), DESIGN_DISTANCES_M[1], 1.0, 0.0]
+        bearing, d = self._stairs[i][0], self._stairs[i][1]
+        for b in (bearing, -bearing):
+            stop = stop_at_distance(person, b, d, head_offset=self._head_offset)
+            if self._fits(stop):
+                return stop
+        return None
+
+    def _fits(self, stop) -> bool:
+        """Whether the base of ``stop`` stands in a free cell of the scenario's map (always, without one)."""
+        lethal = self._lethal_map()
+        if lethal is None:
+            return True
+        grid = self.problem.scenario.grid()  # type: ignore[union-attr]
+        row, col, inside = cell_of(np.asarray(stop[0], dtype=np.float64), grid)
+        return bool(inside) and not lethal[row, col]
+
+    def _random_stop(self, person: torch.Tensor, tries: int = 50):
+        """A stop at a bearing uniform over the front cone and a head distance uniform over
+        :data:`~torchprox.feedback.posterior.DESIGN_DISTANCES_M`, drawn again (up to ``tries``
+        times) where the body does not fit."""
+        lo, hi = DESIGN_DISTANCES_M
+        for _ in range(tries):
+            b, d = float(self.rng.uniform(-FRONT_CONE, FRONT_CONE)), float(self.rng.uniform(lo, hi))
+            stop = stop_at_distance(person, b, d, head_offset=self._head_offset)
+            if self._fits(stop):
+                return stop
+        return None
+
+    def design_posterior(self):
+        """The grid posterior of the means given every answer so far (the prior before the first),
+        ``design_cells`` a side: what the ``informative`` design chooses by."""
+        c = self.config
+        if not len(self.data):
+            return means_prior(c.design_cells)
+        return means_posterior(self.model, self.data, cells=c.design_cells, sd=c.answer_sd, lapse=c.lapse)
+
+    def _informative_stops(self, people: torch.Tensor):
+        c = self.config
+        draws = self.design_posterior().sample(c.design_draws, self.rng)
+        candidates: list[list[tuple]] = []
+        for i in range(people.shape[0]):
+            candidates.append([stop for b in DESIGN_BEARINGS for d in DESIGN_DISTANCES
+                               if self._fits(stop := stop_at_distance(people[i], b, d, head_offset=self._head_offset))])
+        flat = [(i, stop) for i, cands in enumerate(candidates) for stop in cands]
+        if not flat:
+            return [None] * people.shape[0]
+        who = torch.tensor([i for i, _ in flat])
+        heads = torch.tensor([stop[2] for _, stop in flat], dtype=torch.float64)
+        probs = predict_answers(self.model, people.to(self.model.dtype)[who], heads, draws, sd=c.answer_sd,
+                                lapse=c.lapse)
+        predictive, info = answer_information(probs)
+        close = predictive[:, 0].double().cpu().numpy()
+        gain = info.double().cpu().numpy()
+        chosen: list = []
+        self.design_record = []
+        at = 0
+        for cands in candidates:
+            n = len(cands)
+            if not n:
+                chosen.append(None)
+                self.design_record.append({"candidates": 0})
+                continue
+            p, g = close[at:at + n], gain[at:at + n]
+            safe = p <= c.max_too_close
+            k = int(np.argmax(np.where(safe, g, -np.inf))) if safe.any() else int(np.argmin(p))
+            chosen.append(cands[k])
+            self.design_record.append({"candidates": n, "safe": int(safe.sum()), "p_too_close": float(p[k]),
+                                       "information": float(g[k]), "best_safe_information": float(g[safe].max())
+                                       if safe.any() else float("nan"), "max_information": float(g.max())})
+            at += n
+        return chosen
 
     def _fitting_stop(self, person: torch.Tensor, bearing: float):
         """The stop at ``bearing``, or where the base would stand in a lethal cell (a wall or an
@@ -145,18 +272,15 @@ class GradientLearner:
         that fits of the mirror bearing and then bearings closer to the person's front (5/6, 4/6,
         ... 0 of it, either side); None if none fits. Without a scenario the design bearing as it is."""
         z, offset = self.config.probe_z, self._head_offset
-        lethal = self._lethal_map()
-        if lethal is None:
+        if self._lethal_map() is None:
             return stop_for(self.model, person, bearing, z, head_offset=offset)
-        grid = self.problem.scenario.grid()  # type: ignore[union-attr]
         tried: list[float] = []
         for b in [bearing, -bearing] + [s * bearing * k / 6 for k in (5, 4, 3, 2, 1, 0) for s in (1.0, -1.0)]:
             if any(abs(b - t) < 1e-12 for t in tried):
                 continue
             tried.append(b)
             stop = stop_for(self.model, person, b, z, head_offset=offset)
-            row, col, inside = cell_of(np.asarray(stop[0], dtype=np.float64), grid)
-            if bool(inside) and not lethal[row, col]:
+            if self._fits(stop):
                 return stop
         return None
 
@@ -176,6 +300,12 @@ class GradientLearner:
             raise InvalidInputError(f"episode {self.iteration} brought no answers (no stop the robot's body "
                                     "fits in was found at anyone)")
         self.data.extend(rows)
+        if self.config.design == "staircase" and self._asked:  # a replayed log calls no stops: nothing to step
+            for i, row in zip(self._asked, rows, strict=True):
+                st = self._stairs[i]
+                st[1], st[2], last = survey_step(st[1], st[2], int(st[3]), row.answer)
+                st[3] = float(last)
+        self._asked = []
         c = self.config
         if self.iteration % SEARCH_EVERY == 0:
             triple, nll = search_means(self.model, self.data, sd=c.answer_sd, lapse=c.lapse)
@@ -186,6 +316,12 @@ class GradientLearner:
         fit = fit_answers(self.model, self.data, parameters=c.parameters, prior=self.initial, prior_sd=c.prior_sd,
                           sd=c.answer_sd, lapse=c.lapse, steps=c.fit_steps, lr=c.lr)
         self.nll = fit["nll"]
+        if c.estimate == "posterior-mean":
+            mean = means_posterior(self.model, self.data, cells=c.design_cells, sd=c.answer_sd, lapse=c.lapse).mean()
+            with torch.no_grad():
+                for term, v in zip(RELATIONSHIP_TERMS, mean.tolist(), strict=True):
+                    self.model.fis.inputs["relationship"][term].mean.fill_(v)
+            self.nll = self._nll()
         self.iteration += 1
         codes = [r.answer for r in rows]
         return {"loss/nll": self.nll, "feedback/too_close": float(codes.count("too_close")),
@@ -222,7 +358,8 @@ class GradientLearner:
         CSV text), the stop generator, the iteration and the config."""
         return {"config": asdict(self.config), "model": copy.deepcopy(self.model.state_dict()),
                 "data": self.data.to_csv(), "rng": copy.deepcopy(self.rng.bit_generator.state),
-                "iteration": self.iteration, "nll": self.nll, "side": self._side}
+                "iteration": self.iteration, "nll": self.nll, "side": self._side,
+                "stairs": {str(k): list(v) for k, v in self._stairs.items()}}
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output (the config must match)."""
@@ -238,3 +375,4 @@ class GradientLearner:
         self.iteration = int(sd["iteration"])
         self.nll = float(sd["nll"])
         self._side = float(sd["side"])
+        self._stairs = {int(k): [float(x) for x in v] for k, v in sd.get("stairs", {}).items()}

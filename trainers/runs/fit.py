@@ -17,6 +17,15 @@ and the progress bar follow it.
 * ``model.json`` (the fitted :class:`~torchprox.social.SocialModel`), ``model.fll``,
   ``model.fcl``, ``model.onnx`` (:func:`torchprox.export_model`);
 * ``memberships.png``: the base's membership functions (dashed) and the fitted ones;
+* ``posterior.json``: how sure the fit is (:mod:`torchprox.feedback.posterior`): each free
+  parameter by name with its ``estimate`` and 90 % interval (``low``, ``high``), the prior and the
+  answer model it assumes, and under ``draw`` what is needed to draw models from it. With
+  ``parameters="means"`` the exact grid posterior of the three means (prior: uniform on the
+  ordered means); with ``"all"`` Laplace's approximation at the fitted mode (prior: the fit's own
+  Gaussian on the raw parameters). ``model.json`` loads as before without it;
+* with ``upper_quantile`` Q: ``model_upper.json``, ``.fll``, ``.fcl``, ``.onnx``: the model whose
+  lateral spread is about the posterior's Q quantile at every input
+  (:func:`torchprox.feedback.posterior.quantile_model`), to plan with while unsure;
 * ``tb/``: TensorBoard events: ``loss/nll`` (the mean negative log-likelihood of the answers,
   nats per answer) at step 0 and after each chunk, ``mf/<input>/<term>/<parameter>`` for every MF
   parameter (``mf/relationship/Fam/mean``, ...), the settings as text and the figure
@@ -50,6 +59,13 @@ from torchprox.feedback import (
     stop_normalised_distance,
 )
 from torchprox.feedback.log import ANSWERS, InteractionLog, read_interactions
+from torchprox.feedback.posterior import (
+    MAX_CELLS,
+    laplace_posterior,
+    means_posterior,
+    quantile_model,
+    write_posterior,
+)
 from torchprox.feedback.tuning import set_relationship_means
 from torchprox.io import atomic_write_text
 from torchprox.social import SocialModel
@@ -67,10 +83,11 @@ PARAMETERS = ("means", "all")
 _SUMMARY = "summary.json"
 #: Everything :func:`fit_log` writes into ``out``. A folder holding any of them holds a fit: it is
 #: refused unless ``overwrite``, which deletes exactly these first (any other file is kept).
-OUTPUTS = (_SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "memberships.png", "tb")
+OUTPUTS = (_SUMMARY, "model.json", "model.fll", "model.fcl", "model.onnx", "memberships.png", "posterior.json",
+           "model_upper.json", "model_upper.fll", "model_upper.fcl", "model_upper.onnx", "tb")
 #: Keys every ``summary.json`` holds.
 SUMMARY_KEYS = ("log", "interactions", "episodes", "answers", "parameters", "base", "steps", "nll_initial",
-                "nll_final", "means_initial", "means_final", "wall_seconds")
+                "nll_final", "means_initial", "means_final", "posterior", "wall_seconds")
 
 
 def load_base(path: str | os.PathLike | None) -> SocialModel:
@@ -99,10 +116,29 @@ def _means(model: SocialModel) -> list[float]:
     return [float(v) for v in model.fis.relationship_means.detach().cpu()]
 
 
+def _posterior_files(model: SocialModel, records: InteractionLog, out: Path, *, parameters: str, cells: int,
+                     prior: SocialModel, prior_sd: float, upper_quantile: float | None, say, written: list) -> tuple:
+    """Write ``posterior.json`` (and with ``upper_quantile`` the ``model_upper.*`` files), appending
+    the paths to ``written``; returns ``(posterior, upper fit report or None)``."""
+    if parameters == "means":
+        say(f"the posterior of the means on a {cells}-a-side grid ...")
+        posterior: Any = means_posterior(model, records, cells=cells, fitted=_means(model))
+    else:
+        say("the posterior of every parameter (Laplace's approximation at the fit) ...")
+        posterior = laplace_posterior(model, records, prior=prior, prior_sd=prior_sd)
+    written.append(write_posterior(posterior, out / "posterior.json"))
+    if upper_quantile is None:
+        return posterior, None
+    say(f"the model at the posterior's {upper_quantile:g} quantile of the spread ...")
+    upper_model, upper = quantile_model(posterior, model, q=upper_quantile)
+    written += [export_model(upper_model, out / f"model_upper{ext}") for ext in (".json", ".fll", ".fcl", ".onnx")]
+    return posterior, upper
+
+
 def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str = "means",
             base: str | os.PathLike | None = None,
             steps: int = 500, overwrite: bool = False, progress: bool = True,
-            prior_sd: float = 0.1) -> dict[str, Any]:
+            prior_sd: float = 0.1, posterior_cells: int = 50, upper_quantile: float | None = None) -> dict[str, Any]:
     """Fit the robot's model to the answers of a feedback log and write it to ``out`` (module docstring).
 
     Args:
@@ -116,13 +152,19 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
             touched); without it such a folder is refused.
         progress: a progress bar and one line per phase on stderr.
         prior_sd: the prior's sd (raw parameter units, > 0), ``"all"`` only.
+        posterior_cells: slices a side of the means' grid posterior (2-200, ``"means"`` only; the
+            time grows as its cube: 50, the default, takes about 10 s for 400 answers here).
+        upper_quantile: also write ``model_upper.*``, the model at this quantile of the
+            posterior's spread (in (0, 1), e.g. 0.9), or None (default) for none.
 
     Returns:
         The summary (as written to ``summary.json``): :data:`SUMMARY_KEYS` -- ``log`` (the path),
         ``interactions``, ``episodes``, ``answers`` (count per answer), ``parameters``, ``base``
         (the file or ``"thesis-initial"``), ``steps``, ``nll_initial`` (the base's mean negative
         log-likelihood, nats per answer), ``nll_final``, ``means_initial`` (the base's relationship
-        means, Fam, Acq, Str), ``means_final``, ``wall_seconds`` (s) -- and ``start`` (``"search"``
+        means, Fam, Acq, Str), ``means_final``, ``posterior`` (``posterior.json``'s ``parameters``:
+        name -> ``estimate``, ``low``, ``high``, ``fitted``), ``wall_seconds`` (s) -- and
+        ``posterior_method`` (``"grid"`` or ``"laplace"``), ``start`` (``"search"``
         or ``"base"``), ``search_means``, ``nll_search``, ``means_start``, ``nll_start``,
         ``prior_sd``, ``chunk``; the returned dict also holds ``written`` (the paths).
 
@@ -141,6 +183,11 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     check_choice("parameters", parameters, PARAMETERS)
     steps = check_int("steps", steps, at_least=0)
     prior_sd = check_number("prior_sd", prior_sd, lo=0.0, lo_open=True)
+    posterior_cells = check_int("posterior_cells", posterior_cells, at_least=2)
+    if posterior_cells > MAX_CELLS:
+        raise InvalidInputError(f"posterior_cells must be at most {MAX_CELLS}, got {posterior_cells}")
+    if upper_quantile is not None:
+        upper_quantile = check_number("upper_quantile", upper_quantile, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     t0 = time.perf_counter()
     log_path = Path(os.fspath(log))
     out = Path(os.fspath(out))
@@ -205,14 +252,19 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     say("writing the fitted model (.json, .fll, .fcl, .onnx) and memberships.png ...")
     written = [export_model(model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
     written.append(save_figure(figure, out / "memberships.png"))
+    posterior, upper = _posterior_files(model, records, out, parameters=parameters, cells=posterior_cells,
+                                        prior=centre, prior_sd=prior_sd, upper_quantile=upper_quantile, say=say,
+                                        written=written)
     summary: dict[str, Any] = {
         "log": str(log_path), "interactions": len(records), "episodes": len(records.episodes()),
         "answers": {a: records.count(a) for a in ANSWERS}, "parameters": parameters, "base": settings["base"],
         "steps": steps, "nll_initial": nll_initial, "nll_final": nll_final, "means_initial": _means(base_model),
-        "means_final": _means(model), "wall_seconds": time.perf_counter() - t0, "start": start,
+        "means_final": _means(model), "posterior": posterior.summary(), "posterior_method": posterior.method,
+        "wall_seconds": time.perf_counter() - t0, "start": start,
         "search_means": list(found),
         "nll_search": nll_search, "means_start": means_start, "nll_start": nll_start, "prior_sd": prior_sd,
-        "chunk": CHUNK, "nll_unit": "nats per answer (mean negative log-likelihood)",
+        "chunk": CHUNK, "posterior_cells": posterior_cells, "upper_quantile": upper_quantile, "upper_fit": upper,
+        "nll_unit": "nats per answer (mean negative log-likelihood)",
     }
     # summary.json last: its presence says the fit is complete
     written.insert(0, atomic_write_text(out / _SUMMARY, json.dumps(summary, indent=1, allow_nan=False) + "\n"))

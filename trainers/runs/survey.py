@@ -18,6 +18,7 @@ Both files are written atomically. The same settings and seed give the same file
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 from pathlib import Path
@@ -25,12 +26,16 @@ from typing import Any
 
 from torchprox.feedback import POPULATION, Noise, SimulatedPeople, survey
 from torchprox.feedback.log import ANSWERS, COLUMNS, LOG_VERSION, write_interactions
+from torchprox.feedback.posterior import DESIGN_BEARINGS, DESIGN_DISTANCES, MEANS_PRIOR, informative_survey
 from torchprox.io import atomic_write_text
-from torchprox.validate import check_int
+from torchprox.validate import check_choice, check_int
 from trainers.runs.folders import RunFolder
 from trainers.runs.learn import load_truth
 
-__all__ = ["FEEDBACK", "OUTPUTS", "SURVEY", "SURVEY_FORMAT", "run_survey"]
+__all__ = ["DESIGNS", "FEEDBACK", "OUTPUTS", "SURVEY", "SURVEY_FORMAT", "run_survey"]
+
+#: How a survey chooses its stops (:func:`run_survey`).
+DESIGNS = ("staircase", "informative")
 
 #: The log's file name in ``out``.
 FEEDBACK = "feedback.csv"
@@ -42,13 +47,26 @@ OUTPUTS = (FEEDBACK, SURVEY)
 SURVEY_FORMAT = "torchprox.survey"
 
 
+def _design_doc(design: str) -> dict[str, Any]:
+    """``survey.json``'s ``design``: its name and settings."""
+    if design == "informative":
+        settings = {k: v.default for k, v in inspect.signature(informative_survey).parameters.items()
+                    if k in ("max_too_close", "cells", "draws", "batch", "sd", "lapse")}
+        return {"name": "informative", "episodes": "one per approach", "person_ids": "p0001, p0002, ...",
+                "bearings_rad": list(DESIGN_BEARINGS), "head_distances_m": list(DESIGN_DISTANCES), **settings,
+                "prior": MEANS_PRIOR, "robot_model": "thesis-initial"}
+    return {"name": "staircase", "episodes": "one per trial", "person_ids": "p0001, p0002, ...",
+            **{k.removeprefix("survey_"): _plain(v) for k, v in POPULATION.items() if k.startswith("survey_")}}
+
+
 def _plain(value: Any) -> Any:
     """JSON-ready: tuples become lists."""
     return list(value) if isinstance(value, tuple) else value
 
 
 def run_survey(out: str | os.PathLike, *, people: int, trials: int, seed: int = 0, truth: str | None = None,
-               noise: float = 0.10, flip: float = 0.05, overwrite: bool = False) -> dict[str, Any]:
+               noise: float = 0.10, flip: float = 0.05, overwrite: bool = False,
+               design: str = "staircase") -> dict[str, Any]:
     """Simulate a survey and write ``out/feedback.csv`` and ``out/survey.json`` (module docstring).
 
     Args:
@@ -62,6 +80,12 @@ def run_survey(out: str | os.PathLike, *, people: int, trials: int, seed: int = 
             about 10 %).
         flip: probability that an answer is replaced by a neighbouring one (in [0, 0.5]).
         overwrite: replace an earlier survey's ``feedback.csv`` and ``survey.json`` in ``out``.
+        design: :data:`DESIGNS`: ``"staircase"`` (default; every person ``trials`` times along
+            the staircase, :func:`torchprox.feedback.survey`) or ``"informative"`` (``people *
+            trials`` approaches in all, each to the person, bearing and distance of most expected
+            information about the means among those predicted safe,
+            :func:`torchprox.feedback.posterior.informative_survey`; the robot's model is
+            ``thesis-initial``).
 
     Returns:
         The ``survey.json`` document: ``format``, ``version``, ``people``, ``trials``, ``seed``,
@@ -79,10 +103,15 @@ def run_survey(out: str | os.PathLike, *, people: int, trials: int, seed: int = 
     trials = check_int("trials", trials, at_least=1)
     seed = check_int("seed", seed, at_least=0)
     settings = Noise(noise, flip)  # checks both
+    check_choice("design", design, DESIGNS)
     hidden = load_truth(truth)
     target = Path(os.fspath(out))
     RunFolder(target, "a survey", OUTPUTS, summary=SURVEY).claim(overwrite=overwrite)
-    log = survey(SimulatedPeople(hidden, noise=settings, seed=seed), n_people=people, trials=trials, seed=seed)
+    asked = SimulatedPeople(hidden, noise=settings, seed=seed)
+    if design == "informative":
+        log = informative_survey(asked, n_people=people, answers=people * trials, seed=seed)
+    else:
+        log = survey(asked, n_people=people, trials=trials, seed=seed)
     write_interactions(log, target / FEEDBACK)
     doc: dict[str, Any] = {
         "format": SURVEY_FORMAT, "version": 1, "people": people, "trials": trials, "seed": seed,
@@ -91,8 +120,7 @@ def run_survey(out: str | os.PathLike, *, people: int, trials: int, seed: int = 
         "columns": list(COLUMNS), "rows": len(log), "episodes": len(log.episodes()),
         "answers": {a: log.count(a) for a in ANSWERS},
         "population": {k: _plain(v) for k, v in POPULATION.items() if not k.startswith("survey_")},
-        "design": {"episodes": "one per trial", "person_ids": "p0001, p0002, ...",
-                   **{k.removeprefix("survey_"): _plain(v) for k, v in POPULATION.items() if k.startswith("survey_")}},
+        "design": _design_doc(design),
     }
     atomic_write_text(target / SURVEY, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return doc
