@@ -77,6 +77,7 @@ bench: $(STAMP) bench-deps
 	$(BIN)/pip install --quiet --no-deps torch-fis==0.2.0
 	$(BIN)/python experiments/bench_fis.py
 	$(BIN)/python experiments/bench_costmap.py
+	$(BIN)/python experiments/bench_costmap.py --shared
 	$(BIN)/python experiments/bench_planning.py
 	$(BIN)/python experiments/bench_reward.py
 	$(BIN)/python experiments/bench_steps.py --cache-dir tests/data

@@ -19,15 +19,27 @@ Run from the repository root:
 
     .venv/bin/python experiments/bench_costmap.py            # full run (~5 s on 2 quiet cores)
     .venv/bin/python experiments/bench_costmap.py --quick    # 0.04 m grid, fewer repeats
+    .venv/bin/python experiments/bench_costmap.py --shared   # beside another PyTorch process (~2 min)
+
+``--shared``: a robot's computer runs other processes. For 20, 100 and 1,000 people on a 400 x
+400 grid (0.05 m over 20 m), each map is timed in a fresh process of its own, alone and then
+beside a *neighbour* that this script starts: another PyTorch process multiplying 256 x 256
+matrices on two threads without pause (many small parallel regions, as a typical PyTorch job
+has). Both runs are made with OpenMP's default wait policy and with ``OMP_WAIT_POLICY=PASSIVE``
+(the ``torchprox`` command sets it before torch loads), two torch threads each. Target: beside the
+neighbour at most 2x the time alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 
 import torch
@@ -52,9 +64,68 @@ def make_people(n: int, g: torch.Generator) -> torch.Tensor:
     return torch.stack(cols, -1).to(torch.float32)
 
 
+#: The neighbour of ``--shared``: another PyTorch job computing on two threads of its own.
+NEIGHBOUR = ("import torch\ntorch.set_num_threads(2)\na = torch.randn(256, 256)\n"
+             "while True:\n    b = a @ a\n    a = torch.tanh(b * 1e-2)\n")
+SHARED_PEOPLE = (20, 100, 1000)
+SHARED_TARGET = 2.0
+
+
+def _child(n: int, res: float, repeats: int) -> None:
+    """Time one cost map size (``--child``) and print ``{"best": s, "median": s}`` as JSON."""
+    torch.set_num_threads(THREADS)
+    model = tp.SocialModel.from_preset("thesis-initial")
+    people = make_people(n, torch.Generator().manual_seed(0))
+    grid = tp.Grid.from_size((0.0, 0.0), (ROOM, ROOM), res)
+    with torch.inference_mode():
+        times, _ = timed(lambda: tp.social_cost_map(model, people, torch.tensor([1.0, 1.0]), grid), repeats)
+    print(json.dumps({"best": min(times), "median": statistics.median(times)}))
+
+
+def _time_in_child(n: int, policy: str | None, repeats: int) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
+    if policy is not None:
+        env["OMP_WAIT_POLICY"] = policy
+    out = subprocess.run([sys.executable, __file__, "--child", str(n), "--resolution", "0.05", "--repeats",
+                          str(repeats)], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def shared(repeats: int) -> None:
+    """``--shared`` (module docstring): each size alone and beside the neighbour, both wait policies."""
+    print("social cost map on a shared machine: alone, and beside another PyTorch process on its own two threads")
+    print(f"torch {torch.__version__}, os.cpu_count() = {os.cpu_count()}, {THREADS} torch threads per map process; "
+          f"400 x 400 cells; best of {repeats}; load average at start "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    head = f"{'people':>7} {'OMP_WAIT_POLICY':>16} {'alone ms':>10} {'beside ms':>10} {'ratio':>7}"
+    print(head)
+    print("-" * len(head))
+    worst = {}
+    for policy in (None, "PASSIVE"):
+        for n in SHARED_PEOPLE:
+            alone = _time_in_child(n, policy, repeats)
+            neighbour = subprocess.Popen([sys.executable, "-c", NEIGHBOUR], stdout=subprocess.DEVNULL,
+                                         env={k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"})
+            try:
+                time.sleep(1.0)  # let it start computing
+                beside = _time_in_child(n, policy, repeats)
+            finally:
+                neighbour.kill()
+                neighbour.wait()
+            ratio = beside["best"] / alone["best"]
+            worst[policy] = max(worst.get(policy, 0.0), ratio)
+            print(f"{n:>7} {policy or '(default)':>16} {alone['best'] * 1e3:>10.1f} {beside['best'] * 1e3:>10.1f} "
+                  f"{ratio:>6.2f}x", flush=True)
+    for policy, r in worst.items():
+        print(f"{policy or 'default policy'}: worst ratio {r:.2f}x -> "
+              f"{'PASS' if r <= SHARED_TARGET else 'FAIL'} (target {SHARED_TARGET:g}x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--shared", action="store_true", help="alone and beside another PyTorch process (docstring)")
+    ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--quick", action="store_true", help="0.04 m grid (500 x 500) and 3 repeats (a few seconds)")
     ap.add_argument("--resolution", type=float, default=None, help="cell side in m (default 0.02; quick 0.04)")
     ap.add_argument("--people", type=int, default=20, help="number of people N (default 20)")
@@ -63,6 +134,10 @@ def main() -> None:
     args = ap.parse_args()
     res = args.resolution or (0.04 if args.quick else 0.02)
     repeats = args.repeats or (3 if args.quick else 7)
+    if args.child is not None:
+        return _child(args.child, res, repeats)
+    if args.shared:
+        return shared(args.repeats or 3)
     n = args.people
 
     torch.set_num_threads(THREADS)

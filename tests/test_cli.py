@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import subprocess
 import sys
 
@@ -73,3 +75,18 @@ def test_a_signal_during_start_up_prints_one_line_and_exits_128_plus_it(after, s
         assert len(err.strip().splitlines()) == 1 and signum in err
     elif proc.returncode == 0:
         assert "usage: torchprox learn" in out
+
+
+@pytest.mark.parametrize(("before", "after"), [(None, "PASSIVE"), ("", "PASSIVE"), ("ACTIVE", "ACTIVE")])
+def test_the_command_asks_openmp_for_passive_waiting_unless_told_otherwise(monkeypatch, before, after):
+    """OpenMP's spinning threads fight a neighbour's for the cores (docs/deploy.md): the command
+    sets OMP_WAIT_POLICY=PASSIVE before torch loads, and keeps a value the user set."""
+    import trainers._launch
+
+    if before is None:
+        monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    else:
+        monkeypatch.setenv("OMP_WAIT_POLICY", before)
+    with contextlib.suppress(SystemExit):
+        trainers._launch.main(["--version"])
+    assert os.environ["OMP_WAIT_POLICY"] == after

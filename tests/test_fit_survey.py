@@ -23,7 +23,7 @@ from torchprox.feedback import (
     stop_normalised_distance,
 )
 from torchprox.feedback.log import ANSWERS, COLUMNS, read_interactions
-from torchprox.feedback.posterior import LaplacePosterior, MeansPosterior, read_posterior
+from torchprox.feedback.posterior import LaplacePosterior, MeansPosterior, means_posterior, read_posterior
 from torchprox.feedback.tuning import fis_gap, set_relationship_means
 from torchprox.io import atomic_write_text
 from trainers.cli import main
@@ -326,8 +326,15 @@ def test_fit_reads_a_hand_written_log_and_no_hidden_model(tmp_path, monkeypatch,
     log = read_interactions(path)
     base = _model("thesis-initial")
     start, nll = search_means(base, log)
-    assert summary["start"] == ("search" if nll < summary["nll_initial"] else "base")
-    expected = set_relationship_means(base, start) if summary["start"] == "search" else copy.deepcopy(base)
+    # the start is the best-explaining of the base, the coarse search and the fine posterior's mode
+    post = means_posterior(base, log, cells=50)
+    mode = ((post.index[int(post.probability.argmax())] + 0.5) / 50).tolist()
+    assert summary["posterior_mode"] == pytest.approx(mode) and summary["search_means"] == list(start)
+    options = {"base": (summary["nll_initial"], None), "search": (nll, start),
+               "posterior-mode": (summary["nll_posterior_mode"], mode)}
+    assert summary["start"] == min(options, key=lambda k: options[k][0])
+    chosen = options[summary["start"]][1]
+    expected = copy.deepcopy(base) if chosen is None else set_relationship_means(base, chosen)
     assert summary["means_start"] == expected.fis.relationship_means.tolist()
     fit_answers(expected, log, parameters="all", steps=30)
     fitted = tp.load_model(tmp_path / "fit" / "model.json")

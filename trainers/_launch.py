@@ -7,10 +7,16 @@ SIGTERM only set a flag while the command line loads; once it has, a flagged sig
 line and the command exits 130 or 143 (128 + the signal), as when a signal stops a run. After
 that :func:`trainers.cli.main`'s own handling applies. Importing this module loads nothing heavy
 (:mod:`trainers` loads its registry on first use).
+
+Before torch loads, ``OMP_WAIT_POLICY`` is set to ``PASSIVE`` unless the environment sets it:
+OpenMP's default lets idle threads spin, and beside another process that computes on threads of
+its own the spinning threads of both take each other's cores (``experiments/bench_costmap.py
+--shared`` measures it; docs/deploy.md, "Threads on a shared computer").
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -19,7 +25,10 @@ __all__ = ["main"]
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``torchprox`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    if not os.environ.get("OMP_WAIT_POLICY"):  # read by OpenMP when torch loads (module docstring)
+        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
     held: list[int] = []
+
     def hold(signum: int, frame: object) -> None:
         held.append(signum)
 

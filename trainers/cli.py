@@ -363,6 +363,11 @@ def _cmd_approach(args: argparse.Namespace) -> int:
     return 0
 
 
+#: How ``fit`` says where its start came from (``summary.json``'s ``start``).
+_FIT_STARTS = {"base": "the base", "search": "the coarse grid search of the means",
+               "posterior-mode": "the most probable cell of the means' posterior"}
+
+
 def _cmd_fit(args: argparse.Namespace) -> int:
     from trainers.runs.fit import fit_log
 
@@ -378,7 +383,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
           f"{a['comfortable']} comfortable, {a['too_far']} too_far; {summary['episodes']} episodes) of "
           f"{summary['log']}, from {summary['base']}: {summary['steps']} steps, {summary['wall_seconds']:.1f} s")
     print(f"relationship means (Fam, Acq, Str) {means(summary['means_initial'])} -> {means(summary['means_final'])}"
-          f" (grid start {means(summary['means_start'])}: {'taken' if summary['start'] == 'search' else 'not better'})"
+          f" (from {means(summary['means_start'])}: {_FIT_STARTS[summary['start']]})"
           f"; mean NLL {summary['nll_initial']:.4f} -> {summary['nll_final']:.4f} nats per answer")
     how = ("grid posterior, prior uniform on the ordered means; estimate: posterior mean"
            if summary["posterior_method"] == "grid" else "Laplace's approximation at the fit; estimate: the fit")

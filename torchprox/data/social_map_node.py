@@ -77,15 +77,25 @@ class SocialMap:
         model_path: the exported ``.onnx``.
         map_yaml: a map_server YAML; its ``resolution``, ``origin`` and image size give the grid.
         amplitude: the model's amplitude ``A``.
+        threads: onnxruntime's intra-op threads (0: one per core, onnxruntime's default). Its
+            threads never spin while idle here, so that they leave the cores to the robot's other
+            processes between maps.
     """
 
     def __init__(self, model_path: str, map_yaml: str | None, amplitude: float = 1.0, *,
-                 grid: tuple[float, tuple[float, float], int, int] | None = None) -> None:
+                 grid: tuple[float, tuple[float, float], int, int] | None = None, threads: int = 1) -> None:
         import onnxruntime as ort
 
         if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and amplitude > 0):
             raise ValueError(f"amplitude must be a positive number, got {amplitude!r}")
-        self.session = ort.InferenceSession(str(model_path))
+        if not (isinstance(threads, int) and threads >= 0):
+            raise ValueError(f"threads must be an int >= 0 (0: one per core), got {threads!r}")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        options.add_session_config_entry("session.inter_op.allow_spinning", "0")
+        self.session = ort.InferenceSession(str(model_path), sess_options=options)
         self.amplitude = float(amplitude)
         if grid is None:
             import yaml
@@ -203,7 +213,7 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
                 ("map_topic", "/torchprox/social_map"), ("head_topic", "head_point"), ("head_xy", [0.0, 0.0]),
                 ("use_tf", True), ("head_frame", "Head"), ("map_frame", "map"), ("amplitude", 1.0),
                 ("publish_rate_hz", 5.0), ("people_timeout_s", 2.0), ("people_msgs_topic", "people"),
-                ("default_gender", 0.5), ("default_relationship", 1.0), ("grid_topic", ""))}
+                ("default_gender", 0.5), ("default_relationship", 1.0), ("grid_topic", ""), ("threads", 1))}
             self.params = p
             self.map: SocialMap | None = None
             self.map_frame, self.head_frame = p["map_frame"], p["head_frame"]
@@ -270,7 +280,7 @@ def main() -> None:  # pragma: no cover - runs under ROS 2 (tests/test_ros_live.
             """Load the model and the map; on failure log why and try again at the next tick."""
             try:
                 self.map = SocialMap(self.params["model_path"], self.params["map_yaml"], self.params["amplitude"],
-                                     grid=self.grid)
+                                     grid=self.grid, threads=self.params["threads"])
             except Exception as exc:  # noqa: BLE001 (a missing file, a malformed model or YAML: log it, stay up)
                 self.get_logger().error(f"cannot load the model {self.params['model_path']!r} or the map "
                                         f"{self.params['map_yaml']!r}: {exc}", throttle_duration_sec=10.0)

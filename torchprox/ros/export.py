@@ -238,6 +238,7 @@ torchprox_social_map:   # the node written beside this file: runs the ONNX model
     map_frame: "map"
     amplitude: {amplitude!r}   # the model's cost that maps to 252 (social costs are capped at {MAX_SOCIAL_COST})
     publish_rate_hz: 5.0
+    threads: 1   # onnxruntime's threads (0: one per core); they never spin while idle, leaving the cores to the robot
 global_costmap:
   global_costmap:
     ros__parameters:

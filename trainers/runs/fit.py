@@ -6,9 +6,12 @@ read: a log holds none, and the fit never loads ``thesis-truth``. So the figure 
 beside the fitted model, with no truth.
 
 The fit is the maximum-likelihood fit of the answers (:func:`torchprox.feedback.fit_answers`,
-its defaults for the assumed answer noise, the prior and the learning rate), started from the
-grid search of the three relationship means (:func:`torchprox.feedback.search_means`) when that
-explains the answers better than the base does, and run in chunks of :data:`CHUNK` Adam steps
+its defaults for the assumed answer noise, the prior and the learning rate), started from
+whichever explains the answers best of the base, the coarse grid search of the three
+relationship means (:func:`torchprox.feedback.search_means`) and the most probable cell of their
+fine grid posterior (:func:`torchprox.feedback.means_posterior`, ``posterior_cells`` a side:
+the coarse search alone left two of five 200-answer fits in a worse optimum than the truth's),
+and run in chunks of :data:`CHUNK` Adam steps
 (one optimiser throughout, so the chunks are one fit of ``steps`` steps) so that TensorBoard
 and the progress bar follow it.
 
@@ -40,6 +43,7 @@ written atomically: a temporary file beside the target, renamed over it.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 import sys
@@ -61,6 +65,7 @@ from torchprox.feedback import (
 from torchprox.feedback.log import ANSWERS, InteractionLog, read_interactions
 from torchprox.feedback.posterior import (
     MAX_CELLS,
+    MeansPosterior,
     laplace_posterior,
     means_posterior,
     quantile_model,
@@ -116,13 +121,15 @@ def _means(model: SocialModel) -> list[float]:
     return [float(v) for v in model.fis.relationship_means.detach().cpu()]
 
 
-def _posterior_files(model: SocialModel, records: InteractionLog, out: Path, *, parameters: str, cells: int,
-                     prior: SocialModel, prior_sd: float, upper_quantile: float | None, say, written: list) -> tuple:
+def _posterior_files(model: SocialModel, records: InteractionLog, out: Path, grid_posterior: MeansPosterior, *,
+                     parameters: str, prior: SocialModel, prior_sd: float, upper_quantile: float | None, say,
+                     written: list) -> tuple:
     """Write ``posterior.json`` (and with ``upper_quantile`` the ``model_upper.*`` files), appending
-    the paths to ``written``; returns ``(posterior, upper fit report or None)``."""
+    the paths to ``written``; returns ``(posterior, upper fit report or None)``. With the means
+    free the posterior is ``grid_posterior`` (the base's other parameters are the fit's)."""
     if parameters == "means":
-        say(f"the posterior of the means on a {cells}-a-side grid ...")
-        posterior: Any = means_posterior(model, records, cells=cells, fitted=_means(model))
+        m = _means(model)
+        posterior: Any = dataclasses.replace(grid_posterior, fitted=(m[0], m[1], m[2]))
     else:
         say("the posterior of every parameter (Laplace's approximation at the fit) ...")
         posterior = laplace_posterior(model, records, prior=prior, prior_sd=prior_sd)
@@ -164,9 +171,11 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
         log-likelihood, nats per answer), ``nll_final``, ``means_initial`` (the base's relationship
         means, Fam, Acq, Str), ``means_final``, ``posterior`` (``posterior.json``'s ``parameters``:
         name -> ``estimate``, ``low``, ``high``, ``fitted``), ``wall_seconds`` (s) -- and
-        ``posterior_method`` (``"grid"`` or ``"laplace"``), ``start`` (``"search"``
-        or ``"base"``), ``search_means``, ``nll_search``, ``means_start``, ``nll_start``,
-        ``prior_sd``, ``chunk``; the returned dict also holds ``written`` (the paths).
+        ``posterior_method`` (``"grid"`` or ``"laplace"``), ``start`` (``"search"``,
+        ``"posterior-mode"`` or ``"base"``), ``search_means``, ``nll_search``, ``posterior_mode``
+        (the means of the grid posterior's most probable cell), ``nll_posterior_mode``,
+        ``means_start``, ``nll_start``, ``prior_sd``, ``chunk``; the returned dict also holds
+        ``written`` (the paths).
 
     Raises:
         FileFormatError: the log or the base file is unreadable or wrong (the message names the
@@ -201,10 +210,15 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     nll_initial = _nll(base_model, records)
     say(f"searching the relationship means on a grid for a start ({len(records)} answers) ...")
     found, nll_search = search_means(base_model, records)
-    if nll_search < nll_initial:
-        model, start = set_relationship_means(base_model, found), "search"
-    else:
-        model, start = copy.deepcopy(base_model), "base"
+    say(f"the posterior of the means on a {posterior_cells}-a-side grid ...")
+    grid_posterior = means_posterior(base_model, records, cells=posterior_cells)
+    mode = ((grid_posterior.index[int(grid_posterior.probability.argmax())] + 0.5) / posterior_cells).tolist()
+    nll_mode = _nll(set_relationship_means(base_model, mode), records)
+    # the start: whichever of the base, the coarse search and the fine grid's mode explains the answers best
+    best = min([(nll_initial, 0, "base", None), (nll_search, 1, "search", found),
+                (nll_mode, 2, "posterior-mode", mode)])
+    start = best[2]
+    model = copy.deepcopy(base_model) if best[3] is None else set_relationship_means(base_model, best[3])
     centre = copy.deepcopy(model)  # the prior's centre ("all"): the start, as one fit_answers call would take it
     nll_start = _nll(model, records)
     means_start = _means(model)
@@ -252,16 +266,15 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
     say("writing the fitted model (.json, .fll, .fcl, .onnx) and memberships.png ...")
     written = [export_model(model, out / f"model{suffix}") for suffix in (".json", ".fll", ".fcl", ".onnx")]
     written.append(save_figure(figure, out / "memberships.png"))
-    posterior, upper = _posterior_files(model, records, out, parameters=parameters, cells=posterior_cells,
-                                        prior=centre, prior_sd=prior_sd, upper_quantile=upper_quantile, say=say,
-                                        written=written)
+    posterior, upper = _posterior_files(model, records, out, grid_posterior, parameters=parameters, prior=centre,
+                                        prior_sd=prior_sd, upper_quantile=upper_quantile, say=say, written=written)
     summary: dict[str, Any] = {
         "log": str(log_path), "interactions": len(records), "episodes": len(records.episodes()),
         "answers": {a: records.count(a) for a in ANSWERS}, "parameters": parameters, "base": settings["base"],
         "steps": steps, "nll_initial": nll_initial, "nll_final": nll_final, "means_initial": _means(base_model),
         "means_final": _means(model), "posterior": posterior.summary(), "posterior_method": posterior.method,
         "wall_seconds": time.perf_counter() - t0, "start": start,
-        "search_means": list(found),
+        "search_means": list(found), "posterior_mode": mode, "nll_posterior_mode": nll_mode,
         "nll_search": nll_search, "means_start": means_start, "nll_start": nll_start, "prior_sd": prior_sd,
         "chunk": CHUNK, "posterior_cells": posterior_cells, "upper_quantile": upper_quantile, "upper_fit": upper,
         "nll_unit": "nats per answer (mean negative log-likelihood)",
