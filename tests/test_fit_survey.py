@@ -172,6 +172,9 @@ def test_fit_writes_an_upper_quantile_model_that_plans_and_exports_as_any(cli_fi
                  "--out", str(tmp_path / "plan")]) in (0, 1)
     assert (tmp_path / "plan" / "plan.json").exists()
     assert main(["export", str(root / "fit" / "model_upper.json"), "--format", "fll", "--out", str(tmp_path)]) == 0
+    assert main(["crowd", "--scenario", "crowd-group", "--models", str(root / "fit" / "model_upper.json"),
+                 "--episodes", "1", "--out", str(tmp_path / "crowd")]) == 0
+    assert (tmp_path / "crowd" / "episodes.json").exists()
 
 
 def test_fit_of_a_noise_free_survey_moves_the_means_toward_the_truth(cli_fit):
