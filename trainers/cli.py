@@ -676,8 +676,9 @@ def _add_fit(sub: Any) -> None:
     p.add_argument("--steps", type=_int_at_least(0), default=fit_defaults["steps"], metavar="N",
                    help="Adam steps of the fit; 0 keeps the start (default: %(default)s)")
     p.add_argument("--posterior-cells", type=_int_at_least(2), default=fit_defaults["posterior_cells"], metavar="N",
-                   help="slices a side of the grid on which the means' posterior is computed (--parameters means; "
-                   "at most 200, time grows as N^3) (default: %(default)s)")
+                   help="slices a side of the grid on which the means' posterior is computed: the posterior written "
+                   "with --parameters means, and a start for either fit (at most 200; time grows as N^3) "
+                   "(default: %(default)s)")
     p.add_argument("--upper-quantile", type=float, default=None, metavar="Q",
                    help="also write DIR/model_upper.{json,fll,fcl,onnx}: the model whose lateral spread is about the "
                    "posterior's Q quantile (e.g. 0.9), the wider space to plan with while unsure (`plan --model`, "

@@ -159,8 +159,9 @@ def fit_log(log: str | os.PathLike, out: str | os.PathLike, *, parameters: str =
             touched); without it such a folder is refused.
         progress: a progress bar and one line per phase on stderr.
         prior_sd: the prior's sd (raw parameter units, > 0), ``"all"`` only.
-        posterior_cells: slices a side of the means' grid posterior (2-200, ``"means"`` only; the
-            time grows as its cube: 50, the default, takes about 10 s for 400 answers here).
+        posterior_cells: slices a side of the means' grid posterior (2-200; the time grows as its
+            cube: 50, the default, takes about 5 s for 400 answers here). Its most probable cell is
+            a start for either fit; with ``"means"`` it is the posterior written.
         upper_quantile: also write ``model_upper.*``, the model at this quantile of the
             posterior's spread (in (0, 1), e.g. 0.9), or None (default) for none.
 
