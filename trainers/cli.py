@@ -418,7 +418,7 @@ def _cmd_survey(args: argparse.Namespace) -> int:
     noise = "noise-free" if doc["noise_free"] else f"noise sd {doc['noise']:g}, flip {doc['flip']:g}"
     print(f"survey: {doc['people']} people x {doc['trials']} trials = {doc['rows']} interactions "
           f"({a['too_close']} too_close, {a['comfortable']} comfortable, {a['too_far']} too_far), seed {doc['seed']}, "
-          f"hidden model {doc['truth']}, {noise}, {time.perf_counter() - t0:.1f} s")
+          f"hidden model {doc['truth']}, {noise}, {doc['design']['name']} design, {time.perf_counter() - t0:.1f} s")
     out = Path(args.out)
     print(f"wrote {out / FEEDBACK}")
     print(f"wrote {out / SURVEY}")

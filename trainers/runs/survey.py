@@ -53,7 +53,8 @@ def _design_doc(design: str) -> dict[str, Any]:
         settings = {k: v.default for k, v in inspect.signature(informative_survey).parameters.items()
                     if k in ("max_too_close", "cells", "draws", "batch", "sd", "lapse")}
         return {"name": "informative", "episodes": "one per approach", "person_ids": "p0001, p0002, ...",
-                "bearings_rad": list(DESIGN_BEARINGS), "head_distances_m": list(DESIGN_DISTANCES), **settings,
+                "bearings_rad": [round(b, 9) for b in DESIGN_BEARINGS],
+                "head_distances_m": [round(d, 9) for d in DESIGN_DISTANCES], **settings,
                 "prior": MEANS_PRIOR, "robot_model": "thesis-initial"}
     return {"name": "staircase", "episodes": "one per trial", "person_ids": "p0001, p0002, ...",
             **{k.removeprefix("survey_"): _plain(v) for k, v in POPULATION.items() if k.startswith("survey_")}}
