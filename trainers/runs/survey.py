@@ -3,7 +3,10 @@
 Simulated people (:class:`torchprox.feedback.SimulatedPeople`: a hidden model, ``thesis-truth``
 unless ``truth`` names a model file, and their answer noise) are drawn from the documented
 population and each approached ``trials`` times at the survey design's stops
-(:func:`torchprox.feedback.survey`; one episode per trial). ``run_survey`` writes into ``out``:
+(:func:`torchprox.feedback.survey`; one episode per trial), or, with ``design="informative"``,
+approached ``people * trials`` times in all, each time the person and stop whose answer the
+robot's posterior expects to tell most among stops predicted safe
+(:func:`torchprox.feedback.posterior.informative_survey`). ``run_survey`` writes into ``out``:
 
 * ``feedback.csv``: the interactions, a feedback log (docs/feedback_log.md), which
   ``torchprox fit`` reads; it holds what a robot observes and what the people say, never their
