@@ -660,8 +660,9 @@ def _add_fit(sub: Any) -> None:
     p = sub.add_parser("fit", help="learn a model from a feedback log alone (no simulation, no hidden model)",
                        description="Fit the robot's model to the answers (too_close, comfortable, too_far) of a "
                        "feedback log (docs/feedback_log.md), e.g. one that `torchprox survey` or a real robot "
-                       "wrote: the maximum-likelihood fit of the answers, started from a grid search of the "
-                       "relationship means when that explains the answers better than the base model does. It "
+                       "wrote: the maximum-likelihood fit of the answers, started from whichever explains them "
+                       "best of the base model, a coarse grid search of the relationship means and the most "
+                       "probable cell of their posterior. It "
                        "reads the log and the base model and nothing else. Writes DIR/model.{json,fll,fcl,onnx}, "
                        "DIR/memberships.png (base and fitted), DIR/posterior.json (each parameter's estimate and "
                        "90 % interval, and how to draw models from the posterior), TensorBoard events in DIR/tb "
