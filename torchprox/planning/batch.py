@@ -245,33 +245,30 @@ def plan_trrt_batch(costs, grid: Grid, starts, goals, *, config: TRRTConfig | No
         go = np.isfinite(edge_max) & ~(c_j > c_max) & ~(edge_max > np.maximum(c_max, c_i))
         rows, k, d, q_new, c_i, c_j = rows[go], k[go], d[go], q_new[go], c_i[go], c_j[go]
         uphill = c_j > c_i
-        if uphill.any() and self_tuning:
+        if uphill.any():
             r = rows[uphill]
             dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
-            accept = np.zeros(len(r), dtype=bool)
-            # the scalar test, tree by tree (few trees climb at once; each keeps its own T and range)
-            for q, (tree, climb) in enumerate(zip(r.tolist(), dc.tolist(), strict=True)):
-                accept[q], t = self_tuning_test(climb, float(temp[tree]), float(c_best[tree]), float(c_worst[tree]))
-                temp[tree] = max(t, floor)
-                t_min[tree] = min(t_min[tree], temp[tree])
-            keep = ~uphill
-            keep[np.flatnonzero(uphill)[accept]] = True
-            rows, k, d, q_new, c_j = rows[keep], k[keep], d[keep], q_new[keep], c_j[keep]
-        elif uphill.any():
-            r = rows[uphill]
-            dc = (c_j - c_i)[uphill] / (np.minimum(step, d[uphill]) if config.cost_per_metre else 1.0)
-            draw = uniforms[r, ptr[r]]
-            ptr[r] += 1
-            # math.exp, as the scalar loop: numpy's SIMD exp may differ in the last bit
-            accept = draw < np.array([math.exp(v) for v in (-dc / temp[r]).tolist()])
-            ra, rr = r[accept], r[~accept]
-            temp[ra] = np.maximum(temp[ra] / alpha, floor)
-            t_min[ra] = np.minimum(t_min[ra], temp[ra])
-            n_fail[ra] = 0
-            raise_t = n_fail[rr] > n_fail_max
-            temp[rr[raise_t]] *= alpha
-            n_fail[rr[raise_t]] = 0
-            n_fail[rr[~raise_t]] += 1
+            if self_tuning:
+                accept = np.zeros(len(r), dtype=bool)
+                # the scalar test, tree by tree (few trees climb at once; each keeps its own T and range)
+                for q, (tree, climb) in enumerate(zip(r.tolist(), dc.tolist(), strict=True)):
+                    accept[q], t = self_tuning_test(climb, float(temp[tree]), float(c_best[tree]),
+                                                    float(c_worst[tree]))
+                    temp[tree] = max(t, floor)
+                    t_min[tree] = min(t_min[tree], temp[tree])
+            else:
+                draw = uniforms[r, ptr[r]]
+                ptr[r] += 1
+                # math.exp, as the scalar loop: numpy's SIMD exp may differ in the last bit
+                accept = draw < np.array([math.exp(v) for v in (-dc / temp[r]).tolist()])
+                ra, rr = r[accept], r[~accept]
+                temp[ra] = np.maximum(temp[ra] / alpha, floor)
+                t_min[ra] = np.minimum(t_min[ra], temp[ra])
+                n_fail[ra] = 0
+                raise_t = n_fail[rr] > n_fail_max
+                temp[rr[raise_t]] *= alpha
+                n_fail[rr[raise_t]] = 0
+                n_fail[rr[~raise_t]] += 1
             keep = ~uphill
             keep[np.flatnonzero(uphill)[accept]] = True
             rows, k, d, q_new, c_j = rows[keep], k[keep], d[keep], q_new[keep], c_j[keep]

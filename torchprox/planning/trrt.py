@@ -653,16 +653,15 @@ def plan_trrt(cost, grid: Grid, start, goal, *, config: TRRTConfig | None = None
         # edge, against c_max)
         if c_j > c_max or edge_max > max(c_max, c_i):
             continue
-        if c_j > c_i and self_tuning:
+        if c_j > c_i:
             dc = (c_j - c_i) / (min(step, d) if config.cost_per_metre else 1.0)
-            accepted, temp = self_tuning_test(dc, temp, c_best, c_worst)
-            temp = max(temp, floor)
-            t_min = min(t_min, temp)
-            if not accepted:
-                continue
-        elif c_j > c_i:
-            dc = (c_j - c_i) / (min(step, d) if config.cost_per_metre else 1.0)
-            if search_rng.random() < math.exp(-dc / temp):
+            if self_tuning:
+                accepted, temp = self_tuning_test(dc, temp, c_best, c_worst)
+                temp = max(temp, floor)
+                t_min = min(t_min, temp)
+                if not accepted:
+                    continue
+            elif search_rng.random() < math.exp(-dc / temp):
                 temp = max(temp / alpha, floor)
                 t_min = min(t_min, temp)
                 n_fail = 0
