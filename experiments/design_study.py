@@ -33,6 +33,7 @@ import torch
 from torchprox.feedback import DEFAULT_NOISE, SimulatedFeedback, SimulatedPeople
 from torchprox.feedback.tuning import fis_gap
 from torchprox.io import atomic_write_text
+from trainers.cli import parse_set_options
 from trainers.learners.config import DESIGNS
 from trainers.learners.gradient import GradientConfig, GradientLearner
 
@@ -62,17 +63,6 @@ def _at(run_: dict, interactions: int) -> dict | None:
     return rows[-1] if rows else None
 
 
-def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--designs", default=",".join(DESIGNS))
@@ -83,7 +73,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("results/design_study.json"))
     args = ap.parse_args()
-    options = _parse_set(args.set)
+    options = parse_set_options(args.set)  # as `torchprox learn --set` reads them
     designs = args.designs.split(",")
     settings = {"episodes": args.episodes, "options": options}
     done: dict[str, dict] = {}

@@ -21,7 +21,7 @@ from typing import Any
 from torchprox.errors import InvalidInputError
 from torchprox.planning import PLANNERS
 
-__all__ = ["main"]
+__all__ = ["main", "parse_set_options"]
 
 
 def _claim(out: Path, what: str, names: list[str], overwrite: bool) -> None:
@@ -174,14 +174,17 @@ def _settled(iteration: int) -> str:
     return f"the social-map error settled within 5 % of its final value at iteration {iteration} (learning time)"
 
 
-def _cmd_learn(args: argparse.Namespace) -> int:
+def parse_set_options(items) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items (a list of str, or None) as learner options: each VALUE read as
+    JSON (``0.1``, ``[64, 64]``, ``"x"``), else kept as a bare word (``exploration=boltzmann``).
+
+    Raises:
+        InvalidInputError: an item without ``=`` or without a key.
+    """
     import json
 
-    from trainers.runs.learn import LearnConfig, learn, quiet_torchrl
-
-    quiet_torchrl()
-    options = {}
-    for item in args.set or []:
+    options: dict[str, Any] = {}
+    for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise InvalidInputError(f"--set takes KEY=VALUE, got {item!r}")
@@ -189,6 +192,14 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
             options[key] = value  # a bare word: a string option such as exploration=boltzmann
+    return options
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from trainers.runs.learn import LearnConfig, learn, quiet_torchrl
+
+    quiet_torchrl()
+    options = parse_set_options(args.set)
     config = LearnConfig(trainer=args.trainer, scenario=args.scenario, iterations=args.iterations, seed=args.seed,
                          out=args.out, resume=args.resume, overwrite=args.overwrite,
                          checkpoint_every=args.checkpoint_every,
