@@ -45,6 +45,7 @@ from torch.nn.utils import parametrize
 
 from ..errors import FileFormatError, InvalidInputError
 from ..io import atomic_write_text
+from ..planning.tasks import FRONT_CONE
 from ..social import SocialModel
 from ..validate import check_instance, check_int, check_number
 from .answers import (
@@ -55,6 +56,7 @@ from .answers import (
     stop_normalised_distance,
 )
 from .log import InteractionLog
+from .people import POPULATION
 from .tuning import set_relationship_means
 
 __all__ = [
@@ -362,6 +364,26 @@ def predict_answers(model: SocialModel, people, heads, means, *, sd: float = 0.1
     return answer_probabilities(stops.z(rel), sd=sd, lapse=lapse)
 
 
+def rank_stops(model: SocialModel, people, heads, means, *, max_too_close: float, sd: float = 0.10,
+               lapse: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How the informative designs rank K candidate stops (the gradient learner's
+    ``design="informative"`` and :func:`informative_survey`): each stop's answer predicted under S
+    settings of the means (:func:`predict_answers`; ``people`` (K, 7), ``heads`` (K, 2) m,
+    ``means`` (S, 3) posterior draws) and what it is expected to tell (:func:`answer_information`).
+
+    Returns:
+        ``(p_too_close, information, order)``, each (K,): the predictive probability of
+        ``too_close``, the mutual information with the means (nats), and the stops' order of
+        preference: those with ``p_too_close <= max_too_close`` by information, most first, then
+        the others by ``p_too_close``, safest first (ties in order of index).
+    """
+    predictive, info = answer_information(predict_answers(model, people, heads, means, sd=sd, lapse=lapse))
+    close = predictive[:, 0].double().cpu().numpy()
+    gain = info.double().cpu().numpy()
+    score = np.where(close <= max_too_close, gain, -np.inf)
+    return close, gain, np.lexsort((close, -score))
+
+
 def answer_information(probabilities: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """What an answer is expected to tell: from (S, K, 3) answer probabilities at K stops under S
     equally weighted draws of the parameters (:func:`predict_answers`), the (K, 3) predictive
@@ -554,12 +576,12 @@ def _z_quantile(q: float) -> float:
 # A survey that chooses whom to ask, where: for the expected information, among stops predicted safe
 
 #: The head distances (m) of the ``random`` and ``informative`` designs (the gradient learner's and
-#: the survey's): the survey staircase's range (:data:`torchprox.feedback.POPULATION`).
-DESIGN_DISTANCES_M = (0.5, 3.5)
+#: the survey's): the survey staircase's range, 0.5-3.5 m (:data:`torchprox.feedback.POPULATION`).
+DESIGN_DISTANCES_M: tuple[float, float] = POPULATION["survey_head_distance_m"]
 #: The informative designs' candidate bearings (rad, relative to a person's heading): 7 evenly
 #: over the front cone, its edges (+-75 degrees, :data:`~torchprox.planning.tasks.FRONT_CONE`)
 #: and the front included.
-DESIGN_BEARINGS = tuple(float(b) for b in np.linspace(-5 * math.pi / 12, 5 * math.pi / 12, 7))
+DESIGN_BEARINGS = tuple(float(b) for b in np.linspace(-FRONT_CONE, FRONT_CONE, 7))
 #: Their candidate head distances (m): every 10 cm over :data:`DESIGN_DISTANCES_M`.
 DESIGN_DISTANCES = tuple(float(d) for d in np.linspace(DESIGN_DISTANCES_M[0], DESIGN_DISTANCES_M[1], 31))
 
@@ -576,7 +598,7 @@ def informative_survey(people, *, n_people: int, answers: int, seed: int = 0, ba
     draws from it predict the answer at every candidate stop: each person x
     :data:`DESIGN_BEARINGS` x :data:`DESIGN_DISTANCES`. Of the stops whose predicted probability
     of ``too_close`` is at most ``max_too_close``, the ``batch`` with the largest mutual
-    information between the answer and the means (:func:`answer_information`), each at another
+    information between the answer and the means (:func:`rank_stops`), each at another
     person, are approached (where fewer are safe, the rest are the safest left). Each approach is
     an episode of its own, person ids ``p0001``, ... as in ``survey``.
 
@@ -618,11 +640,8 @@ def informative_survey(people, *, n_people: int, answers: int, seed: int = 0, ba
     log = InteractionLog()
     while len(log) < answers:
         post = means_prior(cells) if not len(log) else means_posterior(base, log, cells=cells, sd=sd, lapse=lapse)
-        predictive, info = answer_information(predict_answers(base, on, heads, post.sample(draws, rng), sd=sd,
-                                                              lapse=lapse))
-        close = predictive[:, 0].double().cpu().numpy()
-        score = np.where(close <= max_too_close, info.double().cpu().numpy(), -np.inf)
-        order = np.lexsort((close, -score))  # most informative safe first, then the safest
+        _, _, order = rank_stops(base, on, heads, post.sample(draws, rng), max_too_close=max_too_close, sd=sd,
+                                 lapse=lapse)
         taken: set[int] = set()
         for k in order.tolist():
             if len(log) >= answers or len(taken) >= batch:

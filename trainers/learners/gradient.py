@@ -20,7 +20,7 @@ so far (:func:`torchprox.feedback.means_posterior`; the prior before the first),
 person, of the stops on a grid of :data:`~torchprox.feedback.posterior.DESIGN_BEARINGS` x
 :data:`~torchprox.feedback.posterior.DESIGN_DISTANCES` where the
 robot's body fits, the one whose answer has the largest mutual information with the means
-(:func:`torchprox.feedback.posterior.answer_information`, over draws of the posterior) among
+(:func:`torchprox.feedback.posterior.rank_stops`, over draws of the posterior) among
 those whose predicted probability of ``too_close`` is at most ``max_too_close``; where no stop
 is predicted safe, the one predicted safest. ``"staircase"`` is the survey's design
 (:func:`torchprox.feedback.survey`): each person keeps one bearing and a staircase on the head
@@ -44,6 +44,7 @@ import torch
 
 from torchprox.errors import InvalidInputError
 from torchprox.feedback import (
+    POPULATION,
     FeedbackSource,
     LogFeedback,
     SimulatedFeedback,
@@ -60,10 +61,9 @@ from torchprox.feedback.posterior import (
     DESIGN_BEARINGS,
     DESIGN_DISTANCES,
     DESIGN_DISTANCES_M,
-    answer_information,
     means_posterior,
     means_prior,
-    predict_answers,
+    rank_stops,
 )
 from torchprox.feedback.tuning import RELATIONSHIP_TERMS
 from torchprox.planning.objective import cell_of
@@ -193,7 +193,7 @@ class GradientLearner:
         """Person ``i``'s next stop on their staircase (its bearing drawn at the first, the survey's
         start and step), the mirror bearing where the body does not fit there, else None."""
         if i not in self._stairs:
-            self._stairs[i] = [survey_bearing(self.rng), DESIGN_DISTANCES_M[1], 1.0, 0.0]
+            self._stairs[i] = [survey_bearing(self.rng), POPULATION["survey_start_m"], POPULATION["survey_step_m"], 0.0]
         bearing, d = self._stairs[i][0], self._stairs[i][1]
         for b in (bearing, -bearing):
             stop = stop_at_distance(person, b, d, head_offset=self._head_offset)
@@ -242,11 +242,8 @@ class GradientLearner:
             return [None] * people.shape[0]
         who = torch.tensor([i for i, _ in flat])
         heads = torch.tensor([stop[2] for _, stop in flat], dtype=torch.float64)
-        probs = predict_answers(self.model, people.to(self.model.dtype)[who], heads, draws, sd=c.answer_sd,
-                                lapse=c.lapse)
-        predictive, info = answer_information(probs)
-        close = predictive[:, 0].double().cpu().numpy()
-        gain = info.double().cpu().numpy()
+        close, gain, order = rank_stops(self.model, people.to(self.model.dtype)[who], heads, draws,
+                                        max_too_close=c.max_too_close, sd=c.answer_sd, lapse=c.lapse)
         chosen: list = []
         self.design_record = []
         at = 0
@@ -258,7 +255,7 @@ class GradientLearner:
                 continue
             p, g = close[at:at + n], gain[at:at + n]
             safe = p <= c.max_too_close
-            k = int(np.argmax(np.where(safe, g, -np.inf))) if safe.any() else int(np.argmin(p))
+            k = int(order[(order >= at) & (order < at + n)][0]) - at  # this person's first choice
             chosen.append(cands[k])
             self.design_record.append({"candidates": n, "safe": int(safe.sum()), "p_too_close": float(p[k]),
                                        "information": float(g[k]), "best_safe_information": float(g[safe].max())
