@@ -22,17 +22,16 @@ interrupted study resumes.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import torch
+from _store import ResultStore  # experiments/_store.py (scripts run from this folder)
 
 from torchprox.feedback import DEFAULT_NOISE, SimulatedFeedback, SimulatedPeople
 from torchprox.feedback.tuning import fis_gap
-from torchprox.io import atomic_write_text
 from trainers.cli import parse_set_options
 from trainers.learners.config import DESIGNS
 from trainers.learners.gradient import GradientConfig, GradientLearner
@@ -76,19 +75,13 @@ def main() -> None:
     options = parse_set_options(args.set)  # as `torchprox learn --set` reads them
     designs = args.designs.split(",")
     settings = {"episodes": args.episodes, "options": options}
-    done: dict[str, dict] = {}
-    if args.out.exists():
-        doc = json.loads(args.out.read_text())
-        if doc["settings"] != settings:
-            raise SystemExit(f"{args.out} holds a study with other settings {doc['settings']}; use another --out")
-        done = {f"{r['design']}/{r['seed']}": r for r in doc["runs"]}
+    store = ResultStore(args.out, settings)
+    done = store.results  # "design/seed" -> run
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     todo = [(d, s) for d in designs for s in seeds if f"{d}/{s}" not in done]
 
     def keep(r: dict) -> None:
-        done[f"{r['design']}/{r['seed']}"] = r
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.out, json.dumps({"settings": settings, "runs": list(done.values())}, indent=1) + "\n")
+        store.put(f"{r['design']}/{r['seed']}", r)
         last = r["curve"][-1]
         print(f"{r['design']:>11} seed {r['seed']}: ratio {last['ratio']:.3f}, too_close {last['too_close']} "
               f"({r['seconds']:.0f} s)", flush=True)

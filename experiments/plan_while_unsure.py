@@ -24,16 +24,15 @@ interrupted run resumes.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import torch
+from _store import ResultStore  # experiments/_store.py (scripts run from this folder)
 
 from torchprox.feedback import DEFAULT_NOISE, SimulatedFeedback, SimulatedPeople
 from torchprox.feedback.posterior import means_posterior, quantile_model
-from torchprox.io import atomic_write_text
 from torchprox.planning.tasks import plan_scenario
 from torchprox.scenarios import builtin_scenario
 from trainers.learners.gradient import GradientConfig, GradientLearner
@@ -82,21 +81,14 @@ def main() -> None:
     args = ap.parse_args()
     at = [int(a) for a in args.at.split(",")]
     settings = {"q": args.q, "at": at, "design": args.design, "scenario": args.scenario, "planner": args.planner}
-    done: dict[int, list[dict]] = {}
-    if args.out.exists():
-        doc = json.loads(args.out.read_text())
-        if doc["settings"] != settings:
-            raise SystemExit(f"{args.out} holds a run with other settings {doc['settings']}; use another --out")
-        done = {int(k): v for k, v in doc["seeds"].items()}
-    todo = [s for s in range(args.seeds) if s not in done]
+    store = ResultStore(args.out, settings)
+    done = store.results  # str(seed) -> its rows
+    todo = [s for s in range(args.seeds) if str(s) not in done]
     fixed = (at, args.q, args.design, args.scenario, args.planner)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         results = pool.map(run, todo, *zip(*[fixed] * len(todo), strict=True)) if todo else []
         for s, rows in zip(todo, results, strict=True):
-            done[s] = rows
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(args.out, json.dumps({"settings": settings, "seeds": {str(k): v for k, v in
-                                                                                  sorted(done.items())}}, indent=1))
+            store.put(str(s), rows)
             print(f"seed {s} done", flush=True)
     print(f"\n{args.seeds} seeds, design {args.design}, default noise; {args.planner} plans of {args.scenario}'s "
           f"task on the posterior mean's map and on the {args.q:g}-quantile model's, scored with the hidden model: "
@@ -106,7 +98,7 @@ def main() -> None:
           f"{'personal mean':>13} {'personal upper':>14}  {'length mean':>11} {'length upper':>12}")
     every = []
     for n in at:
-        rows = [r for s in range(args.seeds) for r in done[s] if r["interactions"] == n]
+        rows = [r for s in range(args.seeds) for r in done[str(s)] if r["interactions"] == n]
         every += rows
         print(f"{n:>12}  " + _line(rows))
     print(f"{'all':>12}  " + _line(every))

@@ -22,7 +22,6 @@ interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import time
@@ -30,12 +29,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _store import ResultStore  # experiments/_store.py (scripts run from this folder)
 
 import torchprox as tp
 from torchprox.feedback import SimulatedPeople, survey
 from torchprox.feedback.posterior import LEVEL, means_posterior
 from torchprox.feedback.tuning import set_relationship_means
-from torchprox.io import atomic_write_text
 
 _TRUTH_STREAM = 0xCA1
 _TERMS = ("Fam", "Acq", "Str")
@@ -80,25 +79,17 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/posterior_calibration.json"))
     args = ap.parse_args()
     settings = {"people": args.people, "trials": args.trials, "cells": args.cells}
-    done: dict[int, dict] = {}
-    if args.out.exists():
-        doc = json.loads(args.out.read_text())
-        if doc["settings"] != settings:
-            raise SystemExit(f"{args.out} holds a run with other settings {doc['settings']}; use another --out")
-        done = {r["seed"]: r for r in doc["truths"]}
+    store = ResultStore(args.out, settings)
     seeds = range(args.first_seed, args.first_seed + args.truths)
     for s in seeds:
-        if s in done:
+        if str(s) in store.results:
             continue
-        done[s] = one_truth(s, args.people, args.trials, args.cells)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.out, json.dumps({"settings": settings, "truths": [done[k] for k in sorted(done)]},
-                                               indent=1) + "\n")
-        r = done[s]
+        store.put(str(s), one_truth(s, args.people, args.trials, args.cells))
+        r = store.results[str(s)]
         print(f"truth {s}: {np.round(r['truth'], 3).tolist()} in "
               f"{[f'[{a:.3f}, {b:.3f}]' for a, b in zip(r['low'], r['high'], strict=True)]} ({r['seconds']:.1f} s)",
               flush=True)
-    rows = [done[s] for s in seeds]
+    rows = [store.results[str(s)] for s in seeds]
     n = len(rows)
     print(f"\n{n} truths from the prior, {args.people} people x {args.trials} trials = {rows[0]['answers']} answers "
           f"each, default noise, {args.cells}-a-side grid; {LEVEL:.0%} central intervals")
